@@ -1,0 +1,85 @@
+"""The pinhole camera convention shared by both renderers, and per-pixel base-surface facts.
+
+Images are row-major with row 0 at the top. Both renderers must place their samples exactly as
+``sample_offsets`` says; the tests check that Mitsuba's own sensor and the GL rasteriser agree.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from scenes.model import Camera, Light, Plane, PointLight, angle_between
+
+
+def camera_frame(cam: Camera) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(forward, right, up)``: orthonormal, right-handed with ``right = forward x up``."""
+    forward = np.subtract(cam.target, cam.position).astype(np.float64)
+    forward /= np.linalg.norm(forward)
+    right = np.cross(forward, cam.up)
+    right /= np.linalg.norm(right)
+    up = np.cross(right, forward)
+    return forward, right, up
+
+
+def sample_offsets(mode: str, k: int = 1) -> np.ndarray:
+    """Sample positions inside a pixel, shape (k*k, 2), in [0, 1)^2 (x right, y down).
+
+    ``center``: the pixel centre; ``area``: a regular k x k grid (the centres of k x k subpixels).
+    """
+    if mode == "center":
+        return np.array([[0.5, 0.5]])
+    s = (np.arange(k) + 0.5) / k
+    xs, ys = np.meshgrid(s, s)
+    return np.stack([xs.ravel(), ys.ravel()], axis=-1)
+
+
+def pixel_rays(cam: Camera, offset: tuple[float, float] = (0.5, 0.5)) -> tuple[np.ndarray, np.ndarray]:
+    """``(origin (3,), directions (H, W, 3))``: unit ray directions through each pixel's sample."""
+    width, height = cam.resolution
+    forward, right, up = camera_frame(cam)
+    tan_half = math.tan(math.radians(cam.fov_deg) / 2)
+    j = np.arange(width) + offset[0]
+    i = np.arange(height) + offset[1]
+    x = (2 * j / width - 1) * tan_half * width / height
+    y = (1 - 2 * i / height) * tan_half
+    dirs = forward + x[None, :, None] * right + y[:, None, None] * up
+    dirs /= np.linalg.norm(dirs, axis=-1, keepdims=True)
+    return np.asarray(cam.position, dtype=np.float64), dirs
+
+
+def base_points(plane: Plane, cam: Camera, offset=(0.5, 0.5)) -> tuple[np.ndarray, np.ndarray]:
+    """``(uv (H, W, 2), hit (H, W))``: where each pixel's ray meets the base surface ``h = 0``."""
+    origin, dirs = pixel_rays(cam, offset)
+    n = plane.normal
+    denom = dirs @ n
+    t = np.where(denom < 0, (plane.origin - origin) @ n / np.where(denom < 0, denom, -1.0), np.inf)
+    points = origin + t[..., None] * dirs
+    uvh = plane.to_groove(np.where(np.isfinite(t)[..., None], points, 0.0))
+    uv = uvh[..., :2]
+    hit = np.isfinite(t) & np.all((uv >= 0) & (uv <= 1), axis=-1)
+    return uv, hit
+
+
+def interior_mask(plane: Plane, cam: Camera, margin: float) -> np.ndarray:
+    """Pixels whose base point lies at least ``margin`` (uv units) inside the plane's edges.
+
+    Near the edges the reference slab's side walls and the finite plane's end change the image in
+    ways that are not part of either method, so comparisons leave those pixels out.
+    """
+    uv, hit = base_points(plane, cam)
+    return hit & np.all((uv >= margin) & (uv <= 1 - margin), axis=-1)
+
+
+def base_angles(plane: Plane, cam: Camera, light: Light) -> tuple[np.ndarray, np.ndarray]:
+    """``(view_deg, light_deg)`` per pixel: angles from the base normal at each base point."""
+    uv, _ = base_points(plane, cam)
+    points = plane.to_world(np.concatenate([uv, np.zeros(uv.shape[:-1] + (1,))], axis=-1))
+    to_eye = np.asarray(cam.position) - points
+    if isinstance(light, PointLight):
+        to_light = np.asarray(light.position) - points
+    else:
+        to_light = np.broadcast_to(-np.asarray(light.direction, dtype=np.float64), points.shape)
+    n = np.broadcast_to(plane.normal, points.shape)
+    return angle_between(to_eye, n), angle_between(to_light, n)

@@ -1,0 +1,171 @@
+"""Derived groove geometry: path segments as elements with caps, and the exact height oracle.
+
+Every straight path segment is one *element*: the groove's profile swept along the segment's
+centre line, clipped by two cap half-planes (DESIGN.md, geometry contract). Both renderers and
+the tests read elements from here, so caps and line equations are computed once.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from scenes.model import Profile, Scene
+
+#: Largest direction change at a path vertex, degrees; sharper turns are rejected as near-hairpins
+#: (their miter caps reach far beyond the groove's width).
+MAX_TURN_DEG = 150.0
+
+
+class GeometryError(ValueError):
+    """A groove whose geometry cannot be built (names the groove and the problem)."""
+
+
+@dataclass(frozen=True)
+class Element:
+    """One straight segment of one groove's path.
+
+    ``line``: ``(a, b, c)`` with ``d = a u + b v + c`` the signed distance from the centre line,
+    positive to the left of the direction of travel (``(a, b)`` is the unit left normal).
+    ``cap_start`` / ``cap_end``: half-planes ``(a, b, c)``, inside where ``a u + b v + c >= 0``:
+    perpendicular at a free end, the bisector (miter) at a corner. Lengths in groove units.
+    """
+
+    groove: int
+    segment: int
+    start: tuple[float, float]
+    end: tuple[float, float]
+    line: tuple[float, float, float]
+    cap_start: tuple[float, float, float]
+    cap_end: tuple[float, float, float]
+    profile: Profile
+    start_is_free: bool
+    end_is_free: bool
+
+    @property
+    def tangent(self) -> np.ndarray:
+        t = np.subtract(self.end, self.start)
+        return t / np.linalg.norm(t)
+
+    @property
+    def length(self) -> float:
+        return float(np.linalg.norm(np.subtract(self.end, self.start)))
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v)
+
+
+def _half_plane(normal: np.ndarray, through: np.ndarray) -> tuple[float, float, float]:
+    return (float(normal[0]), float(normal[1]), float(-normal @ through))
+
+
+def groove_elements(scene: Scene) -> list[Element]:
+    """All elements of the scene, grooves in file order, segments in path order."""
+    elements: list[Element] = []
+    for gi, groove in enumerate(scene.grooves):
+        profile = scene.profiles[groove.profile]
+        pts = [np.asarray(p, dtype=np.float64) for p in groove.path.points]
+        closed = groove.path.closed
+        if closed and len(pts) > 1 and np.array_equal(pts[0], pts[-1]):
+            pts = pts[:-1]
+        n_seg = len(pts) if closed else len(pts) - 1
+        tangents = []
+        for k in range(n_seg):
+            a, b = pts[k], pts[(k + 1) % len(pts)]
+            if np.linalg.norm(b - a) == 0.0:
+                raise GeometryError(f"groove '{groove.name}': segment {k} has zero length")
+            tangents.append(_unit(b - a))
+        for k in range(n_seg):
+            a, b = pts[k], pts[(k + 1) % len(pts)]
+            t = tangents[k]
+            n = np.array([-t[1], t[0]])
+            has_prev = closed or k > 0
+            has_next = closed or k < n_seg - 1
+            m0 = _miter(groove.name, k, tangents[k - 1], t) if has_prev else t
+            m1 = _miter(groove.name, k + 1, t, tangents[(k + 1) % n_seg]) if has_next else t
+            element = Element(
+                groove=gi,
+                segment=k,
+                start=(float(a[0]), float(a[1])),
+                end=(float(b[0]), float(b[1])),
+                line=_half_plane(n, a),
+                cap_start=_half_plane(m0, a),
+                cap_end=_half_plane(-m1, b),
+                profile=profile,
+                start_is_free=not has_prev,
+                end_is_free=not has_next,
+            )
+            _check_caps_do_not_cross(groove.name, element, m0, m1)
+            elements.append(element)
+    return elements
+
+
+def _miter(groove: str, vertex: int, t_in: np.ndarray, t_out: np.ndarray) -> np.ndarray:
+    turn = math.degrees(math.acos(float(np.clip(t_in @ t_out, -1.0, 1.0))))
+    if turn > MAX_TURN_DEG:
+        raise GeometryError(
+            f"groove '{groove}': the path turns by {turn:.1f} deg at vertex {vertex} "
+            f"(at most {MAX_TURN_DEG:.0f} deg: a near-hairpin's miter cap reaches far beyond the groove)"
+        )
+    return _unit(t_in + t_out)
+
+
+def _check_caps_do_not_cross(groove: str, e: Element, m0: np.ndarray, m1: np.ndarray) -> None:
+    t = e.tangent
+    n = np.array([-t[1], t[0]])
+    for d in (e.profile.d_min, e.profile.d_max):
+        s_start = -d * (m0 @ n) / (m0 @ t)
+        s_end = e.length - d * (m1 @ n) / (m1 @ t)
+        if s_start >= s_end:
+            raise GeometryError(
+                f"groove '{groove}': segment {e.segment} is too short for its miter caps at "
+                f"d = {d:g} (the two cap lines cross inside the groove's width; for a curve, its "
+                f"radius of curvature is below the profile's half-width)"
+            )
+
+
+def element_footprint(e: Element, uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(d, inside)``: signed distance of ``uv`` (N, 2) and whether it lies in the footprint."""
+    a, b, c = e.line
+    d = uv[:, 0] * a + uv[:, 1] * b + c
+    inside = (d >= e.profile.d_min) & (d <= e.profile.d_max)
+    for cap in (e.cap_start, e.cap_end):
+        inside &= uv[:, 0] * cap[0] + uv[:, 1] * cap[1] + cap[2] >= 0.0
+    return d, inside
+
+
+def height_field(scene: Scene, uv: np.ndarray, elements: list[Element] | None = None) -> np.ndarray:
+    """The exact height oracle ``H(u, v)`` of DESIGN.md for points ``uv`` of shape (N, 2).
+
+    ``H = min(max(0, max_i a_i), min_i s_i)``: additions before subtractions, independent of the
+    order of the grooves.
+    """
+    uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
+    elements = groove_elements(scene) if elements is None else elements
+    added = np.zeros(len(uv))
+    subtracted = np.full(len(uv), np.inf)
+    for e in elements:
+        d, inside = element_footprint(e, uv)
+        if not inside.any():
+            continue
+        p = e.profile.height_at(d)
+        added = np.where(inside, np.maximum(added, p), added)
+        internal = np.zeros(len(uv), dtype=bool)
+        for lo, hi in e.profile.internal_spans():
+            internal |= (d >= lo) & (d <= hi)
+        subtracted = np.where(inside & internal, np.minimum(subtracted, p), subtracted)
+    return np.minimum(added, subtracted)
+
+
+def reach_radius(scene: Scene) -> float:
+    """How far (groove units) beyond its footprint an element can change a pixel's result.
+
+    Within ``max_angle`` of the normal, the eye ray meets the surface within
+    ``max(h_max, -h_min) tan`` of the base point, and the shadow ray from there can meet any
+    geometry below ``h_max`` within a further ``(h_max - h_min) tan``.
+    """
+    t = math.tan(math.radians(scene.grid.max_angle_deg))
+    return t * (max(scene.h_max, -scene.h_min) + scene.h_max - scene.h_min)

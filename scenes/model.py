@@ -1,0 +1,306 @@
+"""The scene model: one validated, immutable description that every renderer reads.
+
+Units. Groove space is texture space ``(u, v)`` plus a height ``h`` along the surface normal, all
+in one unit ("groove units"). World space is right-handed, metres by convention, ``z`` up. A
+surface maps groove space to world space (``scenes.surfaces``). Colours are linear RGB triples.
+
+Nothing here imports a renderer: ``realtime`` and ``reference`` read these types through thin
+adapters of their own.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal, Union
+
+import numpy as np
+
+Vec2 = tuple[float, float]
+Vec3 = tuple[float, float, float]
+FaceClass = Literal["internal", "external"]
+
+
+@dataclass(frozen=True)
+class Material:
+    """Lambertian diffuse plus a GGX specular lobe (Smith shadowing, Fresnel F = 1).
+
+    ``albedo``: diffuse reflectance (RGB, each in [0, 1]); ``specular``: specular reflectance
+    multiplying the microfacet term (RGB, each in [0, 1]); ``roughness``: GGX alpha, in (0, 1].
+    The full model is written in ``docs/shading.md``.
+    """
+
+    name: str
+    albedo: Vec3
+    specular: Vec3 = (0.0, 0.0, 0.0)
+    roughness: float = 0.5
+
+
+@dataclass(frozen=True)
+class Profile:
+    """A groove's cross-section: a polyline of ``(d, h)`` points in groove units.
+
+    ``d`` is the signed distance from the path's centre line (positive to the left of the path
+    direction), non-decreasing; ``h`` is the height above the base surface. The profile starts
+    and ends at ``h = 0``. ``face_classes`` holds one class per face (segment ``j`` joins points
+    ``j`` and ``j + 1``): computed by ``classify_faces`` unless the scene file overrides it.
+    """
+
+    name: str
+    points: tuple[Vec2, ...]
+    face_classes: tuple[FaceClass, ...]
+
+    @property
+    def d(self) -> np.ndarray:
+        """Shape (n,): the ``d`` of each point."""
+        return np.array([p[0] for p in self.points], dtype=np.float64)
+
+    @property
+    def h(self) -> np.ndarray:
+        """Shape (n,): the ``h`` of each point."""
+        return np.array([p[1] for p in self.points], dtype=np.float64)
+
+    @property
+    def face_count(self) -> int:
+        return len(self.points) - 1
+
+    @property
+    def h_min(self) -> float:
+        return float(min(0.0, self.h.min()))
+
+    @property
+    def h_max(self) -> float:
+        return float(max(0.0, self.h.max()))
+
+    @property
+    def d_min(self) -> float:
+        return float(self.points[0][0])
+
+    @property
+    def d_max(self) -> float:
+        return float(self.points[-1][0])
+
+    def internal_faces(self) -> list[int]:
+        return [j for j, c in enumerate(self.face_classes) if c == "internal"]
+
+    def internal_spans(self) -> list[tuple[float, float]]:
+        """The ``d`` spans of the internal, non-vertical faces (the internal range, as pieces)."""
+        d = self.d
+        return [(float(d[j]), float(d[j + 1])) for j in self.internal_faces() if d[j + 1] > d[j]]
+
+    def height_at(self, d: np.ndarray) -> np.ndarray:
+        """``profile(d)`` for ``d`` inside ``[d_min, d_max]`` (vectorised; any shape)."""
+        return _interp_profile(np.asarray(d, dtype=np.float64), self.d, self.h)
+
+
+def _interp_profile(x: np.ndarray, d: np.ndarray, h: np.ndarray) -> np.ndarray:
+    # np.interp needs strictly increasing abscissae; a vertical wall (d[j] == d[j+1]) has none
+    # between its ends, so the face after it decides the value there (measure zero anyway).
+    faces = np.clip(np.searchsorted(d, x, side="right") - 1, 0, len(d) - 2)
+    d0, d1, h0, h1 = d[faces], d[faces + 1], h[faces], h[faces + 1]
+    width = d1 - d0
+    t = np.where(width > 0, (x - d0) / np.where(width > 0, width, 1.0), 0.0)
+    return h0 + t * (h1 - h0)
+
+
+def classify_faces(points: tuple[Vec2, ...]) -> tuple[FaceClass, ...]:
+    """Face classes of DESIGN.md (paper 3.4).
+
+    Scanning from the left end, faces are external until the first face that descends; from the
+    right end likewise, mirrored (the first face that descends when walked right to left). All
+    other faces are internal. A horizontal face continues the class of the scan that reaches it.
+    """
+    n_faces = len(points) - 1
+    dh = [points[j + 1][1] - points[j][1] for j in range(n_faces)]
+    external = [False] * n_faces
+    for j in range(n_faces):
+        if dh[j] < 0:
+            break
+        external[j] = True
+    for j in reversed(range(n_faces)):
+        if dh[j] > 0:  # walked right to left, it descends
+            break
+        external[j] = True
+    return tuple("external" if e else "internal" for e in external)
+
+
+@dataclass(frozen=True)
+class Path:
+    """A polyline in texture space. ``points``: ``(u, v)`` pairs; ``closed``: joins last to first."""
+
+    points: tuple[Vec2, ...]
+    closed: bool = False
+
+
+@dataclass(frozen=True)
+class Groove:
+    """One groove: a path swept by a profile, with the material of its faces."""
+
+    name: str
+    path: Path
+    profile: str
+    material: str
+
+
+@dataclass(frozen=True)
+class Plane:
+    """A flat, finite surface: ``P(u, v) = origin + u * axis_u + v * axis_v``, ``(u, v)`` in [0, 1]^2.
+
+    ``size``: world extent along ``axis_u`` and ``axis_v`` (metres); the plane is centred on the
+    world origin in ``z = 0`` with normal ``+z``. ``height_scale``: world length of one groove-space
+    height unit (the ``k`` of DESIGN.md); ``material``: the base surface's material name.
+    ``thickness``: depth of the reference slab below the base surface, in groove units.
+    """
+
+    size: Vec2
+    height_scale: float
+    material: str
+    thickness: float = 0.05
+
+    kind: Literal["plane"] = "plane"
+
+    @property
+    def origin(self) -> np.ndarray:
+        return np.array([-self.size[0] / 2, -self.size[1] / 2, 0.0])
+
+    @property
+    def axis_u(self) -> np.ndarray:
+        return np.array([self.size[0], 0.0, 0.0])
+
+    @property
+    def axis_v(self) -> np.ndarray:
+        return np.array([0.0, self.size[1], 0.0])
+
+    @property
+    def normal(self) -> np.ndarray:
+        return np.array([0.0, 0.0, 1.0])
+
+    def jacobian(self) -> np.ndarray:
+        """Shape (3, 3): columns ``dP/du, dP/dv, k N`` (groove space to world, linear part)."""
+        return np.column_stack([self.axis_u, self.axis_v, self.height_scale * self.normal])
+
+    def to_world(self, uvh: np.ndarray) -> np.ndarray:
+        """Groove-space points ``(..., 3)`` to world points ``(..., 3)``."""
+        return self.origin + np.asarray(uvh, dtype=np.float64) @ self.jacobian().T
+
+    def to_groove(self, xyz: np.ndarray) -> np.ndarray:
+        """World points ``(..., 3)`` to groove-space points ``(..., 3)``."""
+        return (np.asarray(xyz, dtype=np.float64) - self.origin) @ np.linalg.inv(self.jacobian()).T
+
+
+Surface = Plane  # the union grows with curved and mesh surfaces
+
+
+@dataclass(frozen=True)
+class Camera:
+    """A pinhole camera. ``fov_deg``: vertical field of view; ``resolution``: (width, height) px.
+
+    Pixel ``(row i, column j)``, row 0 at the top, has its centre on the ray through
+    ``forward + x * right + y * up`` with ``x = (2 (j + 0.5) / W - 1) tan(fov/2) W/H`` and
+    ``y = (1 - 2 (i + 0.5) / H) tan(fov/2)`` (``scenes.camera``).
+    """
+
+    name: str
+    position: Vec3
+    target: Vec3
+    up: Vec3
+    fov_deg: float
+    resolution: tuple[int, int]
+
+
+@dataclass(frozen=True)
+class PointLight:
+    """An isotropic point light. ``intensity``: radiant intensity (W/sr, RGB); falls off as 1/r^2."""
+
+    name: str
+    position: Vec3
+    intensity: Vec3
+    kind: Literal["point"] = "point"
+
+
+@dataclass(frozen=True)
+class DirectionalLight:
+    """A light at infinity. ``direction``: the direction light travels (towards the surface);
+    ``irradiance``: irradiance on a surface facing it (W/m^2, RGB)."""
+
+    name: str
+    direction: Vec3
+    irradiance: Vec3
+    kind: Literal["directional"] = "directional"
+
+
+Light = Union[PointLight, DirectionalLight]
+
+
+@dataclass(frozen=True)
+class Grid:
+    """The uniform cell grid over ``uv`` in [0, 1]^2 (the paper's hash texture).
+
+    ``resolution``: cells along u and v. ``max_angle_deg``: the largest view or light angle from
+    the surface normal for which each cell is guaranteed to list every element that can change
+    its pixels (paper 3.2); results past it are flagged, not hidden.
+    """
+
+    resolution: tuple[int, int] = (32, 32)
+    max_angle_deg: float = 80.0
+
+
+@dataclass(frozen=True)
+class Tolerance:
+    """An accuracy bound with the reason for its value."""
+
+    value: float
+    reason: str
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A whole scene: a surface with grooves, materials, views and lights.
+
+    ``source``: the file it was read from (for messages); ``tolerances``: per-scene overrides of
+    ``scenes.tolerances.DEFAULTS`` (same keys).
+    """
+
+    name: str
+    description: str
+    surface: Surface
+    materials: dict[str, Material]
+    profiles: dict[str, Profile]
+    grooves: tuple[Groove, ...]
+    views: tuple[Camera, ...]
+    lights: tuple[Light, ...]
+    grid: Grid = field(default_factory=Grid)
+    tolerances: dict[str, Tolerance] = field(default_factory=dict)
+    source: str = "<memory>"
+
+    @property
+    def h_min(self) -> float:
+        """Lowest groove height of the scene (<= 0), groove units."""
+        return min([0.0] + [self.profiles[g.profile].h_min for g in self.grooves])
+
+    @property
+    def h_max(self) -> float:
+        """Highest groove height of the scene (>= 0), groove units."""
+        return max([0.0] + [self.profiles[g.profile].h_max for g in self.grooves])
+
+    def tolerance(self, key: str) -> Tolerance:
+        from scenes.tolerances import DEFAULTS
+
+        return self.tolerances.get(key, DEFAULTS[key])
+
+    def with_resolution(self, width: int, height: int) -> "Scene":
+        """The same scene with every view rendered at ``width x height``."""
+        from dataclasses import replace
+
+        return replace(self, views=tuple(replace(v, resolution=(width, height)) for v in self.views))
+
+
+def angle_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Angle in degrees between vectors along the last axis."""
+    a = a / np.linalg.norm(a, axis=-1, keepdims=True)
+    b = b / np.linalg.norm(b, axis=-1, keepdims=True)
+    return np.degrees(np.arccos(np.clip(np.sum(a * b, axis=-1), -1.0, 1.0)))
+
+
+def tan_deg(angle: float) -> float:
+    return math.tan(math.radians(angle))
