@@ -169,3 +169,18 @@ def reach_radius(scene: Scene) -> float:
     """
     t = math.tan(math.radians(scene.grid.max_angle_deg))
     return t * (max(scene.h_max, -scene.h_min) + scene.h_max - scene.h_min)
+
+
+def footprint_corners(e: Element) -> np.ndarray:
+    """Shape (4, 2): the footprint quad's corners, where ``d = d_min`` and ``d = d_max`` meet the caps."""
+    t = e.tangent
+    n = np.array([-t[1], t[0]])
+    a = np.asarray(e.start)
+    corners = []
+    for cap in (e.cap_start, e.cap_end):
+        m, c = np.array(cap[:2]), cap[2]
+        for d in (e.profile.d_min, e.profile.d_max):
+            # m . (a + s t + d n) + c = 0, solved for s
+            s = -(m @ a + d * (m @ n) + c) / (m @ t)
+            corners.append(a + s * t + d * n)
+    return np.array([corners[0], corners[1], corners[3], corners[2]])

@@ -1,0 +1,221 @@
+"""The paper's two textures (Fig. 3): a grid ("hash") texture and an RGBA32F data texture.
+
+Grid texture: one uint32 per cell (``R32UI``, ``nu x nv``, row ``v``): 0 for an empty cell, else
+1 + the data-texel index of the cell's first groove block.
+
+Data texture (``RGBA32F``, texel ``i`` at ``(i % width, i // width)``), in this order:
+
+* per non-empty cell, a run of *groove blocks*, one per element within reach, three texels each:
+  ``(a, b, c, ±(profile_offset + 1))`` the centre line ``d = a u + b v + c``, the profile's texel
+  offset, negative when another block of the same cell follows (the paper's "next" flag);
+  ``(a, b, c, material)`` the start cap half-plane; ``(a, b, c, groove)`` the end cap half-plane.
+  The paper stores one texel per groove; the two cap texels are what make ends, corners and
+  T-junctions exact instead of relying on hand-set "priority" flags;
+* the profiles: a header ``(point count, internal-face bit mask, h_min, h_max)``, then the points
+  two per texel ``(d0, h0, d1, h1)``;
+* the materials: ``(albedo rgb, roughness)``, ``(specular rgb, 0)``.
+
+All integers are stored as exact float values (below 2^24), never as reinterpreted bits, so no
+driver can canonicalise them. Memory is counted as Table 1 does: ``cells x 4 B + texels x 16 B``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from scenes.geometry import Element, footprint_corners, groove_elements, reach_radius
+from scenes.model import Scene
+
+GROOVE_BLOCK_TEXELS = 3
+MATERIAL_TEXELS = 2
+#: The internal-face mask is an exact float, so a profile may have at most 24 faces.
+MAX_PROFILE_FACES = 24
+_EXACT_INT = 2**24
+
+
+class PackingError(ValueError):
+    """A scene that the textures or the shader cannot represent exactly."""
+
+
+@dataclass(frozen=True)
+class PackedScene:
+    """The two textures plus what the shader is compiled for.
+
+    ``grid``: (nv, nu) uint32; ``data``: (height, width, 4) float32; ``material_base``: texel index
+    of the first material; ``material_index``: name -> index; ``max_cell_elements`` and
+    ``max_profile_points``: sizes the shader's arrays are compiled with; ``cell_counts``: (nv, nu)
+    elements listed per cell; ``texels_used``: texels holding data (the rest is padding).
+    """
+
+    grid: np.ndarray
+    data: np.ndarray
+    material_base: int
+    material_index: dict[str, int]
+    max_cell_elements: int
+    max_profile_points: int
+    cell_counts: np.ndarray
+    texels_used: int
+    reach: float
+
+    @property
+    def grid_res(self) -> tuple[int, int]:
+        return (self.grid.shape[1], self.grid.shape[0])
+
+    @property
+    def data_res(self) -> tuple[int, int]:
+        return (self.data.shape[1], self.data.shape[0])
+
+    @property
+    def memory_bytes(self) -> int:
+        """Table 1's accounting: 4 bytes a cell plus 16 bytes a data texel (padding included)."""
+        return self.grid.size * 4 + self.data.shape[0] * self.data.shape[1] * 16
+
+    @property
+    def memory_kb(self) -> float:
+        return self.memory_bytes / 1024.0
+
+
+def cell_lists(scene: Scene, elements: list[Element], reach: float) -> list[list[list[int]]]:
+    """Per cell ``[iv][iu]``, the indices of every element whose footprint lies within ``reach``.
+
+    Conservative: a cell lists an element when no separating axis (u, v, and the footprint quad's
+    edge normals) separates the cell from the footprint by more than ``reach``.
+    """
+    nu, nv = scene.grid.resolution
+    lists = [[[] for _ in range(nu)] for _ in range(nv)]
+    iu_all = np.arange(nu)
+    iv_all = np.arange(nv)
+    for index, e in enumerate(elements):
+        quad = footprint_corners(e)
+        lo = np.floor((quad.min(axis=0) - reach) * (nu, nv)).astype(int)
+        hi = np.floor((quad.max(axis=0) + reach) * (nu, nv)).astype(int)
+        iu = iu_all[max(lo[0], 0): min(hi[0], nu - 1) + 1]
+        iv = iv_all[max(lo[1], 0): min(hi[1], nv - 1) + 1]
+        if iu.size == 0 or iv.size == 0:
+            continue
+        gu, gv = np.meshgrid(iu, iv)
+        cell_lo = np.stack([gu / nu, gv / nv], axis=-1)
+        cell_hi = np.stack([(gu + 1) / nu, (gv + 1) / nv], axis=-1)
+        cell_corners = np.stack([
+            cell_lo, np.stack([cell_hi[..., 0], cell_lo[..., 1]], -1),
+            cell_hi, np.stack([cell_lo[..., 0], cell_hi[..., 1]], -1),
+        ], axis=-2)  # (rows, cols, 4, 2)
+        edges = np.roll(quad, -1, axis=0) - quad
+        axes = [np.array([1.0, 0.0]), np.array([0.0, 1.0])]
+        axes += [np.array([-y, x]) / math.hypot(x, y) for x, y in edges]
+        near = np.ones(gu.shape, dtype=bool)
+        for axis in axes:
+            q = quad @ axis
+            c = cell_corners @ axis
+            gap = np.maximum(c.min(axis=-1) - q.max(), q.min() - c.max(axis=-1))
+            near &= gap <= reach
+        for r, cidx in zip(*np.nonzero(near)):
+            lists[iv[r]][iu[cidx]].append(index)
+    return lists
+
+
+def pack_scene(scene: Scene) -> PackedScene:
+    """Lay the scene out in the grid and data textures."""
+    elements = groove_elements(scene)
+    reach = reach_radius(scene)
+    lists = cell_lists(scene, elements, reach)
+    nu, nv = scene.grid.resolution
+
+    used_profiles = sorted({e.profile.name for e in elements})
+    for name in used_profiles:
+        if scene.profiles[name].face_count > MAX_PROFILE_FACES:
+            raise PackingError(
+                f"{scene.source}: profiles.{name}: {scene.profiles[name].face_count} faces; the "
+                f"packed face mask holds at most {MAX_PROFILE_FACES}"
+            )
+    material_names = sorted(scene.materials)
+    material_index = {name: i for i, name in enumerate(material_names)}
+
+    n_blocks = sum(len(cell) for row in lists for cell in row)
+    profile_offsets = {}
+    cursor = n_blocks * GROOVE_BLOCK_TEXELS
+    for name in used_profiles:
+        profile_offsets[name] = cursor
+        cursor += 1 + math.ceil(len(scene.profiles[name].points) / 2)
+    material_base = cursor
+    texels_used = material_base + MATERIAL_TEXELS * len(material_names)
+    if texels_used >= _EXACT_INT:
+        raise PackingError(f"{scene.source}: {texels_used} data texels exceed the exact-integer range 2^24")
+
+    width = max(1, math.ceil(math.sqrt(texels_used)))
+    height = math.ceil(texels_used / width)
+    data = np.zeros((height * width, 4), dtype=np.float32)
+    grid = np.zeros((nv, nu), dtype=np.uint32)
+    counts = np.zeros((nv, nu), dtype=np.int32)
+
+    cursor = 0
+    for iv in range(nv):
+        for iu in range(nu):
+            cell = sorted(lists[iv][iu], key=lambda i: (elements[i].groove, elements[i].segment))
+            if not cell:
+                continue
+            grid[iv, iu] = cursor + 1
+            counts[iv, iu] = len(cell)
+            for k, index in enumerate(cell):
+                e = elements[index]
+                more = k + 1 < len(cell)
+                offset = profile_offsets[e.profile.name] + 1
+                data[cursor] = (*e.line, -offset if more else offset)
+                data[cursor + 1] = (*e.cap_start, material_index[scene.grooves[e.groove].material])
+                data[cursor + 2] = (*e.cap_end, e.groove)
+                cursor += GROOVE_BLOCK_TEXELS
+
+    for name in used_profiles:
+        p = scene.profiles[name]
+        mask = sum(1 << j for j, c in enumerate(p.face_classes) if c == "internal")
+        base = profile_offsets[name]
+        data[base] = (len(p.points), mask, p.h_min, p.h_max)
+        flat = np.array(p.points, dtype=np.float64).ravel()
+        flat = np.concatenate([flat, np.zeros((-len(flat)) % 4)])
+        data[base + 1: base + 1 + len(flat) // 4] = flat.reshape(-1, 4)
+
+    for name, i in material_index.items():
+        m = scene.materials[name]
+        data[material_base + MATERIAL_TEXELS * i] = (*m.albedo, m.roughness)
+        data[material_base + MATERIAL_TEXELS * i + 1] = (*m.specular, 0.0)
+
+    return PackedScene(
+        grid=grid,
+        data=data.reshape(height, width, 4),
+        material_base=material_base,
+        material_index=material_index,
+        max_cell_elements=int(counts.max(initial=0)),
+        max_profile_points=max([len(scene.profiles[n].points) for n in used_profiles], default=2),
+        cell_counts=counts,
+        texels_used=texels_used,
+        reach=reach,
+    )
+
+
+def decode_cell(packed: PackedScene, iu: int, iv: int) -> list[dict]:
+    """The groove blocks of one cell, read back from the textures as the shader reads them."""
+    first = int(packed.grid[iv, iu])
+    if first == 0:
+        return []
+    data = packed.data.reshape(-1, 4)
+    blocks, cursor = [], first - 1
+    while True:
+        line, cap0, cap1 = data[cursor], data[cursor + 1], data[cursor + 2]
+        header = data[int(abs(line[3])) - 1]
+        n_points = int(header[0])
+        flat = data[int(abs(line[3])): int(abs(line[3])) + math.ceil(n_points / 2)].ravel()[: 2 * n_points]
+        blocks.append({
+            "line": tuple(float(x) for x in line[:3]),
+            "cap_start": tuple(float(x) for x in cap0[:3]),
+            "cap_end": tuple(float(x) for x in cap1[:3]),
+            "material": int(cap0[3]),
+            "groove": int(cap1[3]),
+            "points": [tuple(float(x) for x in flat[2 * j: 2 * j + 2]) for j in range(n_points)],
+            "internal_mask": int(header[1]),
+        })
+        if line[3] > 0:
+            return blocks
+        cursor += GROOVE_BLOCK_TEXELS

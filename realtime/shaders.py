@@ -1,0 +1,34 @@
+"""Loading the ``.glsl`` files beside this module, with ``#include "file"`` and defines."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+SHADER_DIR = Path(__file__).parent / "shaders"
+_INCLUDE = re.compile(r'^\s*#include\s+"([^"]+)"\s*$', re.MULTILINE)
+
+
+class ShaderSourceError(RuntimeError):
+    pass
+
+
+def load_source(name: str, defines: dict[str, object] | None = None) -> str:
+    """The source of ``shaders/NAME`` with includes expanded and ``defines`` after ``#version``."""
+    source = _expand(name, ())
+    lines = source.splitlines()
+    if not lines or not lines[0].startswith("#version"):
+        raise ShaderSourceError(f"{SHADER_DIR / name}: must start with #version")
+    block = [f"#define {key} {value}" for key, value in (defines or {}).items()]
+    return "\n".join([lines[0], *block, f"#line 2", *lines[1:]]) + "\n"
+
+
+def _expand(name: str, stack: tuple[str, ...]) -> str:
+    if name in stack:
+        raise ShaderSourceError(f"#include cycle: {' -> '.join(stack + (name,))}")
+    path = SHADER_DIR / name
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise ShaderSourceError(f"{path}: no such shader file (included from {stack[-1] if stack else 'the program'})") from None
+    return _INCLUDE.sub(lambda m: _expand(m.group(1), stack + (name,)), text)

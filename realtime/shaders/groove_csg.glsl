@@ -1,0 +1,169 @@
+// Ray against the grooved solid of one grid cell, by CSG on ray spans (paper 3.3-3.4, Alg. 2-3).
+//
+// A ray is parametrised by its height: point(t) = (base_xy + t * e_xy, t), so t is both the ray
+// parameter and the height h. For every element of the cell and every profile face, the ray's
+// span inside that face's piece of the addition A_i = {0 <= h <= profile(d)} or of the subtraction
+// S_i = {h >= profile(d)} (internal faces) is an intersection of half-lines, one per linear
+// constraint: the face's d range, the two caps, the face's own line. The solid along the ray is
+// (Base ∪ A) − S with Base = {t <= 0}; its highest point is the first hit from above. The isolated
+// groove of Algorithm 2 is the one-element case of the same computation.
+//
+// Needs: MAX_CELL_ELEMENTS, MAX_PROFILE_POINTS (defines), fetch_data(int) and u_grid.
+
+#define MAX_FACES (MAX_PROFILE_POINTS - 1)
+#define MAX_SPANS (MAX_CELL_ELEMENTS * MAX_FACES)
+const float BIG = 1e30;
+
+// Spans of additions (material): only their top matters, with the outward normal there.
+float add_lo[MAX_SPANS];
+float add_hi[MAX_SPANS];
+vec3 add_normal[MAX_SPANS];
+int add_groove[MAX_SPANS];
+int add_material[MAX_SPANS];
+int n_add;
+// Spans of subtractions (air): their bottom is where the ray meets material again.
+float sub_lo[MAX_SPANS];
+float sub_hi[MAX_SPANS];
+vec3 sub_normal[MAX_SPANS];
+int sub_groove[MAX_SPANS];
+int sub_material[MAX_SPANS];
+int n_sub;
+
+// Intersect [lo, hi] with {t : g0 + g1 t >= 0}. grad is the constraint's gradient in groove
+// space; the one that bounds a span is kept, as it is the surface normal there.
+void clip(float g0, float g1, vec3 grad, inout float lo, inout float hi, inout vec3 grad_lo, inout vec3 grad_hi) {
+    if (g1 > 0.0) {
+        float t = -g0 / g1;
+        if (t > lo) { lo = t; grad_lo = grad; }
+    } else if (g1 < 0.0) {
+        float t = -g0 / g1;
+        if (t < hi) { hi = t; grad_hi = grad; }
+    } else if (g0 < 0.0) {
+        lo = BIG; hi = -BIG;
+    }
+}
+
+vec2 profile_point(int first, int j) {
+    vec4 texel = fetch_data(first + j / 2);
+    return (j % 2 == 0) ? texel.xy : texel.zw;
+}
+
+void collect_spans(uint cell_first, vec2 base_xy, vec2 e_xy) {
+    n_add = 0;
+    n_sub = 0;
+    if (cell_first == 0u) return;
+    int cursor = int(cell_first) - 1;
+    for (int k = 0; k < MAX_CELL_ELEMENTS; ++k) {
+        vec4 line = fetch_data(cursor);
+        vec4 cap0 = fetch_data(cursor + 1);
+        vec4 cap1 = fetch_data(cursor + 2);
+        int points = int(abs(line.w));
+        vec4 header = fetch_data(points - 1);
+        int n_points = int(header.x);
+        int internal_mask = int(header.y);
+        int material = int(cap0.w);
+        int groove = int(cap1.w);
+
+        float d_b = dot(line.xy, base_xy) + line.z;
+        float k_d = dot(line.xy, e_xy);
+        float lo = -BIG, hi = BIG;
+        vec3 g_lo = vec3(0.0), g_hi = vec3(0.0);
+        clip(dot(cap0.xy, base_xy) + cap0.z, dot(cap0.xy, e_xy), vec3(cap0.xy, 0.0), lo, hi, g_lo, g_hi);
+        clip(dot(cap1.xy, base_xy) + cap1.z, dot(cap1.xy, e_xy), vec3(cap1.xy, 0.0), lo, hi, g_lo, g_hi);
+
+        if (lo <= hi) {
+            vec2 p0 = profile_point(points, 0);
+            for (int j = 0; j < MAX_FACES; ++j) {
+                if (j >= n_points - 1) break;
+                vec2 p1 = profile_point(points, j + 1);
+                float dd = p1.x - p0.x;
+                float dh = p1.y - p0.y;
+                // Vertical faces have no span of their own: the neighbouring faces' d limits
+                // are the wall, with the wall's normal.
+                if (dd > 0.0) {
+                    float f_lo = lo, f_hi = hi;
+                    vec3 fg_lo = g_lo, fg_hi = g_hi;
+                    clip(d_b - p0.x, k_d, vec3(line.xy, 0.0), f_lo, f_hi, fg_lo, fg_hi);
+                    clip(p1.x - d_b, -k_d, vec3(-line.xy, 0.0), f_lo, f_hi, fg_lo, fg_hi);
+                    if (f_lo <= f_hi) {
+                        // above(t) >= 0 where the ray is above the face's line.
+                        float above0 = -dh * (d_b - p0.x) - dd * p0.y;
+                        float above1 = dd - dh * k_d;
+                        vec3 above_grad = vec3(-dh * line.xy, dd);
+                        if (((internal_mask >> j) & 1) == 1) {
+                            float s_lo = f_lo, s_hi = f_hi;
+                            vec3 sg_lo = fg_lo, sg_hi = fg_hi;
+                            clip(above0, above1, above_grad, s_lo, s_hi, sg_lo, sg_hi);
+                            if (s_lo <= s_hi) {
+                                sub_lo[n_sub] = s_lo;
+                                sub_hi[n_sub] = s_hi;
+                                sub_normal[n_sub] = sg_lo;
+                                sub_groove[n_sub] = groove;
+                                sub_material[n_sub] = material;
+                                ++n_sub;
+                            }
+                        }
+                        if (max(p0.y, p1.y) > 0.0) {
+                            float a_lo = f_lo, a_hi = f_hi;
+                            vec3 ag_lo = fg_lo, ag_hi = fg_hi;
+                            clip(-above0, -above1, -above_grad, a_lo, a_hi, ag_lo, ag_hi);
+                            clip(0.0, 1.0, vec3(0.0, 0.0, 1.0), a_lo, a_hi, ag_lo, ag_hi);
+                            if (a_lo <= a_hi) {
+                                add_lo[n_add] = a_lo;
+                                add_hi[n_add] = a_hi;
+                                add_normal[n_add] = -ag_hi;
+                                add_groove[n_add] = groove;
+                                add_material[n_add] = material;
+                                ++n_add;
+                            }
+                        }
+                    }
+                }
+                p0 = p1;
+            }
+        }
+        if (line.w > 0.0) break;
+        cursor += 3;
+    }
+}
+
+bool in_material(float t, float eps) {
+    if (t <= eps) return true;
+    for (int i = 0; i < n_add; ++i)
+        if (add_lo[i] - eps <= t && t <= add_hi[i] + eps) return true;
+    return false;
+}
+
+bool removed(float t, float eps) {
+    for (int i = 0; i < n_sub; ++i)
+        if (sub_lo[i] < t - eps && t <= sub_hi[i] + eps) return true;
+    return false;
+}
+
+struct SurfaceHit {
+    float t;
+    vec3 normal;    // groove space, not normalised
+    int groove;     // -1 for the base surface
+    int material;   // -1 for the base surface's material
+};
+
+// Highest point of the solid along the collected ray. Candidates are visited subtractions
+// first, then the base, then additions, and a later one must be higher by more than eps: that
+// is the tie rule of DESIGN.md (subtraction beats addition, base beats additions, lowest groove
+// index first, as cells list their elements in groove order).
+SurfaceHit top_of_solid(float eps) {
+    SurfaceHit best = SurfaceHit(-BIG, vec3(0.0, 0.0, 1.0), -1, -1);
+    for (int i = 0; i < n_sub; ++i) {
+        float t = sub_lo[i];
+        if (t > best.t + eps && in_material(t, eps) && !removed(t, eps))
+            best = SurfaceHit(t, sub_normal[i], sub_groove[i], sub_material[i]);
+    }
+    if (0.0 > best.t + eps && !removed(0.0, eps))
+        best = SurfaceHit(0.0, vec3(0.0, 0.0, 1.0), -1, -1);
+    for (int i = 0; i < n_add; ++i) {
+        float t = add_hi[i];
+        if (t > best.t + eps && !removed(t, eps))
+            best = SurfaceHit(t, add_normal[i], add_groove[i], add_material[i]);
+    }
+    return best;
+}

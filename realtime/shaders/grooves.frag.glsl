@@ -1,0 +1,95 @@
+#version 330 core
+// The paper's groove shader (Algorithm 1): cell lookup, visible point by CSG on the eye ray,
+// shadowing by the same on the light ray, facet normal, shading. With NO_GROOVES defined it is
+// the plain shader of the same surface, the baseline of the overhead ratio.
+#include "shading.glsl"
+
+uniform usampler2D u_grid;
+uniform sampler2D u_data;
+uniform ivec2 u_grid_res;
+uniform int u_material_base;
+uniform int u_base_material;
+uniform float u_height_scale;
+uniform vec3 u_eye;
+uniform bool u_light_is_point;
+uniform vec3 u_light_position;   // point light, world
+uniform vec3 u_light_direction;  // directional light: direction of travel, world
+uniform vec3 u_light_power;      // intensity (point) or irradiance (directional), RGB
+uniform float u_eps;             // groove units: ties and self-shadowing
+
+in vec3 v_world;
+in vec2 v_uv;
+in vec3 v_dpdu;
+in vec3 v_dpdv;
+in vec3 v_normal;
+
+layout(location = 0) out vec4 o_radiance;  // linear RGB; a = 1 where the surface is seen
+layout(location = 1) out vec4 o_normal;    // unit world normal of the visible facet; w = lit
+layout(location = 2) out vec4 o_position;  // world point seen; w = groove index + 1 (0: base)
+
+vec4 fetch_data(int i) {
+    int width = textureSize(u_data, 0).x;
+    return texelFetch(u_data, ivec2(i % width, i / width), 0);
+}
+
+Material load_material(int index) {
+    vec4 a = fetch_data(u_material_base + 2 * index);
+    vec4 b = fetch_data(u_material_base + 2 * index + 1);
+    return Material(a.rgb, b.rgb, a.a);
+}
+
+#ifndef NO_GROOVES
+#include "groove_csg.glsl"
+
+uint cell_at(vec2 uv) {
+    if (any(lessThan(uv, vec2(0.0))) || any(greaterThan(uv, vec2(1.0)))) return 0u;
+    ivec2 cell = min(ivec2(floor(uv * vec2(u_grid_res))), u_grid_res - 1);
+    return texelFetch(u_grid, cell, 0).r;
+}
+#endif
+
+void main() {
+    // The base surface's local linearisation: groove space (u, v, h) to world (DESIGN.md).
+    mat3 jacobian = mat3(v_dpdu, v_dpdv, u_height_scale * normalize(v_normal));
+    mat3 to_groove = inverse(jacobian);
+    vec3 eye_g = to_groove * (u_eye - v_world);
+    if (eye_g.z <= 0.0) discard;  // the back of the surface
+    vec3 e = eye_g / eye_g.z;     // ray direction with unit height step
+
+    float t_hit = 0.0;
+    vec3 normal_g = vec3(0.0, 0.0, 1.0);
+    int groove = -1;
+    int material = u_base_material;
+#ifndef NO_GROOVES
+    uint cell = cell_at(v_uv);
+    collect_spans(cell, v_uv, e.xy);
+    SurfaceHit hit = top_of_solid(u_eps);
+    t_hit = hit.t;
+    normal_g = hit.normal;
+    groove = hit.groove;
+    if (hit.material >= 0) material = hit.material;
+#endif
+    vec3 hit_world = v_world + t_hit * (jacobian * e);
+    vec3 to_light = u_light_is_point ? u_light_position - hit_world : -u_light_direction;
+    vec3 light_g = to_groove * to_light;
+    bool shadowed = light_g.z <= 0.0;
+#ifndef NO_GROOVES
+    if (!shadowed && cell != 0u) {
+        vec3 e_l = light_g / light_g.z;
+        vec2 hit_xy = v_uv + t_hit * e.xy;
+        collect_spans(cell, hit_xy - t_hit * e_l.xy, e_l.xy);
+        float eps = u_eps * (1.0 + length(e_l.xy));
+        shadowed = top_of_solid(eps).t > t_hit + eps;
+    }
+#endif
+    vec3 n = normalize(transpose(to_groove) * normal_g);
+    vec3 wi = normalize(u_eye - hit_world);
+    vec3 wo = normalize(to_light);
+    bool lit = !shadowed && dot(n, wo) > 0.0;
+    vec3 irradiance = u_light_is_point ? u_light_power / dot(to_light, to_light) : u_light_power;
+    vec3 radiance = lit ? eval_bsdf_cos(load_material(material), n, wi, wo) * irradiance : vec3(0.0);
+
+    o_radiance = vec4(radiance, 1.0);
+    o_normal = vec4(n, lit ? 1.0 : 0.0);
+    o_position = vec4(hit_world, float(groove + 1));
+}
