@@ -16,10 +16,11 @@ from scenes.camera import camera_frame
 from scenes.frames import Frame
 from scenes.model import Camera, Light, PointLight, Scene
 
-#: Tolerance in groove units for ties between candidate surfaces and for a point shadowing
-#: itself: float32 ray parameters of coincident surfaces differ by a few ulps of the texture
-#: coordinates (about 1e-7 at u ~ 1), so 1e-6 is above their noise and far below any feature.
-EPSILON = 1e-6
+#: Tolerance in groove units (texture units, so independent of the scene's world size) for ties
+#: between candidate surfaces: texture coordinates in [0, 1] carry float32 rounding of about
+#: 6e-8, so coincident surfaces reached through different constraints differ by about that.
+#: The shader's self-shadowing test uses ten times this, scaled by the light ray's slope.
+EPSILON = 1e-7
 
 NEAR, FAR = 1e-3, 1e3
 

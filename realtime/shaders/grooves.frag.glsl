@@ -78,7 +78,7 @@ void main() {
         vec3 e_l = light_g / light_g.z;
         vec2 hit_xy = v_uv + t_hit * e.xy;
         collect_spans(cell, hit_xy - t_hit * e_l.xy, e_l.xy);
-        float eps = u_eps * (1.0 + length(e_l.xy));
+        float eps = 10.0 * u_eps * (1.0 + length(e_l.xy));
         shadowed = top_of_solid(eps).t > t_hit + eps;
     }
 #endif

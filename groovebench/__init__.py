@@ -1,0 +1,1 @@
+"""Groovebench: the comparison pipeline and the command line."""

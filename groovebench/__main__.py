@@ -1,0 +1,5 @@
+import sys
+
+from groovebench.cli import main
+
+sys.exit(main())

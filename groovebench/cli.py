@@ -1,0 +1,97 @@
+"""``groovebench`` command line.
+
+    groovebench compare SCENE.toml [SCENE.toml ...] [--mode center|area] [--size WxH] [--out DIR]
+
+Every scene file is read and validated before anything is rendered or written, so a bad file
+stops the run with its file, field and problem, exit status 2, and no output.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+import time
+from pathlib import Path
+
+from scenes.loader import SceneError, load_scene
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(x) for x in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT such as 320x240, got {text!r}") from None
+    if w < 1 or h < 1:
+        raise argparse.ArgumentTypeError(f"width and height must be positive, got {text!r}")
+    return w, h
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="groovebench", description=__doc__.split("\n\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    compare = sub.add_parser("compare", help="render scenes on both sides, compare, write a report")
+    compare.add_argument("scenes", nargs="+", type=Path, metavar="SCENE.toml")
+    compare.add_argument("--mode", choices=("center", "area"), default="center")
+    compare.add_argument("--size", type=_size, default=None, metavar="WxH", help="override the scenes' resolution")
+    compare.add_argument("--out", type=Path, default=Path("out/compare"), metavar="DIR")
+    compare.add_argument("--spp", type=int, default=64, help="reference samples per pixel in area mode (a square)")
+    compare.add_argument("--k", type=int, default=4, help="real-time k x k samples per pixel in area mode")
+    compare.add_argument("--frames", type=int, default=30, help="timed frames per view (after 5 warm-up frames)")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        scenes = [load_scene(path) for path in args.scenes]
+    except SceneError as exc:
+        print(f"groovebench: error: {exc}", file=sys.stderr)
+        return 2
+    return _compare(args, scenes, argv if argv is not None else sys.argv[1:])
+
+
+def _compare(args, scenes, argv) -> int:
+    from groovebench.compare import Settings, check_record, compare_view
+    from realtime.groove_shader import GrooveShader
+    from realtime.packing import PackingError
+    from reports.html import write_html_report
+    from reports.results import write_json
+    from reports.table import format_table
+
+    settings = Settings(mode=args.mode, size=args.size, spp=args.spp, k=args.k, timing_frames=args.frames)
+    technique = GrooveShader()
+    try:
+        prepared = [technique.prepare(scene) for scene in scenes]
+    except PackingError as exc:
+        print(f"groovebench: error: {exc}", file=sys.stderr)
+        return 2
+    total = sum(len(s.views) * len(s.lights) for s in scenes)
+    out = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    records, done, start = [], 0, time.perf_counter()
+    for scene, ready in zip(scenes, prepared):
+        for view in scene.views:
+            for light in scene.lights:
+                t0 = time.perf_counter()
+                record = compare_view(scene, ready, view, light, settings, out)
+                record["failures"] = check_record(scene, record)
+                record["passed"] = not record["failures"]
+                records.append(record)
+                done += 1
+                agreement = "" if record["facet_agreement"] is None else \
+                    f" facets {100 * record['facet_agreement']:.2f}% shadows {100 * record['shadow_agreement']:.2f}%"
+                print(f"[{done}/{total}] {scene.name} {view.name} {light.name} {settings.mode}: "
+                      f"rel_rmse {record['rel_rmse']:.2e}{agreement} "
+                      f"frame {record['frame_ms']:.2f} ms ({time.perf_counter() - t0:.1f} s)",
+                      file=sys.stderr, flush=True)
+    command = "groovebench " + " ".join(shlex.quote(a) for a in argv)
+    write_json(out / "results.json", records)
+    page = write_html_report(records, out, title="Groovebench comparison", command=command)
+    print(format_table(records))
+    print(f"{len(records)} comparisons in {time.perf_counter() - start:.0f} s; report: {page}; records: {out / 'results.json'}")
+    return 0 if all(r["passed"] for r in records) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,185 @@
+"""One comparison: a scene's view under a light, rendered by a real-time technique and by the
+reference, measured, and written out as images plus one result record.
+
+This is the only module that sees both renderers; it hands their ``Frame`` objects to the pure
+functions of ``metrics`` and the writers of ``reports``.
+"""
+
+from __future__ import annotations
+
+import platform
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+import metrics
+from metrics.maps import error_map_rgb, magma_rgb, mismatch_rgb, preview_srgb
+from realtime.technique import PreparedScene
+from reports.exr import write_exr
+from reports.images import write_png
+from scenes.camera import base_angles, interior_mask
+from scenes.frames import Frame
+from scenes.model import Camera, Light, Scene
+
+
+@dataclass(frozen=True)
+class Settings:
+    """How to compare. ``mode``: 'center' (one sample at each pixel centre, AOVs compared) or
+    'area' (pixel-area average: the reference with ``spp`` stratified samples, the technique with
+    a ``k x k`` grid). ``size``: (width, height) overriding the scene's resolution. Timing:
+    ``timing_frames`` frames after ``timing_warmup``, median."""
+
+    mode: str = "center"
+    size: tuple[int, int] | None = None
+    spp: int = 64
+    k: int = 4
+    timing_frames: int = 30
+    timing_warmup: int = 5
+    seed: int = 0
+
+    def __post_init__(self):
+        if self.mode not in ("center", "area"):
+            raise ValueError(f"mode must be 'center' or 'area', got {self.mode!r}")
+        root = int(round(self.spp ** 0.5))
+        if root * root != self.spp:
+            raise ValueError(f"spp must be a square number (stratified samples), got {self.spp}")
+
+
+def edge_margin(scene: Scene, prepared: PreparedScene) -> float:
+    """Pixels whose base point is this close (uv) to the plane's edge are left out: within a
+    groove's reach of the edge the finite plane and the slab's side walls change the image."""
+    return max(0.01, float(prepared.facts.get("reach", 0.0)))
+
+
+def reference_frame(scene: Scene, view: Camera, light: Light, settings: Settings) -> Frame:
+    from reference.render import render_area, render_center
+
+    if settings.mode == "center":
+        return render_center(scene, view, light)
+    return render_area(scene, view, light, spp=settings.spp, seed=settings.seed)
+
+
+def compare_view(scene: Scene, prepared: PreparedScene, view: Camera, light: Light, settings: Settings,
+                 out_dir: Path, reference: Frame | None = None) -> dict:
+    """Render, measure and write one view under one light; returns its result record."""
+    if settings.size is not None:
+        scene = scene.with_resolution(*settings.size)
+        view = next(v for v in scene.views if v.name == view.name)
+    width, height = view.resolution
+    reference = reference if reference is not None else reference_frame(scene, view, light, settings)
+    realtime = prepared.render(view, light, settings.mode, settings.k)
+    times = prepared.frame_times(view, light, settings.timing_warmup, settings.timing_frames)
+
+    mask = interior_mask(scene.surface, view, edge_margin(scene, prepared))
+    view_deg, light_deg = base_angles(scene.surface, view, light)
+    max_angle = scene.grid.max_angle_deg
+    test, ref = realtime.radiance, reference.radiance
+    flip = metrics.flip_hdr(np.where(mask[..., None], test, 0).astype(np.float32),
+                            np.where(mask[..., None], ref, 0).astype(np.float32))
+
+    record = {
+        "scene": scene.name,
+        "view": view.name,
+        "light": light.name,
+        "mode": settings.mode,
+        "width": width,
+        "height": height,
+        "samples_reference": reference.samples,
+        "samples_realtime": realtime.samples,
+        "rmse": metrics.rmse(test, ref, mask),
+        "rel_rmse": metrics.rel_rmse(test, ref, mask),
+        "max_abs_error": metrics.max_abs_error(test, ref, mask),
+        "reference_peak": float(ref[mask].max()) if mask.any() else 0.0,
+        "psnr": metrics.psnr(test, ref, mask),
+        "ssim": metrics.ssim(test, ref, mask),
+        "flip": flip.mean,
+        "flip_parameters": flip.parameters,
+        "facet_agreement": None,
+        "shadow_agreement": None,
+        "masked_fraction": float(1.0 - mask.mean()),
+        "within_validity": bool(np.all(view_deg[mask] <= max_angle) and np.all(light_deg[mask] <= max_angle)),
+        "max_angle_deg": max_angle,
+        "frame_ms": times["technique"].median_ms,
+        "plain_frame_ms": times["plain"].median_ms,
+        "overhead_ratio": times["technique"].median_ms / times["plain"].median_ms,
+        "timing_method": times["technique"].method,
+        "gl_renderer": prepared.facts["gl_renderer"],
+        "technique": realtime.info.get("technique", ""),
+        "mitsuba_variant": reference.info.get("mitsuba_variant", ""),
+        "mitsuba_version": reference.info.get("mitsuba_version", ""),
+        "grid_res": "x".join(map(str, prepared.facts["grid_res"])),
+        "data_res": "x".join(map(str, prepared.facts["data_res"])),
+        "memory_kb": prepared.facts["memory_kb"],
+        "max_cell_elements": prepared.facts["max_cell_elements"],
+        "reference_render_s": reference.timings.get("render_s"),
+        "csg_build_s": reference.timings.get("build_s"),
+        "realtime_render_s": realtime.timings.get("render_s"),
+        "host": platform.node(),
+        "time": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "passed": None,
+        "failures": [],
+    }
+
+    folder = Path(scene.name) / f"{view.name}-{light.name}-{settings.mode}"
+    (out_dir / folder).mkdir(parents=True, exist_ok=True)
+    images = {
+        "realtime_exr": _write_frame_exr(out_dir / folder / "realtime.exr", realtime),
+        "reference_exr": _write_frame_exr(out_dir / folder / "reference.exr", reference),
+    }
+    exposure = 1.0 / max(record["reference_peak"], 1e-12)
+    write_png(out_dir / folder / "realtime.png", preview_srgb(test, exposure))
+    write_png(out_dir / folder / "reference.png", preview_srgb(ref, exposure))
+    error_rgb, error_scale = error_map_rgb(np.where(mask[..., None], test, 0), np.where(mask[..., None], ref, 0))
+    write_png(out_dir / folder / "error.png", error_rgb)
+    write_png(out_dir / folder / "flip.png", magma_rgb(flip.error_map))
+    record["error_scale"] = error_scale
+    for key in ("realtime_png", "reference_png", "error_png", "flip_png"):
+        images[key] = str(folder / f"{key.split('_')[0]}.png")
+
+    if realtime.has_aovs and reference.has_aovs:
+        angle = scene.tolerance("normal_agreement_deg").value
+        facets = metrics.normal_agreement(realtime.normal, reference.normal, realtime.hit, reference.hit, mask, angle)
+        shadows = metrics.shadow_agreement(realtime.lit, reference.lit, realtime.hit, reference.hit, mask)
+        record["facet_agreement"] = facets.fraction
+        record["shadow_agreement"] = shadows.fraction
+        write_png(out_dir / folder / "mismatch.png",
+                  mismatch_rgb(facets.disagree_map | shadows.disagree_map, preview_srgb(ref, exposure)))
+        images["mismatch_png"] = str(folder / "mismatch.png")
+    record["images"] = {k: str(v) for k, v in images.items()}
+    return record
+
+
+def _write_frame_exr(path: Path, frame: Frame) -> str:
+    channels = {"radiance": frame.radiance.astype(np.float32)}
+    if frame.has_aovs:
+        channels["normal"] = frame.normal.astype(np.float32)
+        channels["position"] = np.nan_to_num(frame.position, nan=0.0).astype(np.float32)
+        channels["hit"] = frame.hit.astype(np.float32)
+        channels["lit"] = frame.lit.astype(np.float32)
+    write_exr(path, channels)
+    return str(Path(path.parent.parent.name) / path.parent.name / path.name)
+
+
+def check_record(scene: Scene, record: dict) -> list[str]:
+    """The accuracy bounds a record must meet, as messages for those it misses (center mode)."""
+    failures = []
+    is_flat = not scene.grooves
+    bounds = [("rel_rmse", "parity_rel_rmse" if is_flat else "center_rel_rmse", "<=")]
+    if record["mode"] == "center":
+        bounds += [("facet_agreement", "facet_agreement", ">="), ("shadow_agreement", "shadow_agreement", ">=")]
+    else:
+        bounds = []
+    for key, tolerance_key, op in bounds:
+        value, tol = record[key], scene.tolerance(tolerance_key)
+        ok = value <= tol.value if op == "<=" else value >= tol.value
+        if not ok:
+            failures.append(f"{key} = {value:.6g}, must be {op} {tol.value:g} ({tol.reason})")
+    if is_flat and record["mode"] == "center":
+        tol = scene.tolerance("parity_max_abs_of_peak")
+        limit = tol.value * record["reference_peak"]
+        if record["max_abs_error"] > limit:
+            failures.append(f"max_abs_error = {record['max_abs_error']:.6g}, must be <= {limit:.6g} "
+                            f"({tol.value:g} of the reference peak: {tol.reason})")
+    return failures

@@ -1,0 +1,92 @@
+"""Per-pixel geometric agreement between two renderers' AOVs (center mode).
+
+A pixel *agrees* when both renderers miss the surface there, or both hit and the per-pixel
+quantity matches (facet normal within an angle; same lit/shadowed state). ``fraction`` is the
+share of agreeing pixels among those selected by ``mask`` (H, W) bool (default: all pixels).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._validate import check_bool_map, check_mask
+
+
+@dataclass(frozen=True)
+class Agreement:
+    """``fraction`` of selected pixels that agree; ``disagree_map`` (H, W) bool, True where a
+    selected pixel disagrees (always False outside the mask); ``n_pixels`` selected, ``n_disagree``."""
+
+    fraction: float
+    disagree_map: np.ndarray
+    n_pixels: int = 0
+    n_disagree: int = 0
+
+
+def _check_hits(hit_test, hit_ref, mask):
+    ht = check_bool_map("hit_test", hit_test)
+    hr = check_bool_map("hit_ref", hit_ref, ht.shape)
+    m = check_mask(mask, ht.shape)
+    return ht, hr, m
+
+
+def _result(agree: np.ndarray, m: np.ndarray) -> Agreement:
+    disagree = ~agree & m
+    n = int(m.sum())
+    nd = int(disagree.sum())
+    return Agreement(fraction=(n - nd) / n, disagree_map=disagree, n_pixels=n, n_disagree=nd)
+
+
+def normal_angle_deg(n_test: np.ndarray, n_ref: np.ndarray) -> np.ndarray:
+    """Angle in degrees between the normals of each pixel ((H, W, 3) each), computed as
+    atan2(|a x b|, a . b) so that small angles are exact. NaN where a normal is zero or not finite."""
+    a = np.asarray(n_test, dtype=np.float64)
+    b = np.asarray(n_ref, dtype=np.float64)
+    cross = np.linalg.norm(np.cross(a, b), axis=-1)
+    dot = np.sum(a * b, axis=-1)
+    ang = np.degrees(np.arctan2(cross, dot))
+    la, lb = np.linalg.norm(a, axis=-1), np.linalg.norm(b, axis=-1)
+    with np.errstate(invalid="ignore"):
+        bad = ~(np.isfinite(ang) & (la > 0) & (lb > 0))
+    ang[bad] = np.nan
+    return ang
+
+
+def normal_agreement(n_test, n_ref, hit_test, hit_ref, mask=None, max_angle_deg=1.0) -> Agreement:
+    """Facet agreement: both miss, or both hit with normals at most ``max_angle_deg`` apart.
+
+    ``n_test``/``n_ref``: (H, W, 3) normals (need not be exactly unit; only the direction counts;
+    values at miss pixels are ignored). A hit pixel with a zero or non-finite normal disagrees.
+    """
+    ht, hr, m = _check_hits(hit_test, hit_ref, mask)
+    hw = ht.shape
+    for name, n in (("n_test", n_test), ("n_ref", n_ref)):
+        if n is None or np.asarray(n).shape != (*hw, 3):
+            shape = None if n is None else np.asarray(n).shape
+            raise ValueError(f"{name}: expected shape {(*hw, 3)} (H, W, 3) matching the hit maps, got {shape}")
+    try:
+        lim = float(max_angle_deg)
+    except (TypeError, ValueError):
+        raise ValueError(f"max_angle_deg: expected a number, got {max_angle_deg!r}") from None
+    if not (math.isfinite(lim) and 0.0 <= lim <= 180.0):
+        raise ValueError(f"max_angle_deg: must be in [0, 180], got {max_angle_deg!r}")
+    both = ht & hr
+    ang = np.full(hw, np.nan)
+    if both.any():
+        ang[both] = normal_angle_deg(np.asarray(n_test)[both], np.asarray(n_ref)[both])
+    with np.errstate(invalid="ignore"):
+        close = ang <= lim  # NaN compares False
+    agree = (~ht & ~hr) | (both & close)
+    return _result(agree, m)
+
+
+def shadow_agreement(lit_test, lit_ref, hit_test, hit_ref, mask=None) -> Agreement:
+    """Shadow agreement: both miss, or both hit with the same lit state (lit maps (H, W) bool)."""
+    ht, hr, m = _check_hits(hit_test, hit_ref, mask)
+    lt = check_bool_map("lit_test", lit_test, ht.shape)
+    lr = check_bool_map("lit_ref", lit_ref, ht.shape)
+    agree = (~ht & ~hr) | (ht & hr & (lt == lr))
+    return _result(agree, m)

@@ -1,0 +1,270 @@
+"""The grooved solid of DESIGN.md built by CSG in groove space, and its triangle mesh.
+
+``(slab ∪ A...) − ∪S`` with manifold3d. Each groove's polyline is swept as one solid per
+cross-section polygon, with mitered cross-sections shared exactly by consecutive segments:
+per-segment prisms joined at miter planes leave zero-thickness fins and lose pieces of
+subtractions in floating point (DESIGN.md, "Building the reference mesh robustly"). Everything is
+built from double-precision meshes because manifold3d's ``CrossSection`` snaps coordinates by
+about 3e-9.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path as FsPath
+
+import manifold3d as m3d
+import numpy as np
+
+from scenes.geometry import Element, groove_elements
+from scenes.model import Profile, Scene
+
+#: Components of the boolean result smaller than this fraction of the slab's volume are fins.
+ZERO_VOLUME_FRACTION = 1e-12
+
+
+class CsgError(RuntimeError):
+    """The CSG build produced something that is not a valid solid (names the scene and the step)."""
+
+
+@dataclass(frozen=True)
+class GroovedMesh:
+    """The grooved surface as a closed triangle mesh.
+
+    ``vertices``: (N, 3) float64, world space; ``groove_vertices``: (N, 3) the same in groove space
+    ``(u, v, h)``; ``faces``: (M, 3) int64, counter-clockwise seen from outside; ``material``: (M,)
+    int index into ``material_names`` per face; ``build_s``: seconds spent building it.
+    """
+
+    vertices: np.ndarray
+    groove_vertices: np.ndarray
+    faces: np.ndarray
+    material: np.ndarray
+    material_names: tuple[str, ...]
+    build_s: float
+
+    def face_normals(self, space: str = "world") -> np.ndarray:
+        """(M, 3) unit outward face normals in ``world`` or ``groove`` space."""
+        v = self.vertices if space == "world" else self.groove_vertices
+        tri = v[self.faces]
+        n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        return n / np.linalg.norm(n, axis=1, keepdims=True)
+
+
+def _zero_runs(profile: Profile) -> list[list[tuple[float, float]]]:
+    """The profile split at its zero crossings into runs with h > 0 inside (the addition polygons)."""
+    pts = list(profile.points)
+    split: list[tuple[float, float]] = [pts[0]]
+    for (d0, h0), (d1, h1) in zip(pts, pts[1:]):
+        if h0 * h1 < 0:
+            split.append((d0 + (d1 - d0) * h0 / (h0 - h1), 0.0))
+        split.append((d1, h1))
+    runs, current = [], None
+    for d, h in split:
+        if h > 0:
+            if current is None:
+                current = [prev]
+            current.append((d, h))
+        elif current is not None:
+            current.append((d, 0.0))
+            runs.append(current)
+            current = None
+        prev = (d, h)
+    return runs
+
+
+def addition_polygons(profile: Profile) -> list[np.ndarray]:
+    """Cross-sections ``(d, h)`` of ``{0 <= h <= max(0, profile(d))}``, one per positive run."""
+    return [np.array(run) for run in _zero_runs(profile)]
+
+
+def subtraction_polygons(profile: Profile, top: float) -> list[np.ndarray]:
+    """Cross-sections ``(d, h)`` of ``{h >= profile(d)}`` over each run of internal faces, capped at ``top``."""
+    d, h = profile.d, profile.h
+    internal = [c == "internal" for c in profile.face_classes]
+    polygons, j = [], 0
+    while j < len(internal):
+        if not internal[j]:
+            j += 1
+            continue
+        k = j
+        while k + 1 < len(internal) and internal[k + 1]:
+            k += 1
+        lo, hi = j, k
+        # A vertical face at a run's end spans no d: it adds nothing to the internal range.
+        while lo <= hi and d[lo + 1] == d[lo]:
+            lo += 1
+        while hi >= lo and d[hi + 1] == d[hi]:
+            hi -= 1
+        if lo <= hi:
+            chain = [(d[q], h[q]) for q in range(lo, hi + 2)]
+            polygons.append(np.array(chain + [(d[hi + 1], top), (d[lo], top)]))
+        j = k + 1
+    return polygons
+
+
+def _section_frames(elements: list[Element]) -> tuple[np.ndarray, np.ndarray, bool]:
+    """Per path vertex: its point (K, 2) and the uv offset per unit ``d`` (K, 2) along its cap line.
+
+    At a miter the cap line is the bisector and one unit of ``d`` is ``w / (w . n)`` along it, the
+    same for both segments, so their cross-sections are one set of vertices.
+    """
+    closed = not elements[0].start_is_free
+    normals = [np.array(e.line[:2]) for e in elements]
+    points, offsets = [], []
+    n_vert = len(elements) if closed else len(elements) + 1
+    for k in range(n_vert):
+        before = elements[k - 1] if (closed or k > 0) else None
+        after = elements[k] if k < len(elements) else None
+        if before is None or after is None:
+            e = after if after is not None else before
+            points.append(np.array(e.start if after is not None else e.end))
+            offsets.append(np.array(e.line[:2]))
+            continue
+        points.append(np.array(after.start))
+        miter = np.array(after.cap_start[:2])  # unit bisector of the two tangents
+        w = np.array([-miter[1], miter[0]])
+        n_in = normals[(k - 1) % len(elements)]
+        offsets.append(w / (w @ n_in))
+    return np.array(points), np.array(offsets), closed
+
+
+def _sweep(points: np.ndarray, offsets: np.ndarray, closed: bool, polygon: np.ndarray) -> m3d.Manifold:
+    """The polygon ``(d, h)`` swept along the path as one closed double-precision mesh."""
+    area2 = np.sum(polygon[:, 0] * np.roll(polygon[:, 1], -1) - np.roll(polygon[:, 0], -1) * polygon[:, 1])
+    if area2 < 0:
+        polygon = polygon[::-1]
+    n_sec, n_poly = len(points), len(polygon)
+    uv = points[:, None, :] + polygon[None, :, 0, None] * offsets[:, None, :]
+    h = np.broadcast_to(polygon[None, :, 1], (n_sec, n_poly))
+    verts = np.concatenate([uv, h[..., None]], axis=-1).reshape(-1, 3)
+    idx = np.arange(n_sec * n_poly).reshape(n_sec, n_poly)
+    sections = range(n_sec) if closed else range(n_sec - 1)
+    tris = []
+    for k in sections:
+        a, b = idx[k], idx[(k + 1) % n_sec]
+        a1, b1 = np.roll(a, -1), np.roll(b, -1)
+        tris.append(np.stack([a, a1, b1], axis=1))
+        tris.append(np.stack([a, b1, b], axis=1))
+    if not closed:
+        cap = np.asarray(m3d.triangulate([polygon]), dtype=np.int64)
+        tris.append(idx[0][cap[:, ::-1]])
+        tris.append(idx[-1][cap])
+    faces = np.concatenate(tris).astype(np.uint64)
+    solid = m3d.Manifold(m3d.Mesh64(vert_properties=np.ascontiguousarray(verts), tri_verts=faces))
+    if solid.status() != m3d.Error.NoError or solid.volume() <= 0:
+        raise CsgError(f"a groove sweep is not a valid solid ({solid.status()}, volume {solid.volume():g})")
+    return solid
+
+
+def _box(lo, hi) -> m3d.Manifold:
+    lo, hi = np.asarray(lo, dtype=np.float64), np.asarray(hi, dtype=np.float64)
+    return m3d.Manifold.cube(tuple(hi - lo)).translate(tuple(lo))
+
+
+def _build(scene: Scene) -> tuple[m3d.Manifold, dict[int, str]]:
+    surface = scene.surface
+    top = scene.h_max + 1.0
+    slab = _box((0, 0, -surface.thickness), (1, 1, 0)).as_original()
+    material_of = {slab.original_id(): surface.material}
+    column = _box((0, 0, -surface.thickness - 1.0), (1, 1, top + 1.0))
+    additions, subtractions = [], []
+    elements = groove_elements(scene)
+    for gi, groove in enumerate(scene.grooves):
+        own = [e for e in elements if e.groove == gi]
+        profile = scene.profiles[groove.profile]
+        points, offsets, closed = _section_frames(own)
+        for polygon in addition_polygons(profile):
+            solid = (_sweep(points, offsets, closed, polygon) ^ column)
+            if solid.is_empty():
+                continue
+            solid = solid.as_original()
+            material_of[solid.original_id()] = groove.material
+            additions.append(solid)
+        for polygon in subtraction_polygons(profile, top):
+            solid = _sweep(points, offsets, closed, polygon).as_original()
+            material_of[solid.original_id()] = groove.material
+            subtractions.append(solid)
+    result = m3d.Manifold.batch_boolean([slab] + additions, m3d.OpType.Add)
+    if subtractions:
+        result = m3d.Manifold.batch_boolean([result] + subtractions, m3d.OpType.Subtract)
+    if result.status() != m3d.Error.NoError:
+        raise CsgError(f"scene '{scene.name}': the boolean failed ({result.status()})")
+    limit = ZERO_VOLUME_FRACTION * slab.volume()
+    parts = [p for p in result.decompose() if p.volume() > limit]
+    if not parts:
+        raise CsgError(f"scene '{scene.name}': the grooved solid is empty")
+    result = parts[0] if len(parts) == 1 else m3d.Manifold.compose(parts)
+    return result, material_of
+
+
+def build_solid(scene: Scene) -> m3d.Manifold:
+    """The grooved solid in groove space ``(u, v, h)``, zero-volume components dropped."""
+    return _build(scene)[0]
+
+
+def grooved_mesh(scene: Scene) -> GroovedMesh:
+    """The grooved solid as a mesh with one material per face (world and groove space)."""
+    t0 = time.perf_counter()
+    solid, material_of = _build(scene)
+    mesh = solid.to_mesh64()
+    verts = np.asarray(mesh.vert_properties, dtype=np.float64)[:, :3]
+    tris = np.asarray(mesh.tri_verts, dtype=np.int64)
+    # Vertices split at material seams are listed in merge_from -> merge_to: join them so the
+    # mesh is watertight by index.
+    remap = np.arange(len(verts))
+    merge_from = np.asarray(mesh.merge_from_vert, dtype=np.int64)
+    remap[merge_from] = np.asarray(mesh.merge_to_vert, dtype=np.int64)
+    tris = remap[tris]
+    used, tris = np.unique(tris, return_inverse=True)
+    tris = tris.reshape(-1, 3)
+    verts = verts[used]
+
+    run_index = np.asarray(mesh.run_index, dtype=np.int64) // 3
+    run_ids = np.asarray(mesh.run_original_id, dtype=np.int64)
+    names = tuple(sorted(set(material_of.values())))
+    per_run = []
+    for rid in run_ids:
+        if int(rid) not in material_of:
+            raise CsgError(f"scene '{scene.name}': output triangles come from unknown solid {rid}")
+        per_run.append(names.index(material_of[int(rid)]))
+    material = np.repeat(np.array(per_run, dtype=np.int64), np.diff(run_index))
+    if len(material) != len(tris):
+        raise CsgError(f"scene '{scene.name}': material runs cover {len(material)} of {len(tris)} triangles")
+    return GroovedMesh(
+        vertices=scene.surface.to_world(verts),
+        groove_vertices=verts,
+        faces=tris,
+        material=material,
+        material_names=names,
+        build_s=time.perf_counter() - t0,
+    )
+
+
+def to_trimesh(mesh: GroovedMesh, space: str = "world"):
+    """A ``trimesh.Trimesh`` of the mesh (vertices kept as given, not merged or reordered)."""
+    import trimesh
+
+    v = mesh.vertices if space == "world" else mesh.groove_vertices
+    return trimesh.Trimesh(vertices=v, faces=mesh.faces, process=False, validate=False)
+
+
+def export_ply(mesh: GroovedMesh, path: str | FsPath) -> None:
+    """Binary PLY with per-face normals and material indices (no vertex normals: faceted shading)."""
+    n = mesh.face_normals("world")
+    header = (
+        "ply\nformat binary_little_endian 1.0\n"
+        f"comment materials {' '.join(mesh.material_names)}\n"
+        f"element vertex {len(mesh.vertices)}\nproperty double x\nproperty double y\nproperty double z\n"
+        f"element face {len(mesh.faces)}\nproperty list uchar int vertex_indices\n"
+        "property double nx\nproperty double ny\nproperty double nz\nproperty int material\n"
+        "end_header\n"
+    )
+    face_dtype = np.dtype([("n", "u1"), ("v", "<i4", 3), ("normal", "<f8", 3), ("material", "<i4")])
+    faces = np.empty(len(mesh.faces), dtype=face_dtype)
+    faces["n"], faces["v"], faces["normal"], faces["material"] = 3, mesh.faces, n, mesh.material
+    with open(path, "wb") as f:
+        f.write(header.encode("ascii"))
+        f.write(np.ascontiguousarray(mesh.vertices, dtype="<f8").tobytes())
+        f.write(faces.tobytes())

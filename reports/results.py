@@ -1,0 +1,124 @@
+"""Result records: JSON on disk, written atomically.
+
+One record per comparison (one scene x view x light x mode x technique). Writers should fill
+every key below; a value that does not apply is ``null`` (``None``). NaN and inf (e.g. the PSNR
+of identical images) are written as ``null`` because JSON has no such numbers.
+
+Record schema (``RECORD_KEYS``):
+
+=====================  ======================================================================
+key                    meaning
+=====================  ======================================================================
+scene                  scene name (str)
+view                   view name (str)
+light                  light name (str)
+mode                   ``"center"`` or ``"area"``
+width, height          image size in pixels (int)
+samples_reference      samples per pixel of the Mitsuba reference (int)
+samples_realtime       shader samples per pixel, k*k (int)
+rmse, rel_rmse         ``metrics.rmse`` / ``metrics.rel_rmse`` of the radiance (float)
+psnr                   ``metrics.psnr`` in dB (float; null when identical)
+ssim                   ``metrics.ssim`` (float)
+flip                   ``metrics.flip_hdr(...).mean`` (float)
+flip_parameters        ``FlipResult.parameters``: startExposure, stopExposure, numExposures, ... (dict)
+facet_agreement        ``metrics.normal_agreement(...).fraction`` (float in [0, 1]; null in area mode)
+shadow_agreement       ``metrics.shadow_agreement(...).fraction`` (float; null in area mode)
+masked_fraction        share of pixels excluded from the figures by the mask (float in [0, 1])
+within_validity        view and light inside the stated maximum angle (bool)
+frame_ms               median real-time frame time, ms (float)
+plain_frame_ms         median frame time of the plain (groove-less) shader, ms (float)
+overhead_ratio         frame_ms / plain_frame_ms (float)
+gl_renderer            GL_RENDERER string (str)
+mitsuba_variant        Mitsuba variant, e.g. ``"llvm_ad_rgb"`` (str)
+grid_res               grid texture resolution, e.g. ``[64, 64]`` (list of int)
+data_res               data texture resolution (list of int)
+memory_kb              cells x 4 B + data texels x 16 B, in KB (float)
+reference_render_s     Mitsuba render time, s (float)
+csg_build_s            CSG build time, s (float)
+passed                 all checks passed (bool), or null when not judged
+failures               messages of the failed checks (list of str)
+images                 paths relative to the report folder (dict): realtime_png, reference_png,
+                       error_png, flip_png, mismatch_png, realtime_exr, reference_exr
+=====================  ======================================================================
+
+A results file holds a JSON list of records, or an object with a ``"records"`` list (plus any
+run-level keys); ``read_results`` accepts both.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ._atomic import atomic_open
+
+RECORD_KEYS = (
+    "scene", "view", "light", "mode", "width", "height", "samples_reference", "samples_realtime",
+    "rmse", "rel_rmse", "psnr", "ssim", "flip", "flip_parameters", "facet_agreement",
+    "shadow_agreement", "masked_fraction", "within_validity", "frame_ms", "plain_frame_ms",
+    "overhead_ratio", "gl_renderer", "mitsuba_variant", "grid_res", "data_res", "memory_kb",
+    "reference_render_s", "csg_build_s", "passed", "failures", "images",
+)
+IMAGE_KEYS = ("realtime_png", "reference_png", "error_png", "flip_png", "mismatch_png",
+              "realtime_exr", "reference_exr")
+
+
+def to_jsonable(obj, where: str = "obj"):
+    """Plain-JSON copy of ``obj``: NaN/inf -> None, numpy scalars/arrays -> Python numbers/lists,
+    tuples -> lists, Paths -> str (with '/' separators). Raises ValueError naming the location of
+    anything else, or of a non-string dict key."""
+    if obj is None or isinstance(obj, (bool, str)):
+        return obj
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    if isinstance(obj, (int, np.integer)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        f = float(obj)
+        return f if math.isfinite(f) else None
+    if isinstance(obj, Path):
+        return obj.as_posix()
+    if isinstance(obj, np.ndarray):
+        return to_jsonable(obj.tolist(), where)
+    if isinstance(obj, dict):
+        out = {}
+        for k, v in obj.items():
+            if not isinstance(k, str):
+                raise ValueError(f"{where}: dict keys must be strings, got {k!r}")
+            out[k] = to_jsonable(v, f"{where}[{k!r}]")
+        return out
+    if isinstance(obj, (list, tuple)):
+        return [to_jsonable(v, f"{where}[{i}]") for i, v in enumerate(obj)]
+    raise ValueError(f"{where}: cannot write an object of type {type(obj).__name__} to JSON")
+
+
+def write_json(path, obj) -> Path:
+    """Write ``obj`` as indented JSON to ``path`` atomically (an earlier file survives a failure)."""
+    clean = to_jsonable(obj)
+    target = Path(path)
+    with atomic_open(target, "w") as fp:
+        json.dump(clean, fp, indent=2, allow_nan=False)
+        fp.write("\n")
+    return target
+
+
+def read_results(path) -> list[dict]:
+    """Records of a results file (a JSON list of objects, or an object with a "records" list)."""
+    p = Path(path)
+    try:
+        data = json.loads(p.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"path: {str(p)!r} is not valid JSON ({exc})") from exc
+    if isinstance(data, dict):
+        if "records" not in data:
+            raise ValueError(f"path: {str(p)!r} holds an object without a 'records' list")
+        data = data["records"]
+    if not isinstance(data, list):
+        raise ValueError(f"path: {str(p)!r} must hold a list of records, got {type(data).__name__}")
+    for i, rec in enumerate(data):
+        if not isinstance(rec, dict):
+            raise ValueError(f"path: record {i} of {str(p)!r} is a {type(rec).__name__}, not an object")
+    return data

@@ -1,0 +1,58 @@
+from pathlib import Path
+
+import pytest
+
+from scenes import load_scene
+
+pytest_plugins = ["reports.pytest_plugin"]
+
+ROOT = Path(__file__).resolve().parent.parent
+CATALOGUE = ROOT / "scenes" / "catalogue"
+
+
+def catalogue_paths() -> list[Path]:
+    return sorted(CATALOGUE.glob("*.toml"))
+
+
+def catalogue_scene(name: str):
+    return load_scene(CATALOGUE / f"{name}.toml")
+
+
+@pytest.fixture(scope="session")
+def gl_context():
+    from realtime.gl import create_context
+
+    ctx = create_context()
+    yield ctx
+    ctx.release()
+
+
+@pytest.fixture
+def gl(gl_context):
+    """The session's GL context, checked for GL errors after each test that uses it."""
+    from realtime.gl import check_errors
+
+    check_errors(gl_context, "the previous test")
+    yield gl_context
+    check_errors(gl_context, "this test")
+
+
+@pytest.fixture(scope="session")
+def groove_shader(gl_context):
+    from realtime.groove_shader import GrooveShader
+
+    return GrooveShader(gl_context)
+
+
+@pytest.fixture(scope="session")
+def prepare(groove_shader):
+    """``prepare(scene)``: the groove shader's prepared scene, built once per scene content."""
+    cache = {}
+
+    def get(scene):
+        key = repr(scene)
+        if key not in cache:
+            cache[key] = groove_shader.prepare(scene)
+        return cache[key]
+
+    return get

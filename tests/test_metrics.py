@@ -1,0 +1,446 @@
+"""Metrics on analytic inputs: every expected value here is worked out by hand."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import metrics as M
+
+H, W = 8, 10
+
+
+def const(v, shape=(H, W, 3)):
+    return np.full(shape, v, dtype=np.float64)
+
+
+def texture(seed=0, shape=(32, 32, 3)):
+    return np.random.default_rng(seed).random(shape)
+
+
+# --------------------------------------------------------------------------- rmse family
+
+@pytest.mark.parametrize("value,offset", [(0.5, 0.1), (2.0, 0.1), (1.0, -0.25)],
+                         ids=["v0.5+0.1", "v2+0.1", "v1-0.25"])
+def test_constant_offset(value, offset):
+    ref = const(value)
+    test = ref + offset
+    assert M.rmse(test, ref) == pytest.approx(abs(offset), rel=1e-12)
+    assert M.rel_rmse(test, ref) == pytest.approx(abs(offset) / value, rel=1e-12)
+    assert M.max_abs_error(test, ref) == pytest.approx(abs(offset), rel=1e-12)
+
+
+def test_rmse_uses_all_channels():
+    ref = const(0.5)
+    test = ref.copy()
+    test[..., 0] += 0.3  # only red is off: MSE = 0.09 / 3
+    assert M.rmse(test, ref) == pytest.approx(math.sqrt(0.03), rel=1e-12)
+    assert M.max_abs_error(test, ref) == pytest.approx(0.3, rel=1e-12)
+
+
+def test_rel_rmse_divides_by_reference_rms():
+    ref = const(1.0)
+    ref[:, : W // 2] = 3.0  # RMS(ref) = sqrt((9 + 1) / 2) = sqrt(5)
+    test = ref + 0.5
+    assert M.rel_rmse(test, ref) == pytest.approx(0.5 / math.sqrt(5.0), rel=1e-12)
+
+
+@pytest.mark.parametrize("which,expected_rmse", [("differing", 0.2), ("equal", 0.0), ("all", math.sqrt(0.02))],
+                         ids=["mask-differing-half", "mask-equal-half", "no-mask"])
+def test_mask_selects_pixels(which, expected_rmse):
+    ref = const(0.5)
+    test = ref.copy()
+    test[:, : W // 2] += 0.2
+    left = np.zeros((H, W), bool)
+    left[:, : W // 2] = True
+    mask = {"differing": left, "equal": ~left, "all": None}[which]
+    assert M.rmse(test, ref, mask) == pytest.approx(expected_rmse, abs=1e-15)
+    assert M.max_abs_error(test, ref, mask) == pytest.approx(0.2 if which != "equal" else 0.0, abs=1e-15)
+
+
+def test_mask_excludes_nonfinite_pixels():
+    ref = const(0.5)
+    test = ref + 0.1
+    test[0, 0] = np.nan
+    mask = np.ones((H, W), bool)
+    mask[0, 0] = False
+    assert M.rmse(test, ref, mask) == pytest.approx(0.1)
+    with pytest.raises(ValueError, match="test: contains 3 non-finite"):
+        M.rmse(test, ref)
+
+
+def test_rel_rmse_black_reference():
+    ref = const(0.0)
+    assert M.rel_rmse(ref, ref) == 0.0
+    assert M.rel_rmse(ref + 0.1, ref) == math.inf
+
+
+@pytest.mark.parametrize("peak,expected", [(None, 20.0), (2.0, 20.0 + 20.0 * math.log10(2.0)), (0.1, 0.0)],
+                         ids=["peak=ref-max", "peak=2", "peak=0.1"])
+def test_psnr_of_known_mse(peak, expected):
+    ref = const(0.25)
+    ref[0, 0] = 1.0  # reference max = 1
+    test = ref + 0.1  # MSE = 0.01
+    assert M.psnr(test, ref, peak=peak) == pytest.approx(expected, rel=1e-12, abs=1e-12)
+
+
+def test_psnr_identical_is_inf_and_black_reference_needs_peak():
+    ref = texture()
+    assert M.psnr(ref, ref) == math.inf
+    black = const(0.0)
+    with pytest.raises(ValueError, match="peak"):
+        M.psnr(black + 0.1, black)
+    assert M.psnr(black + 0.1, black, peak=1.0) == pytest.approx(20.0)
+    with pytest.raises(ValueError, match="peak"):
+        M.psnr(black + 0.1, black, peak=-1.0)
+
+
+def test_psnr_peak_default_uses_masked_pixels():
+    ref = const(0.5)
+    ref[0, 0] = 100.0  # excluded by the mask, so the peak is 0.5
+    test = ref + 0.05
+    mask = np.ones((H, W), bool)
+    mask[0, 0] = False
+    assert M.psnr(test, ref, mask) == pytest.approx(10 * math.log10(0.25 / 0.0025))
+
+
+# --------------------------------------------------------------------------- SSIM
+
+def test_ssim_identical_is_one():
+    ref = texture()
+    assert M.ssim(ref, ref) == pytest.approx(1.0, abs=1e-12)
+
+
+def test_ssim_negated_image_is_low():
+    ref = texture(1)
+    neg = ref.max() - ref
+    value = M.ssim(neg, ref)
+    assert value < 0.0  # structure anti-correlated
+    assert M.ssim(ref * 0.98, ref) > 0.99  # a slight change stays close to 1
+
+
+def test_ssim_uses_rec709_luminance():
+    g = texture(2, (32, 32))
+    ref = np.stack([g, g, g], axis=-1) + 0.5
+    d = texture(3, (32, 32))
+    test = ref.copy()
+    test[..., 0] += 0.0722 * d  # + 0.2126 * 0.0722 d in luminance
+    test[..., 2] -= 0.2126 * d  # - 0.0722 * 0.2126 d: luminance unchanged
+    assert M.ssim(test, ref) == pytest.approx(1.0, abs=1e-12)
+    test[..., 1] += 2.0 * texture(12, (32, 32))  # green changes luminance
+    assert M.ssim(test, ref) < 0.9
+
+
+def test_ssim_data_range_follows_reference():
+    ref, test = texture(4), texture(5)
+    assert M.ssim(test * 7.0, ref * 7.0) == pytest.approx(M.ssim(test, ref), rel=1e-9)
+
+
+def test_ssim_mask_excludes_pixels():
+    ref = texture(6, (32, 32, 3))
+    test = ref.copy()
+    test[:, 16:] = texture(7, (32, 16, 3))  # right half unrelated
+    far_left = np.zeros((32, 32), bool)
+    far_left[:, :13] = True  # 7x7 windows of these columns never reach column 16
+    right = np.zeros((32, 32), bool)
+    right[:, 16:] = True
+    assert M.ssim(test, ref, far_left) == pytest.approx(1.0, abs=1e-12)
+    assert M.ssim(test, ref, right) < 0.3
+
+
+def test_ssim_small_images():
+    ref = texture(8, (5, 5, 3))
+    assert M.ssim(ref, ref) == pytest.approx(1.0, abs=1e-12)
+    with pytest.raises(ValueError, match="at least 3x3"):
+        M.ssim(texture(8, (2, 5, 3)), texture(9, (2, 5, 3)))
+
+
+# --------------------------------------------------------------------------- FLIP
+
+def test_flip_identical_is_zero():
+    ref = (texture(10) * 4.0).astype(np.float32)
+    res = M.flip_hdr(ref, ref)
+    assert res.mean == 0.0
+    assert res.error_map.shape == (32, 32)
+    assert not res.error_map.any()
+    for key in ("startExposure", "stopExposure", "numExposures"):
+        assert key in res.parameters
+
+
+def test_flip_different_is_positive_and_records_exposures():
+    ref = (texture(11) * 4.0).astype(np.float32)
+    test = ref * 1.5
+    res = M.flip_hdr(test, ref)
+    assert 0.0 < res.mean <= 1.0
+    assert res.error_map.dtype == np.float32 and res.error_map.shape == (32, 32)
+    assert res.mean == pytest.approx(float(res.error_map.mean()), rel=1e-4)
+    start, stop, n = M.flip_exposures(ref)
+    assert res.parameters["startExposure"] == pytest.approx(start, abs=1e-3)
+    assert res.parameters["stopExposure"] == pytest.approx(stop, abs=1e-3)
+    assert res.parameters["numExposures"] == n
+
+
+def test_flip_black_reference():
+    black = np.zeros((16, 16, 3), np.float32)
+    same = M.flip_hdr(black, black)
+    assert same.mean == 0.0 and not same.error_map.any()
+    assert same.parameters["numExposures"] == 0
+    lit = black.copy()
+    lit[4:8, 4:8] = 1.0
+    diff = M.flip_hdr(lit, black)  # FLIP itself would exit the process here
+    assert diff.mean > 0.0
+    assert "note" in diff.parameters
+    tiny = black + np.float32(1e-30)  # both (near) black, but not identical
+    assert M.flip_hdr(tiny, black).mean == pytest.approx(0.0, abs=1e-6)
+
+
+def _bad(kind):
+    good = np.ones((8, 8, 3), np.float32)
+    if kind == "negative":
+        t = good.copy(); t[0, 0, 0] = -0.1; return t, good
+    if kind == "nan":
+        t = good.copy(); t[1, 1, 1] = np.nan; return t, good
+    if kind == "inf-ref":
+        r = good.copy(); r[1, 1, 1] = np.inf; return good, r
+    if kind == "2d":
+        return good[..., 0], good[..., 0]
+    if kind == "4-channels":
+        return np.ones((8, 8, 4), np.float32), np.ones((8, 8, 4), np.float32)
+    if kind == "shape-mismatch":
+        return np.ones((8, 9, 3), np.float32), good
+    if kind == "int-dtype":
+        return np.ones((8, 8, 3), np.int32), good
+    if kind == "overflows-float32":
+        return np.full((8, 8, 3), 1e300), good
+    raise AssertionError(kind)
+
+
+@pytest.mark.parametrize("kind", ["negative", "nan", "inf-ref", "2d", "4-channels", "shape-mismatch",
+                                  "int-dtype", "overflows-float32"])
+def test_flip_bad_input_raises_value_error_not_exit(kind):
+    test, ref = _bad(kind)
+    with pytest.raises(ValueError, match="test|ref"):
+        M.flip_hdr(test, ref)
+
+
+# --------------------------------------------------------------------------- argument checks
+
+@pytest.mark.parametrize("fn", [M.rmse, M.rel_rmse, M.max_abs_error, M.psnr, M.ssim],
+                         ids=["rmse", "rel_rmse", "max_abs_error", "psnr", "ssim"])
+@pytest.mark.parametrize("case", ["shape-mismatch", "mask-shape", "mask-dtype", "mask-empty", "1d", "none"])
+def test_image_metrics_validate_arguments(fn, case):
+    ref = const(0.5)
+    test, mask = ref + 0.1, None
+    if case == "shape-mismatch":
+        test = const(0.5, (H, W + 1, 3))
+        match = "same shape"
+    elif case == "mask-shape":
+        mask = np.ones((H, W + 1), bool)
+        match = "mask: expected shape"
+    elif case == "mask-dtype":
+        mask = np.ones((H, W), np.uint8)
+        match = "mask: expected a bool"
+    elif case == "mask-empty":
+        mask = np.zeros((H, W), bool)
+        match = "mask: selects no pixels"
+    elif case == "1d":
+        test, ref = np.ones(5), np.ones(5)
+        match = "test: expected an"
+    else:
+        test = None
+        match = "test: expected an array"
+    with pytest.raises(ValueError, match=match):
+        fn(test, ref, mask)
+
+
+# --------------------------------------------------------------------------- geometry
+
+def _rotated_normals(angle_deg, shape=(4, 4)):
+    a = math.radians(angle_deg)
+    n = np.zeros((*shape, 3))
+    n[..., 1], n[..., 2] = math.sin(a), math.cos(a)
+    return n
+
+
+@pytest.mark.parametrize("angle,agrees", [(0.0, True), (0.5, True), (0.99, True), (1.01, False), (2.0, False),
+                                          (90.0, False), (180.0, False)],
+                         ids=lambda v: f"{v}" if not isinstance(v, bool) else ("agree" if v else "disagree"))
+def test_normal_agreement_angle_threshold(angle, agrees):
+    n_ref = _rotated_normals(0.0)
+    n_test = _rotated_normals(angle)
+    hit = np.ones((4, 4), bool)
+    res = M.normal_agreement(n_test, n_ref, hit, hit)
+    assert res.fraction == (1.0 if agrees else 0.0)
+    assert res.disagree_map.dtype == np.bool_ and res.disagree_map.shape == (4, 4)
+    assert res.disagree_map.all() == (not agrees)
+
+
+def test_normal_agreement_custom_threshold_and_non_unit_normals():
+    hit = np.ones((4, 4), bool)
+    n_test = _rotated_normals(2.0) * 3.0
+    assert M.normal_agreement(n_test, _rotated_normals(0.0), hit, hit, max_angle_deg=3.0).fraction == 1.0
+    assert M.normal_agreement(n_test, _rotated_normals(0.0), hit, hit, max_angle_deg=1.5).fraction == 0.0
+
+
+def test_normal_agreement_hit_combinations_and_mask():
+    # pixels: both miss | test only | ref only | both hit (same normal) | both hit (2 deg apart)
+    ht = np.array([[False, True, False, True, True]])
+    hr = np.array([[False, False, True, True, True]])
+    n_ref = _rotated_normals(0.0, (1, 5))
+    n_test = n_ref.copy()
+    n_test[0, 4] = _rotated_normals(2.0, (1, 1))[0, 0]
+    n_test[0, 0] = 0.0  # miss pixels' normals are ignored
+    res = M.normal_agreement(n_test, n_ref, ht, hr)
+    assert res.disagree_map.tolist() == [[False, True, True, False, True]]
+    assert res.fraction == pytest.approx(2 / 5)
+    assert (res.n_pixels, res.n_disagree) == (5, 3)
+    mask = np.array([[True, False, False, True, True]])
+    res = M.normal_agreement(n_test, n_ref, ht, hr, mask=mask)
+    assert res.fraction == pytest.approx(2 / 3)
+    assert res.disagree_map.tolist() == [[False, False, False, False, True]]
+
+
+def test_normal_agreement_zero_normal_on_hit_disagrees():
+    hit = np.ones((1, 2), bool)
+    n_ref = _rotated_normals(0.0, (1, 2))
+    n_test = n_ref.copy()
+    n_test[0, 1] = 0.0
+    assert M.normal_agreement(n_test, n_ref, hit, hit).disagree_map.tolist() == [[False, True]]
+
+
+@pytest.mark.parametrize("case,match", [
+    ("normal-shape", "n_test: expected shape"),
+    ("hit-dtype", "hit_test: expected a bool"),
+    ("hit-shape", "hit_ref: expected shape"),
+    ("mask-empty", "mask: selects no pixels"),
+    ("angle-negative", "max_angle_deg"),
+    ("angle-nan", "max_angle_deg"),
+])
+def test_normal_agreement_validates(case, match):
+    n = _rotated_normals(0.0)
+    hit = np.ones((4, 4), bool)
+    args = dict(n_test=n, n_ref=n, hit_test=hit, hit_ref=hit, mask=None, max_angle_deg=1.0)
+    if case == "normal-shape":
+        args["n_test"] = n[..., :2]
+    elif case == "hit-dtype":
+        args["hit_test"] = hit.astype(np.uint8)
+    elif case == "hit-shape":
+        args["hit_ref"] = np.ones((4, 5), bool)
+    elif case == "mask-empty":
+        args["mask"] = np.zeros((4, 4), bool)
+    elif case == "angle-negative":
+        args["max_angle_deg"] = -1.0
+    else:
+        args["max_angle_deg"] = float("nan")
+    with pytest.raises(ValueError, match=match):
+        M.normal_agreement(**args)
+
+
+def test_shadow_agreement_table():
+    # both miss | both hit lit | both hit shadowed | lit vs shadowed | test hit only | ref hit only
+    ht = np.array([[False, True, True, True, True, False]])
+    hr = np.array([[False, True, True, True, False, True]])
+    lt = np.array([[True, True, False, True, True, False]])
+    lr = np.array([[False, True, False, False, True, False]])
+    res = M.shadow_agreement(lt, lr, ht, hr)
+    assert res.disagree_map.tolist() == [[False, False, False, True, True, True]]
+    assert res.fraction == pytest.approx(0.5)
+    mask = np.array([[True, True, True, False, False, False]])
+    assert M.shadow_agreement(lt, lr, ht, hr, mask=mask).fraction == 1.0
+
+
+def test_shadow_agreement_validates():
+    hit = np.ones((2, 2), bool)
+    with pytest.raises(ValueError, match="lit_ref: expected shape"):
+        M.shadow_agreement(hit, np.ones((2, 3), bool), hit, hit)
+    with pytest.raises(ValueError, match="lit_test: expected a bool"):
+        M.shadow_agreement(np.ones((2, 2)), hit, hit, hit)
+
+
+# --------------------------------------------------------------------------- maps
+
+def test_error_map_explicit_scale_hits_table_ends():
+    ref = np.zeros((1, 4, 3))
+    test = np.zeros((1, 4, 3))
+    test[0, :, :] = np.array([0.0, 0.5, 1.0, 2.0])[:, None]
+    rgb, scale = M.error_map_rgb(test, ref, scale=1.0)
+    assert scale == 1.0 and rgb.dtype == np.uint8 and rgb.shape == (1, 4, 3)
+    assert rgb[0].tolist() == [M.VIRIDIS[0].tolist(), M.VIRIDIS[128].tolist(),
+                               M.VIRIDIS[255].tolist(), M.VIRIDIS[255].tolist()]
+
+
+def test_error_map_mean_over_channels_and_default_scale():
+    ref = np.zeros((10, 10, 3))
+    test = np.zeros((10, 10, 3))
+    test[..., 0] = np.arange(100.0).reshape(10, 10) * 3.0  # mean over channels = 0 .. 99
+    rgb, scale = M.error_map_rgb(test, ref)
+    assert scale == pytest.approx(98.01)  # 99th percentile of 0..99 with linear interpolation
+    assert rgb[0, 0].tolist() == M.VIRIDIS[0].tolist()
+    assert rgb[9, 9].tolist() == M.VIRIDIS[255].tolist()
+
+
+def test_error_map_identical_and_bad_scale():
+    img = texture()
+    rgb, scale = M.error_map_rgb(img, img)
+    assert scale == 1.0 and (rgb == M.VIRIDIS[0]).all()
+    with pytest.raises(ValueError, match="scale"):
+        M.error_map_rgb(img, img, scale=0.0)
+
+
+@pytest.mark.parametrize("table", ["VIRIDIS", "MAGMA"])
+def test_colormaps_are_perceptually_ordered(table):
+    t = getattr(M, table).astype(float)
+    lum = t @ np.asarray(M.LUMA_709)
+    assert t.shape == (256, 3)
+    assert (np.diff(lum) >= -0.5).all()  # non-decreasing up to one 8-bit rounding step
+    assert lum[-1] - lum[0] > 150
+
+
+@pytest.mark.parametrize("value,exposure,expected", [(0.0, 1.0, 0), (1.0, 1.0, 255), (2.0, 1.0, 255), (-1.0, 1.0, 0),
+                                                     (0.5, 1.0, 188), (0.25, 2.0, 188), (0.001, 1.0, 3)],
+                         ids=["black", "white", "clamp-high", "clamp-low", "half", "exposure", "linear-toe"])
+def test_preview_srgb_values(value, exposure, expected):
+    out = M.preview_srgb(np.full((2, 3, 3), value), exposure=exposure)
+    assert out.dtype == np.uint8 and out.shape == (2, 3, 3)
+    assert (out == expected).all()
+
+
+def test_preview_srgb_grey_input_and_errors():
+    assert M.preview_srgb(np.full((2, 2), 1.0)).shape == (2, 2, 3)
+    with pytest.raises(ValueError, match="radiance"):
+        M.preview_srgb(np.ones((2, 2, 4)))
+    with pytest.raises(ValueError, match="radiance: contains"):
+        M.preview_srgb(np.full((2, 2, 3), np.nan))
+    with pytest.raises(ValueError, match="exposure"):
+        M.preview_srgb(np.ones((2, 2, 3)), exposure=-1)
+
+
+def test_diff_x16():
+    ref = np.zeros((1, 3, 3))
+    test = np.zeros((1, 3, 3))
+    test[0, 1] = 1.0 / 32.0  # x16 = 0.5 -> sRGB 188
+    test[0, 2] = -1.0 / 16.0  # |diff| x16 = 1 -> 255
+    out = M.diff_x16(test, ref)
+    assert out[0, :, 0].tolist() == [0, 188, 255]
+
+
+def test_magma_rgb():
+    v = np.array([[0.0, 1.0, 1.5, -0.5]])
+    out = M.magma_rgb(v[..., None])
+    assert out[0].tolist() == [M.MAGMA[0].tolist(), M.MAGMA[255].tolist(), M.MAGMA[255].tolist(), M.MAGMA[0].tolist()]
+    with pytest.raises(ValueError, match="values"):
+        M.magma_rgb(np.array([[np.nan]]))
+
+
+def test_mismatch_rgb():
+    base = np.full((2, 2, 3), 200, np.uint8)
+    dis = np.array([[True, False], [False, False]])
+    out = M.mismatch_rgb(dis, base)
+    assert out[0, 0].tolist() == [255, 0, 0]
+    assert out[1, 1].tolist() == [70, 70, 70]  # 200 * 0.35
+    with pytest.raises(ValueError, match="disagree_map"):
+        M.mismatch_rgb(np.ones((3, 2), bool), base)
+    with pytest.raises(ValueError, match="base_preview"):
+        M.mismatch_rgb(dis, base.astype(np.float32))
