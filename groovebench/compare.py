@@ -122,7 +122,8 @@ def compare_view(scene: Scene, prepared: PreparedScene, view: Camera, light: Lig
         "failures": [],
     }
 
-    folder = Path(scene.name) / f"{view.name}-{light.name}-{settings.mode}"
+    sampling = "" if settings.mode == "center" else f"-n{settings.spp}-k{settings.k}"
+    folder = Path(scene.name) / f"{view.name}-{light.name}-{settings.mode}{sampling}"
     (out_dir / folder).mkdir(parents=True, exist_ok=True)
     images = {
         "realtime_exr": _write_frame_exr(out_dir / folder / "realtime.exr", realtime),

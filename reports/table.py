@@ -19,6 +19,8 @@ def _num(fmt: str, scale: float = 1.0):
             return "-"
         if math.isinf(x):
             return "inf" if x > 0 else "-inf"
+        if fmt == "d":
+            return str(int(round(x * scale)))
         return format(x * scale, fmt)
     return f
 
@@ -32,7 +34,9 @@ COLUMNS = (
     ("view", "view", _text),
     ("light", "light", _text),
     ("mode", "mode", _text),
-    ("rel_rmse", "rel_rmse", _num(".4f")),
+    ("spp", "samples_reference", _num("d")),
+    ("k*k", "samples_realtime", _num("d")),
+    ("rel_rmse", "rel_rmse", _num(".2e")),
     ("psnr", "psnr", _num(".2f")),
     ("flip", "flip", _num(".4f")),
     ("facet%", "facet_agreement", _num(".2f", 100.0)),
@@ -40,7 +44,7 @@ COLUMNS = (
     ("frame_ms", "frame_ms", _num(".3f")),
     ("overhead", "overhead_ratio", _num(".2f")),
 )
-_NUMERIC = {"rel_rmse", "psnr", "flip", "facet%", "shadow%", "frame_ms", "overhead"}
+_NUMERIC = {"spp", "k*k", "rel_rmse", "psnr", "flip", "facet%", "shadow%", "frame_ms", "overhead"}
 
 
 def _rows(records) -> list[list[str]]:
