@@ -1,6 +1,7 @@
 """``groovebench`` command line.
 
     groovebench compare SCENE.toml [SCENE.toml ...] [--mode center|area] [--size WxH] [--out DIR]
+    groovebench bench SCENE.toml [SCENE.toml ...] [--size WxH] [--out DIR] [--no-reference]
 
 Every scene file is read and validated before anything is rendered or written, so a bad file
 stops the run with its file, field and problem, exit status 2, and no output.
@@ -38,6 +39,14 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("--spp", type=int, default=64, help="reference samples per pixel in area mode (a square)")
     compare.add_argument("--k", type=int, default=4, help="real-time k x k samples per pixel in area mode")
     compare.add_argument("--frames", type=int, default=30, help="timed frames per view (after 5 warm-up frames)")
+    bench = sub.add_parser("bench", help="frame times (groove vs plain shader), reference and CSG times")
+    bench.add_argument("scenes", nargs="+", type=Path, metavar="SCENE.toml")
+    bench.add_argument("--size", type=_size, default=(1920, 1080), metavar="WxH")
+    bench.add_argument("--out", type=Path, default=Path("out/bench"), metavar="DIR")
+    bench.add_argument("--spp", type=int, default=16, help="reference samples per pixel for the area-mode time")
+    bench.add_argument("--frames", type=int, default=100, help="timed frames (median reported)")
+    bench.add_argument("--warmup", type=int, default=10, help="untimed frames first")
+    bench.add_argument("--no-reference", action="store_true", help="time only the real-time side")
     return parser
 
 
@@ -48,7 +57,15 @@ def main(argv: list[str] | None = None) -> int:
     except SceneError as exc:
         print(f"groovebench: error: {exc}", file=sys.stderr)
         return 2
-    return _compare(args, scenes, argv if argv is not None else sys.argv[1:])
+    argv = argv if argv is not None else sys.argv[1:]
+    if args.command == "bench":
+        from groovebench.bench import run_bench
+
+        page = run_bench(scenes, args.size, args.spp, args.frames, args.warmup, args.out,
+                         "groovebench " + " ".join(shlex.quote(a) for a in argv), not args.no_reference)
+        print(page.read_text())
+        return 0
+    return _compare(args, scenes, argv)
 
 
 def _compare(args, scenes, argv) -> int:

@@ -1,0 +1,116 @@
+"""Benchmarks: frame time of the groove shader against a plain shader of the same surface (the
+overhead ratio, both measured in one run), reference render time per mode, CSG build time.
+
+Numbers go into records (``bench.json``) and a Markdown table (``bench.md``) that names the GL
+renderer, the Mitsuba variant and the machine, never into pass/fail tests.
+"""
+
+from __future__ import annotations
+
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from realtime.technique import PreparedScene
+from scenes.model import Scene
+
+
+def gpu_name() -> str | None:
+    """The NVIDIA card's name, or None where there is none (or no nvidia-smi)."""
+    try:
+        out = subprocess.run(["nvidia-smi", "--query-gpu=name", "--format=csv,noheader"],
+                             capture_output=True, text=True, timeout=20)
+    except (FileNotFoundError, subprocess.TimeoutExpired):
+        return None
+    return out.stdout.strip().splitlines()[0] if out.returncode == 0 and out.stdout.strip() else None
+
+
+def bench_scene(scene: Scene, prepared: PreparedScene, size: tuple[int, int], spp: int,
+                frames: int, warmup: int, with_reference: bool = True) -> list[dict]:
+    from reference.render import render_area, render_center
+    from reference.csg import grooved_mesh
+
+    scene = scene.with_resolution(*size)
+    build_s = grooved_mesh(scene).build_s if with_reference else None
+    records = []
+    for view in scene.views:
+        light = scene.lights[0]
+        times = prepared.frame_times(view, light, warmup, frames)
+        record = {
+            "scene": scene.name, "view": view.name, "light": light.name,
+            "width": size[0], "height": size[1],
+            "frame_ms": times["technique"].median_ms,
+            "plain_frame_ms": times["plain"].median_ms,
+            "overhead_ratio": times["technique"].median_ms / times["plain"].median_ms,
+            "timing_method": times["technique"].method,
+            "frames": frames, "warmup": warmup,
+            "gl_renderer": prepared.facts["gl_renderer"],
+            "grid_res": "x".join(map(str, prepared.facts["grid_res"])),
+            "data_res": "x".join(map(str, prepared.facts["data_res"])),
+            "memory_kb": prepared.facts["memory_kb"],
+            "max_cell_elements": prepared.facts["max_cell_elements"],
+            "csg_build_s": build_s,
+        }
+        if with_reference:
+            render_center(scene, view, light)  # compiles the kernels: not part of the time
+            start = time.perf_counter()
+            center = render_center(scene, view, light)
+            record["reference_center_s"] = time.perf_counter() - start
+            render_area(scene, view, light, spp=spp)
+            start = time.perf_counter()
+            render_area(scene, view, light, spp=spp)
+            record["reference_area_s"] = time.perf_counter() - start
+            record["reference_spp"] = spp
+            record["mitsuba_variant"] = center.info.get("mitsuba_variant", "")
+        records.append(record)
+    return records
+
+
+def bench_markdown(records: list[dict], command: str) -> str:
+    if not records:
+        return "No benchmark records.\n"
+    first = records[0]
+    lines = [
+        "# Groovebench benchmark",
+        "",
+        f"- command: `{command}`",
+        f"- date: {time.strftime('%Y-%m-%d %H:%M %Z')}",
+        f"- machine: {platform.node()} ({platform.machine()}), GPU: {gpu_name() or 'none'}",
+        f"- GL renderer: {first['gl_renderer']}",
+        f"- frame timing: {first['timing_method']}, median of {first['frames']} frames after {first['warmup']} warm-up",
+        f"- Mitsuba variant: {first.get('mitsuba_variant', 'not run')}",
+        "",
+        "| scene | view | size | frame ms | plain ms | overhead | grid | data | KB | max/cell | CSG s | ref center s | ref area s (spp) |",
+        "|---|---|---|---:|---:|---:|---|---|---:|---:|---:|---:|---:|",
+    ]
+    for r in records:
+        def num(key, fmt):
+            return "-" if r.get(key) is None else format(r[key], fmt)
+        lines.append(
+            f"| {r['scene']} | {r['view']} | {r['width']}x{r['height']} | {r['frame_ms']:.3f} | "
+            f"{r['plain_frame_ms']:.3f} | {r['overhead_ratio']:.2f} | {r['grid_res']} | {r['data_res']} | "
+            f"{r['memory_kb']:.1f} | {r['max_cell_elements']} | {num('csg_build_s', '.4f')} | "
+            f"{num('reference_center_s', '.3f')} | {num('reference_area_s', '.3f')} ({r.get('reference_spp', '-')}) |")
+    return "\n".join(lines) + "\n"
+
+
+def run_bench(scenes: list[Scene], size, spp, frames, warmup, out: Path, command: str, with_reference=True) -> Path:
+    from realtime.groove_shader import GrooveShader
+    from reports.results import write_json
+    from reports._atomic import atomic_open
+
+    technique = GrooveShader()
+    records = []
+    for i, scene in enumerate(scenes, 1):
+        start = time.perf_counter()
+        records += bench_scene(scene, technique.prepare(scene), size, spp, frames, warmup, with_reference)
+        print(f"[{i}/{len(scenes)}] {scene.name}: {time.perf_counter() - start:.1f} s", file=sys.stderr, flush=True)
+    out.mkdir(parents=True, exist_ok=True)
+    for r in records:
+        r["gpu"] = gpu_name()
+    write_json(out / "bench.json", records)
+    with atomic_open(out / "bench.md") as f:
+        f.write(bench_markdown(records, command))
+    return out / "bench.md"
