@@ -20,7 +20,11 @@ MAX_TURN_DEG = 150.0
 
 
 class GeometryError(ValueError):
-    """A groove whose geometry cannot be built (names the groove and the problem)."""
+    """A groove whose geometry cannot be built. ``groove``: its index in ``scene.grooves``."""
+
+    def __init__(self, groove: int, message: str):
+        self.groove = groove
+        super().__init__(message)
 
 
 @dataclass(frozen=True)
@@ -76,7 +80,7 @@ def groove_elements(scene: Scene) -> list[Element]:
         for k in range(n_seg):
             a, b = pts[k], pts[(k + 1) % len(pts)]
             if np.linalg.norm(b - a) == 0.0:
-                raise GeometryError(f"groove '{groove.name}': segment {k} has zero length")
+                raise GeometryError(gi, f"groove '{groove.name}': segment {k} has zero length")
             tangents.append(_unit(b - a))
         for k in range(n_seg):
             a, b = pts[k], pts[(k + 1) % len(pts)]
@@ -84,8 +88,8 @@ def groove_elements(scene: Scene) -> list[Element]:
             n = np.array([-t[1], t[0]])
             has_prev = closed or k > 0
             has_next = closed or k < n_seg - 1
-            m0 = _miter(groove.name, k, tangents[k - 1], t) if has_prev else t
-            m1 = _miter(groove.name, k + 1, t, tangents[(k + 1) % n_seg]) if has_next else t
+            m0 = _miter(gi, groove.name, k, tangents[k - 1], t) if has_prev else t
+            m1 = _miter(gi, groove.name, k + 1, t, tangents[(k + 1) % n_seg]) if has_next else t
             element = Element(
                 groove=gi,
                 segment=k,
@@ -98,22 +102,23 @@ def groove_elements(scene: Scene) -> list[Element]:
                 start_is_free=not has_prev,
                 end_is_free=not has_next,
             )
-            _check_caps_do_not_cross(groove.name, element, m0, m1)
+            _check_caps_do_not_cross(gi, groove.name, element, m0, m1)
             elements.append(element)
     return elements
 
 
-def _miter(groove: str, vertex: int, t_in: np.ndarray, t_out: np.ndarray) -> np.ndarray:
+def _miter(index: int, groove: str, vertex: int, t_in: np.ndarray, t_out: np.ndarray) -> np.ndarray:
     turn = math.degrees(math.acos(float(np.clip(t_in @ t_out, -1.0, 1.0))))
     if turn > MAX_TURN_DEG:
         raise GeometryError(
+            index,
             f"groove '{groove}': the path turns by {turn:.1f} deg at vertex {vertex} "
             f"(at most {MAX_TURN_DEG:.0f} deg: a near-hairpin's miter cap reaches far beyond the groove)"
         )
     return _unit(t_in + t_out)
 
 
-def _check_caps_do_not_cross(groove: str, e: Element, m0: np.ndarray, m1: np.ndarray) -> None:
+def _check_caps_do_not_cross(index: int, groove: str, e: Element, m0: np.ndarray, m1: np.ndarray) -> None:
     t = e.tangent
     n = np.array([-t[1], t[0]])
     for d in (e.profile.d_min, e.profile.d_max):
@@ -121,6 +126,7 @@ def _check_caps_do_not_cross(groove: str, e: Element, m0: np.ndarray, m1: np.nda
         s_end = e.length - d * (m1 @ n) / (m1 @ t)
         if s_start >= s_end:
             raise GeometryError(
+                index,
                 f"groove '{groove}': segment {e.segment} is too short for its miter caps at "
                 f"d = {d:g} (the two cap lines cross inside the groove's width; for a curve, its "
                 f"radius of curvature is below the profile's half-width)"

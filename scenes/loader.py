@@ -143,9 +143,7 @@ def scene_from_dict(data: dict, source: str = "<memory>", default_name: str = "s
     try:
         groove_elements(scene)
     except GeometryError as exc:
-        name = str(exc).split("'")[1]
-        index = [g.name for g in grooves].index(name)
-        r.fail(f"grooves[{index}].path", str(exc))
+        r.fail(f"grooves[{exc.groove}].path", str(exc))
     return scene
 
 
