@@ -5,7 +5,7 @@ appends its records to its own JSON-lines file under ``REPORT_DIR/.records``; th
 process merges them at the end into ``results.json`` and ``index.html`` (both written
 atomically) and prints them as a table.
 
-Enable with ``pytest_plugins = ["reports.pytest_plugin"]`` in a conftest; ``--report-dir``
+Enabled by ``-p reports.pytest_plugin`` (pyproject.toml's addopts); ``--report-dir``
 chooses the folder (default ``test-report``).
 """
 

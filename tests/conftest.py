@@ -4,7 +4,6 @@ import pytest
 
 from scenes import load_scene
 
-pytest_plugins = ["reports.pytest_plugin"]
 
 ROOT = Path(__file__).resolve().parent.parent
 CATALOGUE = ROOT / "scenes" / "catalogue"
