@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 import metrics
-from metrics.maps import error_map_rgb, magma_rgb, mismatch_rgb, preview_srgb
+from metrics.maps import MISMATCH_COLOURS, error_map_rgb, magma_rgb, mismatch_classes_rgb, preview_srgb
 from realtime.technique import PreparedScene
 from reports.exr import write_exr
 from reports.images import write_png
@@ -98,6 +98,8 @@ def compare_view(scene: Scene, prepared: PreparedScene, view: Camera, light: Lig
         "flip_parameters": flip.parameters,
         "facet_agreement": None,
         "shadow_agreement": None,
+        "groove_agreement": None,
+        "height_agreement": None,
         "masked_fraction": float(1.0 - mask.mean()),
         "within_validity": bool(np.all(view_deg[mask] <= max_angle) and np.all(light_deg[mask] <= max_angle)),
         "max_angle_deg": max_angle,
@@ -140,16 +142,31 @@ def compare_view(scene: Scene, prepared: PreparedScene, view: Camera, light: Lig
         images[key] = str(folder / f"{key.split('_')[0]}.png")
 
     if realtime.has_aovs and reference.has_aovs:
-        angle = scene.tolerance("normal_agreement_deg").value
-        facets = metrics.normal_agreement(realtime.normal, reference.normal, realtime.hit, reference.hit, mask, angle)
-        shadows = metrics.shadow_agreement(realtime.lit, reference.lit, realtime.hit, reference.hit, mask)
-        record["facet_agreement"] = facets.fraction
-        record["shadow_agreement"] = shadows.fraction
-        write_png(out_dir / folder / "mismatch.png",
-                  mismatch_rgb(facets.disagree_map | shadows.disagree_map, preview_srgb(ref, exposure)))
+        agreements = geometric_agreement(scene, realtime, reference, mask)
+        for kind, agreement in agreements.items():
+            record[f"{kind}_agreement"] = agreement.fraction
+        write_png(out_dir / folder / "mismatch.png", mismatch_classes_rgb(
+            {kind: a.disagree_map for kind, a in agreements.items()}, preview_srgb(ref, exposure)))
         images["mismatch_png"] = str(folder / "mismatch.png")
+        record["mismatch_legend"] = {kind: "#%02x%02x%02x" % MISMATCH_COLOURS[kind] for kind in agreements}
     record["images"] = {k: str(v) for k, v in images.items()}
     return record
+
+
+def geometric_agreement(scene: Scene, realtime: Frame, reference: Frame, mask: np.ndarray) -> dict:
+    """Per-pixel agreement of what is seen: facet (normal), groove, hit height, shadow state."""
+    def heights(frame):
+        return scene.surface.to_groove(np.nan_to_num(frame.position, nan=0.0))[..., 2]
+
+    hits = (realtime.hit, reference.hit)
+    return {
+        "facet": metrics.normal_agreement(realtime.normal, reference.normal, *hits, mask,
+                                          scene.tolerance("normal_agreement_deg").value),
+        "groove": metrics.label_agreement(realtime.groove, reference.groove, *hits, mask),
+        "height": metrics.height_agreement(heights(realtime), heights(reference), *hits, mask,
+                                           scene.tolerance("height_agreement_tol").value),
+        "shadow": metrics.shadow_agreement(realtime.lit, reference.lit, *hits, mask),
+    }
 
 
 def _write_frame_exr(path: Path, frame: Frame) -> str:
@@ -159,6 +176,7 @@ def _write_frame_exr(path: Path, frame: Frame) -> str:
         channels["position"] = np.nan_to_num(frame.position, nan=0.0).astype(np.float32)
         channels["hit"] = frame.hit.astype(np.float32)
         channels["lit"] = frame.lit.astype(np.float32)
+        channels["groove"] = frame.groove.astype(np.float32)
     write_exr(path, channels)
     return str(Path(path.parent.parent.name) / path.parent.name / path.name)
 
@@ -169,7 +187,7 @@ def check_record(scene: Scene, record: dict) -> list[str]:
     is_flat = not scene.grooves
     bounds = [("rel_rmse", "parity_rel_rmse" if is_flat else "center_rel_rmse", "<=")]
     if record["mode"] == "center":
-        bounds += [("facet_agreement", "facet_agreement", ">="), ("shadow_agreement", "shadow_agreement", ">=")]
+        bounds += [(f"{kind}_agreement", f"{kind}_agreement", ">=") for kind in ("facet", "groove", "height", "shadow")]
     else:
         bounds = []
     for key, tolerance_key, op in bounds:

@@ -3,13 +3,15 @@
 No GL, no Mitsuba, nothing from ``realtime`` or ``reference``.
 """
 
-from .geometry import Agreement, normal_agreement, normal_angle_deg, shadow_agreement
+from .geometry import (Agreement, height_agreement, label_agreement, normal_agreement, normal_angle_deg,
+                       shadow_agreement)
 from .image import (LUMA_709, FlipResult, flip_exposures, flip_hdr, luminance, max_abs_error, psnr,
                     rel_rmse, rmse, ssim)
 from .maps import MAGMA, VIRIDIS, diff_x16, error_map_rgb, magma_rgb, mismatch_rgb, preview_srgb
 
 __all__ = [
-    "Agreement", "normal_agreement", "normal_angle_deg", "shadow_agreement",
+    "Agreement", "height_agreement", "label_agreement", "normal_agreement", "normal_angle_deg",
+    "shadow_agreement",
     "LUMA_709", "FlipResult", "flip_exposures", "flip_hdr", "luminance", "max_abs_error", "psnr",
     "rel_rmse", "rmse", "ssim",
     "MAGMA", "VIRIDIS", "diff_x16", "error_map_rgb", "magma_rgb", "mismatch_rgb", "preview_srgb",

@@ -90,3 +90,29 @@ def shadow_agreement(lit_test, lit_ref, hit_test, hit_ref, mask=None) -> Agreeme
     lr = check_bool_map("lit_ref", lit_ref, ht.shape)
     agree = (~ht & ~hr) | (ht & hr & (lt == lr))
     return _result(agree, m)
+
+
+def label_agreement(labels_test, labels_ref, hit_test, hit_ref, mask=None) -> Agreement:
+    """Agreement of an integer label per pixel (which groove is seen): both miss, or both hit
+    with equal labels. Labels are (H, W) integer arrays."""
+    ht, hr, m = _check_hits(hit_test, hit_ref, mask)
+    lt, lr = (np.asarray(a) for a in (labels_test, labels_ref))
+    for name, a in (("labels_test", lt), ("labels_ref", lr)):
+        if a.shape != ht.shape or not np.issubdtype(a.dtype, np.integer):
+            raise ValueError(f"{name}: expected an integer array of shape {ht.shape}, got {a.dtype} {a.shape}")
+    agree = (~ht & ~hr) | (ht & hr & (lt == lr))
+    return _result(agree, m)
+
+
+def height_agreement(h_test, h_ref, hit_test, hit_ref, mask=None, tolerance=1e-5) -> Agreement:
+    """Agreement of the hit height (groove units, (H, W) float): both miss, or both hit with
+    heights within ``tolerance``."""
+    ht, hr, m = _check_hits(hit_test, hit_ref, mask)
+    a, b = (np.asarray(x, dtype=np.float64) for x in (h_test, h_ref))
+    if a.shape != ht.shape or b.shape != ht.shape:
+        raise ValueError(f"h_test, h_ref: expected shape {ht.shape}, got {a.shape} and {b.shape}")
+    if not tolerance > 0:
+        raise ValueError(f"tolerance: must be positive, got {tolerance}")
+    close = np.abs(np.where(ht & hr, a - b, 0.0)) <= tolerance
+    agree = (~ht & ~hr) | (ht & hr & close)
+    return _result(agree, m)

@@ -129,3 +129,25 @@ def mismatch_rgb(disagree_map, base_preview, dim=0.35) -> np.ndarray:
     out = np.round(b.astype(np.float64) * float(dim)).astype(np.uint8)
     out[d] = (255, 0, 0)
     return out
+
+
+#: Colours of the kinds of geometric disagreement, drawn in this order (later ones on top).
+MISMATCH_COLOURS = {
+    "shadow": (0, 200, 255),
+    "height": (255, 0, 255),
+    "groove": (255, 220, 0),
+    "facet": (255, 0, 0),
+}
+
+
+def mismatch_classes_rgb(maps: dict, base_preview, dim=0.35) -> np.ndarray:
+    """Each kind of disagreement (keys of ``MISMATCH_COLOURS``, (H, W) bool maps) in its colour
+    over ``base_preview`` dimmed by ``dim``, so an image says *what* disagrees where."""
+    unknown = set(maps) - set(MISMATCH_COLOURS)
+    if unknown:
+        raise ValueError(f"maps: unknown kinds {sorted(unknown)} (known: {list(MISMATCH_COLOURS)})")
+    out = mismatch_rgb(np.zeros(np.asarray(base_preview).shape[:2], dtype=bool), base_preview, dim)
+    for kind, colour in MISMATCH_COLOURS.items():
+        if kind in maps:
+            out[check_bool_map(kind, maps[kind], out.shape[:2])] = colour
+    return out

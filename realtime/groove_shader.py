@@ -181,6 +181,7 @@ class PreparedGrooves(PreparedScene):
             position=np.where(hit[..., None], position[..., :3], np.nan).astype(np.float32),
             normal=np.ascontiguousarray(normal[..., :3]),
             lit=hit & (normal[..., 3] > 0.5),
+            groove=np.where(hit, np.rint(position[..., 3]).astype(np.int32) - 1, -1),
             timings=timings,
             info=info,
         )

@@ -34,7 +34,9 @@ class GroovedMesh:
 
     ``vertices``: (N, 3) float64, world space; ``groove_vertices``: (N, 3) the same in groove space
     ``(u, v, h)``; ``faces``: (M, 3) int64, counter-clockwise seen from outside; ``material``: (M,)
-    int index into ``material_names`` per face; ``build_s``: seconds spent building it.
+    int index into ``material_names`` per face; ``groove``: (M,) int, the index in
+    ``scene.grooves`` of the groove whose solid the face came from, -1 for the slab; ``kind``: (M,)
+    int, 0 for the slab, 1 for an addition, 2 for a subtraction; ``build_s``: seconds spent.
     """
 
     vertices: np.ndarray
@@ -42,6 +44,8 @@ class GroovedMesh:
     faces: np.ndarray
     material: np.ndarray
     material_names: tuple[str, ...]
+    groove: np.ndarray
+    kind: np.ndarray
     build_s: float
 
     def face_normals(self, space: str = "world") -> np.ndarray:
@@ -163,11 +167,15 @@ def _box(lo, hi) -> m3d.Manifold:
     return m3d.Manifold.cube(tuple(hi - lo)).translate(tuple(lo))
 
 
-def _build(scene: Scene) -> tuple[m3d.Manifold, dict[int, str]]:
+KIND_SLAB, KIND_ADDITION, KIND_SUBTRACTION = 0, 1, 2
+
+
+def _build(scene: Scene) -> tuple[m3d.Manifold, dict[int, tuple[str, int, int]]]:
     surface = scene.surface
     top = scene.h_max + 1.0
     slab = _box((0, 0, -surface.thickness), (1, 1, 0)).as_original()
-    material_of = {slab.original_id(): surface.material}
+    # original id -> (material, groove index, kind): where each output face came from
+    source_of = {slab.original_id(): (surface.material, -1, KIND_SLAB)}
     column = _box((0, 0, -surface.thickness - 1.0), (1, 1, top + 1.0))
     additions, subtractions = [], []
     elements = groove_elements(scene)
@@ -180,11 +188,11 @@ def _build(scene: Scene) -> tuple[m3d.Manifold, dict[int, str]]:
             if solid.is_empty():
                 continue
             solid = solid.as_original()
-            material_of[solid.original_id()] = groove.material
+            source_of[solid.original_id()] = (groove.material, gi, KIND_ADDITION)
             additions.append(solid)
         for polygon in subtraction_polygons(profile, top):
             solid = _sweep(points, offsets, closed, polygon).as_original()
-            material_of[solid.original_id()] = groove.material
+            source_of[solid.original_id()] = (groove.material, gi, KIND_SUBTRACTION)
             subtractions.append(solid)
     result = m3d.Manifold.batch_boolean([slab] + additions, m3d.OpType.Add)
     if subtractions:
@@ -196,7 +204,7 @@ def _build(scene: Scene) -> tuple[m3d.Manifold, dict[int, str]]:
     if not parts:
         raise CsgError(f"scene '{scene.name}': the grooved solid is empty")
     result = parts[0] if len(parts) == 1 else m3d.Manifold.compose(parts)
-    return result, material_of
+    return result, source_of
 
 
 def build_solid(scene: Scene) -> m3d.Manifold:
@@ -207,7 +215,7 @@ def build_solid(scene: Scene) -> m3d.Manifold:
 def grooved_mesh(scene: Scene) -> GroovedMesh:
     """The grooved solid as a mesh with one material per face (world and groove space)."""
     t0 = time.perf_counter()
-    solid, material_of = _build(scene)
+    solid, source_of = _build(scene)
     mesh = solid.to_mesh64()
     verts = np.asarray(mesh.vert_properties, dtype=np.float64)[:, :3]
     tris = np.asarray(mesh.tri_verts, dtype=np.int64)
@@ -223,13 +231,15 @@ def grooved_mesh(scene: Scene) -> GroovedMesh:
 
     run_index = np.asarray(mesh.run_index, dtype=np.int64) // 3
     run_ids = np.asarray(mesh.run_original_id, dtype=np.int64)
-    names = tuple(sorted(set(material_of.values())))
+    names = tuple(sorted({material for material, _, _ in source_of.values()}))
     per_run = []
     for rid in run_ids:
-        if int(rid) not in material_of:
+        if int(rid) not in source_of:
             raise CsgError(f"scene '{scene.name}': output triangles come from unknown solid {rid}")
-        per_run.append(names.index(material_of[int(rid)]))
-    material = np.repeat(np.array(per_run, dtype=np.int64), np.diff(run_index))
+        material, groove, kind = source_of[int(rid)]
+        per_run.append((names.index(material), groove, kind))
+    per_run = np.array(per_run, dtype=np.int64).reshape(-1, 3)
+    material, groove, kind = (np.repeat(per_run[:, c], np.diff(run_index)) for c in range(3))
     if len(material) != len(tris):
         raise CsgError(f"scene '{scene.name}': material runs cover {len(material)} of {len(tris)} triangles")
     return GroovedMesh(
@@ -238,6 +248,8 @@ def grooved_mesh(scene: Scene) -> GroovedMesh:
         faces=tris,
         material=material,
         material_names=names,
+        groove=groove,
+        kind=kind,
         build_s=time.perf_counter() - t0,
     )
 

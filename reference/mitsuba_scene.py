@@ -79,7 +79,8 @@ def content_key(scene: Scene) -> str:
     return hashlib.sha256(repr(core).encode()).hexdigest()
 
 
-def _mi_mesh(name: str, vertices: np.ndarray, faces: np.ndarray, bsdf) -> "mi.Mesh":
+def _mi_mesh(name: str, vertices: np.ndarray, faces: np.ndarray, bsdf, groove: np.ndarray,
+             kind: np.ndarray) -> "mi.Mesh":
     used, local = np.unique(faces, return_inverse=True)
     props = mi.Properties()
     props["bsdf"] = bsdf
@@ -89,6 +90,9 @@ def _mi_mesh(name: str, vertices: np.ndarray, faces: np.ndarray, bsdf) -> "mi.Me
     params["vertex_positions"] = mi.Float(vertices[used].astype(np.float32).ravel())
     params["faces"] = mi.UInt32(local.reshape(-1).astype(np.uint32))
     params.update()
+    # Per-face provenance for the geometric AOVs; +1 so that 0 can never mean the slab by accident.
+    mesh.add_attribute("face_groove", 1, mi.Float((groove + 1).astype(np.float32)))
+    mesh.add_attribute("face_kind", 1, mi.Float(kind.astype(np.float32)))
     return mesh
 
 
@@ -100,7 +104,9 @@ def mitsuba_shapes(scene: Scene) -> tuple[GroovedMesh, list]:
         shapes = []
         for index, name in enumerate(mesh.material_names):
             bsdf = mi.load_dict(bsdf_dict(scene.materials[name]))
-            shapes.append(_mi_mesh(f"{scene.name}.{name}", mesh.vertices, mesh.faces[mesh.material == index], bsdf))
+            mine = mesh.material == index
+            shapes.append(_mi_mesh(f"{scene.name}.{name}", mesh.vertices, mesh.faces[mine], bsdf,
+                                   mesh.groove[mine], mesh.kind[mine]))
         _GEOMETRY_CACHE[key] = (mesh, shapes)
     return _GEOMETRY_CACHE[key]
 

@@ -68,12 +68,14 @@ def trace(mscene, origins: np.ndarray, directions: np.ndarray, light: Light, sca
     value = bsdf.eval(mi.BSDFContext(), si, si.to_local(wo), lit)
     radiance = dr.select(lit, value * incident, 0.0)
     hit = np.asarray(valid, dtype=bool)
+    groove = np.asarray(si.shape.eval_attribute_1("face_groove", si, valid), dtype=np.float64)
+    groove = np.where(hit, np.rint(groove).astype(np.int32) - 1, -1)
     position = np.where(hit[:, None], _np3(si.p), np.nan)
     normal = _np3(si.n)
     # Renormalised in double: float32 components put arccos-based angle checks off by ~0.02 deg.
     normal = np.where(hit[:, None], normal / np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-30), 0.0)
     return {"radiance": _np3(radiance), "hit": hit, "position": position, "normal": normal,
-            "lit": np.asarray(lit, dtype=bool), "t": np.where(hit, np.asarray(si.t, dtype=np.float64), np.inf)}
+            "lit": np.asarray(lit, dtype=bool), "groove": groove, "t": np.where(hit, np.asarray(si.t, dtype=np.float64), np.inf)}
 
 
 def render_center(scene: Scene, view: Camera, light: Light) -> Frame:
@@ -91,6 +93,7 @@ def render_center(scene: Scene, view: Camera, light: Light) -> Frame:
         position=out["position"].reshape(h, w, 3),
         normal=out["normal"].reshape(h, w, 3),
         lit=out["lit"].reshape(h, w),
+        groove=out["groove"].reshape(h, w),
         timings={"render_s": render_s, "build_s": _build_s(scene)},
         info={**versions(), "mode": "center", "method": "own rays"},
     )

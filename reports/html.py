@@ -113,6 +113,8 @@ def _numbers(rec: dict) -> str:
         ("ssim", _fmt(rec.get("ssim"), ".4f")),
         ("flip", _fmt(rec.get("flip"), ".4f")),
         ("facet", _fmt(rec.get("facet_agreement"), ".2f", 100.0, " %")),
+        ("groove", _fmt(rec.get("groove_agreement"), ".2f", 100.0, " %")),
+        ("height", _fmt(rec.get("height_agreement"), ".2f", 100.0, " %")),
         ("shadow", _fmt(rec.get("shadow_agreement"), ".2f", 100.0, " %")),
         ("frame_ms", _fmt(rec.get("frame_ms"), ".3f")),
         ("plain_ms", _fmt(rec.get("plain_frame_ms"), ".3f")),
@@ -157,6 +159,10 @@ def _record(rec: dict, idx: int) -> str:
     for k, label in (("realtime_exr", "real-time EXR"), ("reference_exr", "reference EXR")):
         if images.get(k):
             meta.append(f'<a href="{_e(quote(str(images[k]).replace(chr(92), "/"), safe="/._-~"))}">{label}</a>')
+    legend = rec.get("mismatch_legend") or {}
+    if legend and images.get("mismatch_png"):
+        meta.append("mismatch colours: " + " ".join(
+            f'<span style="color:{_e(colour)}">&#9632;</span> {_e(kind)}' for kind, colour in legend.items()))
     if meta:
         parts.append('<div class="muted">' + " &middot; ".join(meta) + "</div>")
     parts.append("</section>")

@@ -31,6 +31,20 @@ DEFAULTS: dict[str, Tolerance] = {
         0.999,
         "at most 1 pixel in 1000 may differ in shadow state: shadow boundaries are edges too",
     ),
+    "groove_agreement": Tolerance(
+        0.999,
+        "at most 1 pixel in 1000 may see a different groove: where two grooves' faces meet, float32 "
+        "ray parameters decide which of two coincident surfaces is first",
+    ),
+    "height_agreement": Tolerance(
+        0.999,
+        "at most 1 pixel in 1000 may see a point at another height than the reference",
+    ),
+    "height_agreement_tol": Tolerance(
+        1e-5,
+        "two hit heights (groove units) are the same point when within 1e-5: float32 positions near "
+        "1 carry 1e-7, and the catalogue's smallest feature is 1e-3",
+    ),
     "normal_agreement_deg": Tolerance(
         1.0,
         "two normals are the same facet when within 1 degree; distinct facets of the catalogue differ "
