@@ -19,8 +19,12 @@ from scenes.model import Camera, Light, PointLight, Scene
 #: Tolerance in groove units (texture units, so independent of the scene's world size) for ties
 #: between candidate surfaces: texture coordinates in [0, 1] carry float32 rounding of about
 #: 6e-8, so coincident surfaces reached through different constraints differ by about that.
-#: The shader's self-shadowing test uses ten times this, scaled by the light ray's slope.
-EPSILON = 1e-7
+EPSILON = 2e-8
+
+#: Light rays start this far (groove units) off the surface along its normal: the contract both
+#: renderers share (docs/shading.md), large against float32 rounding of texture coordinates
+#: (6e-8) and small against any groove feature (the catalogue's smallest is 4e-4).
+SHADOW_OFFSET = 1e-6
 
 NEAR, FAR = 1e-3, 1e3
 
@@ -125,6 +129,7 @@ class PreparedGrooves(PreparedScene):
             "u_light_direction": (0.0, 0.0, -1.0) if isinstance(light, PointLight) else tuple(light.direction),
             "u_light_power": tuple(light.intensity) if isinstance(light, PointLight) else tuple(light.irradiance),
             "u_eps": EPSILON,
+            "u_shadow_offset": SHADOW_OFFSET,
             "u_grid": 0,
             "u_data": 1,
         }

@@ -6,11 +6,15 @@ Grid texture: one uint32 per cell (``R32UI``, ``nu x nv``, row ``v``): 0 for an 
 Data texture (``RGBA32F``, texel ``i`` at ``(i % width, i // width)``), in this order:
 
 * per non-empty cell, a run of *groove blocks*, one per element within reach, three texels each:
-  ``(a, b, c, ±(profile_offset + 1))`` the centre line ``d = a u + b v + c``, the profile's texel
+  ``(a, b, c, ±(profile_offset + 1))`` the centre line ``d = a (u - u0) + b (v - v0) + c``, the
+  profile's texel
   offset, negative when another block of the same cell follows (the paper's "next" flag);
   ``(a, b, c, material)`` the start cap half-plane; ``(a, b, c, groove)`` the end cap half-plane.
   The paper stores one texel per groove; the two cap texels are what make ends, corners and
-  T-junctions exact instead of relying on hand-set "priority" flags;
+  T-junctions exact instead of relying on hand-set "priority" flags. Every equation is relative
+  to its cell's corner ``(u0, v0) = (iu / nu, iv / nv)``: the shader then subtracts nearly equal
+  coordinates once, exactly, instead of cancelling ``a u + c`` for every groove, so distances
+  carry the float32 rounding of a cell's size (~2e-9), not of the texture's (~6e-8);
 * the profiles: a header ``(point count, internal-face bit mask, h_min, h_max)``, then the points
   two per texel ``(d0, h0, d1, h1)``;
 * the materials: ``(albedo rgb, roughness)``, ``(specular rgb, 0)``.
@@ -117,6 +121,12 @@ def cell_lists(scene: Scene, elements: list[Element], reach: float) -> list[list
     return lists
 
 
+def cell_local(equation: tuple[float, float, float], origin: tuple[float, float]) -> tuple[float, float, float]:
+    """``(a, b, c)`` of ``a u + b v + c`` rewritten for coordinates relative to ``origin``."""
+    a, b, c = equation
+    return (a, b, c + a * origin[0] + b * origin[1])
+
+
 def pack_scene(scene: Scene) -> PackedScene:
     """Lay the scene out in the grid and data textures."""
     elements = groove_elements(scene)
@@ -159,13 +169,14 @@ def pack_scene(scene: Scene) -> PackedScene:
                 continue
             grid[iv, iu] = cursor + 1
             counts[iv, iu] = len(cell)
+            origin = (iu / nu, iv / nv)
             for k, index in enumerate(cell):
                 e = elements[index]
                 more = k + 1 < len(cell)
                 offset = profile_offsets[e.profile.name] + 1
-                data[cursor] = (*e.line, -offset if more else offset)
-                data[cursor + 1] = (*e.cap_start, material_index[scene.grooves[e.groove].material])
-                data[cursor + 2] = (*e.cap_end, e.groove)
+                data[cursor] = (*cell_local(e.line, origin), -offset if more else offset)
+                data[cursor + 1] = (*cell_local(e.cap_start, origin), material_index[scene.grooves[e.groove].material])
+                data[cursor + 2] = (*cell_local(e.cap_end, origin), e.groove)
                 cursor += GROOVE_BLOCK_TEXELS
 
     for name in used_profiles:
@@ -196,7 +207,9 @@ def pack_scene(scene: Scene) -> PackedScene:
 
 
 def decode_cell(packed: PackedScene, iu: int, iv: int) -> list[dict]:
-    """The groove blocks of one cell, read back from the textures as the shader reads them."""
+    """The groove blocks of one cell, read back from the textures as the shader reads them.
+
+    Line and cap equations are as stored: relative to the cell's corner ``origin``."""
     first = int(packed.grid[iv, iu])
     if first == 0:
         return []
@@ -208,6 +221,7 @@ def decode_cell(packed: PackedScene, iu: int, iv: int) -> list[dict]:
         n_points = int(header[0])
         flat = data[int(abs(line[3])): int(abs(line[3])) + math.ceil(n_points / 2)].ravel()[: 2 * n_points]
         blocks.append({
+            "origin": (iu / packed.grid_res[0], iv / packed.grid_res[1]),
             "line": tuple(float(x) for x in line[:3]),
             "cap_start": tuple(float(x) for x in cap0[:3]),
             "cap_end": tuple(float(x) for x in cap1[:3]),

@@ -29,21 +29,24 @@ def _build_s(scene: Scene) -> float:
     return mitsuba_shapes(scene)[0].build_s
 
 
-#: Shadow rays start this far (relative to the scene's size) off the surface, along its normal.
+#: Shadow rays start this far off the surface along its normal, in groove units (times the
+#: surface's height scale in world units): the contract the shader shares (docs/shading.md).
 #: Mitsuba's own spawn_ray offsets by RayEpsilon * (1 + |p|), about 9e-5 scene units: 3 % of a
-#: 3 mm groove's depth in a 1 m scene, which lit points whose light ray truly grazes a rim below
-#: it. 2e-6 is still ~30 float32 ulps of the coordinates, clear of self-intersection.
-SHADOW_OFFSET = 2e-6
+#: 3 mm groove's depth in a 1 m scene, which lit points whose light ray truly grazes a rim.
+SHADOW_OFFSET = 1e-6
+#: ... but never fewer than ~16 float32 ulps of the coordinates, against self-intersection.
+MIN_OFFSET_OF_COORDINATE = 1e-6
 
 
-def _shadow_origin(si, scale: float):
-    return si.p + si.n * (SHADOW_OFFSET * (scale + dr.max(dr.abs(si.p))))
+def _shadow_origin(si, height_scale: float):
+    offset = dr.maximum(SHADOW_OFFSET * height_scale, MIN_OFFSET_OF_COORDINATE * dr.max(dr.abs(si.p)))
+    return si.p + si.n * offset
 
 
-def trace(mscene, origins: np.ndarray, directions: np.ndarray, light: Light, scale: float = 1.0) -> dict[str, np.ndarray]:
+def trace(mscene, origins: np.ndarray, directions: np.ndarray, light: Light, height_scale: float = 1.0) -> dict[str, np.ndarray]:
     """Shade rays (N, 3) world space under a delta light: radiance and AOVs per ray (numpy).
 
-    ``scale``: the scene's size in world units (the shadow rays' offset is relative to it)."""
+    ``height_scale``: world length of a groove unit (the shadow rays' offset is given in those)."""
     n = len(directions)
     o = np.broadcast_to(np.asarray(origins, dtype=np.float64), (n, 3))
     ray = mi.Ray3f(_vec(o, mi.Point3f), _vec(directions))
@@ -54,12 +57,12 @@ def trace(mscene, origins: np.ndarray, directions: np.ndarray, light: Light, sca
         to_light = light_pos - si.p
         dist2 = dr.squared_norm(to_light)
         wo = dr.normalize(to_light)
-        start = _shadow_origin(si, scale)
+        start = _shadow_origin(si, height_scale)
         shadow_ray = mi.Ray3f(start, light_pos - start, 1.0 - 1e-6)
         incident = mi.Color3f(*[float(x) for x in light.intensity]) / dist2
     elif isinstance(light, DirectionalLight):
         wo = -dr.normalize(mi.Vector3f(*[float(x) for x in light.direction]))
-        shadow_ray = mi.Ray3f(_shadow_origin(si, scale), wo)
+        shadow_ray = mi.Ray3f(_shadow_origin(si, height_scale), wo)
         incident = mi.Color3f(*[float(x) for x in light.irradiance])
     else:
         raise TypeError(f"unknown light type {type(light).__name__}")
@@ -84,7 +87,7 @@ def render_center(scene: Scene, view: Camera, light: Light) -> Frame:
     t0 = time.perf_counter()
     origin, dirs = pixel_rays(view)
     h, w = dirs.shape[:2]
-    out = trace(mscene, origin, dirs.reshape(-1, 3), light, scale=max(scene.surface.size))
+    out = trace(mscene, origin, dirs.reshape(-1, 3), light, height_scale=scene.surface.height_scale)
     render_s = time.perf_counter() - t0
     return Frame(
         radiance=out["radiance"].reshape(h, w, 3).astype(np.float32),

@@ -91,9 +91,10 @@ def test_decode_cell_round_trips_every_block(name, request):
             for block, index in zip(blocks, expected):
                 e = elements[index]
                 groove = scene.grooves[e.groove]
-                assert block["line"] == f32(e.line)
-                assert block["cap_start"] == f32(e.cap_start)
-                assert block["cap_end"] == f32(e.cap_end)
+                u0, v0 = iu / nu, iv / nv
+                for key in ("line", "cap_start", "cap_end"):
+                    a, b, c = getattr(e, key)
+                    assert block[key] == f32((a, b, c + a * u0 + b * v0)), key
                 assert block["groove"] == e.groove
                 assert block["material"] == sorted(scene.materials).index(groove.material)
                 assert block["points"] == [f32(p) for p in e.profile.points]
@@ -147,8 +148,11 @@ def _assert_cells_list(packed, scene, index, uv):
     e = elements[index]
     missing = []
     for cu, cv in set(zip(iu.tolist(), iv.tolist())):
-        listed = {(b["groove"], b["line"]) for b in decode_cell(packed, cu, cv)}
-        if (e.groove, f32(e.line)) not in listed:
+        u0, v0 = cu / nu, cv / nv
+        listed = [(b["groove"], b["line"][0], b["line"][1], b["line"][2] - b["line"][0] * u0 - b["line"][1] * v0)
+                  for b in decode_cell(packed, cu, cv)]
+        if not any(g == e.groove and (a, b) == f32(e.line)[:2] and abs(c - e.line[2]) <= 1e-6
+                   for g, a, b, c in listed):
             missing.append((cu, cv))
     assert not missing, f"element {index} missing from cells {sorted(missing)[:10]}"
     return len(uv)

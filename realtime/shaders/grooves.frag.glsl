@@ -15,7 +15,8 @@ uniform bool u_light_is_point;
 uniform vec3 u_light_position;   // point light, world
 uniform vec3 u_light_direction;  // directional light: direction of travel, world
 uniform vec3 u_light_power;      // intensity (point) or irradiance (directional), RGB
-uniform float u_eps;             // groove units: ties and self-shadowing
+uniform float u_eps;             // groove units: ties between coincident surfaces
+uniform float u_shadow_offset;   // groove units: light rays start this far off the surface
 
 in vec3 v_world;
 in vec2 v_uv;
@@ -41,10 +42,13 @@ Material load_material(int index) {
 #ifndef NO_GROOVES
 #include "groove_csg.glsl"
 
+ivec2 cell_of(vec2 uv) {
+    return min(ivec2(floor(uv * vec2(u_grid_res))), u_grid_res - 1);
+}
+
 uint cell_at(vec2 uv) {
     if (any(lessThan(uv, vec2(0.0))) || any(greaterThan(uv, vec2(1.0)))) return 0u;
-    ivec2 cell = min(ivec2(floor(uv * vec2(u_grid_res))), u_grid_res - 1);
-    return texelFetch(u_grid, cell, 0).r;
+    return texelFetch(u_grid, cell_of(uv), 0).r;
 }
 #endif
 
@@ -62,7 +66,9 @@ void main() {
     int material = u_base_material;
 #ifndef NO_GROOVES
     uint cell = cell_at(v_uv);
-    collect_spans(cell, v_uv, e.xy);
+    // The cell's equations are relative to its corner (realtime/packing.py).
+    vec2 local_uv = v_uv - vec2(cell_of(v_uv)) / vec2(u_grid_res);
+    collect_spans(cell, local_uv, e.xy);
     SurfaceHit hit = top_of_solid(u_eps);
     t_hit = hit.t;
     normal_g = hit.normal;
@@ -75,11 +81,14 @@ void main() {
     bool shadowed = light_g.z <= 0.0;
 #ifndef NO_GROOVES
     if (!shadowed && cell != 0u) {
+        // The light ray starts u_shadow_offset off the surface along its normal, as the
+        // reference's does: then no tolerance has to tell the surface itself from a blocker,
+        // however grazing the light.
+        vec3 start = vec3(local_uv + t_hit * e.xy, t_hit) + u_shadow_offset * normalize(normal_g);
         vec3 e_l = light_g / light_g.z;
-        vec2 hit_xy = v_uv + t_hit * e.xy;
-        collect_spans(cell, hit_xy - t_hit * e_l.xy, e_l.xy);
-        float eps = 10.0 * u_eps * (1.0 + length(e_l.xy));
-        shadowed = top_of_solid(eps).t > t_hit + eps;
+        collect_spans(cell, start.xy - start.z * e_l.xy, e_l.xy);
+        float eps = u_eps * (1.0 + length(e_l.xy));
+        shadowed = top_of_solid(eps).t > start.z + eps;
     }
 #endif
     vec3 n = normalize(transpose(to_groove) * normal_g);
