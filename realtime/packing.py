@@ -37,6 +37,11 @@ GROOVE_BLOCK_TEXELS = 3
 MATERIAL_TEXELS = 2
 #: The internal-face mask is an exact float, so a profile may have at most 24 faces.
 MAX_PROFILE_FACES = 24
+#: The most elements one cell may list: the shader keeps two spans per element and face in
+#: registers and compares every candidate with every span, so its cost grows with the square of
+#: this; past 64 (at 6 faces: 384 spans) compilers spill or refuse, and a denser scene needs a
+#: finer grid.
+MAX_CELL_ELEMENTS = 64
 _EXACT_INT = 2**24
 
 
@@ -144,6 +149,15 @@ def pack_scene(scene: Scene) -> PackedScene:
     material_names = sorted(scene.materials)
     material_index = {name: i for i, name in enumerate(material_names)}
 
+    for iv, row in enumerate(lists):
+        for iu, cell in enumerate(row):
+            if len(cell) > MAX_CELL_ELEMENTS:
+                raise PackingError(
+                    f"{scene.source}: grid: cell ({iu}, {iv}) lists {len(cell)} elements within reach, the "
+                    f"shader is built for at most {MAX_CELL_ELEMENTS}; raise grid.resolution (now "
+                    f"{nu}x{nv}) or lower grid.max_angle_deg (now {scene.grid.max_angle_deg:g}, reach "
+                    f"{reach:.4g} uv)"
+                )
     n_blocks = sum(len(cell) for row in lists for cell in row)
     profile_offsets = {}
     cursor = n_blocks * GROOVE_BLOCK_TEXELS

@@ -76,6 +76,7 @@ def groove_elements(scene: Scene) -> list[Element]:
         if closed and len(pts) > 1 and np.array_equal(pts[0], pts[-1]):
             pts = pts[:-1]
         n_seg = len(pts) if closed else len(pts) - 1
+        _check_no_self_crossing(gi, groove.name, pts, closed)
         tangents = []
         for k in range(n_seg):
             a, b = pts[k], pts[(k + 1) % len(pts)]
@@ -105,6 +106,28 @@ def groove_elements(scene: Scene) -> list[Element]:
             _check_caps_do_not_cross(gi, groove.name, element, m0, m1)
             elements.append(element)
     return elements
+
+
+def _segments_cross(p0, p1, q0, q1) -> bool:
+    def side(a, b, c):
+        return np.sign((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]))
+    return side(p0, p1, q0) * side(p0, p1, q1) <= 0 and side(q0, q1, p0) * side(q0, q1, p1) <= 0
+
+
+def _check_no_self_crossing(index: int, groove: str, pts: list[np.ndarray], closed: bool) -> None:
+    # A path that crosses itself would sweep one solid through itself (not a manifold); two
+    # grooves crossing are fine, so such a path should be split.
+    n_seg = len(pts) if closed else len(pts) - 1
+    for i in range(n_seg):
+        for j in range(i + 2, n_seg):
+            if closed and i == 0 and j == n_seg - 1:
+                continue  # neighbours across the closing vertex
+            if _segments_cross(pts[i], pts[(i + 1) % len(pts)], pts[j], pts[(j + 1) % len(pts)]):
+                raise GeometryError(
+                    index,
+                    f"groove '{groove}': the path crosses itself (segments {i} and {j}); split it into "
+                    f"separate grooves, which may cross each other",
+                )
 
 
 def _miter(index: int, groove: str, vertex: int, t_in: np.ndarray, t_out: np.ndarray) -> np.ndarray:
