@@ -2,6 +2,7 @@
 
     groovebench compare SCENE.toml [SCENE.toml ...] [--mode center|area] [--size WxH] [--out DIR]
     groovebench bench SCENE.toml [SCENE.toml ...] [--size WxH] [--out DIR] [--no-reference]
+    groovebench costs [--out DIR] [--size WxH] [--max-total N] [--csg-budget S | --no-csg]
 
 Every scene file is read and validated before anything is rendered or written, so a bad file
 stops the run with its file, field and problem, exit status 2, and no output.
@@ -47,17 +48,34 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--frames", type=int, default=100, help="timed frames (median reported)")
     bench.add_argument("--warmup", type=int, default=10, help="untimed frames first")
     bench.add_argument("--no-reference", action="store_true", help="time only the real-time side")
+    costs = sub.add_parser("costs", help="cost curves: frame time, memory and CSG time against groove counts")
+    costs.add_argument("--out", type=Path, default=Path("out/costs"), metavar="DIR")
+    costs.add_argument("--size", type=_size, default=(512, 512), metavar="WxH")
+    costs.add_argument("--frames", type=int, default=30)
+    costs.add_argument("--warmup", type=int, default=5)
+    costs.add_argument("--max-total", type=int, default=10000, help="largest random scene (10, 100, ... up to this)")
+    costs.add_argument("--csg-budget", type=float, default=300.0, metavar="S",
+                       help="stop building CSG meshes once one takes over a tenth of this")
+    costs.add_argument("--no-csg", action="store_true", help="time only the real-time side")
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    argv = argv if argv is not None else sys.argv[1:]
+    if args.command == "costs":
+        from groovebench.costs import TOTALS, run_costs
+
+        totals = tuple(n for n in TOTALS if n <= args.max_total)
+        page = run_costs(args.out, args.frames, args.warmup, args.size, None if args.no_csg else args.csg_budget,
+                         totals, command="groovebench " + " ".join(shlex.quote(a) for a in argv))
+        print(f"cost curves: {page}")
+        return 0
     try:
         scenes = [load_scene(path) for path in args.scenes]
     except SceneError as exc:
         print(f"groovebench: error: {exc}", file=sys.stderr)
         return 2
-    argv = argv if argv is not None else sys.argv[1:]
     if args.command == "bench":
         from groovebench.bench import run_bench
 

@@ -73,3 +73,26 @@ def test_the_limit_itself_still_packs():
 
 def test_dense_cell_scene_has_at_least_16_elements_in_a_cell():
     assert pack_scene(catalogue_scene("dense_cell")).max_cell_elements >= 16
+
+
+@pytest.mark.parametrize("n", [1, 4, 16])
+def test_cost_curve_star_puts_n_elements_in_the_centre_cell(n):
+    from groovebench.costs import star_scene
+
+    packed = pack_scene(star_scene(n))
+    nu, nv = packed.grid_res
+    assert packed.cell_counts[nv // 2, nu // 2] == n
+
+
+def test_cost_curves_write_their_report(gl, tmp_path):
+    import json
+
+    from groovebench.costs import run_costs
+
+    page = run_costs(tmp_path, frames=2, warmup=1, size=(64, 64), csg_budget_s=60.0, totals=(10, 100), per_cell=(1, 4))
+    series = json.loads((tmp_path / "costs.json").read_text())
+    assert [r["max_cell_elements"] for r in series["per_cell"]][:2] == [1, 4]
+    assert series["total"][1]["memory_kb"] > series["total"][0]["memory_kb"]
+    assert all(r["csg_build_s"] > 0 and r["frame_ms"] > 0 for r in series["per_cell"] + series["total"])
+    text = page.read_text()
+    assert text.count("<svg") == 8 and "random_100" in text

@@ -1,0 +1,201 @@
+"""Cost curves: shader frame time against grooves per cell and against total groove count, with
+texture memory and CSG build time for the same scenes. Writes ``costs.json``, ``costs.md`` and
+``costs.html`` (SVG plots, log-log).
+
+Scenes are generated here, seeded: stars of n grooves through one point (n per cell there), and
+n random short scratches over the plane.
+"""
+
+from __future__ import annotations
+
+import html
+import math
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from scenes.model import Camera, Grid, Groove, Material, Path as GroovePath, Plane, PointLight, Profile, Scene, classify_faces
+
+PER_CELL = (1, 2, 4, 8, 16)
+TOTALS = (10, 100, 1000, 10000)
+
+
+def _profile(name: str, points) -> Profile:
+    points = tuple(tuple(p) for p in points)
+    return Profile(name, points, classify_faces(points))
+
+
+PROFILES = {
+    "v": _profile("v", [(-0.002, 0.0), (0.0, -0.0015), (0.002, 0.0)]),
+    "lipped": _profile("lipped", [(-0.003, 0.0), (-0.0018, 0.0006), (0.0, -0.0015), (0.0018, 0.0006), (0.003, 0.0)]),
+}
+
+
+def _scene(name: str, grooves: tuple[Groove, ...], grid: Grid, size: tuple[int, int]) -> Scene:
+    materials = {
+        "base": Material("base", (0.55, 0.5, 0.45), (0.3, 0.3, 0.3), 0.35),
+        "groove": Material("groove", (0.25, 0.3, 0.6), (0.5, 0.5, 0.5), 0.2),
+    }
+    view = Camera("oblique", (0.05, -0.12, 0.18), (0.0, 0.0, 0.0), (0.0, 0.0, 1.0), 30.0, size)
+    light = PointLight("key", (0.08, -0.05, 0.25), (0.4, 0.38, 0.35))
+    return Scene(name, "generated for the cost curves", Plane((1.0, 1.0), 1.0, "base"), materials,
+                 dict(PROFILES), grooves, (view,), (light,), grid)
+
+
+def star_scene(n: int, size=(512, 512)) -> Scene:
+    """n grooves through the plane's centre, evenly turned: n elements in the centre's cells."""
+    grooves = []
+    for k in range(n):
+        a = math.pi * k / n + 0.1
+        d = 0.3 * np.array([math.cos(a), math.sin(a)])
+        grooves.append(Groove(f"g{k}", GroovePath((tuple(0.5 - d), tuple(0.5 + d))), "lipped" if k % 2 else "v", "groove"))
+    return _scene(f"star_{n}", tuple(grooves), Grid((32, 32), 60.0), size)
+
+
+def random_scene(n: int, seed: int = 0, size=(512, 512)) -> Scene:
+    """n random straight scratches, 10-40 mm long, anywhere on the plane; the grid grows with n
+    so that cells keep a bounded number of elements."""
+    rng = np.random.default_rng(seed)
+    centres = rng.uniform(0.05, 0.95, (n, 2))
+    angles = rng.uniform(0, math.pi, n)
+    lengths = rng.uniform(0.01, 0.04, n)
+    grooves = []
+    for k in range(n):
+        d = 0.5 * lengths[k] * np.array([math.cos(angles[k]), math.sin(angles[k])])
+        grooves.append(Groove(f"s{k}", GroovePath((tuple(centres[k] - d), tuple(centres[k] + d))),
+                              "lipped" if k % 3 == 0 else "v", "groove"))
+    res = int(min(512, max(32, 2 ** math.ceil(math.log2(math.sqrt(n) * 4)))))
+    return _scene(f"random_{n}", tuple(grooves), Grid((res, res), 60.0), size)
+
+
+def measure(scene: Scene, technique, frames: int, warmup: int, csg_budget_s: float | None) -> dict:
+    start = time.perf_counter()
+    prepared = technique.prepare(scene)
+    prepare_s = time.perf_counter() - start
+    times = prepared.frame_times(scene.views[0], scene.lights[0], warmup, frames)
+    record = {
+        "scene": scene.name, "grooves": len(scene.grooves),
+        "width": scene.views[0].resolution[0], "height": scene.views[0].resolution[1],
+        "frame_ms": times["technique"].median_ms, "plain_frame_ms": times["plain"].median_ms,
+        "overhead_ratio": times["technique"].median_ms / times["plain"].median_ms,
+        "timing_method": times["technique"].method, "gl_renderer": prepared.facts["gl_renderer"],
+        "grid_res": "x".join(map(str, prepared.facts["grid_res"])),
+        "data_res": "x".join(map(str, prepared.facts["data_res"])),
+        "memory_kb": prepared.facts["memory_kb"], "max_cell_elements": prepared.facts["max_cell_elements"],
+        "pack_and_compile_s": prepare_s, "csg_build_s": None, "csg_note": "",
+    }
+    if csg_budget_s is None:
+        record["csg_note"] = "not run (--no-csg)"
+    elif csg_budget_s <= 0:
+        record["csg_note"] = "not run: over the CSG time budget (a smaller scene already took too long)"
+    else:
+        from reference.csg import grooved_mesh
+
+        record["csg_build_s"] = grooved_mesh(scene).build_s
+    return record
+
+
+def run_costs(out: Path, frames: int, warmup: int, size, csg_budget_s: float | None, totals=TOTALS,
+              per_cell=PER_CELL, command: str = "") -> Path:
+    from realtime.groove_shader import GrooveShader
+    from reports.results import write_json
+    from reports._atomic import atomic_open
+
+    technique = GrooveShader()
+    series = {"per_cell": [], "total": []}
+    jobs = [("per_cell", star_scene(n, size)) for n in per_cell] + [("total", random_scene(n, 0, size)) for n in totals]
+    budget = csg_budget_s
+    for i, (kind, scene) in enumerate(jobs, 1):
+        t0 = time.perf_counter()
+        record = measure(scene, technique, frames, warmup, budget)
+        if budget is not None and record["csg_build_s"] is not None and record["csg_build_s"] > budget / 10:
+            budget = 0.0  # the next size is ~10x larger: it would not fit the budget
+        series[kind].append(record)
+        print(f"[{i}/{len(jobs)}] {scene.name}: frame {record['frame_ms']:.2f} ms, "
+              f"{record['memory_kb']:.0f} KB, CSG {record['csg_build_s'] if record['csg_build_s'] is not None else '-'} s "
+              f"({time.perf_counter() - t0:.1f} s)", file=sys.stderr, flush=True)
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / "costs.json", series)
+    with atomic_open(out / "costs.md") as f:
+        f.write(costs_markdown(series, command))
+    with atomic_open(out / "costs.html") as f:
+        f.write(costs_html(series, command))
+    return out / "costs.html"
+
+
+def costs_markdown(series: dict, command: str) -> str:
+    first = (series["per_cell"] or series["total"])[0]
+    lines = [f"# Groovebench cost curves", "", f"- command: `{command}`",
+             f"- GL renderer: {first['gl_renderer']}; timing: {first['timing_method']}",
+             f"- image {first['width']}x{first['height']}", ""]
+    for kind, title in (("per_cell", "grooves per cell (stars through one point)"), ("total", "total grooves (random scratches)")):
+        lines += [f"## Against {title}", "",
+                  "| scene | grooves | max/cell | frame ms | plain ms | overhead | grid | data | KB | CSG s |",
+                  "|---|---:|---:|---:|---:|---:|---|---|---:|---:|"]
+        for r in series[kind]:
+            csg = f"{r['csg_build_s']:.3f}" if r["csg_build_s"] is not None else r["csg_note"]
+            lines.append(f"| {r['scene']} | {r['grooves']} | {r['max_cell_elements']} | {r['frame_ms']:.3f} | "
+                         f"{r['plain_frame_ms']:.3f} | {r['overhead_ratio']:.2f} | {r['grid_res']} | {r['data_res']} | "
+                         f"{r['memory_kb']:.1f} | {csg} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def svg_plot(points: list[tuple[float, float]], x_label: str, y_label: str, width=420, height=280) -> str:
+    """A small log-log line plot as inline SVG (no plotting library needed)."""
+    points = [(x, y) for x, y in points if x and y and x > 0 and y > 0]
+    if len(points) < 1:
+        return f'<p class="muted">{html.escape(y_label)}: no data</p>'
+    lx = [math.log10(x) for x, _ in points]
+    ly = [math.log10(y) for _, y in points]
+    x0, x1 = math.floor(min(lx)), math.ceil(max(lx) + 1e-9)
+    y0, y1 = math.floor(min(ly)), math.ceil(max(ly) + 1e-9)
+    x1, y1 = max(x1, x0 + 1), max(y1, y0 + 1)
+    m = 50
+
+    def px(v):
+        return m + (v - x0) / (x1 - x0) * (width - 2 * m)
+
+    def py(v):
+        return height - m + (v - y0) / (y1 - y0) * -(height - 2 * m)
+
+    parts = [f'<svg width="{width}" height="{height}" xmlns="http://www.w3.org/2000/svg" font-size="11">',
+             f'<rect x="{m}" y="{m}" width="{width - 2 * m}" height="{height - 2 * m}" fill="none" stroke="#999"/>']
+    for e in range(x0, x1 + 1):
+        parts.append(f'<text x="{px(e):.1f}" y="{height - m + 15}" text-anchor="middle">1e{e}</text>')
+    for e in range(y0, y1 + 1):
+        parts.append(f'<text x="{m - 5}" y="{py(e) + 4:.1f}" text-anchor="end">1e{e}</text>')
+        parts.append(f'<line x1="{m}" x2="{width - m}" y1="{py(e):.1f}" y2="{py(e):.1f}" stroke="#eee"/>')
+    path = " ".join(f"{'M' if i == 0 else 'L'}{px(a):.1f},{py(b):.1f}" for i, (a, b) in enumerate(zip(lx, ly)))
+    parts.append(f'<path d="{path}" fill="none" stroke="#1f6feb" stroke-width="2"/>')
+    for a, b, (x, y) in zip(lx, ly, points):
+        parts.append(f'<circle cx="{px(a):.1f}" cy="{py(b):.1f}" r="3" fill="#1f6feb"><title>{x:g}: {y:.4g}</title></circle>')
+    parts.append(f'<text x="{width / 2}" y="{height - 8}" text-anchor="middle">{html.escape(x_label)}</text>')
+    parts.append(f'<text x="12" y="{height / 2}" transform="rotate(-90 12 {height / 2})" text-anchor="middle">{html.escape(y_label)}</text>')
+    parts.append("</svg>")
+    return "".join(parts)
+
+
+def costs_html(series: dict, command: str) -> str:
+    first = (series["per_cell"] or series["total"])[0]
+    blocks = []
+    for kind, x_key, title in (("per_cell", "max_cell_elements", "elements per cell"), ("total", "grooves", "total grooves")):
+        rows = series[kind]
+        plots = [svg_plot([(r[x_key], r["frame_ms"]) for r in rows], title, "frame ms"),
+                 svg_plot([(r[x_key], r["overhead_ratio"]) for r in rows], title, "frame / plain frame"),
+                 svg_plot([(r[x_key], r["memory_kb"]) for r in rows], title, "texture KB"),
+                 svg_plot([(r[x_key], r["csg_build_s"]) for r in rows], title, "CSG build s")]
+        blocks.append(f"<h2>Against {html.escape(title)}</h2><div class='plots'>{''.join(plots)}</div>")
+    return f"""<!doctype html><html><head><meta charset="utf-8"><title>Groovebench cost curves</title>
+<style>body{{font-family:system-ui,sans-serif;margin:1.5em;color:#222}} .plots{{display:flex;flex-wrap:wrap;gap:1em}}
+.muted{{color:#777}} code{{background:#f3f3f3;padding:0 .3em}}</style></head><body>
+<h1>Groovebench cost curves</h1>
+<p>command: <code>{html.escape(command)}</code><br>GL renderer: {html.escape(first['gl_renderer'])}; timing:
+{html.escape(first['timing_method'])}; image {first['width']}x{first['height']}. Log-log axes; hover a point for its value.</p>
+{''.join(blocks)}
+<pre>{html.escape(costs_markdown(series, command))}</pre>
+</body></html>
+"""
