@@ -132,9 +132,29 @@ def cell_local(equation: tuple[float, float, float], origin: tuple[float, float]
     return (a, b, c + a * origin[0] + b * origin[1])
 
 
+def periodic_copies(scene: Scene, elements: list[Element]) -> list[Element]:
+    """The elements plus their copies one pattern period away, where the pattern repeats (tiles)
+    or the surface meets itself (a sphere's u): a groove near a tile's edge reaches across it."""
+    from dataclasses import replace as _replace
+
+    steps_u = (-1, 0, 1) if scene.surface.tiles[0] > 1 or scene.surface.wraps[0] else (0,)
+    steps_v = (-1, 0, 1) if scene.surface.tiles[1] > 1 or scene.surface.wraps[1] else (0,)
+    out = []
+    for du in steps_u:
+        for dv in steps_v:
+            for e in elements:
+                if (du, dv) == (0, 0):
+                    out.append(e)
+                    continue
+                shift = lambda q: (q[0], q[1], q[2] - q[0] * du - q[1] * dv)  # noqa: E731
+                out.append(_replace(e, start=(e.start[0] + du, e.start[1] + dv), end=(e.end[0] + du, e.end[1] + dv),
+                                    line=shift(e.line), cap_start=shift(e.cap_start), cap_end=shift(e.cap_end)))
+    return out
+
+
 def pack_scene(scene: Scene) -> PackedScene:
     """Lay the scene out in the grid and data textures."""
-    elements = groove_elements(scene)
+    elements = periodic_copies(scene, groove_elements(scene))
     reach = reach_radius(scene)
     lists = cell_lists(scene, elements, reach)
     nu, nv = scene.grid.resolution

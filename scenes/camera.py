@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from scenes.model import Camera, Light, Plane, PointLight, angle_between
+from scenes.model import Camera, Light, PointLight, angle_between
 
 
 def camera_frame(cam: Camera) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -49,37 +49,33 @@ def pixel_rays(cam: Camera, offset: tuple[float, float] = (0.5, 0.5)) -> tuple[n
     return np.asarray(cam.position, dtype=np.float64), dirs
 
 
-def base_points(plane: Plane, cam: Camera, offset=(0.5, 0.5)) -> tuple[np.ndarray, np.ndarray]:
-    """``(uv (H, W, 2), hit (H, W))``: where each pixel's ray meets the base surface ``h = 0``."""
+def base_points(surface, cam: Camera, offset=(0.5, 0.5)) -> tuple[np.ndarray, np.ndarray]:
+    """``(uv (H, W, 2), hit (H, W))``: where each pixel's ray meets the base surface ``h = 0``, in
+    surface coordinates."""
     origin, dirs = pixel_rays(cam, offset)
-    n = plane.normal
-    denom = dirs @ n
-    t = np.where(denom < 0, (plane.origin - origin) @ n / np.where(denom < 0, denom, -1.0), np.inf)
-    points = origin + t[..., None] * dirs
-    uvh = plane.to_groove(np.where(np.isfinite(t)[..., None], points, 0.0))
-    uv = uvh[..., :2]
-    hit = np.isfinite(t) & np.all((uv >= 0) & (uv <= 1), axis=-1)
-    return uv, hit
+    return surface.intersect(origin, dirs)
 
 
-def interior_mask(plane: Plane, cam: Camera, margin: float) -> np.ndarray:
-    """Pixels whose base point lies at least ``margin`` (uv units) inside the plane's edges.
+def interior_mask(surface, cam: Camera, margin: float) -> np.ndarray:
+    """Pixels whose base point lies at least ``margin`` (surface uv) inside the surface's edges.
 
-    Near the edges the reference slab's side walls and the finite plane's end change the image in
-    ways that are not part of either method, so comparisons leave those pixels out.
+    Near a plane's edges the reference slab's side walls and the finite plane's end change the
+    image in ways that are not part of either method; a sphere's poles (where ``dP/du`` vanishes)
+    and a cylinder's open ends likewise. Comparisons leave those pixels out.
     """
-    uv, hit = base_points(plane, cam)
-    return hit & np.all((uv >= margin) & (uv <= 1 - margin), axis=-1)
+    uv, hit = base_points(surface, cam)
+    if surface.kind == "plane":
+        return hit & np.all((uv >= margin) & (uv <= 1 - margin), axis=-1)
+    return hit & (uv[..., 1] >= margin) & (uv[..., 1] <= 1 - margin)
 
 
-def base_angles(plane: Plane, cam: Camera, light: Light) -> tuple[np.ndarray, np.ndarray]:
+def base_angles(surface, cam: Camera, light: Light) -> tuple[np.ndarray, np.ndarray]:
     """``(view_deg, light_deg)`` per pixel: angles from the base normal at each base point."""
-    uv, _ = base_points(plane, cam)
-    points = plane.to_world(np.concatenate([uv, np.zeros(uv.shape[:-1] + (1,))], axis=-1))
+    uv, _ = base_points(surface, cam)
+    points, _, _, n = surface.frame(uv)
     to_eye = np.asarray(cam.position) - points
     if isinstance(light, PointLight):
         to_light = np.asarray(light.position) - points
     else:
         to_light = np.broadcast_to(-np.asarray(light.direction, dtype=np.float64), points.shape)
-    n = np.broadcast_to(plane.normal, points.shape)
     return angle_between(to_eye, n), angle_between(to_light, n)

@@ -13,6 +13,7 @@ from pathlib import Path as FsPath
 from typing import Any
 
 from scenes.geometry import GeometryError, groove_elements
+from scenes.surfaces import Cylinder, Sphere
 from scenes.model import (
     Camera,
     DirectionalLight,
@@ -216,20 +217,42 @@ def _profile(r: _Reader, name: str, p: Any) -> Profile:
     return Profile(name=name, points=points, face_classes=classes)
 
 
-def _surface(r: _Reader, s: Any, materials: dict) -> Plane:
-    r.table(s, "surface", {"type", "size", "material"}, {"height_scale", "thickness"})
-    if s["type"] != "plane":
-        r.fail("surface.type", f"unknown surface type {s['type']!r} (known: 'plane')")
-    size = r.vector(s["size"], "surface.size", 2, lo=0.0, lo_open=True)
+_SURFACE_KEYS = {
+    "plane": ({"type", "size", "material"}, {"height_scale", "thickness", "tiles"}),
+    "sphere": ({"type", "center", "radius", "material", "height_scale"}, {"thickness", "tiles"}),
+    "cylinder": ({"type", "base_center", "radius", "length", "material", "height_scale"}, {"thickness", "tiles"}),
+}
+
+
+def _surface(r: _Reader, s: Any, materials: dict):
+    if not isinstance(s, dict) or "type" not in s:
+        r.table(s, "surface", {"type"}, set().union(*[a | b for a, b in _SURFACE_KEYS.values()]))
+    kind = s["type"]
+    if kind not in _SURFACE_KEYS:
+        r.fail("surface.type", f"unknown surface type {kind!r} (known: {', '.join(map(repr, _SURFACE_KEYS))})")
+    r.table(s, "surface", *_SURFACE_KEYS[kind])
     material = r.string(s["material"], "surface.material")
     if material not in materials:
         r.fail("surface.material", f"unknown material '{material}' (defined: {', '.join(sorted(materials))})")
-    return Plane(
-        size=size,
-        height_scale=r.number(s.get("height_scale", size[0]), "surface.height_scale", 0.0, lo_open=True),
-        material=material,
-        thickness=r.number(s.get("thickness", 0.05), "surface.thickness", 0.0, lo_open=True),
-    )
+    tiles = tuple(r.integer(x, f"surface.tiles[{i}]") for i, x in enumerate(_pair(r, s.get("tiles", [1, 1]), "surface.tiles")))
+    thickness = r.number(s.get("thickness", 0.05), "surface.thickness", 0.0, lo_open=True)
+    if kind == "plane":
+        size = r.vector(s["size"], "surface.size", 2, lo=0.0, lo_open=True)
+        return Plane(
+            size=size,
+            height_scale=r.number(s.get("height_scale", size[0]), "surface.height_scale", 0.0, lo_open=True),
+            material=material, thickness=thickness, tiles=tiles,
+        )
+    height_scale = r.number(s["height_scale"], "surface.height_scale", 0.0, lo_open=True)
+    radius = r.number(s["radius"], "surface.radius", 0.0, lo_open=True)
+    if kind == "sphere":
+        if thickness * height_scale >= radius:
+            r.fail("surface.thickness", f"the slab ({thickness * height_scale:g} m) must be thinner than the radius ({radius:g} m)")
+        return Sphere(center=r.vector(s["center"], "surface.center", 3), radius=radius, height_scale=height_scale,
+                      material=material, tiles=tiles, thickness=thickness)
+    return Cylinder(base_center=r.vector(s["base_center"], "surface.base_center", 3), radius=radius,
+                    length=r.number(s["length"], "surface.length", 0.0, lo_open=True), height_scale=height_scale,
+                    material=material, tiles=tiles, thickness=thickness)
 
 
 def _groove(r: _Reader, i: int, g: Any, materials: dict, profiles: dict) -> Groove:

@@ -150,14 +150,17 @@ class Plane:
     world origin in ``z = 0`` with normal ``+z``. ``height_scale``: world length of one groove-space
     height unit (the ``k`` of DESIGN.md); ``material``: the base surface's material name.
     ``thickness``: depth of the reference slab below the base surface, in groove units.
+    ``tiles``: the groove pattern repeats n x m times; groove space is ``(n u, m v, h)``.
     """
 
     size: Vec2
     height_scale: float
     material: str
     thickness: float = 0.05
+    tiles: tuple[int, int] = (1, 1)
 
     kind: Literal["plane"] = "plane"
+    wraps = (False, False)
 
     @property
     def origin(self) -> np.ndarray:
@@ -176,8 +179,20 @@ class Plane:
         return np.array([0.0, 0.0, 1.0])
 
     def jacobian(self) -> np.ndarray:
-        """Shape (3, 3): columns ``dP/du, dP/dv, k N`` (groove space to world, linear part)."""
-        return np.column_stack([self.axis_u, self.axis_v, self.height_scale * self.normal])
+        """Shape (3, 3): columns ``dP/dx, dP/dy, k N`` (groove space to world, linear part)."""
+        return np.column_stack([self.axis_u / self.tiles[0], self.axis_v / self.tiles[1],
+                                self.height_scale * self.normal])
+
+    def jacobian_at(self, uv) -> np.ndarray:
+        return np.broadcast_to(self.jacobian(), np.shape(uv)[:-1] + (3, 3))
+
+    def frame(self, uv):
+        """``(P, dP/du, dP/dv, N)`` at surface coordinates ``uv`` (..., 2)."""
+        uv = np.asarray(uv, dtype=np.float64)
+        p = self.origin + uv[..., :1] * self.axis_u + uv[..., 1:2] * self.axis_v
+        shape = p.shape
+        return (p, np.broadcast_to(self.axis_u, shape), np.broadcast_to(self.axis_v, shape),
+                np.broadcast_to(self.normal, shape))
 
     def to_world(self, uvh: np.ndarray) -> np.ndarray:
         """Groove-space points ``(..., 3)`` to world points ``(..., 3)``."""
@@ -187,8 +202,25 @@ class Plane:
         """World points ``(..., 3)`` to groove-space points ``(..., 3)``."""
         return (np.asarray(xyz, dtype=np.float64) - self.origin) @ np.linalg.inv(self.jacobian()).T
 
+    def intersect(self, origin, dirs):
+        """``(uv, hit)``: where rays (directions (..., 3)) meet the plane, surface coordinates."""
+        denom = dirs @ self.normal
+        t = np.where(denom < 0, (self.origin - origin) @ self.normal / np.where(denom < 0, denom, -1.0), np.inf)
+        points = origin + np.where(np.isfinite(t), t, 0.0)[..., None] * dirs
+        uv = self.to_groove(points)[..., :2] / np.asarray(self.tiles, dtype=np.float64)
+        return uv, np.isfinite(t) & np.all((uv >= 0) & (uv <= 1), axis=-1)
 
-Surface = Plane  # the union grows with curved and mesh surfaces
+    def tessellate(self, detail=(1, 1)):
+        """Two triangles: a plane is exact at any tessellation."""
+        uv = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+        p, du, dv, n = self.frame(uv)
+        return {"position": p, "uv": uv, "dpdu": du, "dpdv": dv, "normal": n,
+                "triangles": np.array([[0, 1, 2], [0, 2, 3]])}
+
+
+from scenes.surfaces import Cylinder, Sphere  # noqa: E402  (they use nothing from here)
+
+Surface = Union[Plane, Sphere, Cylinder]
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,151 @@
+"""Curved parametric surfaces. Each maps surface coordinates ``(u, v)`` in [0, 1]^2 to a world
+point ``P(u, v)`` with unit normal ``N(u, v)`` and a height scale ``k``; the true grooved surface
+is ``P + k H N`` (DESIGN.md). With ``tiles = (n, m)`` the groove pattern repeats n x m times:
+groove space is then ``(x, y) = (n u, m v)`` and the pattern is read at ``(x mod 1, y mod 1)``.
+
+Every surface offers the same methods as ``scenes.model.Plane``: ``frame``, ``to_world``,
+``to_groove``, ``intersect`` and ``tessellate``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+
+def _as_uv(uv) -> np.ndarray:
+    return np.asarray(uv, dtype=np.float64)
+
+
+class _Parametric:
+    """Shared machinery: groove space <-> surface uv, and the tessellated base mesh."""
+
+    tiles: tuple[int, int]
+    height_scale: float
+    #: Whether u (v) meets itself: u = 1 is u = 0 on a sphere or a cylinder.
+    wraps: tuple[bool, bool] = (True, False)
+
+    def frame(self, uv):  # pragma: no cover - each surface defines it
+        raise NotImplementedError
+
+    def to_world(self, xyh) -> np.ndarray:
+        """Groove-space points ``(..., 3)`` (tile coordinates and height) to world points."""
+        xyh = np.asarray(xyh, dtype=np.float64)
+        uv = xyh[..., :2] / np.asarray(self.tiles, dtype=np.float64)
+        p, _, _, n = self.frame(uv)
+        return p + (self.height_scale * xyh[..., 2:3]) * n
+
+    def jacobian_at(self, uv) -> np.ndarray:
+        """(..., 3, 3): columns d/dx, d/dy of P in groove space and k N, at surface coordinates ``uv``."""
+        _, du, dv, n = self.frame(uv)
+        return np.stack([du / self.tiles[0], dv / self.tiles[1], self.height_scale * n], axis=-1)
+
+    def tessellate(self, detail: tuple[int, int]):
+        """The base surface as triangles for the rasteriser: per vertex ``position, uv, dP/du,
+        dP/dv, N`` (arrays (V, ...)) and ``triangles`` (T, 3)."""
+        nu, nv = detail
+        u, v = np.meshgrid(np.linspace(0, 1, nu + 1), np.linspace(0, 1, nv + 1))
+        uv = np.stack([u.ravel(), v.ravel()], axis=-1)
+        p, du, dv, n = self.frame(uv)
+        idx = np.arange((nu + 1) * (nv + 1)).reshape(nv + 1, nu + 1)
+        a, b, c, d = idx[:-1, :-1], idx[:-1, 1:], idx[1:, 1:], idx[1:, :-1]
+        triangles = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)])
+        return {"position": p, "uv": uv, "dpdu": du, "dpdv": dv, "normal": n, "triangles": triangles}
+
+
+@dataclass(frozen=True)
+class Sphere(_Parametric):
+    """A UV sphere. ``u`` runs once around (longitude ``2 pi u`` from +x towards +y), ``v`` from the
+    south pole (``v = 0``) to the north pole. ``center`` and ``radius`` in metres."""
+
+    center: tuple[float, float, float]
+    radius: float
+    height_scale: float
+    material: str
+    tiles: tuple[int, int] = (1, 1)
+    thickness: float = 0.05
+    kind: Literal["sphere"] = "sphere"
+
+    def frame(self, uv):
+        uv = _as_uv(uv)
+        phi, theta = 2 * math.pi * uv[..., 0], math.pi * uv[..., 1]
+        sp, cp, st, ct = np.sin(phi), np.cos(phi), np.sin(theta), np.cos(theta)
+        n = np.stack([st * cp, st * sp, -ct], axis=-1)
+        p = np.asarray(self.center) + self.radius * n
+        du = 2 * math.pi * self.radius * np.stack([-st * sp, st * cp, np.zeros_like(st)], axis=-1)
+        dv = math.pi * self.radius * np.stack([ct * cp, ct * sp, st], axis=-1)
+        return p, du, dv, n
+
+    def to_groove(self, xyz) -> np.ndarray:
+        q = np.asarray(xyz, dtype=np.float64) - np.asarray(self.center)
+        r = np.linalg.norm(q, axis=-1)
+        u = np.mod(np.arctan2(q[..., 1], q[..., 0]) / (2 * math.pi), 1.0)
+        v = np.arccos(np.clip(-q[..., 2] / r, -1, 1)) / math.pi
+        h = (r - self.radius) / self.height_scale
+        return np.stack([u * self.tiles[0], v * self.tiles[1], h], axis=-1)
+
+    def intersect(self, origin, dirs):
+        """``(uv, hit)`` of each ray's first meeting with the base sphere."""
+        o = np.asarray(origin, dtype=np.float64) - np.asarray(self.center)
+        b = dirs @ o
+        disc = b * b - (o @ o - self.radius**2)
+        t = np.where(disc >= 0, -b - np.sqrt(np.maximum(disc, 0)), np.inf)
+        hit = np.isfinite(t) & (t > 0)
+        points = np.asarray(origin) + np.where(hit, t, 0)[..., None] * dirs
+        uvh = self.to_groove(points)
+        return uvh[..., :2] / np.asarray(self.tiles, dtype=np.float64), hit
+
+    def tessellate(self, detail=(256, 128)):
+        return super().tessellate(detail)
+
+
+@dataclass(frozen=True)
+class Cylinder(_Parametric):
+    """An open cylinder around the +z axis through ``base_center``: ``u`` once around, ``v`` up its
+    ``length``. Metres."""
+
+    base_center: tuple[float, float, float]
+    radius: float
+    length: float
+    height_scale: float
+    material: str
+    tiles: tuple[int, int] = (1, 1)
+    thickness: float = 0.05
+    kind: Literal["cylinder"] = "cylinder"
+
+    def frame(self, uv):
+        uv = _as_uv(uv)
+        phi = 2 * math.pi * uv[..., 0]
+        n = np.stack([np.cos(phi), np.sin(phi), np.zeros_like(phi)], axis=-1)
+        p = np.asarray(self.base_center) + self.radius * n + np.stack(
+            [np.zeros_like(phi), np.zeros_like(phi), self.length * uv[..., 1]], axis=-1)
+        du = 2 * math.pi * self.radius * np.stack([-np.sin(phi), np.cos(phi), np.zeros_like(phi)], axis=-1)
+        dv = np.broadcast_to(np.array([0.0, 0.0, self.length]), p.shape).copy()
+        return p, du, dv, n
+
+    def to_groove(self, xyz) -> np.ndarray:
+        q = np.asarray(xyz, dtype=np.float64) - np.asarray(self.base_center)
+        r = np.hypot(q[..., 0], q[..., 1])
+        u = np.mod(np.arctan2(q[..., 1], q[..., 0]) / (2 * math.pi), 1.0)
+        v = q[..., 2] / self.length
+        return np.stack([u * self.tiles[0], v * self.tiles[1], (r - self.radius) / self.height_scale], axis=-1)
+
+    def intersect(self, origin, dirs):
+        o = np.asarray(origin, dtype=np.float64) - np.asarray(self.base_center)
+        a = dirs[..., 0] ** 2 + dirs[..., 1] ** 2
+        b = dirs[..., 0] * o[0] + dirs[..., 1] * o[1]
+        c = o[0] ** 2 + o[1] ** 2 - self.radius**2
+        disc = b * b - a * c
+        safe_a = np.where(a > 0, a, 1.0)
+        t = np.where((disc >= 0) & (a > 0), (-b - np.sqrt(np.maximum(disc, 0))) / safe_a, np.inf)
+        points = np.asarray(origin) + np.where(np.isfinite(t), t, 0)[..., None] * dirs
+        z = points[..., 2] - self.base_center[2]
+        hit = np.isfinite(t) & (t > 0) & (z >= 0) & (z <= self.length)
+        uvh = self.to_groove(points)
+        return uvh[..., :2] / np.asarray(self.tiles, dtype=np.float64), hit
+
+    def tessellate(self, detail=(256, 16)):
+        return super().tessellate(detail)
