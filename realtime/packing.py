@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scenes.geometry import Element, footprint_corners, groove_elements, reach_radius
+from scenes.geometry import Element, footprint_corners, groove_elements, periodic_copies, reach_radius
 from scenes.model import Scene
 
 GROOVE_BLOCK_TEXELS = 3
@@ -130,26 +130,6 @@ def cell_local(equation: tuple[float, float, float], origin: tuple[float, float]
     """``(a, b, c)`` of ``a u + b v + c`` rewritten for coordinates relative to ``origin``."""
     a, b, c = equation
     return (a, b, c + a * origin[0] + b * origin[1])
-
-
-def periodic_copies(scene: Scene, elements: list[Element]) -> list[Element]:
-    """The elements plus their copies one pattern period away, where the pattern repeats (tiles)
-    or the surface meets itself (a sphere's u): a groove near a tile's edge reaches across it."""
-    from dataclasses import replace as _replace
-
-    steps_u = (-1, 0, 1) if scene.surface.tiles[0] > 1 or scene.surface.wraps[0] else (0,)
-    steps_v = (-1, 0, 1) if scene.surface.tiles[1] > 1 or scene.surface.wraps[1] else (0,)
-    out = []
-    for du in steps_u:
-        for dv in steps_v:
-            for e in elements:
-                if (du, dv) == (0, 0):
-                    out.append(e)
-                    continue
-                shift = lambda q: (q[0], q[1], q[2] - q[0] * du - q[1] * dv)  # noqa: E731
-                out.append(_replace(e, start=(e.start[0] + du, e.start[1] + dv), end=(e.end[0] + du, e.end[1] + dv),
-                                    line=shift(e.line), cap_start=shift(e.cap_start), cap_end=shift(e.cap_end)))
-    return out
 
 
 def pack_scene(scene: Scene) -> PackedScene:

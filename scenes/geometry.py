@@ -8,7 +8,7 @@ the tests read elements from here, so caps and line equations are computed once.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -154,6 +154,29 @@ def _check_caps_do_not_cross(index: int, groove: str, e: Element, m0: np.ndarray
                 f"d = {d:g} (the two cap lines cross inside the groove's width; for a curve, its "
                 f"radius of curvature is below the profile's half-width)"
             )
+
+
+def periodic_copies(scene: Scene, elements: list[Element]) -> list[Element]:
+    """The elements plus their copies one pattern period away, where the pattern repeats (tiles)
+    or the surface meets itself (a sphere's u): a groove near a tile's edge reaches across it.
+
+    The tiled truth is the periodic union: ``H`` of a point of the pattern is ``height_field``
+    over these copies (a groove that runs past its tile's edge also runs into the next tile).
+    """
+
+    steps_u = (-1, 0, 1) if scene.surface.tiles[0] > 1 or scene.surface.wraps[0] else (0,)
+    steps_v = (-1, 0, 1) if scene.surface.tiles[1] > 1 or scene.surface.wraps[1] else (0,)
+    out = []
+    for du in steps_u:
+        for dv in steps_v:
+            for e in elements:
+                if (du, dv) == (0, 0):
+                    out.append(e)
+                    continue
+                shift = lambda q: (q[0], q[1], q[2] - q[0] * du - q[1] * dv)  # noqa: E731
+                out.append(replace(e, start=(e.start[0] + du, e.start[1] + dv), end=(e.end[0] + du, e.end[1] + dv),
+                                    line=shift(e.line), cap_start=shift(e.cap_start), cap_end=shift(e.cap_end)))
+    return out
 
 
 def element_footprint(e: Element, uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -1,0 +1,94 @@
+"""Parametric surfaces against their analytic definitions, and the shader on a tiled plane."""
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from scenes.geometry import groove_elements, height_field, periodic_copies
+from scenes.model import Plane
+from scenes.surfaces import Cylinder, Sphere
+from tests.conftest import catalogue_scene
+
+SURFACES = [
+    pytest.param(Sphere((0.1, -0.2, 0.3), 0.25, 0.5, "base"), id="sphere"),
+    pytest.param(Sphere((0.0, 0.0, 0.0), 0.1, 0.3, "base", tiles=(4, 2)), id="sphere-tiled"),
+    pytest.param(Cylinder((0.0, 0.0, -0.1), 0.2, 0.4, 0.3, "base"), id="cylinder"),
+    pytest.param(Plane((1.0, 0.5), 1.0, "base", tiles=(3, 2)), id="plane-tiled"),
+]
+
+
+def _uv(n=500, seed=3):
+    return np.random.default_rng(seed).uniform(0.05, 0.95, (n, 2))
+
+
+@pytest.mark.parametrize("surface", SURFACES)
+def test_frame_is_consistent_with_finite_differences(surface):
+    uv = _uv()
+    p, du, dv, n = surface.frame(uv)
+    step = 1e-6
+    p_u = surface.frame(uv + [step, 0])[0]
+    p_v = surface.frame(uv + [0, step])[0]
+    np.testing.assert_allclose((p_u - p) / step, du, atol=1e-4 * np.abs(du).max())
+    np.testing.assert_allclose((p_v - p) / step, dv, atol=1e-4 * np.abs(dv).max())
+    np.testing.assert_allclose(np.linalg.norm(n, axis=-1), 1.0, atol=1e-12)
+    assert np.abs(np.sum(n * du, -1)).max() < 1e-9 and np.abs(np.sum(n * dv, -1)).max() < 1e-9
+    # the normal points out of the solid: along du x dv
+    assert (np.sum(np.cross(du, dv) * n, -1) > 0).all()
+
+
+@pytest.mark.parametrize("surface", SURFACES)
+def test_to_groove_inverts_to_world(surface):
+    uv = _uv()
+    xyh = np.concatenate([uv * surface.tiles, np.random.default_rng(4).uniform(-0.01, 0.01, (len(uv), 1))], -1)
+    np.testing.assert_allclose(surface.to_groove(surface.to_world(xyh)), xyh, atol=1e-9)
+
+
+def test_sphere_analytic_values():
+    s = Sphere((0.0, 0.0, 0.0), 2.0, 1.0, "base")
+    p, du, dv, n = s.frame(np.array([[0.0, 0.5], [0.25, 0.5], [0.5, 0.0]]))
+    np.testing.assert_allclose(p, [[2, 0, 0], [0, 2, 0], [0, 0, -2]], atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(du[0]), 2 * math.pi * 2.0)  # once around the equator
+    np.testing.assert_allclose(np.linalg.norm(dv[0]), math.pi * 2.0)      # pole to pole
+
+
+@pytest.mark.parametrize("surface", SURFACES[:3])
+def test_intersect_meets_the_surface(surface):
+    origin = np.array([0.9, -0.7, 0.4])
+    targets = surface.frame(_uv(200))[0]
+    dirs = targets - origin
+    dirs /= np.linalg.norm(dirs, axis=-1, keepdims=True)
+    uv, hit = surface.intersect(origin, dirs)
+    assert hit.mean() > 0.3
+    points = surface.frame(uv[hit])[0]
+    # the hit lies on the ray
+    to_hit = points - origin
+    cross = np.linalg.norm(np.cross(to_hit, dirs[hit]), axis=-1)
+    assert cross.max() < 1e-9
+
+
+def test_tessellation_interpolates_the_frame():
+    s = Sphere((0.0, 0.0, 0.0), 0.1, 0.3, "base")
+    mesh = s.tessellate((64, 32))
+    p, du, dv, n = s.frame(mesh["uv"])
+    np.testing.assert_allclose(mesh["position"], p)
+    assert mesh["triangles"].max() < len(mesh["uv"])
+
+
+def test_shader_on_a_tiled_plane_sees_the_tiled_true_surface(gl, prepare):
+    """With tiles (3, 2) every visible point lies on H read at the pattern's coordinates."""
+    base = catalogue_scene("star4")
+    scene = replace(base, surface=replace(base.surface, tiles=(3, 2)))
+    cam = scene.views[0]
+    frame = prepare(scene).render(cam, scene.lights[0])
+    xyh = scene.surface.to_groove(frame.position[frame.hit])
+    pattern = xyh[:, :2] - np.floor(xyh[:, :2])
+    copies = periodic_copies(scene, groove_elements(scene))
+    around = [height_field(scene, pattern + o, copies) for o in ((0, 0), (1e-6, 0), (-1e-6, 0), (0, 1e-6), (0, -1e-6))]
+    on_surface = (xyh[:, 2] >= np.min(around, 0) - 1e-6) & (xyh[:, 2] <= np.max(around, 0) + 1e-6)
+    assert on_surface.mean() >= 0.999
+    assert (xyh[:, 2] < -1e-4).mean() > 0.01, "the view sees no groove: the test would prove nothing"
+    # and the pattern really repeats: more than one tile is visible with grooves in it
+    tiles_with_grooves = {tuple(t) for t in np.floor(xyh[xyh[:, 2] < -1e-4, :2]).astype(int)}
+    assert len(tiles_with_grooves) >= 2
