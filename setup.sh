@@ -6,7 +6,8 @@ cd "$(dirname "$0")"
 
 # libllvm19: Mitsuba's LLVM variant crashes with Debian's default LLVM 14/15.
 # Mesa's EGL and llvmpipe: headless OpenGL without a GPU.
-packages=(libllvm19 libegl1 libegl-mesa0 libgl1-mesa-dri libgles2 python3-venv)
+# chromium: the tests load the HTML report in a headless browser (tests/test_report_browser.py).
+packages=(libllvm19 libegl1 libegl-mesa0 libgl1-mesa-dri libgles2 python3-venv chromium)
 missing=()
 for p in "${packages[@]}"; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")

@@ -3,6 +3,7 @@
     groovebench compare SCENE.toml [SCENE.toml ...] [--mode center|area] [--size WxH] [--out DIR]
     groovebench bench SCENE.toml [SCENE.toml ...] [--size WxH] [--out DIR] [--no-reference]
     groovebench costs [--out DIR] [--size WxH] [--max-total N] [--csg-budget S | --no-csg]
+    groovebench baselines update [SCENE.toml ...] [--baseline-dir DIR]
 
 Every scene file is read and validated before anything is rendered or written, so a bad file
 stops the run with its file, field and problem, exit status 2, and no output.
@@ -57,12 +58,20 @@ def build_parser() -> argparse.ArgumentParser:
     costs.add_argument("--csg-budget", type=float, default=300.0, metavar="S",
                        help="stop building CSG meshes once one takes over a tenth of this")
     costs.add_argument("--no-csg", action="store_true", help="time only the real-time side")
+    base = sub.add_parser("baselines", help="the committed baselines that tests judge regressions against")
+    base_sub = base.add_subparsers(dest="baselines_command", required=True)
+    update = base_sub.add_parser("update", help="render every view x light of the scenes and write their baselines")
+    update.add_argument("scenes", nargs="*", type=Path, metavar="SCENE.toml",
+                        help="default: every scene of scenes/catalogue")
+    update.add_argument("--baseline-dir", type=Path, default=None, metavar="DIR", help="default: baselines/ of the repository")
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     argv = argv if argv is not None else sys.argv[1:]
+    if args.command == "baselines":
+        return _baselines(args, argv)
     if args.command == "costs":
         from groovebench.costs import TOTALS, run_costs
 
@@ -84,6 +93,29 @@ def main(argv: list[str] | None = None) -> int:
         print(page.read_text())
         return 0
     return _compare(args, scenes, argv)
+
+
+def _baselines(args, argv) -> int:
+    from groovebench import baselines
+    from realtime.packing import PackingError
+
+    files = args.scenes or sorted((baselines.ROOT / "scenes" / "catalogue").glob("*.toml"))
+    folder = args.baseline_dir or baselines.DEFAULT_DIR
+    start = time.perf_counter()
+
+    def progress(record):
+        print(f"{record['scene']} {baselines.entry_key(record)}: rel_rmse {record['rel_rmse']:.3g} "
+              f"overhead {record['overhead_ratio']:.3g}x ({time.perf_counter() - start:.0f} s)", file=sys.stderr, flush=True)
+
+    try:
+        written = baselines.update_from_scene_files(files, folder, "groovebench " + " ".join(shlex.quote(a) for a in argv),
+                                                    progress)
+    except (SceneError, PackingError, ValueError) as exc:
+        print(f"groovebench: error: {exc}", file=sys.stderr)
+        return 2
+    for path in written:
+        print(f"wrote {path} and {path.with_suffix('.provenance.json').name}")
+    return 0
 
 
 def _compare(args, scenes, argv) -> int:

@@ -9,13 +9,15 @@ from __future__ import annotations
 
 import platform
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 import metrics
-from metrics.maps import MISMATCH_COLOURS, error_map_rgb, magma_rgb, mismatch_classes_rgb, preview_srgb
+from groovebench import cpu_lock
+from groovebench.refcache import cached_reference, scene_content_hash
+from metrics.maps import MISMATCH_COLOURS, diff_x16, error_map_rgb, magma_rgb, mismatch_classes_rgb, preview_srgb
 from realtime.technique import PreparedScene
 from reports.exr import write_exr
 from reports.images import write_png
@@ -38,6 +40,12 @@ class Settings:
     timing_frames: int = 30
     timing_warmup: int = 5
     seed: int = 0
+    #: Frames are timed in this many interleaved rounds of plain and groove shader: a burst of
+    #: load from elsewhere then slows both, not just one of them.
+    timing_rounds: int = 4
+    #: ... and more rounds (up to 16x as many) until the groove shader's timed frames add up to
+    #: this many ms: the minimum of a few 5 ms frames varies by 2x on a busy machine, of 40 not.
+    timing_budget_ms: float = 200.0
 
     def __post_init__(self):
         if self.mode not in ("center", "area"):
@@ -54,23 +62,73 @@ def edge_margin(scene: Scene, prepared: PreparedScene) -> float:
 
 
 def reference_frame(scene: Scene, view: Camera, light: Light, settings: Settings) -> Frame:
+    """The reference render, from the on-disk cache when this exact render was made before
+    (``groovebench.refcache``: keyed by scene content, versions, variant, sampling, code)."""
     from reference.render import render_area, render_center
 
-    if settings.mode == "center":
-        return render_center(scene, view, light)
-    return render_area(scene, view, light, spp=settings.spp, seed=settings.seed)
+    def render():
+        if settings.mode == "center":
+            return render_center(scene, view, light)
+        return render_area(scene, view, light, spp=settings.spp, seed=settings.seed)
+
+    return cached_reference(scene, view, light, settings.mode, settings.spp, settings.seed, render)
+
+
+#: Speed is judged on one case per scene (its first view under its first light), timed at this
+#: size: at the comparisons' 160x120 a llvmpipe frame is mostly fixed per-frame cost and the
+#: overhead ratio varied 0.5-1.6x between processes; at 480x360 fragment work dominates.
+SPEED_SIZE = (480, 360)
+
+
+def is_speed_case(scene: Scene, view: Camera, light: Light) -> bool:
+    return view.name == scene.views[0].name and light.name == scene.lights[0].name
+
+
+def timing_size(scene: Scene, view: Camera, light: Light) -> tuple[int, int]:
+    """Where frames are timed: ``SPEED_SIZE`` for the speed case, else the view's own size."""
+    return SPEED_SIZE if is_speed_case(scene, view, light) else tuple(view.resolution)
+
+
+def measure_frame_times(prepared: PreparedScene, view: Camera, light: Light, settings: Settings,
+                        size: tuple[int, int] | None = None) -> dict:
+    """Frame times of the groove and the plain shader in interleaved rounds, with no other
+    Groovebench work running on the machine (``groovebench.cpu_lock``). ``frame_ms`` and
+    ``plain_frame_ms``: medians of all timed frames; ``overhead_ratio``: fastest groove frame over
+    fastest plain frame, since load from other processes only ever adds time."""
+    if size is not None:
+        view = replace(view, resolution=tuple(size))
+    rounds = max(1, settings.timing_rounds)
+    per_round = max(1, -(-settings.timing_frames // rounds))
+    technique, plain, method = [], [], ""
+    with cpu_lock.exclusively():
+        i = 0
+        while i < rounds or (sum(technique) < settings.timing_budget_ms and i < 16 * rounds):
+            warmup = settings.timing_warmup if i == 0 else 1
+            i += 1
+            times = prepared.frame_times(view, light, warmup, per_round)
+            technique += times["technique"].samples_ms
+            plain += times["plain"].samples_ms
+            method = times["technique"].method
+    return {"frame_ms": float(np.median(technique)), "plain_frame_ms": float(np.median(plain)),
+            "overhead_ratio": min(technique) / min(plain), "timing_method": method,
+            "timed_frames": len(technique)}
 
 
 def compare_view(scene: Scene, prepared: PreparedScene, view: Camera, light: Light, settings: Settings,
                  out_dir: Path, reference: Frame | None = None) -> dict:
     """Render, measure and write one view under one light; returns its result record."""
+    with cpu_lock.shared():
+        return _compare_view(scene, prepared, view, light, settings, out_dir, reference)
+
+
+def _compare_view(scene, prepared, view, light, settings, out_dir, reference) -> dict:
     if settings.size is not None:
         scene = scene.with_resolution(*settings.size)
         view = next(v for v in scene.views if v.name == view.name)
     width, height = view.resolution
     reference = reference if reference is not None else reference_frame(scene, view, light, settings)
     realtime = prepared.render(view, light, settings.mode, settings.k)
-    times = prepared.frame_times(view, light, settings.timing_warmup, settings.timing_frames)
+    times = measure_frame_times(prepared, view, light, settings, timing_size(scene, view, light))
 
     mask = interior_mask(scene.surface, view, edge_margin(scene, prepared))
     view_deg, light_deg = base_angles(scene.surface, view, light)
@@ -81,6 +139,8 @@ def compare_view(scene: Scene, prepared: PreparedScene, view: Camera, light: Lig
 
     record = {
         "scene": scene.name,
+        "scene_file": str(scene.source),
+        "scene_hash": scene_content_hash(scene),
         "view": view.name,
         "light": light.name,
         "mode": settings.mode,
@@ -103,14 +163,16 @@ def compare_view(scene: Scene, prepared: PreparedScene, view: Camera, light: Lig
         "masked_fraction": float(1.0 - mask.mean()),
         "within_validity": bool(np.all(view_deg[mask] <= max_angle) and np.all(light_deg[mask] <= max_angle)),
         "max_angle_deg": max_angle,
-        "frame_ms": times["technique"].median_ms,
-        "plain_frame_ms": times["plain"].median_ms,
-        "overhead_ratio": times["technique"].median_ms / times["plain"].median_ms,
-        "timing_method": times["technique"].method,
+        **times,
+        "speed_case": is_speed_case(scene, view, light),
+        "timing_size": "x".join(map(str, timing_size(scene, view, light))),
         "gl_renderer": prepared.facts["gl_renderer"],
         "technique": realtime.info.get("technique", ""),
         "mitsuba_variant": reference.info.get("mitsuba_variant", ""),
         "mitsuba_version": reference.info.get("mitsuba_version", ""),
+        "drjit_version": reference.info.get("drjit_version", ""),
+        "seed": settings.seed,
+        "reference_cached": reference.info.get("cached") == "true",
         "grid_res": "x".join(map(str, prepared.facts["grid_res"])),
         "data_res": "x".join(map(str, prepared.facts["data_res"])),
         "memory_kb": prepared.facts["memory_kb"],
@@ -137,14 +199,18 @@ def compare_view(scene: Scene, prepared: PreparedScene, view: Camera, light: Lig
     error_rgb, error_scale = error_map_rgb(np.where(mask[..., None], test, 0), np.where(mask[..., None], ref, 0))
     write_png(out_dir / folder / "error.png", error_rgb)
     write_png(out_dir / folder / "flip.png", magma_rgb(flip.error_map))
+    write_png(out_dir / folder / "diff.png", diff_x16(np.where(mask[..., None], test, 0) * exposure,
+                                                     np.where(mask[..., None], ref, 0) * exposure))
     record["error_scale"] = error_scale
-    for key in ("realtime_png", "reference_png", "error_png", "flip_png"):
+    for key in ("realtime_png", "reference_png", "error_png", "diff_png", "flip_png"):
         images[key] = str(folder / f"{key.split('_')[0]}.png")
 
     if realtime.has_aovs and reference.has_aovs:
         agreements = geometric_agreement(scene, realtime, reference, mask)
         for kind, agreement in agreements.items():
             record[f"{kind}_agreement"] = agreement.fraction
+        # pixels judged: the regression tolerance of an agreement is a number of these
+        record["agreement_pixels"] = agreements["facet"].n_pixels
         write_png(out_dir / folder / "mismatch.png", mismatch_classes_rgb(
             {kind: a.disagree_map for kind, a in agreements.items()}, preview_srgb(ref, exposure)))
         images["mismatch_png"] = str(folder / "mismatch.png")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 import moderngl
 
 
@@ -9,8 +11,13 @@ class GLError(RuntimeError):
     pass
 
 
+@functools.cache
 def create_context() -> moderngl.Context:
-    """A standalone OpenGL 3.3+ core context over EGL, with no window or display."""
+    """The process's standalone OpenGL 3.3+ core context over EGL, with no window or display.
+
+    One per process, shared by every technique: GL calls go to whichever context is current, and
+    moderngl's ``with ctx:`` switching returns empty strings from glGetString on Mesa's EGL, so a
+    second context would silently take over the first one's calls."""
     try:
         return moderngl.create_standalone_context(backend="egl", require=330)
     except Exception as exc:  # moderngl raises plain Exception when EGL has no device

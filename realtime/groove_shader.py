@@ -47,14 +47,12 @@ def view_projection(cam: Camera) -> np.ndarray:
     return proj @ view
 
 
-def surface_vertices(scene: Scene) -> np.ndarray:
-    """Interleaved vertex data of the base surface: position, uv, dP/du, dP/dv, normal."""
-    plane = scene.surface
-    rows = []
-    for u, v in ((0, 0), (1, 0), (1, 1), (0, 0), (1, 1), (0, 1)):
-        p = plane.to_world(np.array([u, v, 0.0]))
-        rows.append(np.concatenate([p, [u, v], plane.axis_u, plane.axis_v, plane.normal]))
-    return np.array(rows, dtype=np.float32)
+def surface_vertices(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
+    """Interleaved vertex data of the base surface (position, uv, dP/du, dP/dv, normal) and the
+    triangle indices, from the surface's own tessellation."""
+    mesh = scene.surface.tessellate()
+    rows = np.concatenate([mesh["position"], mesh["uv"], mesh["dpdu"], mesh["dpdv"], mesh["normal"]], axis=-1)
+    return rows.astype(np.float32), mesh["triangles"].astype(np.uint32)
 
 
 class GrooveShader(Technique):
@@ -62,15 +60,18 @@ class GrooveShader(Technique):
 
     name = "groove_shader"
 
-    def __init__(self, ctx: moderngl.Context | None = None):
+    def __init__(self, ctx: moderngl.Context | None = None, extra_defines: dict[str, object] | None = None):
+        """``extra_defines``: more ``#define NAME VALUE`` lines for the fragment programs, e.g.
+        ``{"PROFILE_OFFSET": 1e-4}`` to perturb the shader on purpose (tests/test_regression.py)."""
         self.ctx = ctx or create_context()
+        self.extra_defines = dict(extra_defines or {})
 
     def prepare(self, scene: Scene) -> "PreparedGrooves":
-        return PreparedGrooves(self.ctx, scene)
+        return PreparedGrooves(self.ctx, scene, self.extra_defines)
 
 
 class PreparedGrooves(PreparedScene):
-    def __init__(self, ctx: moderngl.Context, scene: Scene):
+    def __init__(self, ctx: moderngl.Context, scene: Scene, extra_defines: dict[str, object] | None = None):
         self.ctx, self.scene = ctx, scene
         self._framebuffers: dict[tuple[int, int], moderngl.Framebuffer] = {}
         start = time.perf_counter()
@@ -79,6 +80,7 @@ class PreparedGrooves(PreparedScene):
         defines = {
             "MAX_CELL_ELEMENTS": max(1, self.packed.max_cell_elements),
             "MAX_PROFILE_POINTS": max(2, self.packed.max_profile_points),
+            **(extra_defines or {}),
         }
         self.programs = {
             "technique": self._program(defines),
@@ -90,10 +92,13 @@ class PreparedGrooves(PreparedScene):
         self.data_texture = ctx.texture((data.shape[1], data.shape[0]), 4, data.tobytes(), dtype="f4")
         for texture in (self.grid_texture, self.data_texture):
             texture.filter = (moderngl.NEAREST, moderngl.NEAREST)
-        self.vbo = ctx.buffer(surface_vertices(scene).tobytes())
+        vertices, triangles = surface_vertices(scene)
+        self.vbo = ctx.buffer(vertices.tobytes())
+        self.ibo = ctx.buffer(triangles.tobytes())
         self.vaos = {
             # skip_errors: the plain program has no use for the texture coordinates
-            key: ctx.vertex_array(prog, [(self.vbo, "3f 2f 3f 3f 3f", "in_position", "in_uv", "in_dpdu", "in_dpdv", "in_normal")], skip_errors=True)
+            key: ctx.vertex_array(prog, [(self.vbo, "3f 2f 3f 3f 3f", "in_position", "in_uv", "in_dpdu", "in_dpdv", "in_normal")],
+                                  index_buffer=self.ibo, index_element_size=4, skip_errors=True)
             for key, prog in self.programs.items()
         }
         check_errors(ctx, f"preparing scene '{scene.name}'")
@@ -122,6 +127,7 @@ class PreparedGrooves(PreparedScene):
             "u_eye": tuple(view.position),
             "u_height_scale": self.scene.surface.height_scale,
             "u_grid_res": self.packed.grid_res,
+            "u_tiles": tuple(self.scene.surface.tiles),
             "u_material_base": self.packed.material_base,
             "u_base_material": self.packed.material_index[self.scene.surface.material],
             "u_light_is_point": isinstance(light, PointLight),
@@ -130,6 +136,7 @@ class PreparedGrooves(PreparedScene):
             "u_light_power": tuple(light.intensity) if isinstance(light, PointLight) else tuple(light.irradiance),
             "u_eps": EPSILON,
             "u_shadow_offset": SHADOW_OFFSET,
+            "u_height_band": self._height_band(),
             "u_grid": 0,
             "u_data": 1,
         }
@@ -140,6 +147,12 @@ class PreparedGrooves(PreparedScene):
                 prog[name].write(value)
             else:
                 prog[name].value = value
+
+    def _height_band(self) -> tuple[float, float]:
+        lo, hi = self.scene.h_min, self.scene.h_max
+        # wider than float32 rounding and than the light ray's start offset, never reaching a feature
+        margin = 0.01 * (hi - lo) + 2 * SHADOW_OFFSET
+        return (lo - margin, hi + margin)
 
     def _draw(self, key: str, view: Camera, light: Light, width: int, height: int, fbo) -> None:
         prog = self.programs[key]

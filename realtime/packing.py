@@ -15,7 +15,7 @@ Data texture (``RGBA32F``, texel ``i`` at ``(i % width, i // width)``), in this 
   to its cell's corner ``(u0, v0) = (iu / nu, iv / nv)``: the shader then subtracts nearly equal
   coordinates once, exactly, instead of cancelling ``a u + c`` for every groove, so distances
   carry the float32 rounding of a cell's size (~2e-9), not of the texture's (~6e-8);
-* the profiles: a header ``(point count, internal-face bit mask, h_min, h_max)``, then the points
+* the profiles: a header ``(point count, internal-face bit mask, d_min, d_max)``, then the points
   two per texel ``(d0, h0, d1, h1)``;
 * the materials: ``(albedo rgb, roughness)``, ``(specular rgb, 0)``.
 
@@ -197,7 +197,7 @@ def pack_scene(scene: Scene) -> PackedScene:
         p = scene.profiles[name]
         mask = sum(1 << j for j, c in enumerate(p.face_classes) if c == "internal")
         base = profile_offsets[name]
-        data[base] = (len(p.points), mask, p.h_min, p.h_max)
+        data[base] = (len(p.points), mask, p.d_min, p.d_max)
         flat = np.array(p.points, dtype=np.float64).ravel()
         flat = np.concatenate([flat, np.zeros((-len(flat)) % 4)])
         data[base + 1: base + 1 + len(flat) // 4] = flat.reshape(-1, 4)

@@ -10,6 +10,7 @@ about 3e-9.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 from pathlib import Path as FsPath
@@ -22,6 +23,20 @@ from scenes.model import Profile, Scene
 
 #: Components of the boolean result smaller than this fraction of the slab's volume are fins.
 ZERO_VOLUME_FRACTION = 1e-12
+
+#: Longest mesh edge handed to the ray tracer, in groove units (``refine_to_length``). Mitsuba
+#: stores float32 vertices and intersects in float32: on the long sliver triangles the booleans
+#: leave (0.6-0.7 long, 1e-3 to 5e-5 wide: a groove face or a fan from the slab's corner to a
+#: groove edge), its hit positions, interpolated from barycentrics, were off by up to 2.3e-5 along
+#: the sliver, and its edge tests accepted a hit 9e-7 outside a lip face's wall edge (the
+#: crossing_x_profiles "grazing" pixel (52, 79) saw lip at h = 4e-5 where H is 0), while the same
+#: rays met the double-precision mesh where they meet H to 2e-15. The error grows with the
+#: triangle's length times its aspect ratio; splitting edges to 0.02 bounds it to the float32
+#: rounding of the ray itself (grazing rays at 80 deg, every catalogue scene: 5.5e-8 at 0.02,
+#: 3e-7 at 0.05, 2.3e-5 unrefined), for 15-60x more triangles (about 2e4 per catalogue scene).
+#: Splitting edges moves no vertex off its face (new vertices are interpolated in double).
+#: Measured on planes of 1 m, where one groove unit is one metre; the ratio is scale-free.
+REFINE_LENGTH = 0.02
 
 
 class CsgError(RuntimeError):
@@ -170,30 +185,52 @@ def _box(lo, hi) -> m3d.Manifold:
 KIND_SLAB, KIND_ADDITION, KIND_SUBTRACTION = 0, 1, 2
 
 
+def _pattern_shifts(surface) -> list[tuple[int, int]]:
+    """Where copies of the pattern go: every tile, plus one period beyond each edge where the
+    pattern repeats or the surface meets itself (the periodic union of scenes.geometry)."""
+    n, m = surface.tiles
+    xs = range(-1, n + 1) if n > 1 or surface.wraps[0] else range(1)
+    ys = range(-1, m + 1) if m > 1 or surface.wraps[1] else range(1)
+    return [(x, y) for x in xs for y in ys]
+
+
+def _overlaps(solid: m3d.Manifold, hi: tuple[float, float]) -> bool:
+    box = solid.bounding_box()
+    return box[0] < hi[0] and box[3] > 0 and box[1] < hi[1] and box[4] > 0
+
+
 def _build(scene: Scene) -> tuple[m3d.Manifold, dict[int, tuple[str, int, int]]]:
+    """The solid over groove space ``[0, n] x [0, m]`` (the tiles), before any warp."""
     surface = scene.surface
     top = scene.h_max + 1.0
-    slab = _box((0, 0, -surface.thickness), (1, 1, 0)).as_original()
+    n, m = surface.tiles
+    slab = _box((0, 0, -surface.thickness), (n, m, 0)).as_original()
     # original id -> (material, groove index, kind): where each output face came from
     source_of = {slab.original_id(): (surface.material, -1, KIND_SLAB)}
-    column = _box((0, 0, -surface.thickness - 1.0), (1, 1, top + 1.0))
+    column = _box((0, 0, -surface.thickness - 1.0), (n, m, top + 1.0))
     additions, subtractions = [], []
     elements = groove_elements(scene)
+    shifts = _pattern_shifts(surface)
     for gi, groove in enumerate(scene.grooves):
         own = [e for e in elements if e.groove == gi]
         profile = scene.profiles[groove.profile]
         points, offsets, closed = _section_frames(own)
         for polygon in addition_polygons(profile):
-            solid = (_sweep(points, offsets, closed, polygon) ^ column)
-            if solid.is_empty():
-                continue
-            solid = solid.as_original()
-            source_of[solid.original_id()] = (groove.material, gi, KIND_ADDITION)
-            additions.append(solid)
+            swept = _sweep(points, offsets, closed, polygon)
+            for dx, dy in shifts:
+                solid = swept.translate((dx, dy, 0)) ^ column
+                if not solid.is_empty():
+                    # as_original after the clip, so the faces cut by the column are this groove's
+                    solid = solid.as_original()
+                    source_of[solid.original_id()] = (groove.material, gi, KIND_ADDITION)
+                    additions.append(solid)
         for polygon in subtraction_polygons(profile, top):
-            solid = _sweep(points, offsets, closed, polygon).as_original()
-            source_of[solid.original_id()] = (groove.material, gi, KIND_SUBTRACTION)
-            subtractions.append(solid)
+            swept = _sweep(points, offsets, closed, polygon).as_original()
+            source_of[swept.original_id()] = (groove.material, gi, KIND_SUBTRACTION)
+            for dx, dy in shifts:
+                solid = swept.translate((dx, dy, 0))
+                if _overlaps(solid, (n, m)):
+                    subtractions.append(solid)
     result = m3d.Manifold.batch_boolean([slab] + additions, m3d.OpType.Add)
     if subtractions:
         result = m3d.Manifold.batch_boolean([result] + subtractions, m3d.OpType.Subtract)
@@ -212,11 +249,35 @@ def build_solid(scene: Scene) -> m3d.Manifold:
     return _build(scene)[0]
 
 
-def grooved_mesh(scene: Scene) -> GroovedMesh:
-    """The grooved solid as a mesh with one material per face (world and groove space)."""
+#: On a curved surface the flat solid's triangles become chords of the true surface; they are
+#: refined until a chord's sagitta is at most this fraction of the scene's groove depth, so the
+#: reference's own discretisation error stays far below the method's (tests/test_curved.py
+#: measures both).
+SAGITTA_OF_DEPTH = 0.01
+
+
+def refine_length(scene: Scene) -> float:
+    """Longest edge (groove units) of the mesh handed to the ray tracer."""
+    surface = scene.surface
+    if surface.kind == "plane":
+        return REFINE_LENGTH
+    depth = surface.height_scale * (scene.h_max - scene.h_min or 1e-3)
+    sagitta = SAGITTA_OF_DEPTH * depth
+    chord = math.sqrt(8 * surface.radius * sagitta)  # sagitta = chord^2 / (8 R)
+    world_per_unit = 2 * math.pi * surface.radius / surface.tiles[0]  # the fastest direction, u
+    return min(REFINE_LENGTH, chord / world_per_unit)
+
+
+def grooved_mesh(scene: Scene, refine: float | None = None) -> GroovedMesh:
+    """The grooved solid as a mesh with one material per face (world and groove space), warped
+    onto the surface: vertex ``(x, y, h)`` goes to ``P + k h N`` (``surface.to_world``).
+
+    Edges are split to at most ``refine`` (default ``refine_length(scene)``) so that float32 ray
+    tracing of it is as exact as the float32 rays themselves (see ``REFINE_LENGTH``) and, on a
+    curved surface, so that its chords follow the surface (``SAGITTA_OF_DEPTH``)."""
     t0 = time.perf_counter()
     solid, source_of = _build(scene)
-    mesh = solid.to_mesh64()
+    mesh = solid.refine_to_length(refine or refine_length(scene)).to_mesh64()
     verts = np.asarray(mesh.vert_properties, dtype=np.float64)[:, :3]
     tris = np.asarray(mesh.tri_verts, dtype=np.int64)
     # Vertices split at material seams are listed in merge_from -> merge_to: join them so the

@@ -1,5 +1,6 @@
-"""The scene model as a Mitsuba 3 scene: one face-normal mesh per material, the shading contract's
-BSDF, delta lights and a pinhole sensor at the project's pixel convention.
+"""The scene model as a Mitsuba 3 scene: one mesh per material (face normals on a plane, exact
+shading normals on a curved surface), the shading contract's BSDF, delta lights and a pinhole
+sensor at the project's pixel convention.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import drjit as dr  # noqa: E402  (mitsuba must come after select_variant)
 import mitsuba as mi  # noqa: E402
 
 from reference.csg import GroovedMesh, grooved_mesh  # noqa: E402
+from reference.normals import shading_mesh  # noqa: E402
 from scenes.model import Camera, DirectionalLight, Light, Material, PointLight, Scene  # noqa: E402
 
 _GEOMETRY_CACHE: dict[str, tuple[GroovedMesh, list]] = {}
@@ -80,20 +82,55 @@ def content_key(scene: Scene) -> str:
 
 
 def _mi_mesh(name: str, vertices: np.ndarray, faces: np.ndarray, bsdf, groove: np.ndarray,
-             kind: np.ndarray) -> "mi.Mesh":
+             kind: np.ndarray, normals: np.ndarray | None = None,
+             groove_vertices: np.ndarray | None = None) -> "mi.Mesh":
+    """One Mitsuba mesh of ``faces`` (indices into ``vertices``). Without ``normals`` it has no
+    vertex normals: the shading frame is the face's own, so grooves shade faceted (exact on a
+    plane). With ``normals`` (per vertex, as ``reference.normals.shading_mesh`` makes them: split
+    at creases) the shading frame is the interpolated exact normal of the curved surface.
+    ``groove_vertices``: per vertex groove-space ``(x, y, h)``, kept as the vertex attribute
+    ``vertex_xyh`` (interpolated at a hit: the point of the flat solid the hit stands for)."""
     used, local = np.unique(faces, return_inverse=True)
     props = mi.Properties()
     props["bsdf"] = bsdf
-    # No vertex normals: the shading frame is the face's own, so grooves shade faceted.
-    mesh = mi.Mesh(name, len(used), len(faces), props=props, has_vertex_normals=False, has_vertex_texcoords=False)
+    mesh = mi.Mesh(name, len(used), len(faces), props=props, has_vertex_normals=normals is not None,
+                   has_vertex_texcoords=False)
     params = mi.traverse(mesh)
     params["vertex_positions"] = mi.Float(vertices[used].astype(np.float32).ravel())
     params["faces"] = mi.UInt32(local.reshape(-1).astype(np.uint32))
+    if normals is not None:
+        params["vertex_normals"] = mi.Float(normals[used].astype(np.float32).ravel())
     params.update()
     # Per-face provenance for the geometric AOVs; +1 so that 0 can never mean the slab by accident.
     mesh.add_attribute("face_groove", 1, mi.Float((groove + 1).astype(np.float32)))
     mesh.add_attribute("face_kind", 1, mi.Float(kind.astype(np.float32)))
+    if groove_vertices is not None:
+        mesh.add_attribute("vertex_xyh", 3, mi.Float(groove_vertices[used].astype(np.float32).ravel()))
+        # The face's groove-space edges: the flat face whose warp is the true surface there.
+        tri = groove_vertices[faces]
+        for k, edge in ((1, "face_e1"), (2, "face_e2")):
+            mesh.add_attribute(edge, 3, mi.Float((tri[:, k] - tri[:, 0]).astype(np.float32).ravel()))
     return mesh
+
+
+def shapes_from_mesh(scene: Scene, mesh: GroovedMesh) -> list:
+    """One Mitsuba mesh per material of ``mesh``. On a curved surface each carries exact shading
+    normals (``reference.normals``): its faces are chords whose own normals are off by half a
+    chord's angle; on a plane the face normals are exact and are kept."""
+    shapes = []
+    curved = scene.surface.kind != "plane"
+    for index, name in enumerate(mesh.material_names):
+        bsdf = mi.load_dict(bsdf_dict(scene.materials[name]))
+        mine = mesh.material == index
+        if curved:
+            vertex_of, faces, normals = shading_mesh(scene.surface, mesh.vertices, mesh.groove_vertices,
+                                                     mesh.faces[mine])
+            shapes.append(_mi_mesh(f"{scene.name}.{name}", mesh.vertices[vertex_of], faces, bsdf,
+                                   mesh.groove[mine], mesh.kind[mine], normals, mesh.groove_vertices[vertex_of]))
+        else:
+            shapes.append(_mi_mesh(f"{scene.name}.{name}", mesh.vertices, mesh.faces[mine], bsdf,
+                                   mesh.groove[mine], mesh.kind[mine]))
+    return shapes
 
 
 def mitsuba_shapes(scene: Scene) -> tuple[GroovedMesh, list]:
@@ -101,20 +138,20 @@ def mitsuba_shapes(scene: Scene) -> tuple[GroovedMesh, list]:
     key = content_key(scene)
     if key not in _GEOMETRY_CACHE:
         mesh = grooved_mesh(scene)
-        shapes = []
-        for index, name in enumerate(mesh.material_names):
-            bsdf = mi.load_dict(bsdf_dict(scene.materials[name]))
-            mine = mesh.material == index
-            shapes.append(_mi_mesh(f"{scene.name}.{name}", mesh.vertices, mesh.faces[mine], bsdf,
-                                   mesh.groove[mine], mesh.kind[mine]))
-        _GEOMETRY_CACHE[key] = (mesh, shapes)
+        _GEOMETRY_CACHE[key] = (mesh, shapes_from_mesh(scene, mesh))
     return _GEOMETRY_CACHE[key]
 
 
 def mitsuba_scene(scene: Scene, view: Camera | None = None, light: Light | None = None, spp: int = 1,
-                  jitter: bool = False, seed: int = 0, integrator: str = "direct") -> "mi.Scene":
-    """A Mitsuba scene of the grooved mesh, with the light and sensor when given."""
-    _, shapes = mitsuba_shapes(scene)
+                  jitter: bool = False, seed: int = 0, integrator: str = "direct",
+                  refine: float | None = None) -> "mi.Scene":
+    """A Mitsuba scene of the grooved mesh, with the light and sensor when given. ``refine``: a
+    refine length other than ``reference.csg.refine_length(scene)`` (convergence studies; the
+    mesh is then built afresh and not cached)."""
+    if refine is None:
+        _, shapes = mitsuba_shapes(scene)
+    else:
+        shapes = shapes_from_mesh(scene, grooved_mesh(scene, refine=refine))
     desc: dict = {"type": "scene", "integrator": {"type": integrator}}
     for k, shape in enumerate(shapes):
         desc[f"shape_{k}"] = shape

@@ -29,6 +29,20 @@ def _build_s(scene: Scene) -> float:
     return mitsuba_shapes(scene)[0].build_s
 
 
+#: On a curved surface the mesh's faces are chords, up to the refine length's sagitta (1 % of the
+#: depth, SAGITTA_OF_DEPTH) inside the true surface: on the Figure 10 sphere every base pixel's
+#: hit height was off by 3.4e-5 groove units (median), above the 1e-5 height tolerance, and on the
+#: walls a ray meets a chord ~sagitta * tan(view angle) away from where it meets the true surface
+#: (0.6 % of the depth at any depth, since the sagitta follows the depth: it hid the method's
+#: error, which falls with depth). Each face is the chord of one flat groove-space face, whose
+#: image under ``surface.to_world`` is the true surface there; so the reported ``position`` is
+#: where the ray meets that warped face: Newton's method on ``to_world(X + a e1 + b e2) = o + t d``
+#: from the chord hit (a = b = 0), quadratic, NEWTON_STEPS steps. Which face is hit (visibility,
+#: shadows) is still the chord mesh's, and so are radiance and lit state; the normal AOV is the
+#: exact shading normal (reference.normals). On a plane the mesh is exact and si.p is reported.
+EXACT_POSITION = True
+NEWTON_STEPS = 3
+
 #: Shadow rays start this far off the surface along its normal, in groove units (times the
 #: surface's height scale in world units): the contract the shader shares (docs/shading.md).
 #: Mitsuba's own spawn_ray offsets by RayEpsilon * (1 + |p|), about 9e-5 scene units: 3 % of a
@@ -43,10 +57,44 @@ def _shadow_origin(si, height_scale: float):
     return si.p + si.n * offset
 
 
-def trace(mscene, origins: np.ndarray, directions: np.ndarray, light: Light, height_scale: float = 1.0) -> dict[str, np.ndarray]:
+def exact_hits(surface, origins, directions, t, xyh, e1, e2, steps: int | None = None) -> np.ndarray:
+    """(N, 3) world points where rays ``origins + t directions`` meet the warped flat faces
+    ``to_world(xyh + a e1 + b e2)``, by Newton's method from ``a = b = 0`` and the chord's ``t``
+    (``xyh``: the chord hit's groove-space point). A step whose 3x3 system is singular, or that
+    does not come closer, keeps the point it started from."""
+    from reference.normals import surface_jacobian
+
+    n = len(t)
+    ab = np.zeros((n, 2))
+    t = np.asarray(t, dtype=np.float64).copy()
+    d = np.broadcast_to(directions, (n, 3))
+    o = np.broadcast_to(origins, (n, 3))
+
+    def residual(ab, t):
+        x = xyh + ab[:, :1] * e1 + ab[:, 1:] * e2
+        return x, surface.to_world(x) - (o + t[:, None] * d)
+
+    x, f = residual(ab, t)
+    for _ in range(NEWTON_STEPS if steps is None else steps):
+        jac = surface_jacobian(surface, x)
+        m = np.stack([np.einsum("nij,nj->ni", jac, e1), np.einsum("nij,nj->ni", jac, e2), -d], axis=-1)
+        ok = np.abs(np.linalg.det(m)) > 1e-300
+        step = np.zeros((n, 3))
+        step[ok] = np.linalg.solve(m[ok], -f[ok][..., None])[..., 0]
+        ab_new, t_new = ab + step[:, :2], t + step[:, 2]
+        x_new, f_new = residual(ab_new, t_new)
+        better = ok & (np.linalg.norm(f_new, axis=1) <= np.linalg.norm(f, axis=1))
+        ab[better], t[better], x[better], f[better] = ab_new[better], t_new[better], x_new[better], f_new[better]
+    return surface.to_world(x)
+
+
+def trace(mscene, origins: np.ndarray, directions: np.ndarray, light: Light, height_scale: float = 1.0,
+          surface=None) -> dict[str, np.ndarray]:
     """Shade rays (N, 3) world space under a delta light: radiance and AOVs per ray (numpy).
 
-    ``height_scale``: world length of a groove unit (the shadow rays' offset is given in those)."""
+    ``height_scale``: world length of a groove unit (the shadow rays' offset is given in those).
+    ``surface``: given and curved, ``position`` is the point of the true grooved surface the mesh
+    hit stands for (see ``EXACT_POSITION``), not the chord's."""
     n = len(directions)
     o = np.broadcast_to(np.asarray(origins, dtype=np.float64), (n, 3))
     ray = mi.Ray3f(_vec(o, mi.Point3f), _vec(directions))
@@ -66,28 +114,45 @@ def trace(mscene, origins: np.ndarray, directions: np.ndarray, light: Light, hei
         incident = mi.Color3f(*[float(x) for x in light.irradiance])
     else:
         raise TypeError(f"unknown light type {type(light).__name__}")
-    lit = valid & (dr.dot(si.n, wo) > 0) & ~mscene.ray_test(shadow_ray, valid)
+    # The shading normal: on a plane (no vertex normals) Mitsuba sets it to the face normal; on a
+    # curved surface it is the exact normal of the grooved surface (reference.normals), the one
+    # the BSDF shades with (si.to_local is the shading frame) and the one the AOV reports. The
+    # shadow ray still leaves along the geometric normal: that is what keeps it off the face.
+    sh_n = si.sh_frame.n
+    lit = valid & (dr.dot(sh_n, wo) > 0) & ~mscene.ray_test(shadow_ray, valid)
     bsdf = si.bsdf(ray)
     value = bsdf.eval(mi.BSDFContext(), si, si.to_local(wo), lit)
     radiance = dr.select(lit, value * incident, 0.0)
     hit = np.asarray(valid, dtype=bool)
     groove = np.asarray(si.shape.eval_attribute_1("face_groove", si, valid), dtype=np.float64)
     groove = np.where(hit, np.rint(groove).astype(np.int32) - 1, -1)
-    position = np.where(hit[:, None], _np3(si.p), np.nan)
-    normal = _np3(si.n)
+    if EXACT_POSITION and surface is not None and surface.kind != "plane":
+        xyh = _np3(si.shape.eval_attribute_3("vertex_xyh", si, valid))
+        edges = [_np3(si.shape.eval_attribute_3(name, si, valid)) for name in ("face_e1", "face_e2")]
+        t_hit = np.where(hit, np.asarray(si.t, dtype=np.float64), 0.0)
+        exact = exact_hits(surface, o, np.asarray(directions, dtype=np.float64), t_hit, np.where(hit[:, None], xyh, 0.0),
+                           *(np.where(hit[:, None], e, 0.0) for e in edges))
+        position = np.where(hit[:, None], exact, np.nan)
+    else:
+        position = np.where(hit[:, None], _np3(si.p), np.nan)
+    normal = _np3(sh_n)
     # Renormalised in double: float32 components put arccos-based angle checks off by ~0.02 deg.
     normal = np.where(hit[:, None], normal / np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-30), 0.0)
     return {"radiance": _np3(radiance), "hit": hit, "position": position, "normal": normal,
             "lit": np.asarray(lit, dtype=bool), "groove": groove, "t": np.where(hit, np.asarray(si.t, dtype=np.float64), np.inf)}
 
 
-def render_center(scene: Scene, view: Camera, light: Light) -> Frame:
-    """One ray per exact pixel centre (``scenes.camera.pixel_rays``), radiance plus AOVs."""
-    mscene = mitsuba_scene(scene)
+def render_center(scene: Scene, view: Camera, light: Light, refine: float | None = None) -> Frame:
+    """One ray per exact pixel centre (``scenes.camera.pixel_rays``), radiance plus AOVs.
+
+    ``refine``: the reference mesh's refine length, when not ``reference.csg.refine_length``
+    (convergence studies: the mesh is built afresh, uncached)."""
+    mscene = mitsuba_scene(scene, refine=refine)
     t0 = time.perf_counter()
     origin, dirs = pixel_rays(view)
     h, w = dirs.shape[:2]
-    out = trace(mscene, origin, dirs.reshape(-1, 3), light, height_scale=scene.surface.height_scale)
+    out = trace(mscene, origin, dirs.reshape(-1, 3), light, height_scale=scene.surface.height_scale,
+                surface=scene.surface)
     render_s = time.perf_counter() - t0
     return Frame(
         radiance=out["radiance"].reshape(h, w, 3).astype(np.float32),
@@ -97,8 +162,9 @@ def render_center(scene: Scene, view: Camera, light: Light) -> Frame:
         normal=out["normal"].reshape(h, w, 3),
         lit=out["lit"].reshape(h, w),
         groove=out["groove"].reshape(h, w),
-        timings={"render_s": render_s, "build_s": _build_s(scene)},
-        info={**versions(), "mode": "center", "method": "own rays"},
+        timings={"render_s": render_s, **({"build_s": _build_s(scene)} if refine is None else {})},
+        info={**versions(), "mode": "center", "method": "own rays",
+              **({"refine": repr(float(refine))} if refine is not None else {})},
     )
 
 

@@ -18,6 +18,11 @@ def atomic_path(path, suffix: str = ""):
         raise ValueError(f"path: folder {str(folder)!r} does not exist")
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=f"{suffix}.tmp", dir=folder)
     os.close(fd)
+    # mkstemp makes the file private (0600); what replaces a report must be readable like any
+    # file the user writes.
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)
     try:
         yield Path(tmp)
         os.replace(tmp, target)

@@ -17,11 +17,12 @@ from ._atomic import atomic_open
 _FIGURES = (
     ("realtime_png", "real-time"),
     ("reference_png", "reference"),
-    ("error_png", "error map"),
+    ("diff_png", "diff (x16)"),
     ("flip_png", "FLIP map"),
+    ("error_png", "error map"),
     ("mismatch_png", "geometric mismatch"),
 )
-_OPTIONAL_FIGURES = {"mismatch_png"}
+_OPTIONAL_FIGURES = {"mismatch_png", "diff_png"}
 
 _CSS = """
 body{font:14px/1.4 system-ui,-apple-system,"Segoe UI",sans-serif;margin:0 1.5em 2em;color:#222;background:#fafafa}
@@ -46,6 +47,14 @@ table.nums{border-collapse:collapse;margin:.6em 0;font-size:.9em}
 table.nums th,table.nums td{border:1px solid #e0e0e0;padding:.15em .6em;text-align:right}
 table.nums th{background:#f3f3f3;font-weight:600}
 .hidden{display:none}
+table.base{border-collapse:collapse;margin:.6em 0;font-size:.9em}
+table.base th,table.base td{border:1px solid #e0e0e0;padding:.15em .6em;text-align:right}
+table.base th{background:#f3f3f3}
+table.base td.tol{text-align:left;color:#555}
+table.base tr.regressed td{background:#fdecea;color:#b71c1c;font-weight:600}
+.baseline-missing{background:#fdecea;border:1px solid #c62828;padding:.3em .6em;border-radius:3px}
+.accept{margin:.4em 0}.accept code{background:#fff8e1}
+.notes{color:#8d6e00}
 .muted{color:#777}
 """
 
@@ -53,6 +62,15 @@ _JS = """
 (function(){
   var box=document.getElementById('filter'), only=document.getElementById('failedonly');
   var recs=document.querySelectorAll('.rec'), count=document.getElementById('shown');
+  // A link can carry the filter: index.html#filter=v_groove%20grazing&failed
+  var params=new URLSearchParams(location.hash.replace(/^#/,'') || location.search.replace(/^\\?/,''));
+  if(params.has('filter')) box.value=params.get('filter');
+  if(params.has('failed')) only.checked=true;
+  function remember(){
+    var p=new URLSearchParams(); if(box.value) p.set('filter',box.value); if(only.checked) p.set('failed','');
+    try{ history.replaceState(null,'',p.toString()?'#'+p.toString():location.pathname+location.search); }catch(e){}
+  }
+  box.addEventListener('input',remember); only.addEventListener('change',remember);
   function apply(){
     var terms=box.value.toLowerCase().split(/\\s+/).filter(Boolean), n=0;
     recs.forEach(function(r){
@@ -61,6 +79,7 @@ _JS = """
       r.classList.toggle('hidden',!ok); if(ok) n++;
     });
     count.textContent=n;
+    document.body.setAttribute('data-filter-applied', box.value+'|'+only.checked);
   }
   box.addEventListener('input',apply); only.addEventListener('change',apply); apply();
 })();
@@ -101,7 +120,7 @@ def _figure(path, caption: str) -> str:
     if not path:
         return f'<figure><div class="missing">no image</div><figcaption>{_e(caption)}</figcaption></figure>'
     src = _e(quote(str(path).replace("\\", "/"), safe="/._-~"))
-    return (f'<figure><a href="{src}"><img src="{src}" alt="{_e(caption)}" loading="lazy"></a>'
+    return (f'<figure><a href="{src}"><img src="{src}" alt="{_e(caption)}"></a>'
             f"<figcaption>{_e(caption)}</figcaption></figure>")
 
 
@@ -128,10 +147,46 @@ def _numbers(rec: dict) -> str:
     return f'<table class="nums"><tr>{head}</tr><tr>{row}</tr></table>'
 
 
+def _baseline(rec: dict) -> str:
+    """Each figure beside its baseline and tolerance (regressions highlighted), and the command
+    that accepts this run's figures as the new baseline."""
+    info = rec.get("baseline")
+    if not info:
+        return ""
+    parts = []
+    status = info.get("status")
+    if status == "updating":
+        return f'<div class="muted">baseline {_e(info.get("key"))}: being written by this run to {_e(info.get("file"))}</div>'
+    if status in ("missing", "invalid", "incomparable"):
+        msgs = [m for m in rec.get("regressions") or [] if not m.startswith("if the change")]
+        parts.append('<div class="baseline-missing">' + "<br>".join(_e(m) for m in msgs) + "</div>")
+    figures = info.get("figures") or {}
+    if figures:
+        rows = ["<tr><th>figure</th><th>this run</th><th>baseline</th><th>tolerance</th><th></th></tr>"]
+        for name, f in figures.items():
+            cls = ' class="regressed"' if f.get("regressed") else ""
+            mark = "REGRESSED" if f.get("regressed") else "ok"
+            rows.append(f'<tr{cls} data-figure="{_e(name)}"><th>{_e(name)}</th><td>{_e(_fmt(f.get("value"), ".6g"))}</td>'
+                        f'<td>{_e(_fmt(f.get("baseline"), ".6g"))}</td><td class="tol">{_e(f.get("tolerance"))}</td>'
+                        f"<td>{mark}</td></tr>")
+        parts.append(f'<table class="base" title="against {_e(info.get("file"))} entry {_e(info.get("key"))}">'
+                     + "".join(rows) + "</table>")
+    if info.get("notes"):
+        parts.append('<div class="notes">' + "<br>".join(_e(n) for n in info["notes"]) + "</div>")
+    accept = info.get("accept") or []
+    if accept and (rec.get("regressions") or status != "compared"):
+        parts.append('<div class="accept">accept this run as the baseline: '
+                     + " or ".join(f"<code>{_e(c)}</code>" for c in accept) + "</div>")
+    elif accept:
+        parts.append(f'<div class="muted">baseline {_e(info.get("file"))} [{_e(info.get("key"))}]; '
+                     f'to accept a change: <code>{_e(accept[-1])}</code></div>')
+    return "\n".join(parts)
+
+
 def _record(rec: dict, idx: int) -> str:
     st = _status(rec)
     name = " / ".join(_e(rec.get(k, "?")) for k in ("scene", "view", "light"))
-    key = " ".join(str(rec.get(k, "")) for k in ("scene", "view", "light")).lower()
+    key = " ".join(str(rec.get(k, "")) for k in ("scene", "view", "light", "mode")).lower()
     badge = {"fail": "FAILED", "pass": "passed", "unjudged": "not judged"}[st]
     parts = [f'<section class="rec {st}" id="rec-{idx}" data-key="{_e(key)}">',
              f'<h2>{name} <span class="muted">&middot; {_e(rec.get("mode", ""))}</span>'
@@ -148,6 +203,7 @@ def _record(rec: dict, idx: int) -> str:
             cap = f"{cap} (0 .. {_fmt(rec.get('error_scale'))})"
         figs.append(_figure(images.get(k), cap))
     parts.append('<div class="figs">' + "".join(figs) + "</div>")
+    parts.append(_baseline(rec))
     parts.append(_numbers(rec))
     meta = []
     if rec.get("width") is not None:
@@ -178,8 +234,9 @@ def _distinct(records, key) -> list[str]:
     return seen
 
 
-def write_html_report(records: list[dict], out_dir, title, command=None) -> Path:
-    """Write ``out_dir/index.html`` (atomically; ``out_dir`` is created) and return its path."""
+def write_html_report(records: list[dict], out_dir, title, command=None, tests: dict | None = None) -> Path:
+    """Write ``out_dir/index.html`` (atomically; ``out_dir`` is created) and return its path.
+    ``tests``: the run's test outcome counts (e.g. {"passed": 70, "failed": 2}), if known."""
     if records is None or not isinstance(records, (list, tuple)):
         raise ValueError(f"records: expected a list of dicts, got {type(records).__name__}")
     for i, r in enumerate(records):
@@ -198,6 +255,11 @@ def write_html_report(records: list[dict], out_dir, title, command=None) -> Path
         ("Mitsuba variant", ", ".join(_e(s) for s in _distinct(records, "mitsuba_variant")) or "-"),
         ("generated", _e(now)),
     ]
+    n_regressed = sum(bool(r.get("regressions")) for r in records if _status(r) == "fail")
+    if n_regressed:
+        summary[0] = (summary[0][0], summary[0][1] + f" ({n_regressed} against their baselines)")
+    if tests:
+        summary.insert(0, ("tests", ", ".join(f"{_e(n)} {_e(k)}" for k, n in tests.items() if n)))
     if command:
         summary.insert(0, ("command", f"<code>{_e(command)}</code>"))
     rows = "".join(f"<tr><th>{_e(k)}</th><td>{v}</td></tr>" for k, v in summary)

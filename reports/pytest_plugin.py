@@ -2,8 +2,17 @@
 
 Records, never printed lines, are the report's source. Each process (xdist workers included)
 appends its records to its own JSON-lines file under ``REPORT_DIR/.records``; the controlling
-process merges them at the end into ``results.json`` and ``index.html`` (both written
-atomically) and prints them as a table.
+process merges them at the end into ``results.json``, ``index.html`` and ``summary.md`` (all
+written atomically) and prints them as a table.
+
+A run writes its images into a folder of its own, ``REPORT_DIR/run-<id>/``, and removes the
+folders of earlier runs only after its own ``index.html`` has replaced theirs: an interrupted
+run leaves the earlier report whole, images included.
+
+Baselines (``groovebench.baselines``): ``--update-baselines`` makes this run's figures the new
+baselines (written at the end of the run, not at all if the run is interrupted); otherwise the
+tests judge their records against them. ``--baseline-dir`` chooses the folder (default
+``baselines/`` at the repository root).
 
 Enabled by ``-p reports.pytest_plugin`` (pyproject.toml's addopts); ``--report-dir``
 chooses the folder (default ``test-report``).
@@ -13,16 +22,26 @@ from __future__ import annotations
 
 import json
 import os
+import shlex
 import shutil
+import time
 from pathlib import Path
 
 import pytest
 
 _RECORDS = ".records"
+_RUN_ENV = "GROOVEBENCH_REPORT_RUN"
+_RUN_PREFIX = "run-"
+_STATE = {"interrupted": False}
 
 
 def pytest_addoption(parser):
     parser.addoption("--report-dir", default="test-report", help="where result records, images and the HTML report go")
+    group = parser.getgroup("groovebench baselines")
+    group.addoption("--update-baselines", action="store_true", default=False,
+                    help="write this run's figures as the new baselines instead of judging against them")
+    group.addoption("--baseline-dir", default=None,
+                    help="folder of the baselines (default: baselines/ at the repository root)")
 
 
 def _is_worker(config) -> bool:
@@ -33,17 +52,117 @@ def report_dir_of(config) -> Path:
     return Path(config.getoption("--report-dir")).resolve()
 
 
+def baseline_dir_of(config) -> Path:
+    from groovebench.baselines import DEFAULT_DIR
+
+    given = config.getoption("--baseline-dir")
+    return Path(given).resolve() if given else DEFAULT_DIR
+
+
+def _run_name() -> str:
+    # Set by the controlling process before xdist starts its workers, which inherit it.
+    return os.environ[_RUN_ENV]
+
+
 def pytest_configure(config):
+    config.addinivalue_line("markers", "cpu_lock_free: the test does not hold the CPU lock (it waits on a subprocess that times frames)")
     if not _is_worker(config):
+        os.environ[_RUN_ENV] = f"{_RUN_PREFIX}{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}"
+        _STATE["interrupted"] = False
         records = report_dir_of(config) / _RECORDS
         shutil.rmtree(records, ignore_errors=True)
         records.mkdir(parents=True, exist_ok=True)
+        config._groovebench_outcomes = {}
+
+
+def pytest_keyboard_interrupt(excinfo):
+    # Ctrl-C or a signal: the run is incomplete, so nothing of it may replace the earlier report
+    # or the baselines. (xdist's maxfail stop arrives here as its "Interrupted" and is a normal end.)
+    if type(excinfo.value).__name__ != "Interrupted":
+        _STATE["interrupted"] = True
+
+
+def _interrupted() -> bool:
+    return _STATE["interrupted"]
+
+
+class _Outcomes:
+    """Per test: 'passed', 'failed', 'skipped' or 'error' (setup/teardown failures); registered
+    in the controlling process, where xdist forwards every worker's reports."""
+
+    def __init__(self):
+        self.by_test: dict[str, str] = {}
+        self.longrepr: dict[str, str] = {}
+
+    def pytest_runtest_logreport(self, report):
+        if report.when == "call" or (report.when == "setup" and not report.passed):
+            outcome = report.outcome if report.when == "call" else ("skipped" if report.skipped else "error")
+            self.by_test[report.nodeid] = outcome
+            if report.failed:
+                self.longrepr[report.nodeid] = str(report.longrepr)[-2000:]
+        elif report.when == "teardown" and report.failed:
+            self.by_test[report.nodeid] = "error"
+
+    def counts(self) -> dict[str, int]:
+        out = {"passed": 0, "failed": 0, "error": 0, "skipped": 0}
+        for outcome in self.by_test.values():
+            out[outcome] = out.get(outcome, 0) + 1
+        return out
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_sessionstart(session):
+    if not _is_worker(session.config):
+        session.config._groovebench_tests = _Outcomes()
+        session.config.pluginmanager.register(session.config._groovebench_tests, "groovebench-outcomes")
+
+
+@pytest.fixture(autouse=True)
+def _cpu_lock_shared(request):
+    """Every test holds the machine-wide CPU lock shared, so frame timing (which takes it
+    exclusively) never runs beside another test's work. A test that waits on a Groovebench
+    subprocess is marked ``cpu_lock_free``: holding the lock, it would block that process's timing."""
+    if request.node.get_closest_marker("cpu_lock_free"):
+        yield
+        return
+    from groovebench import cpu_lock
+
+    with cpu_lock.shared():
+        yield
 
 
 @pytest.fixture(scope="session")
 def report_dir(pytestconfig) -> Path:
-    """The folder where tests write their images; the HTML report links them from there."""
-    return report_dir_of(pytestconfig)
+    """The folder where tests write their images (this run's own); the report links them."""
+    folder = report_dir_of(pytestconfig) / _run_name()
+    folder.mkdir(parents=True, exist_ok=True)
+    return folder
+
+
+class Baselines:
+    """What the tests judge their records against (or, with ``--update-baselines``, collect)."""
+
+    def __init__(self, folder: Path, update: bool):
+        self.dir, self.update = folder, update
+
+    def judge(self, scene, record: dict, nodeid: str, remeasure=None) -> list[str]:
+        """Failure messages of ``record`` against its baseline (none while updating).
+        ``remeasure()`` times the frames again (``groovebench.baselines.judge``)."""
+        from groovebench import baselines
+
+        if self.update:
+            if remeasure is not None:  # as `groovebench baselines update` does
+                baselines.settle_timing(record, remeasure)
+            record["baseline"] = {"status": "updating", "key": baselines.entry_key(record),
+                                  "file": str(baselines.paths(self.dir, scene.name)[0])}
+            record["regressions"] = []
+            return []
+        return baselines.judge(scene, record, self.dir, nodeid, remeasure)
+
+
+@pytest.fixture(scope="session")
+def baselines(pytestconfig) -> Baselines:
+    return Baselines(baseline_dir_of(pytestconfig), pytestconfig.getoption("--update-baselines"))
 
 
 @pytest.fixture
@@ -51,9 +170,12 @@ def record_result(pytestconfig, request):
     """Call with a result record (a dict); it lands in the run's report, tagged with the test."""
     worker = pytestconfig.workerinput["workerid"] if _is_worker(pytestconfig) else "main"
     path = report_dir_of(pytestconfig) / _RECORDS / f"{worker}-{os.getpid()}.jsonl"
+    run = _run_name()
 
     def record(entry: dict) -> None:
-        entry = {**entry, "test": request.node.nodeid}
+        # image paths are relative to the run's folder; the report sits one level up
+        images = {k: f"{run}/{v}" for k, v in (entry.get("images") or {}).items()}
+        entry = {**entry, "images": images, "test": request.node.nodeid}
         with open(path, "a") as f:
             f.write(json.dumps(entry, default=_jsonable) + "\n")
 
@@ -77,6 +199,22 @@ def _collect(config) -> list[dict]:
     return sorted(records, key=lambda r: (r.get("scene", ""), r.get("view", ""), r.get("light", ""), r.get("mode", "")))
 
 
+def _update_baselines(config, records: list[dict], command: str) -> list[str]:
+    from groovebench import baselines
+    from scenes.loader import load_scene
+
+    by_scene: dict[str, list[dict]] = {}
+    for r in records:
+        if (r.get("baseline") or {}).get("status") == "updating":
+            by_scene.setdefault(r["scene"], []).append(r)
+    written = []
+    for name, recs in sorted(by_scene.items()):
+        scene = load_scene(recs[0]["scene_file"])
+        path = baselines.update_scene(baseline_dir_of(config), scene, recs, command)
+        written.append(f"{path} ({len(recs)} entries from this run)")
+    return written
+
+
 @pytest.hookimpl(trylast=True)
 def pytest_sessionfinish(session, exitstatus):
     config = session.config
@@ -84,17 +222,43 @@ def pytest_sessionfinish(session, exitstatus):
         return
     records = _collect(config)
     config._groovebench_records = records
-    if not records:
+    outcomes = getattr(config, "_groovebench_tests", None)
+    command = "pytest " + " ".join(shlex.quote(a) for a in config.invocation_params.args)
+    if config.getoption("--update-baselines"):
+        if _interrupted():
+            config._groovebench_baselines = ["none written: the run was interrupted"]
+        else:
+            config._groovebench_baselines = _update_baselines(config, records, command)
+    if not records or _interrupted():
+        config._groovebench_report_kept = bool(records)
         return
     from reports.html import write_html_report
     from reports.results import write_json
+    from reports.table import write_markdown_summary
 
     out = report_dir_of(config)
+    tests = outcomes.counts() if outcomes else None
+    failed_tests = dict(outcomes.longrepr) if outcomes else {}
     write_json(out / "results.json", records)
-    write_html_report(records, out, title="Groovebench test report", command="pytest " + " ".join(config.invocation_params.args))
+    write_html_report(records, out, title="Groovebench test report", command=command, tests=tests)
+    write_markdown_summary(out / "summary.md", records, title="Groovebench test report", command=command,
+                           tests=tests, failed_tests=failed_tests)
+    # The new report is in place: earlier runs' images are no longer linked from anywhere.
+    current = _run_name()
+    for old in out.glob(f"{_RUN_PREFIX}*"):
+        if old.is_dir() and old.name != current:
+            shutil.rmtree(old, ignore_errors=True)
 
 
 def pytest_terminal_summary(terminalreporter, config):
+    written = getattr(config, "_groovebench_baselines", None)
+    if written is not None:
+        terminalreporter.section("groovebench baselines")
+        for line in written or ["none written: no test produced a record"]:
+            terminalreporter.write_line(f"wrote {line}" if not line.startswith("none") else line)
+    if getattr(config, "_groovebench_report_kept", False):
+        terminalreporter.write_line("groovebench: run interrupted; the earlier report was left as it was")
+        return
     records = getattr(config, "_groovebench_records", None)
     if not records:
         return
@@ -103,3 +267,4 @@ def pytest_terminal_summary(terminalreporter, config):
     terminalreporter.section("groovebench results")
     terminalreporter.write_line(format_table(records))
     terminalreporter.write_line(f"report: {report_dir_of(config) / 'index.html'}")
+    terminalreporter.write_line(f"summary: {report_dir_of(config) / 'summary.md'}")

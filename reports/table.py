@@ -85,3 +85,73 @@ def markdown_table(records) -> str:
            "|" + "|".join("---:" if h in _NUMERIC else "---" for h in heads) + "|"]
     out += ["| " + " | ".join(cell(c) for c in r) + " |" for r in rows]
     return "\n".join(out)
+
+
+def _fig(v) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float) and math.isinf(v):
+        return "inf" if v > 0 else "-inf"
+    return f"{v:.6g}" if isinstance(v, (int, float)) else str(v)
+
+
+def _code(s: str) -> str:
+    return "`" + str(s).replace("`", "'") + "`"
+
+
+def markdown_summary(records, title: str = "Groovebench", command: str | None = None,
+                     tests: dict | None = None, failed_tests: dict | None = None) -> str:
+    """A CI job summary: the verdict and counts, then each failure with its figures against
+    their baselines and the command that accepts it, then the table of every record."""
+    rows = _rows(records)  # validates
+    del rows
+    failed = [r for r in records if r.get("passed") is False]
+    n_regressed = sum(bool(r.get("regressions")) for r in failed)
+    verdict_failed = bool(failed) or bool(tests and (tests.get("failed") or tests.get("error")))
+    out = [f"# {title}", ""]
+    counts = []
+    if tests:
+        counts.append("tests: " + ", ".join(f"{n} {k}" for k, n in tests.items() if n))
+    counts.append(f"records: {len(records)}, {sum(r.get('passed') is True for r in records)} passed, "
+                  f"{len(failed)} failed ({n_regressed} against their baselines)")
+    out.append(f"**{'FAILED' if verdict_failed else 'passed'}** · " + " · ".join(counts))
+    if command:
+        out += ["", f"command: {_code(command)}"]
+    if failed:
+        out += ["", "## Failures", ""]
+    for r in failed:
+        out += [f"### {r.get('scene')} · {r.get('view')} · {r.get('light')} · {r.get('mode')}", ""]
+        if r.get("test"):
+            out += [f"test: {_code(r['test'])}", ""]
+        out += [f"- {m}" for m in r.get("failures") or []]
+        figures = (r.get("baseline") or {}).get("figures") or {}
+        if figures:
+            out += ["", "| figure | value | baseline | tolerance | |", "|---|---:|---:|---|---|"]
+            for name, f in figures.items():
+                mark = "**regressed**" if f.get("regressed") else "ok"
+                out.append(f"| {name} | {_fig(f.get('value'))} | {_fig(f.get('baseline'))} | "
+                           f"{str(f.get('tolerance', '')).replace('|', '/')} | {mark} |")
+        notes = (r.get("baseline") or {}).get("notes") or []
+        if notes:
+            out += [""] + [f"note: {n}" for n in notes]
+        accept = (r.get("baseline") or {}).get("accept") or []
+        if accept and r.get("regressions"):
+            out += ["", "accept the change if it is intended: " + " or ".join(_code(c) for c in accept)]
+        out.append("")
+    recorded = {r.get("test") for r in records}
+    others = sorted(t for t in (failed_tests or {}) if t not in recorded)
+    if others:
+        out += ["## Failed tests without a record", ""] + [f"- {_code(t)}" for t in others] + [""]
+    out += ["", "<details><summary>all records</summary>", "", markdown_table(records), "", "</details>", ""]
+    return "\n".join(out)
+
+
+def write_markdown_summary(path, records, **kwargs):
+    """``markdown_summary`` written atomically to ``path``."""
+    from pathlib import Path
+
+    from ._atomic import atomic_open
+
+    with atomic_open(Path(path), "w") as fp:
+        fp.write(markdown_summary(records, **kwargs))
+    return Path(path)

@@ -98,7 +98,13 @@ class Sphere(_Parametric):
         uvh = self.to_groove(points)
         return uvh[..., :2] / np.asarray(self.tiles, dtype=np.float64), hit
 
-    def tessellate(self, detail=(256, 128)):
+    #: 512 x 256: the rasterised base point lies on a chord up to R (2 pi / 512)^2 / 8 inside the
+    #: sphere. On the Figure 10 sphere (R 0.1, k = pi R) at 256 x 128 that was 2.9e-5 groove units
+    #: (median over base pixels), above the 1e-5 height tolerance: height agreement 3.9 %; at
+    #: 512 x 256 82.8 %, at 1024 x 512 96.8 %. Frame time on llvmpipe (2 cores, 160 x 120):
+    #: 22 -> 49 -> 95 ms (the plain shader 8 -> 29 -> 84 ms: vertex work). 512 x 256 takes most of
+    #: the gain for 2x, not 4x, the llvmpipe frame; on a GPU 262k triangles cost nothing.
+    def tessellate(self, detail=(512, 256)):
         return super().tessellate(detail)
 
 
@@ -147,5 +153,7 @@ class Cylinder(_Parametric):
         uvh = self.to_groove(points)
         return uvh[..., :2] / np.asarray(self.tiles, dtype=np.float64), hit
 
-    def tessellate(self, detail=(256, 16)):
+    #: Around the axis as the sphere's u (its chords' sagitta R (2 pi / n)^2 / 8); along it the
+    #: cylinder is straight, so few rows are exact.
+    def tessellate(self, detail=(512, 16)):
         return super().tessellate(detail)

@@ -51,3 +51,53 @@ DEFAULTS: dict[str, Tolerance] = {
         "by far more",
     ),
 }
+
+# Regression tolerances: how much a figure may worsen against its committed baseline
+# (groovebench/baselines.py) before the test fails. They judge change, not absolute quality: the
+# bounds above do that. A scene file overrides them like any other key.
+DEFAULTS.update({
+    "regression_rel_rmse_factor": Tolerance(
+        1.25,
+        "rel_rmse may grow by 25 % over its baseline: the same code on the same renderer reproduces "
+        "it to float precision, and a shader change that moves edges by a pixel adds far more",
+    ),
+    "regression_rel_rmse_floor": Tolerance(
+        1e-4,
+        "plus 1e-4 in absolute terms: grooved baselines are float32 noise (1e-7 to 1e-5), which "
+        "another GL driver's rounding may multiply without anything being wrong",
+    ),
+    "regression_flip_factor": Tolerance(
+        1.25,
+        "the mean FLIP error may grow by 25 % over its baseline (as rel_rmse)",
+    ),
+    "regression_flip_floor": Tolerance(
+        1e-3,
+        "plus 1e-3 in absolute terms: FLIP means below 1e-3 are a handful of edge pixels",
+    ),
+    "regression_psnr_drop_db": Tolerance(
+        3.0,
+        "PSNR may fall by 3 dB below its baseline (the error's energy doubling)",
+    ),
+    "regression_psnr_noise_db": Tolerance(
+        60.0,
+        "... but a PSNR that stays above 60 dB is not judged: baselines of 110-145 dB are float32 "
+        "noise, and falling from 140 to 100 dB means nothing visible",
+    ),
+    "regression_ssim_drop": Tolerance(
+        2e-3,
+        "SSIM may fall by 0.002 below its baseline: the catalogue's baselines are 0.9999 to 1, and a "
+        "misplaced facet over a groove's width costs about 0.01",
+    ),
+    "regression_agreement_pixels": Tolerance(
+        3,
+        "facet, groove, height and shadow agreement may each lose at most 3 pixels' worth against "
+        "the baseline: float32 ray parameters on facet edges decide a handful of pixels differently "
+        "on another GL driver, while a shader change that misplaces a face moves tens to hundreds",
+    ),
+    "regression_overhead_factor": Tolerance(
+        1.5,
+        "the groove shader's frame time over the plain shader's (both timed in the same run, so a "
+        "slower machine scales both) may grow to 1.5x its baseline: on llvmpipe the ratio varies by "
+        "about 20 % between runs, and a shader twice as slow fails",
+    ),
+})

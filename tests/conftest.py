@@ -21,9 +21,7 @@ def catalogue_scene(name: str):
 def gl_context():
     from realtime.gl import create_context
 
-    ctx = create_context()
-    yield ctx
-    ctx.release()
+    return create_context()  # the process's one context (realtime.gl): never released
 
 
 @pytest.fixture

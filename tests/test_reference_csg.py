@@ -23,22 +23,35 @@ def scene_and_mesh(name: str):
     return scene, grooved_mesh(scene)
 
 
-def vertical_heights(mesh, uv: np.ndarray) -> np.ndarray:
-    """Topmost mesh height above each ``uv`` (groove space), exact in double precision."""
+def vertical_heights(mesh, uv: np.ndarray, bins: int = 32) -> np.ndarray:
+    """Topmost mesh height above each ``uv`` (groove space), exact in double precision.
+
+    Triangles are binned by their uv bounding boxes so that each point meets only its bin's."""
     tri = mesh.groove_vertices[mesh.faces]
     a, b, c = tri[:, 0, :2], tri[:, 1, :2], tri[:, 2, :2]
     area = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (c[:, 0] - a[:, 0]) * (b[:, 1] - a[:, 1])
     keep = np.abs(area) > 1e-18  # vertical faces have no projected area
     a, b, c, area, hz = a[keep], b[keep], c[keep], area[keep], tri[keep, :, 2]
-    p = uv[:, None, :]
+    lo = np.minimum(np.minimum(a, b), c)
+    hi = np.maximum(np.maximum(a, b), c)
+    cell_lo = np.clip(np.floor(lo * bins - 1e-9).astype(int), 0, bins - 1)
+    cell_hi = np.clip(np.floor(hi * bins + 1e-9).astype(int), 0, bins - 1)
+    point_cell = np.clip(np.floor(uv * bins).astype(int), 0, bins - 1)
+    out = np.full(len(uv), -np.inf)
+    for i, j in {tuple(x) for x in point_cell}:
+        mine = np.flatnonzero((point_cell[:, 0] == i) & (point_cell[:, 1] == j))
+        t = np.flatnonzero((cell_lo[:, 0] <= i) & (cell_hi[:, 0] >= i) & (cell_lo[:, 1] <= j) & (cell_hi[:, 1] >= j))
+        p = uv[mine][:, None, :]
+        ta, tb, tc = a[t], b[t], c[t]
 
-    def cross(o, q):
-        return (q[..., 0] - o[..., 0]) * (p[..., 1] - o[..., 1]) - (q[..., 1] - o[..., 1]) * (p[..., 0] - o[..., 0])
+        def cross(o, q):
+            return (q[..., 0] - o[..., 0]) * (p[..., 1] - o[..., 1]) - (q[..., 1] - o[..., 1]) * (p[..., 0] - o[..., 0])
 
-    w0, w1, w2 = cross(b, c) / area, cross(c, a) / area, cross(a, b) / area
-    inside = (w0 >= -1e-12) & (w1 >= -1e-12) & (w2 >= -1e-12)
-    h = w0 * hz[:, 0] + w1 * hz[:, 1] + w2 * hz[:, 2]
-    return np.where(inside, h, -np.inf).max(axis=1)
+        w0, w1, w2 = cross(tb, tc) / area[t], cross(tc, ta) / area[t], cross(ta, tb) / area[t]
+        inside = (w0 >= -1e-12) & (w1 >= -1e-12) & (w2 >= -1e-12)
+        h = w0 * hz[t, 0] + w1 * hz[t, 1] + w2 * hz[t, 2]
+        out[mine] = np.where(inside, h, -np.inf).max(axis=1)
+    return out
 
 
 @pytest.mark.parametrize("name", SCENE_NAMES)
@@ -62,10 +75,26 @@ def test_no_vertex_above_H(name):
     scene, mesh = scene_and_mesh(name)
     v = mesh.groove_vertices
     top = v[v[:, 2] > -scene.surface.thickness / 2]
-    # Vertices sit on H's discontinuities (wall edges): compare with H's supremum nearby.
-    angles = np.linspace(0, 2 * math.pi, 16, endpoint=False)
-    rings = [top[:, :2]] + [top[:, :2] + 1e-7 * np.array([math.cos(a), math.sin(a)]) for a in angles]
-    h_sup = np.max([height_field(scene, np.clip(r, 0, 1)) for r in rings], axis=0)
+    # Vertices sit on H's discontinuities (wall edges, cap corners, a lip's ridge ending at a wall):
+    # compare with H's supremum nearby, sampled on a ring of radius r. A sample in the right
+    # piece of H is within r of the vertex, so it undershoots the supremum by at most r times H's
+    # steepest non-vertical slope, and overshoots it (hiding an excess) by as much. A ring of 1e-7
+    # with 16 angles undershot by 2.1e-9 on fig7_isolated_end (a ridge ending at a cap corner) and
+    # 1.05e-8 on star8 (ridges cut by a V's walls): the ridge fell between two angles. With
+    # r = 1e-10 and 256 angles the worst catalogue excess is 5.5e-13 (1e-12 and 1024 angles: 3e-16).
+    # r shrinks with the steepest slope so that r * slope stays at a tenth of the 1e-9 bound.
+    slope = 0.0
+    for p in scene.profiles.values():
+        dd, dh = np.diff(p.d), np.diff(p.h)
+        slope = max(slope, float(np.max(np.abs(dh[dd > 0] / dd[dd > 0]), initial=0.0)))
+    radius = 1e-10 / max(1.0, slope)
+    angles = np.linspace(0, 2 * math.pi, 256, endpoint=False)
+    ring = radius * np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    h_sup = height_field(scene, top[:, :2])
+    on_edge = top[:, 2] > h_sup + 1e-9  # only these can have a higher supremum than H itself
+    if on_edge.any():
+        around = np.clip(top[on_edge, None, :2] + ring[None], 0, 1).reshape(-1, 2)
+        h_sup[on_edge] = np.maximum(h_sup[on_edge], height_field(scene, around).reshape(on_edge.sum(), -1).max(axis=1))
     excess = top[:, 2] - h_sup
     assert excess.max() <= 1e-9, f"a vertex lies {excess.max():.3g} above H"
 
@@ -117,7 +146,65 @@ def test_grazing_rays_agree_with_H(name):
     out = trace(mitsuba_scene(scene), world_o, world_d / np.linalg.norm(world_d, axis=1, keepdims=True), scene.lights[0])
     assert out["hit"].all()
     err = np.linalg.norm(surface.to_groove(out["position"]) - expected, axis=1)
-    assert err.max() <= 1e-5, f"grazing ray hit {err.max():.3g} away from where it meets H"
+    bound = float32_hit_bound(scene, theta)
+    assert err.max() <= bound, f"grazing ray hit {err.max():.3g} away from where it meets H (bound {bound:.3g})"
+
+
+def float32_hit_bound(scene, theta: float) -> float:
+    """How far (groove units) a float32 ray tracer's hit may lie from the exact one, at ``theta``.
+
+    Mitsuba stores the vertices and the ray in float32: each world coordinate is rounded by up to
+    half an ulp of the slab's largest coordinate, which moves a face, or the ray, by up to one ulp
+    across (both together); a ray at ``theta`` from the normal meets a horizontal face that far
+    off times ``1 / cos(theta)``. At 80 deg on a 1 m plane that is 5.96e-8 * 5.76 = 3.4e-7; the
+    catalogue's worst grazing ray lies 5.5e-8 off (2.3e-5 before the mesh was refined: sliver
+    triangles, see ``reference.csg.REFINE_LENGTH``). Converted to groove units by the smallest
+    world length of one groove unit.
+    """
+    surface = scene.surface
+    corners = surface.to_world(np.array([[u, v, h] for u in (0, 1) for v in (0, 1) for h in (-surface.thickness, scene.h_max)]))
+    ulp = float(np.spacing(np.float32(np.abs(corners).max())))
+    unit = min(*surface.size, surface.height_scale)
+    return ulp / math.cos(theta) / unit
+
+
+CROSSING_WINDOW = (slice(32, 73), slice(59, 100))  # rows, columns around the crossing of the X
+
+
+def test_crossing_primary_rays_agree_with_H():
+    """crossing_x_profiles, view "grazing": the pixels around the crossing hit where H is first met.
+
+    Pixel (52, 79) once saw a sliver of the lip at h = 4e-5, 9e-7 past the square groove's wall
+    that cuts it, where H is 0 (1.7e-4 further on): Mitsuba's float32 edge test on a 0.6 long
+    sliver triangle. Its ray clears the wall's top edge by 2.5e-7, well above float32 rounding.
+    """
+    from reference.mitsuba_scene import mitsuba_scene
+    from reference.render import trace
+    from scenes.camera import pixel_rays
+
+    scene, _ = scene_and_mesh("crossing_x_profiles")
+    (view,) = [v for v in scene.views if v.name == "grazing"]
+    origin, dirs = pixel_rays(view)
+    dirs = dirs[CROSSING_WINDOW].reshape(-1, 3)
+    surface = scene.surface
+    o = surface.to_groove(np.asarray(origin, dtype=np.float64)[None])[0]
+    d = surface.to_groove(origin + dirs) - o
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    h_top, h_bottom = scene.h_max + 1e-3, scene.h_min - 1e-3
+    start = o + ((h_top - o[2]) / d[:, 2])[:, None] * d
+    t_max = (h_bottom - h_top) / d[:, 2].min()
+    t_true = first_crossing(scene, start, d, t_max, step=5e-6)
+    expected = start + t_true[:, None] * d
+
+    out = trace(mitsuba_scene(scene), origin, dirs, scene.lights[0])
+    assert out["hit"].all()
+    err = np.linalg.norm(surface.to_groove(out["position"]) - expected, axis=1)
+    theta = math.acos(float(-d[:, 2].max()))  # the most grazing ray of the window
+    bound = float32_hit_bound(scene, theta)
+    rows, cols = CROSSING_WINDOW
+    row, col = divmod(int(err.argmax()), cols.stop - cols.start)
+    assert err.max() <= bound, (f"pixel ({rows.start + row}, {cols.start + col}) hit {err.max():.3g} away from where "
+                                f"its ray meets H (bound {bound:.3g})")
 
 
 def _length_inside_unit_square(p0: np.ndarray, p1: np.ndarray) -> float:

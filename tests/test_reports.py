@@ -242,7 +242,7 @@ def test_html_report_content(tmp_path):
     # self-contained, with a filter box and data keys for it
     assert "<style>" in page and "<script>" in page
     assert not re.search(r'(src|href)="(https?:)?//', page) and "<link" not in page
-    assert 'id="filter"' in page and 'data-key="bad_scene top key"' in page
+    assert 'id="filter"' in page and 'data-key="bad_scene top key center"' in page
 
 
 def test_html_report_replaces_atomically_and_validates(tmp_path):
@@ -290,3 +290,52 @@ def test_markdown_table():
     assert lines[1] == "|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
     assert lines[2] == "| flat_v | top | key | center | 1 | 1 | 1.23e-02 | inf | 0.0046 | 99.50 | 100.00 | 1.235 | 2.50 |"
     assert lines[4].startswith("| a\\|b | - |")
+
+
+def test_markdown_summary_puts_failures_first_with_figures_against_baselines():
+    from reports.table import markdown_summary
+
+    bad = _record("bad_scene", False, failures=["rel_rmse regressed: 0.3 against baseline 0.1 (tolerance <= 0.2)"],
+                  regressions=["rel_rmse regressed: 0.3 against baseline 0.1 (tolerance <= 0.2)"], test="t.py::bad",
+                  baseline={"status": "compared", "notes": ["timed 3 times"], "accept": ["groovebench baselines update b.toml"],
+                            "figures": {"rel_rmse": {"value": 0.3, "baseline": 0.1, "tolerance": "<= 0.2", "regressed": True},
+                                        "ssim": {"value": 0.99, "baseline": 0.99, "tolerance": ">= 0.98", "regressed": False}}})
+    text = markdown_summary([_record("good_scene", True), bad], title="T", command="pytest -n 2",
+                            tests={"passed": 5, "failed": 2}, failed_tests={"t.py::bad": "x", "t.py::other": "y"})
+    lines = text.splitlines()
+    assert lines[0] == "# T" and lines[2] == "**FAILED** · tests: 5 passed, 2 failed · records: 2, 1 passed, 1 failed (1 against their baselines)"
+    assert text.index("## Failures") < text.index("bad_scene") < text.index("<details>") < text.index("| good_scene")
+    assert "| rel_rmse | 0.3 | 0.1 | <= 0.2 | **regressed** |" in lines and "| ssim | 0.99 | 0.99 | >= 0.98 | ok |" in lines
+    assert "note: timed 3 times" in lines
+    assert "accept the change if it is intended: `groovebench baselines update b.toml`" in lines
+    assert "- `t.py::other`" in lines and "- `t.py::bad`" not in lines  # a failed test without a record is listed once
+    assert markdown_summary([_record("good_scene", True)]).splitlines()[2].startswith("**passed**")
+
+
+def test_html_report_shows_diff_and_baselines_beside_figures(tmp_path):
+    rec = _record("s", False, failures=["m"], regressions=["overhead_ratio regressed: 9 against baseline 4 (tolerance <= baseline x 1.5 = 6)"],
+                  baseline={"status": "compared", "key": "top-key-center", "file": "baselines/s.json", "notes": [],
+                            "accept": ["pytest 't.py::x' --update-baselines", "groovebench baselines update s.toml"],
+                            "figures": {"overhead_ratio": {"value": 9.0, "baseline": 4.0, "limit": 6.0,
+                                                           "tolerance": "<= baseline x 1.5 = 6", "regressed": True},
+                                        "ssim": {"value": 1.0, "baseline": 1.0, "limit": 0.998, "tolerance": ">= 0.998",
+                                                 "regressed": False}}})
+    rec["images"]["diff_png"] = "img/s_diff.png"
+    page = R.write_html_report([rec], tmp_path, "t", tests={"passed": 1, "failed": 1}).read_text()
+    assert "<figcaption>diff (x16)</figcaption>" in page
+    caps = re.findall(r"<figcaption>([^<(]+)", page)
+    assert [c.strip() for c in caps][:4] == ["real-time", "reference", "diff", "FLIP map"]
+    assert '<tr class="regressed" data-figure="overhead_ratio"><th>overhead_ratio</th><td>9</td><td>4</td>' in page
+    assert '<tr data-figure="ssim">' in page and "&lt;= baseline x 1.5 = 6" in page
+    assert "groovebench baselines update s.toml" in page and "pytest &#x27;t.py::x&#x27; --update-baselines" in page
+    assert "1 passed, 1 failed" in page
+
+
+def test_atomic_writes_leave_ordinary_permissions(tmp_path):
+    import os
+    import stat
+
+    path = R.write_json(tmp_path / "r.json", [])
+    umask = os.umask(0)
+    os.umask(umask)
+    assert stat.S_IMODE(os.stat(path).st_mode) == 0o666 & ~umask

@@ -8,7 +8,8 @@
 // (Base ∪ A) − S with Base = {t <= 0}; its highest point is the first hit from above. The isolated
 // groove of Algorithm 2 is the one-element case of the same computation.
 //
-// Needs: MAX_CELL_ELEMENTS, MAX_PROFILE_POINTS (defines), fetch_data(int) and u_grid.
+// Needs: MAX_CELL_ELEMENTS, MAX_PROFILE_POINTS (defines), fetch_data(int), u_grid and
+// u_height_band (the scene's lowest and highest groove height, slightly widened).
 
 #define MAX_FACES (MAX_PROFILE_POINTS - 1)
 #define MAX_SPANS (MAX_CELL_ELEMENTS * MAX_FACES)
@@ -45,7 +46,13 @@ void clip(float g0, float g1, vec3 grad, inout float lo, inout float hi, inout v
 
 vec2 profile_point(int first, int j) {
     vec4 texel = fetch_data(first + j / 2);
+#ifdef PROFILE_OFFSET
+    // A deliberate error (grooves.frag.glsl): every point off the base surface moves in h.
+    vec2 p = (j % 2 == 0) ? texel.xy : texel.zw;
+    return vec2(p.x, p.y == 0.0 ? 0.0 : p.y + float(PROFILE_OFFSET));
+#else
     return (j % 2 == 0) ? texel.xy : texel.zw;
+#endif
 }
 
 void collect_spans(uint cell_first, vec2 base_xy, vec2 e_xy) {
@@ -66,12 +73,18 @@ void collect_spans(uint cell_first, vec2 base_xy, vec2 e_xy) {
 
         float d_b = dot(line.xy, base_xy) + line.z;
         float k_d = dot(line.xy, e_xy);
-        float lo = -BIG, hi = BIG;
+        // Only heights within the scene's band can hold a candidate surface, so the spans start
+        // there; a slightly wider band never binds where a candidate lies.
+        float lo = u_height_band.x, hi = u_height_band.y;
         vec3 g_lo = vec3(0.0), g_hi = vec3(0.0);
         clip(dot(cap0.xy, base_xy) + cap0.z, dot(cap0.xy, e_xy), vec3(cap0.xy, 0.0), lo, hi, g_lo, g_hi);
         clip(dot(cap1.xy, base_xy) + cap1.z, dot(cap1.xy, e_xy), vec3(cap1.xy, 0.0), lo, hi, g_lo, g_hi);
+        // Skip the element when the ray's stretch within the band passes beside its footprint:
+        // most of a dense cell's elements, at the cost of one comparison.
+        float d_at_lo = d_b + lo * k_d, d_at_hi = d_b + hi * k_d;
+        bool beside = max(d_at_lo, d_at_hi) < header.z || min(d_at_lo, d_at_hi) > header.w;
 
-        if (lo <= hi) {
+        if (lo <= hi && !beside) {
             vec2 p0 = profile_point(points, 0);
             for (int j = 0; j < MAX_FACES; ++j) {
                 if (j >= n_points - 1) break;

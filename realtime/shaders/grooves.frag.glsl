@@ -1,12 +1,15 @@
 #version 330 core
 // The paper's groove shader (Algorithm 1): cell lookup, visible point by CSG on the eye ray,
 // shadowing by the same on the light ray, facet normal, shading. With NO_GROOVES defined it is
-// the plain shader of the same surface, the baseline of the overhead ratio.
+// the plain shader of the same surface, the baseline of the overhead ratio. PROFILE_OFFSET (a
+// number, groove units) moves every profile point off the base surface by that height: a
+// deliberate error that tests/test_regression.py expects the baselines to catch.
 #include "shading.glsl"
 
 uniform usampler2D u_grid;
 uniform sampler2D u_data;
 uniform ivec2 u_grid_res;
+uniform ivec2 u_tiles;           // the pattern repeats u_tiles times over the surface's uv
 uniform int u_material_base;
 uniform int u_base_material;
 uniform float u_height_scale;
@@ -17,6 +20,7 @@ uniform vec3 u_light_direction;  // directional light: direction of travel, worl
 uniform vec3 u_light_power;      // intensity (point) or irradiance (directional), RGB
 uniform float u_eps;             // groove units: ties between coincident surfaces
 uniform float u_shadow_offset;   // groove units: light rays start this far off the surface
+uniform vec2 u_height_band;      // groove units: below / above every groove surface
 
 in vec3 v_world;
 in vec2 v_uv;
@@ -42,19 +46,22 @@ Material load_material(int index) {
 #ifndef NO_GROOVES
 #include "groove_csg.glsl"
 
-ivec2 cell_of(vec2 uv) {
-    return min(ivec2(floor(uv * vec2(u_grid_res))), u_grid_res - 1);
+ivec2 cell_of(vec2 pattern_uv) {
+    return min(ivec2(floor(pattern_uv * vec2(u_grid_res))), u_grid_res - 1);
 }
 
-uint cell_at(vec2 uv) {
-    if (any(lessThan(uv, vec2(0.0))) || any(greaterThan(uv, vec2(1.0)))) return 0u;
-    return texelFetch(u_grid, cell_of(uv), 0).r;
+uint cell_at(vec2 pattern_uv) {
+    if (any(lessThan(pattern_uv, vec2(0.0))) || any(greaterThan(pattern_uv, vec2(1.0)))) return 0u;
+    return texelFetch(u_grid, cell_of(pattern_uv), 0).r;
 }
 #endif
 
 void main() {
     // The base surface's local linearisation: groove space (u, v, h) to world (DESIGN.md).
-    mat3 jacobian = mat3(v_dpdu, v_dpdv, u_height_scale * normalize(v_normal));
+    // Groove space is the tiled pattern's: x = n u, y = m v (scenes/surfaces.py).
+    vec2 groove_xy = v_uv * vec2(u_tiles);
+    vec2 pattern_uv = groove_xy - clamp(floor(groove_xy), vec2(0.0), vec2(u_tiles - 1));
+    mat3 jacobian = mat3(v_dpdu / float(u_tiles.x), v_dpdv / float(u_tiles.y), u_height_scale * normalize(v_normal));
     mat3 to_groove = inverse(jacobian);
     vec3 eye_g = to_groove * (u_eye - v_world);
     if (eye_g.z <= 0.0) discard;  // the back of the surface
@@ -65,9 +72,9 @@ void main() {
     int groove = -1;
     int material = u_base_material;
 #ifndef NO_GROOVES
-    uint cell = cell_at(v_uv);
+    uint cell = cell_at(pattern_uv);
     // The cell's equations are relative to its corner (realtime/packing.py).
-    vec2 local_uv = v_uv - vec2(cell_of(v_uv)) / vec2(u_grid_res);
+    vec2 local_uv = pattern_uv - vec2(cell_of(pattern_uv)) / vec2(u_grid_res);
     collect_spans(cell, local_uv, e.xy);
     SurfaceHit hit = top_of_solid(u_eps);
     t_hit = hit.t;

@@ -1,0 +1,420 @@
+"""Baselines: the accuracy and speed figures a shader change is judged against.
+
+Per scene, ``baselines/<scene>.json`` holds one entry per view-light-mode with the figures of
+``FIGURES`` (sorted keys, six significant digits, so a change reads as a small diff), and
+``baselines/<scene>.provenance.json`` says how they were made: Mitsuba and drjit versions and
+variant, GL renderer, samples, seed, the scene's content hash, date, command, and the SHA-256 of
+the entries file it describes.
+
+Only ``update_scene`` writes them (called by ``pytest --update-baselines`` and by
+``groovebench baselines update``); both files are prepared in full before either replaces its
+predecessor, so an interrupted update leaves the old pair as it was.
+
+``judge`` compares a result record with its entry: a figure regresses when it is worse than its
+baseline by more than the scene's regression tolerance (``scenes/tolerances.py``, overridable in
+the scene file's ``[tolerances]``). A missing entry is a failure that says how to create it.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import hashlib
+import json
+import math
+import platform
+import shlex
+from pathlib import Path
+
+from reports._atomic import atomic_open
+from scenes.model import Scene
+
+ROOT = Path(__file__).resolve().parent.parent
+DEFAULT_DIR = ROOT / "baselines"
+FORMAT = 1
+
+#: The figures a baseline keeps, in report order.
+FIGURES = ("rel_rmse", "psnr", "ssim", "flip", "facet_agreement", "groove_agreement",
+           "height_agreement", "shadow_agreement", "overhead_ratio")
+#: What must match for two records to be comparable at all.
+SETTINGS_KEYS = ("width", "height", "samples_reference", "samples_realtime")
+#: The modes a scene's baselines cover: every view under every light, in each.
+MODES = ("center",)
+#: Provenance fields that must agree for old entries to be kept beside new ones in one file.
+_SAME_RUN = ("scene_hash", "mitsuba_version", "drjit_version", "mitsuba_variant", "gl_renderer")
+
+
+class BaselineError(ValueError):
+    """A baseline file that cannot be used: the message names the file, field and problem."""
+
+
+def baseline_settings():
+    """The comparison settings baselines are made and judged with (tests and CLI alike)."""
+    from groovebench.compare import Settings
+
+    return Settings(timing_frames=12, timing_warmup=3)
+
+
+def entry_key(record: dict) -> str:
+    key = f"{record['view']}-{record['light']}-{record['mode']}"
+    if record["mode"] == "area":
+        key += f"-n{record['samples_reference']}-k{int(round(math.sqrt(record['samples_realtime'])))}"
+    return key
+
+
+def scene_keys(scene: Scene) -> list[str]:
+    return sorted(f"{v.name}-{lt.name}-{m}" for v in scene.views for lt in scene.lights for m in MODES)
+
+
+def paths(baseline_dir, scene_name: str) -> tuple[Path, Path]:
+    folder = Path(baseline_dir)
+    return folder / f"{scene_name}.json", folder / f"{scene_name}.provenance.json"
+
+
+def _display(path: Path) -> str:
+    try:
+        return str(Path(path).resolve().relative_to(Path.cwd()))
+    except ValueError:
+        return str(path)
+
+
+def accept_commands(scene_file: str, nodeid: str | None = None, baseline_dir=None) -> list[str]:
+    """The exact command lines that make this run's figures the new baseline."""
+    # The '=' form: pytest's own option parsing takes it whatever follows.
+    extra = "" if baseline_dir is None or Path(baseline_dir).resolve() == DEFAULT_DIR else \
+        " --baseline-dir=" + shlex.quote(_display(baseline_dir))
+    cmds = []
+    if nodeid:
+        cmds.append(f"pytest {shlex.quote(nodeid)} --update-baselines{extra}")
+    cmds.append(f"groovebench baselines update {shlex.quote(_display(Path(scene_file)))}{extra}")
+    return cmds
+
+
+# --------------------------------------------------------------------------- reading
+
+def _sha256(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def load(baseline_dir, scene_name: str) -> dict | None:
+    """``{"entries": {...}, "provenance": {...}, "notes": [...]}``, or None when the scene has no
+    baseline file. Raises BaselineError for a file that exists but is not a valid baseline."""
+    entries_path, prov_path = paths(baseline_dir, scene_name)
+    if not entries_path.is_file():
+        return None
+    raw = entries_path.read_bytes()
+    try:
+        data = json.loads(raw)
+    except json.JSONDecodeError as exc:
+        raise BaselineError(f"{entries_path}: not valid JSON ({exc})") from None
+    if not isinstance(data, dict) or not isinstance(data.get("entries"), dict):
+        raise BaselineError(f"{entries_path}: expected an object with an 'entries' object")
+    if data.get("scene") != scene_name:
+        raise BaselineError(f"{entries_path}: field 'scene' is {data.get('scene')!r}, expected {scene_name!r}")
+    for key, entry in data["entries"].items():
+        where = f"{entries_path}: entries.{key}"
+        if not isinstance(entry, dict) or not isinstance(entry.get("figures"), dict):
+            raise BaselineError(f"{where}: expected an object with a 'figures' object")
+        for fig in FIGURES:
+            if fig not in entry["figures"]:
+                raise BaselineError(f"{where}.figures: '{fig}' is missing")
+            value = entry["figures"][fig]
+            if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float))):
+                raise BaselineError(f"{where}.figures.{fig}: expected a number or null, got {value!r}")
+        for name in SETTINGS_KEYS:
+            if not isinstance(entry.get(name), int):
+                raise BaselineError(f"{where}.{name}: expected an integer, got {entry.get(name)!r}")
+    notes, provenance = [], {}
+    if not prov_path.is_file():
+        notes.append(f"{_display(prov_path)} is missing: how these baselines were made is unknown")
+    else:
+        try:
+            provenance = json.loads(prov_path.read_text())
+        except json.JSONDecodeError as exc:
+            raise BaselineError(f"{prov_path}: not valid JSON ({exc})") from None
+        if not isinstance(provenance, dict):
+            raise BaselineError(f"{prov_path}: expected an object")
+        if provenance.get("entries_sha256") != _sha256(raw):
+            notes.append(f"{_display(prov_path)} does not describe {_display(entries_path)} (edited by hand?): "
+                         "make baselines with the update command only")
+    return {"entries": data["entries"], "provenance": provenance, "notes": notes}
+
+
+# --------------------------------------------------------------------------- judging
+
+def _tol(scene: Scene, key: str) -> float:
+    return float(scene.tolerance(key).value)
+
+
+def _rule(figure: str, base, record: dict, scene: Scene):
+    """(limit, worse(value) -> bool, tolerance text) for one figure, or None when not judged."""
+    if figure in ("rel_rmse", "flip"):
+        factor, floor = _tol(scene, f"regression_{figure}_factor"), _tol(scene, f"regression_{figure}_floor")
+        limit = base * factor + floor
+        return limit, (lambda v: v > limit), f"<= baseline x {factor:g} + {floor:g} = {limit:.4g}"
+    if figure == "psnr":
+        drop, noise = _tol(scene, "regression_psnr_drop_db"), _tol(scene, "regression_psnr_noise_db")
+        limit = min(base - drop, noise)
+        return limit, (lambda v: v < limit), f">= min(baseline - {drop:g} dB, {noise:g} dB) = {limit:.4g} dB"
+    if figure == "ssim":
+        drop = _tol(scene, "regression_ssim_drop")
+        limit = base - drop
+        return limit, (lambda v: v < limit), f">= baseline - {drop:g} = {limit:.6g}"
+    if figure.endswith("_agreement"):
+        n_px, pixels = record.get("agreement_pixels"), _tol(scene, "regression_agreement_pixels")
+        if not n_px:
+            return None
+        limit = base - pixels / n_px
+        # 1e-12: a fraction k/n computed twice is not always bit-identical
+        return limit, (lambda v: v < limit - 1e-12), f">= baseline - {pixels:g} of {n_px} px = {limit:.6f}"
+    if figure == "overhead_ratio":
+        if not record.get("speed_case"):
+            return None  # timed at the comparison's small size: recorded, too noisy to judge
+        factor = _tol(scene, "regression_overhead_factor")
+        limit = base * factor
+        return limit, (lambda v: v > limit), f"<= baseline x {factor:g} = {limit:.4g}"
+    raise KeyError(figure)
+
+
+def _number(figure: str, value):
+    """Comparable value: PSNR's null means identical images (inf), as in results.json."""
+    if value is None:
+        return math.inf if figure == "psnr" else None
+    return float(value)
+
+
+def _fmt(value) -> str:
+    return "null" if value is None else (("inf" if value > 0 else "-inf") if math.isinf(value) else f"{value:.6g}")
+
+
+#: Frame timing is repeated up to this many times when the overhead ratio looks regressed (and
+#: always this many times when a baseline is made); the lowest ratio counts. Load from elsewhere
+#: only ever raises the ratio, so a spike does not repeat three times, and a slower shader does.
+TIMING_ATTEMPTS = 3
+_TIMING_KEYS = ("frame_ms", "plain_frame_ms", "overhead_ratio", "timing_method", "timed_frames")
+
+
+def _keep_fastest(record: dict, times: dict) -> None:
+    record.setdefault("overhead_ratio_tries", [record["overhead_ratio"]]).append(times["overhead_ratio"])
+    if times["overhead_ratio"] < record["overhead_ratio"]:
+        record.update({k: times[k] for k in _TIMING_KEYS if k in times})
+
+
+def settle_timing(record: dict, remeasure, attempts: int = TIMING_ATTEMPTS) -> None:
+    """Time ``attempts`` times in all (``remeasure()`` -> timing fields) and keep the fastest."""
+    for _ in range(attempts - 1):
+        _keep_fastest(record, remeasure())
+
+
+def judge(scene: Scene, record: dict, baseline_dir=DEFAULT_DIR, nodeid: str | None = None,
+          remeasure=None, attempts: int = TIMING_ATTEMPTS) -> list[str]:
+    """Compare ``record`` with its baseline; fills ``record["baseline"]`` (per figure: baseline,
+    value, limit, tolerance, regressed) and returns the failure messages (also in
+    ``record["regressions"]``). ``remeasure()``: times the frames again (the timing fields of
+    ``groovebench.compare.measure_frame_times``), done while the overhead ratio looks regressed,
+    up to ``attempts`` timings in all."""
+    messages = _judge(scene, record, baseline_dir, nodeid)
+    while remeasure is not None and _regressed(record, "overhead_ratio") \
+            and len(record.get("overhead_ratio_tries", [None])) < attempts:
+        _keep_fastest(record, remeasure())
+        messages = _judge(scene, record, baseline_dir, nodeid)
+    tries = record.get("overhead_ratio_tries")
+    if tries and len(tries) > 1:
+        record["baseline"]["notes"].append(
+            f"overhead_ratio timed {len(tries)} times ({', '.join(f'{t:.3g}' for t in tries)}); the lowest counts")
+    return messages
+
+
+def _regressed(record: dict, figure: str) -> bool:
+    return bool(((record.get("baseline") or {}).get("figures") or {}).get(figure, {}).get("regressed"))
+
+
+def _judge(scene: Scene, record: dict, baseline_dir, nodeid) -> list[str]:
+    key = entry_key(record)
+    entries_path, _ = paths(baseline_dir, scene.name)
+    accept = accept_commands(record.get("scene_file") or scene.source, nodeid, baseline_dir)
+    info = {"key": key, "file": _display(entries_path), "accept": accept, "figures": {}, "notes": []}
+    record["baseline"] = info
+    messages = []
+    try:
+        stored = load(baseline_dir, scene.name)
+    except BaselineError as exc:
+        info["status"] = "invalid"
+        messages.append(f"baseline file unusable: {exc}; rewrite it with: {accept[-1]}")
+        record["regressions"] = messages
+        return messages
+    entry = None if stored is None else stored["entries"].get(key)
+    if entry is None:
+        info["status"] = "missing"
+        where = f"{info['file']} does not exist" if stored is None else f"{info['file']} has no entry '{key}'"
+        messages.append(f"no baseline for {scene.name} {key}: {where}; create it with: {accept[-1]}"
+                        + (f"  (or: {accept[0]})" if len(accept) > 1 else ""))
+        record["regressions"] = messages
+        return messages
+    info["notes"] = list(stored["notes"])
+    prov = stored["provenance"]
+    info["provenance"] = {k: prov.get(k) for k in ("date", "gl_renderer", "mitsuba_variant", "mitsuba_version",
+                                                   "drjit_version", "scene_hash", "command")}
+    if prov.get("scene_hash") and record.get("scene_hash") and prov["scene_hash"] != record["scene_hash"]:
+        info["notes"].append("the scene changed since the baseline was made: a difference may be intended")
+    if prov.get("gl_renderer") and record.get("gl_renderer") and prov["gl_renderer"] != record["gl_renderer"]:
+        info["notes"].append(f"baseline made on '{prov['gl_renderer']}', this run on '{record['gl_renderer']}'")
+    mismatched = [f"{k} {entry.get(k)} -> {record.get(k)}" for k in SETTINGS_KEYS if entry.get(k) != record.get(k)]
+    if mismatched:
+        info["status"] = "incomparable"
+        messages.append(f"baseline {scene.name} {key} was made with other settings ({', '.join(mismatched)}): "
+                        f"figures are not comparable; accept with: {accept[-1]}")
+        record["regressions"] = messages
+        return messages
+    info["status"] = "compared"
+    for figure in FIGURES:
+        base, value = _number(figure, entry["figures"].get(figure)), _number(figure, record.get(figure))
+        if base is None:
+            continue  # not measured when the baseline was made (e.g. no AOVs)
+        row = {"baseline": base, "value": value, "limit": None, "tolerance": "", "regressed": False}
+        info["figures"][figure] = row
+        if value is None:
+            row["regressed"], row["tolerance"] = True, "must be measured"
+            messages.append(f"{figure}: not measured in this run, baseline {_fmt(base)}")
+            continue
+        rule = _rule(figure, base, record, scene)
+        if rule is None:
+            continue
+        limit, worse, text = rule
+        row["limit"], row["tolerance"] = limit, text
+        if worse(value):
+            row["regressed"] = True
+            messages.append(f"{figure} regressed: {_fmt(value)} against baseline {_fmt(base)} "
+                            f"(tolerance {text})")
+    if messages:
+        messages.append(f"if the change is intended, accept it with: {accept[-1]}")
+    record["regressions"] = messages
+    return messages
+
+
+# --------------------------------------------------------------------------- writing
+
+def _round(value):
+    if value is None:
+        return None
+    x = float(value)
+    if not math.isfinite(x):
+        return None  # JSON has no inf; PSNR's inf (identical images) reads back as null
+    return float(f"{x:.6g}")
+
+
+def make_entry(record: dict) -> dict:
+    return {"figures": {f: _round(record.get(f)) for f in FIGURES},
+            **{k: int(record[k]) for k in SETTINGS_KEYS}}
+
+
+def _provenance(scene: Scene, records: list[dict], command: str) -> dict:
+    def distinct(key):
+        values = sorted({str(r.get(key)) for r in records if r.get(key) not in (None, "")})
+        return values[0] if len(values) == 1 else values
+
+    scene_file = Path(records[0].get("scene_file") or scene.source)
+    try:
+        scene_file = scene_file.resolve().relative_to(ROOT)
+    except ValueError:
+        pass
+    return {
+        "format": FORMAT,
+        "scene": scene.name,
+        "scene_file": scene_file.as_posix(),
+        "scene_hash": records[0].get("scene_hash"),
+        "mitsuba_version": distinct("mitsuba_version"),
+        "drjit_version": distinct("drjit_version"),
+        "mitsuba_variant": distinct("mitsuba_variant"),
+        "gl_renderer": distinct("gl_renderer"),
+        "timing_method": distinct("timing_method"),
+        "spp": sorted({int(r["samples_reference"]) for r in records}),
+        "realtime_samples": sorted({int(r["samples_realtime"]) for r in records}),
+        "seed": sorted({int(r.get("seed", 0)) for r in records}),
+        "date": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        "host": platform.node(),
+        "command": command,
+    }
+
+
+def _dumps(obj) -> str:
+    return json.dumps(obj, indent=2, sort_keys=True, allow_nan=False) + "\n"
+
+
+def update_scene(baseline_dir, scene: Scene, records: list[dict], command: str) -> Path:
+    """Write the baselines of ``scene`` from ``records`` (this run's, any subset of its keys).
+
+    Entries of earlier runs are kept only when they were made from the same scene content on the
+    same renderers and still name one of the scene's views and lights; the rest are dropped, so
+    a stale figure never hides behind new ones (its test then asks for an update)."""
+    if not records:
+        raise ValueError(f"no records to make the baselines of scene '{scene.name}' from")
+    for r in records:
+        if r.get("scene") != scene.name:
+            raise ValueError(f"record of scene {r.get('scene')!r} given for scene '{scene.name}'")
+    folder = Path(baseline_dir)
+    folder.mkdir(parents=True, exist_ok=True)
+    entries_path, prov_path = paths(folder, scene.name)
+    provenance = _provenance(scene, records, command)
+    valid = set(scene_keys(scene))
+    entries = {}
+    try:
+        old = load(folder, scene.name)
+    except BaselineError:
+        old = None  # an unusable file is replaced whole
+    if old is not None and all(old["provenance"].get(k) == provenance.get(k) for k in _SAME_RUN):
+        entries.update({k: v for k, v in old["entries"].items() if k in valid})
+    for r in records:
+        entries[entry_key(r)] = make_entry(r)
+    text = _dumps({"format": FORMAT, "scene": scene.name, "entries": dict(sorted(entries.items()))})
+    provenance["entries"] = len(entries)
+    provenance["entries_sha256"] = _sha256(text.encode())
+    # Both temporary files are complete before the first replace; the replaces follow each other.
+    with atomic_open(prov_path) as prov_fp, atomic_open(entries_path) as entries_fp:
+        entries_fp.write(text)
+        prov_fp.write(_dumps(provenance))
+    return entries_path
+
+
+def render_records(scene: Scene, technique, out_dir: Path, progress=None) -> list[dict]:
+    """Every baseline case of ``scene`` (each view under each light, in each of ``MODES``)."""
+    from dataclasses import replace
+
+    from groovebench.compare import compare_view
+
+    from groovebench.compare import measure_frame_times, timing_size
+
+    settings = baseline_settings()
+    prepared = technique.prepare(scene)
+    records = []
+    for mode in MODES:
+        for view in scene.views:
+            for light in scene.lights:
+                record = compare_view(scene, prepared, view, light, replace(settings, mode=mode), out_dir)
+                settle_timing(record, lambda: measure_frame_times(prepared, view, light, settings,
+                                                                  timing_size(scene, view, light)))
+                records.append(record)
+                if progress:
+                    progress(record)
+    return records
+
+
+def update_from_scene_files(scene_files, baseline_dir=DEFAULT_DIR, command: str = "", progress=None) -> list[Path]:
+    """Render every baseline case of each scene file and write its baselines (the CLI's update).
+    Every file is read and validated first; a scene is written only once all its cases ran."""
+    import tempfile
+
+    from realtime.groove_shader import GrooveShader
+    from scenes.loader import load_scene
+
+    scenes = [load_scene(path) for path in scene_files]
+    names = [s.name for s in scenes]
+    duplicates = sorted({n for n in names if names.count(n) > 1})
+    if duplicates:
+        raise ValueError(f"scene names given twice: {', '.join(duplicates)} (each names one baseline file)")
+    technique = GrooveShader()
+    written = []
+    with tempfile.TemporaryDirectory(prefix="groovebench-baselines-") as tmp:
+        for scene in scenes:
+            records = render_records(scene, technique, Path(tmp), progress)
+            written.append(update_scene(baseline_dir, scene, records, command))
+    return written

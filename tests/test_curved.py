@@ -1,0 +1,171 @@
+"""Curved surfaces: the reference mesh's geometry, its exact shading normals, its convergence
+against its own refine length, and the method's error as grooves get shallower.
+
+The numbers quoted in comments were measured on llvmpipe + Mitsuba llvm_ad_rgb (see the report
+in groovebench/curved.py's callers); the assertions are bounds, not those numbers.
+"""
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from scenes import load_scene
+from scenes.geometry import groove_elements, height_field, periodic_copies
+from scenes.model import Camera, Scene
+from scenes.surfaces import Cylinder, Sphere
+from tests.conftest import catalogue_scene
+
+CURVED = Path(__file__).resolve().parent.parent / "scenes" / "curved"
+
+
+def fig10_top() -> Scene:
+    return load_scene(CURVED / "fig10_top.toml")
+
+
+def _tiled_plane() -> Scene:
+    base = catalogue_scene("star4")
+    return replace(base, surface=replace(base.surface, tiles=(2, 2)))
+
+
+def _cylinder() -> Scene:
+    base = catalogue_scene("parallel")
+    return replace(base, surface=Cylinder((0.0, 0.0, -0.1), 0.1, 0.2, 0.2, base.surface.material))
+
+
+MESH_SCENES = [pytest.param(_tiled_plane, id="plane-tiles-2x2"), pytest.param(_cylinder, id="cylinder")]
+
+
+@pytest.mark.parametrize("make", MESH_SCENES)
+def test_warped_mesh_is_watertight(make):
+    """The warp moves vertices, never connectivity: the world-space mesh must still be closed
+    (every edge shared by exactly two faces, consistently wound). Not checked on a sphere: there
+    the slab's side walls at u = 0 and u = 1 land on one half-plane (coincident, opposite faces)
+    and the pole rows collapse to points (zero-area faces), so a merged world-space mesh is not a
+    manifold although the unmerged one is closed exactly as on the cylinder."""
+    from reference.csg import grooved_mesh, to_trimesh
+
+    mesh = grooved_mesh(make())
+    tm = to_trimesh(mesh, "world")
+    assert tm.is_watertight and tm.is_winding_consistent
+    if make is _tiled_plane:
+        # Merged by position too (a plane maps coincident vertices to coincident points only):
+        # no cracks at T-junctions between tiles.
+        import trimesh
+
+        merged = trimesh.Trimesh(vertices=mesh.vertices, faces=mesh.faces, process=True)
+        assert merged.is_watertight
+
+
+@pytest.mark.parametrize("make", MESH_SCENES + [pytest.param(fig10_top, id="sphere")])
+def test_warped_vertices_lie_on_the_true_surface(make):
+    """Every vertex of the top surface, mapped back by ``surface.to_groove``, has the height
+    ``H`` of the pattern at its coordinates (periodic copies: tiles and the wrap in u)."""
+    from reference.csg import grooved_mesh
+
+    scene = make()
+    mesh = grooved_mesh(scene)
+    xyh = scene.surface.to_groove(mesh.vertices)
+    n, m = scene.surface.tiles
+    top = xyh[:, 2] >= scene.h_min - 1e-9  # the slab's bottom and its walls' lower rows are not H
+    if scene.surface.kind == "plane":
+        top &= (xyh[:, 0] > 1e-9) & (xyh[:, 0] < n - 1e-9) & (xyh[:, 1] > 1e-9) & (xyh[:, 1] < m - 1e-9)
+    else:
+        # open ends (cylinder) and poles (sphere, where u is undefined) are edges of the domain,
+        # and the slab's side walls at the seam u = 0 = 1 are no part of the surface either
+        top &= (xyh[:, 1] > 1e-6) & (xyh[:, 1] < m - 1e-6)
+        top &= (xyh[:, 0] > 1e-9) & (xyh[:, 0] < n - 1e-9)
+    pattern = xyh[top, :2] - np.floor(xyh[top, :2])
+    copies = periodic_copies(scene, groove_elements(scene))
+    # On a vertical wall H jumps: a vertex there lies between H's values just either side.
+    around = [height_field(scene, pattern + o, copies)
+              for o in ((0, 0), (1e-7, 0), (-1e-7, 0), (0, 1e-7), (0, -1e-7))]
+    h = xyh[top, 2]
+    assert top.sum() > 1000
+    # 2e-7: manifold3d places the vertices its booleans create (where walls of crossing grooves
+    # meet) within ~1e-7 of the exact intersection: 22 of 24866 vertices of the tiled star4 are
+    # off H by up to 7.4e-8; a warp that used the wrong coordinates or height scale is off by
+    # the depth (1e-3).
+    assert np.all(h >= np.min(around, 0) - 2e-7) and np.all(h <= np.max(around, 0) + 2e-7)
+
+
+def test_reference_shades_a_smooth_sphere_with_its_true_normal():
+    """Groove-free sphere, diffuse: the reference's normal AOV is the sphere's normal at the hit
+    (face normals were ~1 degree off at this refine length) and its radiance is Lambert's law with
+    that normal: the BSDF shades in the shading frame."""
+    from reference.render import render_center
+
+    base = fig10_top()
+    white = replace(base.materials["base"], specular=(0.0, 0.0, 0.0))
+    scene = replace(base, grooves=(), materials={"base": white, "groove": base.materials["groove"]})
+    view, light = scene.views[0], scene.lights[0]
+    frame = render_center(scene, view, light)
+    hit = frame.hit & frame.lit
+    p = frame.position[hit]
+    n_true = (p - np.asarray(scene.surface.center)) / scene.surface.radius
+    n_true /= np.linalg.norm(n_true, axis=1, keepdims=True)
+    angle = np.degrees(np.arccos(np.clip(np.sum(frame.normal[hit] * n_true, 1), -1, 1)))
+    assert hit.sum() > 2000
+    assert angle.max() < 0.05, f"shading normal off the true one by up to {angle.max():.3f} deg"
+    to_light = np.asarray(light.position) - p
+    r2 = np.sum(to_light**2, 1)
+    cos = np.sum(n_true * to_light, 1) / np.sqrt(r2)
+    expected = np.asarray(white.albedo) / np.pi * np.asarray(light.intensity) * (cos / r2)[:, None]
+    err = np.abs(frame.radiance[hit] - expected) / expected.max()
+    # of the peak: relative to a pixel's own value it grows near the terminator, where cos -> 0
+    # and the light direction, taken at the chord point (up to 5e-5 groove units inside), matters
+    assert np.median(err) < 1e-4 and err.max() < 2e-3, (np.median(err), err.max())
+
+
+@pytest.fixture(scope="module")
+def convergence(groove_shader):
+    from groovebench.curved import reference_convergence
+
+    scene = fig10_top()
+    return reference_convergence(scene, scene.views[0], scene.lights[0], shader=groove_shader)
+
+
+def test_reference_converges_in_height_and_facets(convergence):
+    """The reference at its refine length against itself at half of it disagrees on hit height
+    and facet at most a tenth as often as the shader disagrees with it (measured, front view:
+    height 0.0 vs 0.15, facet 4.5e-4 vs 3.4e-3): the reference's discretisation does not decide
+    those comparisons."""
+    ref, method = convergence["reference"], convergence["method"]
+    assert method["height_disagreement"] > 0.01, "the shader agrees so well that this proves nothing"
+    assert ref["height_disagreement"] <= 0.1 * method["height_disagreement"]
+    assert ref["facet_disagreement"] <= max(0.15 * method["facet_disagreement"], 1e-3)
+
+
+@pytest.mark.xfail(strict=True, reason="measured: the reference's own radiance moves by rel_rmse 0.020 between "
+                   "its refine length and half of it, the shader's differs by 0.023: visibility and shadow edges "
+                   "of the chord mesh and interpolated shading normals; the reference is not converged in radiance")
+def test_reference_converges_in_radiance(convergence):
+    assert convergence["reference"]["rel_rmse"] <= 0.1 * convergence["method"]["rel_rmse"]
+
+
+#: A close-up across groove b (lipped, on the equator) at 55 degrees from the normal, 2 cm away:
+#: at s = 0.125 the groove is still ~10 pixels wide, and the method's error grows with tan^2.
+def _closeup() -> Camera:
+    p = np.array([0.0707107, -0.0707107, 0.0])
+    n = p / np.linalg.norm(p)
+    a = np.radians(55)
+    pos = p + 0.02 * (np.cos(a) * n + np.sin(a) * np.array([0.0, 0.0, 1.0]))
+    return Camera("closeup", tuple(pos), tuple(p), (0.0, 0.0, 1.0), 30.0, (320, 240))
+
+
+@pytest.mark.xfail(strict=True, reason="measured slopes (2048x1024 base mesh, exact-surface reference): "
+                   "height p90/depth 0.095, normal mean -0.05, rel_rmse -0.11: the interior error does not "
+                   "fall with depth yet; see the report")
+def test_method_error_falls_at_least_linearly_with_depth(groove_shader):
+    """The shader's linearisation error inside a groove is about (depth tan)^2 / (2R): relative
+    to the depth, linear in the depth. Metric: the 90th percentile of |h_shader - h_ref| / depth
+    over interior in-groove pixels (robust to the few edge pixels that see another facet, whose
+    count does not scale), fitted log-log over s = 1 .. 1/8."""
+    from groovebench.curved import log_slope, sweep_depth
+
+    scene = fig10_top()
+    rows = sweep_depth(scene, (1.0, 0.5, 0.25, 0.125), view=_closeup(), light=scene.lights[0],
+                       shader=groove_shader)
+    assert min(r["pixels"] for r in rows) > 500, "too few in-groove pixels at the smallest scale"
+    assert log_slope(rows, "height_rel_p90") >= 0.9

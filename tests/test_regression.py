@@ -1,0 +1,373 @@
+"""Regression reporting: baselines, their tolerances, their writer, and the shader perturbation.
+
+- The rules: each figure, worsened just past its regression tolerance, fails with a message
+  naming the figure, its value, its baseline and the tolerance; just inside, it passes.
+- A missing baseline (no file, or no entry) fails and says the exact command that creates it.
+- The writer: stable, sorted, reviewable JSON plus a provenance sidecar; partial updates merge;
+  stale entries are dropped; an interrupted write (raised mid-way, or a killed process) leaves
+  the old files byte for byte.
+- The point of it all: a shader perturbed on purpose (``PROFILE_OFFSET``) fails against the
+  committed baselines with a readable message and report; unperturbed, it passes.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from groovebench import baselines as B
+from scenes import load_scene
+from tests.conftest import CATALOGUE, ROOT, catalogue_paths, catalogue_scene
+
+PY = sys.executable
+
+
+def _record(scene, view="oblique", light="key", **figures):
+    rec = {"scene": scene.name, "scene_file": str(scene.source), "scene_hash": "h0", "view": view, "light": light,
+           "mode": "center", "width": 160, "height": 120, "samples_reference": 1, "samples_realtime": 1,
+           "rel_rmse": 1e-6, "psnr": 130.0, "ssim": 1.0, "flip": 2e-5, "facet_agreement": 1.0,
+           "groove_agreement": 1.0, "height_agreement": 0.9995, "shadow_agreement": 1.0, "overhead_ratio": 6.0,
+           "agreement_pixels": 10000, "mitsuba_version": "3.9.1", "drjit_version": "1.5.0",
+           "mitsuba_variant": "llvm_ad_rgb", "gl_renderer": "llvmpipe", "timing_method": "wall-clock-finish", "seed": 0,
+           "speed_case": view == "oblique" and light == "key"}
+    rec.update(figures)
+    return rec
+
+
+@pytest.fixture
+def v_groove():
+    return catalogue_scene("v_groove")
+
+
+@pytest.fixture
+def stored(tmp_path, v_groove):
+    """A baseline folder holding v_groove's entries made from ``_record`` figures."""
+    recs = [_record(v_groove, v.name, lt.name) for v in v_groove.views for lt in v_groove.lights]
+    B.update_scene(tmp_path, v_groove, recs, "test")
+    return tmp_path
+
+
+# (figure, value just inside its tolerance, value just past it) against _record's baseline
+# figures under the default regression tolerances of scenes/tolerances.py.
+RULES = [
+    pytest.param("rel_rmse", 1e-6 * 1.25 + 1e-4 - 1e-9, 1e-6 * 1.25 + 1e-4 + 1e-9, id="rel_rmse-factor-and-floor"),
+    pytest.param("flip", 2e-5 * 1.25 + 1e-3 - 1e-9, 2e-5 * 1.25 + 1e-3 + 1e-9, id="flip-factor-and-floor"),
+    pytest.param("psnr", 60.01, 59.99, id="psnr-judged-below-60dB"),
+    pytest.param("ssim", 1.0 - 0.002 + 1e-6, 1.0 - 0.002 - 1e-6, id="ssim-drop"),
+    pytest.param("facet_agreement", 1.0 - 3 / 10000, 1.0 - 4 / 10000, id="facet-3-pixels"),
+    pytest.param("groove_agreement", 1.0 - 3 / 10000, 1.0 - 4 / 10000, id="groove-3-pixels"),
+    pytest.param("height_agreement", 0.9995 - 3 / 10000, 0.9995 - 4 / 10000, id="height-3-pixels"),
+    pytest.param("shadow_agreement", 1.0 - 3 / 10000, 1.0 - 4 / 10000, id="shadow-3-pixels"),
+    pytest.param("overhead_ratio", 6.0 * 1.2, 6.0 * 2.0, id="overhead-1.2x-passes-2x-fails"),
+]
+
+
+@pytest.mark.parametrize("figure, inside, past", RULES)
+def test_each_figure_regresses_exactly_past_its_tolerance(stored, v_groove, figure, inside, past):
+    ok = _record(v_groove, **{figure: inside})
+    assert B.judge(v_groove, ok, stored) == []
+    assert ok["baseline"]["status"] == "compared" and not ok["baseline"]["figures"][figure]["regressed"]
+
+    bad = _record(v_groove, **{figure: past})
+    messages = B.judge(v_groove, bad, stored)
+    assert len(messages) == 2, messages  # the figure, then how to accept the change
+    row = bad["baseline"]["figures"][figure]
+    assert row["regressed"] and [f for f, r in bad["baseline"]["figures"].items() if r["regressed"]] == [figure]
+    # figure, this run's value, its baseline and the tolerance, all in one readable line
+    assert messages[0].startswith(f"{figure} regressed: {past:.6g} against baseline {row['baseline']:.6g} (tolerance ")
+    assert row["tolerance"] in messages[0] and "baseline" in row["tolerance"]
+    assert messages[1] == "if the change is intended, accept it with: groovebench baselines update " \
+                          f"{B._display(Path(v_groove.source))} --baseline-dir={B._display(stored)}"
+
+
+def test_an_improvement_is_not_a_regression(stored, v_groove):
+    better = _record(v_groove, rel_rmse=1e-9, flip=0.0, psnr=None, height_agreement=1.0, overhead_ratio=1.0)
+    assert B.judge(v_groove, better, stored) == []
+
+
+def test_a_scene_file_override_changes_the_verdict(tmp_path, stored, v_groove):
+    text = (CATALOGUE / "v_groove.toml").read_text()
+    text += '\n[tolerances.regression_overhead_factor]\nvalue = 3.0\nreason = "test: a noisy machine"\n'
+    loose_file = tmp_path / "v_groove.toml"
+    loose_file.write_text(text)
+    loose = load_scene(loose_file)
+    assert B.judge(v_groove, _record(v_groove, overhead_ratio=12.0), stored)  # 2x: fails by default
+    assert B.judge(loose, _record(loose, overhead_ratio=12.0), stored) == []  # 3x allowed here
+    rec = _record(loose, overhead_ratio=20.0)
+    assert "overhead_ratio regressed" in B.judge(loose, rec, stored)[0]
+    assert rec["baseline"]["figures"]["overhead_ratio"]["tolerance"] == "<= baseline x 3 = 18"
+
+
+@pytest.mark.parametrize("case", ["no-file", "no-entry"])
+def test_a_missing_baseline_fails_with_the_command_that_creates_it(tmp_path, stored, v_groove, case):
+    folder = tmp_path / "empty" if case == "no-file" else stored
+    if case == "no-entry":
+        data = json.loads((stored / "v_groove.json").read_text())
+        del data["entries"]["oblique-key-center"]
+        (stored / "v_groove.json").write_text(json.dumps(data))
+    rec = _record(v_groove)
+    nodeid = "tests/test_accuracy.py::test_center_mode_accuracy[v_groove-oblique-key]"
+    messages = B.judge(v_groove, rec, folder, nodeid)
+    assert len(messages) == 1 and rec["baseline"]["status"] == "missing"
+    assert messages[0].startswith("no baseline for v_groove oblique-key-center: ")
+    assert ("does not exist" if case == "no-file" else "has no entry 'oblique-key-center'") in messages[0]
+    assert f"create it with: groovebench baselines update {B._display(Path(v_groove.source))} " \
+           f"--baseline-dir={B._display(folder)}" in messages[0]
+    assert f"(or: pytest '{nodeid}' --update-baselines --baseline-dir=" in messages[0]
+
+
+def test_a_baseline_made_with_other_settings_is_not_compared(stored, v_groove):
+    rec = _record(v_groove, width=80, height=60, rel_rmse=1.0)
+    messages = B.judge(v_groove, rec, stored)
+    assert rec["baseline"]["status"] == "incomparable" and len(messages) == 1
+    assert "width 160 -> 80, height 120 -> 60" in messages[0] and "accept with: groovebench baselines update" in messages[0]
+
+
+@pytest.mark.parametrize("damage, match", [
+    ("not json", "not valid JSON"),
+    ('{"scene": "other", "entries": {}}', "field 'scene' is 'other'"),
+    ('{"scene": "v_groove", "entries": {"a": {"figures": {}}}}', r"entries\.a\.figures: 'rel_rmse' is missing"),
+], ids=["not-json", "wrong-scene", "missing-figure"])
+def test_an_unusable_baseline_file_fails_naming_file_and_field(stored, v_groove, damage, match):
+    (stored / "v_groove.json").write_text(damage)
+    with pytest.raises(B.BaselineError, match=match):
+        B.load(stored, "v_groove")
+    rec = _record(v_groove)
+    [message] = B.judge(v_groove, rec, stored)
+    assert "v_groove.json" in message and "rewrite it with: groovebench baselines update" in message
+
+
+def test_a_hand_edited_file_is_flagged(stored, v_groove):
+    path = stored / "v_groove.json"
+    path.write_text(path.read_text().replace('"overhead_ratio": 6.0', '"overhead_ratio": 60.0', 1))
+    rec = _record(v_groove)
+    B.judge(v_groove, rec, stored)
+    assert any("does not describe" in n for n in rec["baseline"]["notes"])
+
+
+# --------------------------------------------------------------------------- the writer
+
+def test_written_baselines_are_sorted_stable_and_describe_themselves(tmp_path, stored, v_groove):
+    entries = (stored / "v_groove.json").read_text()
+    data = json.loads(entries)
+    assert list(data["entries"]) == sorted(data["entries"]) == B.scene_keys(v_groove)
+    assert entries == json.dumps(data, indent=2, sort_keys=True) + "\n"
+    for entry in data["entries"].values():
+        assert sorted(entry["figures"]) == sorted(B.FIGURES)
+    prov = json.loads((stored / "v_groove.provenance.json").read_text())
+    for key in ("mitsuba_version", "drjit_version", "mitsuba_variant", "gl_renderer", "spp", "seed", "scene_hash",
+                "date", "command", "entries_sha256"):
+        assert prov[key] not in (None, "", []), key
+    assert prov["scene_file"] == "scenes/catalogue/v_groove.toml" and prov["spp"] == [1]
+    # the same figures again: the entries file does not change by a byte
+    again = tmp_path / "again"
+    B.update_scene(again, v_groove, [_record(v_groove, v.name, lt.name) for v in v_groove.views for lt in v_groove.lights], "x")
+    assert (again / "v_groove.json").read_text() == entries
+
+
+def test_a_partial_update_merges_and_stale_entries_go(stored, v_groove):
+    B.update_scene(stored, v_groove, [_record(v_groove, rel_rmse=5e-6)], "partial")
+    entries = json.loads((stored / "v_groove.json").read_text())["entries"]
+    assert list(entries) == B.scene_keys(v_groove)  # the other three kept
+    assert entries["oblique-key-center"]["figures"]["rel_rmse"] == 5e-6
+    # made from another scene content: the entries not remade are dropped, so their tests ask for an update
+    B.update_scene(stored, v_groove, [_record(v_groove, scene_hash="h1")], "changed scene")
+    assert list(json.loads((stored / "v_groove.json").read_text())["entries"]) == ["oblique-key-center"]
+    rec = _record(v_groove, view="grazing", scene_hash="h1")
+    assert B.judge(v_groove, rec, stored)[0].startswith("no baseline for v_groove grazing-key-center")
+
+
+def _snapshot(folder: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
+
+
+@pytest.mark.parametrize("where", ["serialising-provenance", "replacing-first-file", "replacing-second-file"])
+def test_an_update_that_raises_midway_leaves_the_baselines_as_they_were(stored, v_groove, monkeypatch, where):
+    before = _snapshot(stored)
+    new = [_record(v_groove, rel_rmse=9e-6)]
+    if where == "serialising-provenance":
+        real = B._dumps
+        monkeypatch.setattr(B, "_dumps", lambda obj: real(obj) if "entries" in obj and "format" in obj
+                            and "command" not in obj else (_ for _ in ()).throw(OSError("disk full")))
+    else:
+        real_replace, calls = os.replace, []
+
+        def failing_replace(src, dst):
+            calls.append(dst)
+            if len(calls) == (1 if where == "replacing-first-file" else 2):
+                raise OSError("disk full")
+            return real_replace(src, dst)
+
+        monkeypatch.setattr(os, "replace", failing_replace)
+    with pytest.raises(OSError, match="disk full"):
+        B.update_scene(stored, v_groove, new, "interrupted")
+    after = _snapshot(stored)
+    assert not [n for n in after if n.endswith(".tmp")], after.keys()
+    if where == "replacing-second-file":
+        # the entries file went in and the sidecar did not: the pair is flagged, and still whole
+        assert after["v_groove.provenance.json"] == before["v_groove.provenance.json"]
+        rec = _record(v_groove)
+        B.judge(v_groove, rec, stored)
+        assert any("does not describe" in n for n in rec["baseline"]["notes"])
+    else:
+        assert after == before
+
+
+@pytest.mark.cpu_lock_free
+def test_a_killed_update_process_leaves_the_committed_baselines_whole(tmp_path):
+    """``groovebench baselines update`` on copies of the committed files, killed mid-run."""
+    folder = tmp_path / "baselines"
+    shutil.copytree(B.DEFAULT_DIR, folder)
+    before = _snapshot(folder)
+    scenes = [str(CATALOGUE / "v_groove.toml"), str(CATALOGUE / "square_groove.toml")]
+    proc = subprocess.Popen([PY, "-m", "groovebench", "baselines", "update", *scenes, "--baseline-dir", str(folder)],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        lines = []
+        while True:  # kill it as soon as it has rendered its first case
+            line = proc.stderr.readline()
+            assert line, f"the update ended before rendering anything: {''.join(lines)}"
+            lines.append(line)
+            if line.startswith("v_groove "):
+                break
+        proc.send_signal(signal.SIGKILL)
+    finally:
+        proc.kill()
+        proc.wait(timeout=30)
+    after = _snapshot(folder)
+    assert not [n for n in after if n.endswith(".tmp") or n.startswith(".")], after.keys()
+    assert after == before
+    for name in ("v_groove", "square_groove"):
+        assert B.load(folder, name)["notes"] == []
+
+
+def _tree(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*"))
+            if p.is_file() and ".records" not in p.parts}
+
+
+def _pytest(args, **kw):
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("PYTEST_XDIST", "PYTEST_CURRENT"))}
+    return subprocess.Popen([PY, "-m", "pytest", "-p", "no:cacheprovider", "-n", "0", "-q", *args], cwd=ROOT, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, **kw)
+
+
+@pytest.mark.cpu_lock_free
+def test_an_interrupted_pytest_run_leaves_the_earlier_report_and_the_baselines_whole(tmp_path):
+    report, folder = tmp_path / "report", tmp_path / "baselines"
+    shutil.copytree(B.DEFAULT_DIR, folder)
+    first = _pytest(["tests/test_accuracy.py", "-k", "flat-oblique", f"--report-dir={report}", f"--baseline-dir={folder}"])
+    out, _ = first.communicate(timeout=300)
+    assert first.returncode == 0, out
+    earlier, baselines_before = _tree(report), _tree(folder)
+    assert "index.html" in earlier and any(k.endswith("realtime.png") for k in earlier)
+
+    shutil.rmtree(report / ".records")  # (not part of the report) so that only the second run's records count below
+    second = _pytest(["tests/test_accuracy.py", "-k", "flat or v_groove", "--update-baselines",
+                      f"--report-dir={report}", f"--baseline-dir={folder}"])
+    try:
+        deadline = time.monotonic() + 300
+        while not any(p.stat().st_size for p in (report / ".records").glob("*.jsonl")):
+            assert second.poll() is None and time.monotonic() < deadline, "the run ended before its first record"
+            time.sleep(0.05)
+        second.send_signal(signal.SIGINT)  # Ctrl-C after its first case
+        out, _ = second.communicate(timeout=120)
+    finally:
+        second.kill()
+    assert second.returncode == 2, out  # pytest's "interrupted"
+    assert "the earlier report was left as it was" in out and "none written: the run was interrupted" in out, out
+    after = _tree(report)
+    assert {k: v for k, v in after.items() if k in earlier} == earlier  # every earlier file, byte for byte
+    assert _tree(folder) == baselines_before
+    page = (report / "index.html").read_text()
+    for src in re.findall(r'<img src="([^"]+)"', page):
+        assert (report / src).is_file(), src
+
+
+# --------------------------------------------------------------------------- the committed baselines
+
+@pytest.mark.parametrize("path", catalogue_paths(), ids=lambda p: p.stem)
+def test_every_catalogue_scene_has_a_committed_baseline_for_every_case(path):
+    """Also catches a scene added to the catalogue without its baselines (the accuracy test of
+    each of its cases fails too, naming the command)."""
+    scene = load_scene(path)
+    stored = B.load(B.DEFAULT_DIR, scene.name)
+    assert stored is not None, f"no baselines/{scene.name}.json: run groovebench baselines update {path.relative_to(ROOT)}"
+    assert sorted(stored["entries"]) == B.scene_keys(scene), \
+        f"baselines/{scene.name}.json does not match the scene's views and lights: run groovebench baselines update {path.relative_to(ROOT)}"
+    assert stored["notes"] == []
+
+
+# --------------------------------------------------------------------------- the perturbed shader
+
+PERTURBATION = {"PROFILE_OFFSET": -3e-5}  # 1 % of the V groove's 3 mm depth: subtle, and caught
+
+
+def _run_scene(gl_context, scene, report_dir, extra_defines):
+    """What test_accuracy does for each case of ``scene``, with the shader built with ``extra_defines``."""
+    from groovebench.compare import check_record, compare_view, measure_frame_times, timing_size
+    from realtime.groove_shader import GrooveShader
+
+    prepared = GrooveShader(gl_context, extra_defines=extra_defines).prepare(scene)
+    settings = B.baseline_settings()
+    records = []
+    for view in scene.views:
+        for light in scene.lights:
+            rec = compare_view(scene, prepared, view, light, settings, report_dir)
+            retime = lambda: measure_frame_times(prepared, view, light, settings,  # noqa: E731
+                                                 timing_size(scene, view, light))
+            rec["failures"] = check_record(scene, rec) + B.judge(scene, rec, B.DEFAULT_DIR, "tests/x.py::case", retime)
+            rec["passed"] = not rec["failures"]
+            records.append(rec)
+    return records
+
+
+def test_a_perturbed_shader_fails_against_the_committed_baselines_and_the_restored_one_passes(gl, tmp_path):
+    import html
+
+    from reports.html import write_html_report
+    from reports.table import markdown_summary
+
+    scene = catalogue_scene("v_groove")
+    perturbed = _run_scene(gl, scene, tmp_path / "perturbed", PERTURBATION)
+    for rec in perturbed:
+        assert rec["regressions"], f"{rec['view']}-{rec['light']}: the perturbation went unnoticed"
+        regressed = [f for f, r in rec["baseline"]["figures"].items() if r["regressed"]]
+        assert "rel_rmse" in regressed, regressed
+        row = rec["baseline"]["figures"]["rel_rmse"]
+        message = next(m for m in rec["regressions"] if m.startswith("rel_rmse regressed"))
+        assert f"{rec['rel_rmse']:.6g}" in message and f"baseline {row['baseline']:.6g}" in message
+        assert row["tolerance"] in message
+        assert rec["regressions"][-1].endswith("groovebench baselines update scenes/catalogue/v_groove.toml")
+
+    page = write_html_report(perturbed, tmp_path / "perturbed", "perturbed").read_text()
+    first = perturbed[0]
+    row = first["baseline"]["figures"]["rel_rmse"]
+    assert page.count('class="regressed" data-figure="rel_rmse"') == len(perturbed)
+    for text in (f"{first['rel_rmse']:.6g}", f"{row['baseline']:.6g}", row["tolerance"],
+                 "groovebench baselines update scenes/catalogue/v_groove.toml", "rel_rmse regressed"):
+        assert html.escape(text, quote=True) in page, text
+    summary = markdown_summary(perturbed, title="perturbed")
+    assert "## Failures" in summary and "| rel_rmse |" in summary and "**regressed**" in summary
+
+    restored = _run_scene(gl, scene, tmp_path / "restored", None)
+    for rec in restored:
+        assert rec["regressions"] == [], f"{rec['view']}-{rec['light']}: {rec['regressions']}"
+        assert rec["baseline"]["status"] == "compared"
+        assert [n for n in rec["baseline"]["notes"] if "timed" not in n] == []
+
+
+def test_speed_is_judged_only_on_the_speed_case(v_groove, stored):
+    """Other cases are timed at the comparison's small size, where llvmpipe's per-frame cost
+    makes the ratio too noisy to judge: recorded, not judged."""
+    assert B.judge(v_groove, _record(v_groove, view="grazing", overhead_ratio=60.0), stored) == []
+    assert any("overhead_ratio regressed" in m for m in B.judge(v_groove, _record(v_groove, overhead_ratio=60.0), stored))
