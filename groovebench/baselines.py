@@ -21,6 +21,7 @@ import datetime as _dt
 import hashlib
 import json
 import math
+import os
 import platform
 import shlex
 from pathlib import Path
@@ -368,10 +369,13 @@ def update_scene(baseline_dir, scene: Scene, records: list[dict], command: str) 
     text = _dumps({"format": FORMAT, "scene": scene.name, "entries": dict(sorted(entries.items()))})
     provenance["entries"] = len(entries)
     provenance["entries_sha256"] = _sha256(text.encode())
-    # Both temporary files are complete before the first replace; the replaces follow each other.
+    # Both temporary files are complete and on disk before the first replace; the replaces follow
+    # each other (entries first, then provenance).
     with atomic_open(prov_path) as prov_fp, atomic_open(entries_path) as entries_fp:
-        entries_fp.write(text)
         prov_fp.write(_dumps(provenance))
+        prov_fp.flush()
+        os.fsync(prov_fp.fileno())
+        entries_fp.write(text)
     return entries_path
 
 

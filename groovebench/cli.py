@@ -1,7 +1,9 @@
 """``groovebench`` command line.
 
     groovebench compare SCENE.toml [SCENE.toml ...] [--mode center|area] [--size WxH] [--out DIR]
-    groovebench bench SCENE.toml [SCENE.toml ...] [--size WxH] [--out DIR] [--no-reference]
+                        [--spp N] [--k K] [--frames N]
+    groovebench bench SCENE.toml [SCENE.toml ...] [--size WxH] [--out DIR] [--spp N] [--frames N]
+                      [--warmup N] [--no-reference]
     groovebench costs [--out DIR] [--size WxH] [--max-total N] [--csg-budget S | --no-csg]
     groovebench baselines update [SCENE.toml ...] [--baseline-dir DIR]
 
@@ -30,6 +32,29 @@ def _size(text: str) -> tuple[int, int]:
     return w, h
 
 
+def _command(argv) -> str:
+    return "groovebench " + " ".join(shlex.quote(a) for a in argv)
+
+
+def _count(minimum: int):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"must be at least {minimum}, got {value}")
+        return value
+    return parse
+
+
+def _square(text: str) -> int:
+    value = _count(1)(text)
+    if round(value ** 0.5) ** 2 != value:
+        raise argparse.ArgumentTypeError(f"must be a square number (stratified samples), got {value}")
+    return value
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="groovebench", description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -38,23 +63,23 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("--mode", choices=("center", "area"), default="center")
     compare.add_argument("--size", type=_size, default=None, metavar="WxH", help="override the scenes' resolution")
     compare.add_argument("--out", type=Path, default=Path("out/compare"), metavar="DIR")
-    compare.add_argument("--spp", type=int, default=64, help="reference samples per pixel in area mode (a square)")
-    compare.add_argument("--k", type=int, default=4, help="real-time k x k samples per pixel in area mode")
-    compare.add_argument("--frames", type=int, default=30, help="timed frames per view (after 5 warm-up frames)")
+    compare.add_argument("--spp", type=_square, default=64, help="reference samples per pixel in area mode (a square)")
+    compare.add_argument("--k", type=_count(1), default=4, help="real-time k x k samples per pixel in area mode")
+    compare.add_argument("--frames", type=_count(1), default=30, help="timed frames per view (after 5 warm-up frames)")
     bench = sub.add_parser("bench", help="frame times (groove vs plain shader), reference and CSG times")
     bench.add_argument("scenes", nargs="+", type=Path, metavar="SCENE.toml")
     bench.add_argument("--size", type=_size, default=(1920, 1080), metavar="WxH")
     bench.add_argument("--out", type=Path, default=Path("out/bench"), metavar="DIR")
-    bench.add_argument("--spp", type=int, default=16, help="reference samples per pixel for the area-mode time")
-    bench.add_argument("--frames", type=int, default=100, help="timed frames (median reported)")
-    bench.add_argument("--warmup", type=int, default=10, help="untimed frames first")
+    bench.add_argument("--spp", type=_square, default=16, help="reference samples per pixel for the area-mode time")
+    bench.add_argument("--frames", type=_count(1), default=100, help="timed frames (median reported)")
+    bench.add_argument("--warmup", type=_count(0), default=10, help="untimed frames first")
     bench.add_argument("--no-reference", action="store_true", help="time only the real-time side")
     costs = sub.add_parser("costs", help="cost curves: frame time, memory and CSG time against groove counts")
     costs.add_argument("--out", type=Path, default=Path("out/costs"), metavar="DIR")
     costs.add_argument("--size", type=_size, default=(512, 512), metavar="WxH")
-    costs.add_argument("--frames", type=int, default=30)
-    costs.add_argument("--warmup", type=int, default=5)
-    costs.add_argument("--max-total", type=int, default=10000, help="largest random scene (10, 100, ... up to this)")
+    costs.add_argument("--frames", type=_count(1), default=30)
+    costs.add_argument("--warmup", type=_count(0), default=5)
+    costs.add_argument("--max-total", type=_count(10), default=10000, help="largest random scene (10, 100, ... up to this)")
     costs.add_argument("--csg-budget", type=float, default=300.0, metavar="S",
                        help="stop building CSG meshes once one takes over a tenth of this")
     costs.add_argument("--no-csg", action="store_true", help="time only the real-time side")
@@ -77,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
 
         totals = tuple(n for n in TOTALS if n <= args.max_total)
         page = run_costs(args.out, args.frames, args.warmup, args.size, None if args.no_csg else args.csg_budget,
-                         totals, command="groovebench " + " ".join(shlex.quote(a) for a in argv))
+                         totals, command=_command(argv))
         print(f"cost curves: {page}")
         return 0
     try:
@@ -87,9 +112,14 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if args.command == "bench":
         from groovebench.bench import run_bench
+        from realtime.packing import PackingError
 
-        page = run_bench(scenes, args.size, args.spp, args.frames, args.warmup, args.out,
-                         "groovebench " + " ".join(shlex.quote(a) for a in argv), not args.no_reference)
+        try:
+            page = run_bench(scenes, args.size, args.spp, args.frames, args.warmup, args.out,
+                             _command(argv), not args.no_reference)
+        except PackingError as exc:
+            print(f"groovebench: error: {exc}", file=sys.stderr)
+            return 2
         print(page.read_text())
         return 0
     return _compare(args, scenes, argv)
@@ -108,7 +138,7 @@ def _baselines(args, argv) -> int:
               f"overhead {record['overhead_ratio']:.3g}x ({time.perf_counter() - start:.0f} s)", file=sys.stderr, flush=True)
 
     try:
-        written = baselines.update_from_scene_files(files, folder, "groovebench " + " ".join(shlex.quote(a) for a in argv),
+        written = baselines.update_from_scene_files(files, folder, _command(argv),
                                                     progress)
     except (SceneError, PackingError, ValueError) as exc:
         print(f"groovebench: error: {exc}", file=sys.stderr)
@@ -136,6 +166,12 @@ def _compare(args, scenes, argv) -> int:
     total = sum(len(s.views) * len(s.lights) for s in scenes)
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
+    command = _command(argv)
+    # An earlier report in this folder would point at images this run overwrites: it goes first,
+    # and the report is rewritten (atomically) after every comparison, so an interrupted run
+    # leaves a consistent report of what it finished.
+    for stale in (out / "results.json", out / "index.html"):
+        stale.unlink(missing_ok=True)
     records, done, start = [], 0, time.perf_counter()
     for scene, ready in zip(scenes, prepared):
         for view in scene.views:
@@ -145,6 +181,8 @@ def _compare(args, scenes, argv) -> int:
                 record["failures"] = check_record(scene, record)
                 record["passed"] = not record["failures"]
                 records.append(record)
+                write_json(out / "results.json", records)
+                write_html_report(records, out, title="Groovebench comparison", command=command)
                 done += 1
                 agreement = "" if record["facet_agreement"] is None else \
                     f" facets {100 * record['facet_agreement']:.2f}% shadows {100 * record['shadow_agreement']:.2f}%"
@@ -152,9 +190,7 @@ def _compare(args, scenes, argv) -> int:
                       f"rel_rmse {record['rel_rmse']:.2e}{agreement} "
                       f"frame {record['frame_ms']:.2f} ms ({time.perf_counter() - t0:.1f} s)",
                       file=sys.stderr, flush=True)
-    command = "groovebench " + " ".join(shlex.quote(a) for a in argv)
-    write_json(out / "results.json", records)
-    page = write_html_report(records, out, title="Groovebench comparison", command=command)
+    page = out / "index.html"
     print(format_table(records))
     print(f"{len(records)} comparisons in {time.perf_counter() - start:.0f} s; report: {page}; records: {out / 'results.json'}")
     return 0 if all(r["passed"] for r in records) else 1

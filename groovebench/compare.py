@@ -248,20 +248,24 @@ def _write_frame_exr(path: Path, frame: Frame) -> str:
 
 
 def check_record(scene: Scene, record: dict) -> list[str]:
-    """The accuracy bounds a record must meet, as messages for those it misses (center mode)."""
+    """The absolute accuracy bounds a center-mode record must meet, as messages for those it
+    misses. Area-mode records are not judged here: their gap depends on the sample counts, and
+    tests/test_accuracy.py checks that it shrinks as they grow."""
+    if record["mode"] != "center":
+        return []
     failures = []
     is_flat = not scene.grooves
     bounds = [("rel_rmse", "parity_rel_rmse" if is_flat else "center_rel_rmse", "<=")]
-    if record["mode"] == "center":
-        bounds += [(f"{kind}_agreement", f"{kind}_agreement", ">=") for kind in ("facet", "groove", "height", "shadow")]
-    else:
-        bounds = []
+    bounds += [(f"{kind}_agreement", f"{kind}_agreement", ">=") for kind in ("facet", "groove", "height", "shadow")]
     for key, tolerance_key, op in bounds:
-        value, tol = record[key], scene.tolerance(tolerance_key)
+        value, tol = record.get(key), scene.tolerance(tolerance_key)
+        if value is None:
+            failures.append(f"{key} was not measured (no AOVs from one of the renderers)")
+            continue
         ok = value <= tol.value if op == "<=" else value >= tol.value
         if not ok:
             failures.append(f"{key} = {value:.6g}, must be {op} {tol.value:g} ({tol.reason})")
-    if is_flat and record["mode"] == "center":
+    if is_flat:
         tol = scene.tolerance("parity_max_abs_of_peak")
         limit = tol.value * record["reference_peak"]
         if record["max_abs_error"] > limit:

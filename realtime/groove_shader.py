@@ -14,6 +14,7 @@ from realtime.shaders import load_source
 from realtime.technique import FrameTimes, PreparedScene, Technique
 from scenes.camera import camera_frame
 from scenes.frames import Frame
+from scenes.geometry import SHADOW_OFFSET
 from scenes.model import Camera, Light, PointLight, Scene
 
 #: Tolerance in groove units (texture units, so independent of the scene's world size) for ties
@@ -21,10 +22,6 @@ from scenes.model import Camera, Light, PointLight, Scene
 #: 6e-8, so coincident surfaces reached through different constraints differ by about that.
 EPSILON = 2e-8
 
-#: Light rays start this far (groove units) off the surface along its normal: the contract both
-#: renderers share (docs/shading.md), large against float32 rounding of texture coordinates
-#: (6e-8) and small against any groove feature (the catalogue's smallest is 4e-4).
-SHADOW_OFFSET = 1e-6
 
 NEAR, FAR = 1e-3, 1e3
 
@@ -173,14 +170,17 @@ class PreparedGrooves(PreparedScene):
             self._framebuffers[(width, height)] = self.ctx.framebuffer(color_attachments=attachments)
         return self._framebuffers[(width, height)]
 
-    def render(self, view: Camera, light: Light, mode: str = "center", k: int = 1) -> Frame:
+    def render(self, view: Camera, light: Light, mode: str = "center", k: int = 1,
+               program: str = "technique") -> Frame:
+        """As ``PreparedScene.render``; ``program='plain'`` draws the plain shader of the same
+        surface instead (the overhead ratio's baseline)."""
         if mode not in ("center", "area"):
             raise ValueError(f"mode must be 'center' or 'area', got {mode!r}")
         k = 1 if mode == "center" else k
         width, height = view.resolution
         fbo = self._framebuffer(width * k, height * k)
         start = time.perf_counter()
-        self._draw("technique", view, light, width * k, height * k, fbo)
+        self._draw(program, view, light, width * k, height * k, fbo)
         images = [np.frombuffer(fbo.read(attachment=i, components=4, dtype="f4"), dtype=np.float32)
                   .reshape(height * k, width * k, 4)[::-1] for i in range(3)]
         render_s = time.perf_counter() - start

@@ -12,6 +12,7 @@ import numpy as np
 from reference.mitsuba_scene import dr, mi, mitsuba_scene, mitsuba_shapes, versions
 from scenes.camera import pixel_rays
 from scenes.frames import Frame
+from scenes.geometry import SHADOW_OFFSET
 from scenes.model import Camera, DirectionalLight, Light, PointLight, Scene
 
 
@@ -43,11 +44,10 @@ def _build_s(scene: Scene) -> float:
 EXACT_POSITION = True
 NEWTON_STEPS = 3
 
-#: Shadow rays start this far off the surface along its normal, in groove units (times the
-#: surface's height scale in world units): the contract the shader shares (docs/shading.md).
+#: Shadow rays start SHADOW_OFFSET groove units (times the surface's height scale, in world
+#: units) off the surface along its normal: the contract the shader shares (docs/shading.md).
 #: Mitsuba's own spawn_ray offsets by RayEpsilon * (1 + |p|), about 9e-5 scene units: 3 % of a
 #: 3 mm groove's depth in a 1 m scene, which lit points whose light ray truly grazes a rim.
-SHADOW_OFFSET = 1e-6
 #: ... but never fewer than ~16 float32 ulps of the coordinates, against self-intersection.
 MIN_OFFSET_OF_COORDINATE = 1e-6
 

@@ -204,10 +204,16 @@ def _update_baselines(config, records: list[dict], command: str) -> list[str]:
     from scenes.loader import load_scene
 
     by_scene: dict[str, list[dict]] = {}
+    refused = []
     for r in records:
-        if (r.get("baseline") or {}).get("status") == "updating":
-            by_scene.setdefault(r["scene"], []).append(r)
-    written = []
+        if (r.get("baseline") or {}).get("status") != "updating":
+            continue
+        absolute = [f for f in r.get("failures") or [] if "regressed" not in f and "accept it with" not in f]
+        if absolute:  # a run that breaks the absolute bounds must not become the new normal
+            refused.append(f"{r['scene']} {r['view']} {r['light']}: not written, it fails its bounds ({absolute[0]})")
+            continue
+        by_scene.setdefault(r["scene"], []).append(r)
+    written = list(refused)
     for name, recs in sorted(by_scene.items()):
         scene = load_scene(recs[0]["scene_file"])
         path = baselines.update_scene(baseline_dir_of(config), scene, recs, command)

@@ -14,6 +14,11 @@ import numpy as np
 
 from scenes.model import Profile, Scene
 
+#: Light rays start this far off the visible point along its normal, in groove units: the
+#: contract both renderers share (docs/shading.md). Large against float32 rounding of texture
+#: coordinates (6e-8), small against any groove feature (the catalogue's smallest is 4e-4).
+SHADOW_OFFSET = 1e-6
+
 #: Largest direction change at a path vertex, degrees; sharper turns are rejected as near-hairpins
 #: (their miter caps reach far beyond the groove's width).
 MAX_TURN_DEG = 150.0

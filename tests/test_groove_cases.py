@@ -17,11 +17,10 @@ def test_shader_result_does_not_depend_on_groove_order(gl, prepare, name):
     if len(order) > 1 and (order == np.arange(len(order))).all():
         order = order[::-1]
     permuted = replace(scene, grooves=tuple(scene.grooves[i] for i in order))
-    for view in scene.views:
-        light = scene.lights[1]
+    for view, light in [(v, lt) for v in scene.views for lt in scene.lights]:
         a, b = prepare(scene).render(view, light), prepare(permuted).render(view, light)
         differs = np.abs(a.radiance - b.radiance).max(axis=-1) > 1e-5 * a.radiance.max()
-        assert differs.mean() <= 1e-4, f"{view.name}: {differs.sum()} pixels change with the groove order"
+        assert differs.mean() <= 1e-4, f"{view.name}, {light.name}: {differs.sum()} pixels change with the groove order"
         # Groove labels follow the permutation: new index k is old index order[k].
         relabelled = np.where(b.groove >= 0, order[np.maximum(b.groove, 0)], -1)
         assert (relabelled != a.groove).mean() <= 1e-4

@@ -39,8 +39,22 @@ def test_flat_plane_matches_the_shading_formula(gl, prepare, view, light):
     assert rel < 1e-5, f"largest error {rel:.2e} of the peak"
 
 
+@pytest.mark.parametrize("view", ["oblique", "grazing"])
+@pytest.mark.parametrize("light", ["key", "low_sun"])
+def test_plain_shader_equals_groove_shader_without_grooves(gl, prepare, view, light):
+    """The plain shader, the overhead ratio's baseline, shades the same surface the same way."""
+    scene = catalogue_scene("flat")
+    cam = next(v for v in scene.views if v.name == view)
+    lamp = next(lt for lt in scene.lights if lt.name == light)
+    plain = prepare(scene).render(cam, lamp, program="plain")
+    grooves = prepare(scene).render(cam, lamp)
+    assert plain.hit.all() and grooves.hit.all()
+    assert np.abs(plain.radiance - grooves.radiance).max() <= 1e-6 * grooves.radiance.max()
+    np.testing.assert_allclose(plain.normal, grooves.normal, atol=1e-6)
+
+
 @pytest.mark.parametrize("name", GROOVED)
-def test_plain_shader_equals_groove_shader_without_grooves(gl, prepare, name):
+def test_groove_shader_without_grooves_equals_the_flat_scene(gl, prepare, name):
     scene = catalogue_scene(name)
     flat = replace(scene, grooves=())
     frame = prepare(flat).render(scene.views[0], scene.lights[0])
@@ -103,4 +117,4 @@ def test_lit_state_matches_the_height_oracle(gl, prepare, name, light):
     expected = unblocked & facing
     got = frame.lit.ravel()[hit]
     assert (got != expected).mean() <= 2e-3, f"{(got != expected).sum()} of {got.size} pixels disagree"
-    assert (~expected).sum() > 0 or light == "key", "the low light casts no shadow: the test sees nothing"
+    assert (~unblocked & facing).sum() > 0 or light == "key", "the low light casts no shadow: the test sees nothing"
