@@ -39,7 +39,7 @@ FIGURES = ("rel_rmse", "psnr", "ssim", "flip", "facet_agreement", "groove_agreem
 #: What must match for two records to be comparable at all.
 SETTINGS_KEYS = ("width", "height", "samples_reference", "samples_realtime")
 #: The modes a scene's baselines cover: every view under every light, in each.
-MODES = ("center",)
+MODES = ("center", "area")
 #: Provenance fields that must agree for old entries to be kept beside new ones in one file.
 _SAME_RUN = ("scene_hash", "mitsuba_version", "drjit_version", "mitsuba_variant", "gl_renderer")
 
@@ -62,8 +62,13 @@ def entry_key(record: dict) -> str:
     return key
 
 
-def scene_keys(scene: Scene) -> list[str]:
-    return sorted(f"{v.name}-{lt.name}-{m}" for v in scene.views for lt in scene.lights for m in MODES)
+def scene_keys(scene: Scene, modes=MODES) -> list[str]:
+    """The entry keys a complete baseline of ``scene`` has (area keys name the sampling of
+    ``baseline_settings``)."""
+    settings = baseline_settings()
+    return sorted(entry_key({"view": v.name, "light": lt.name, "mode": m, "samples_reference": settings.spp,
+                             "samples_realtime": settings.k ** 2})
+                  for v in scene.views for lt in scene.lights for m in modes)
 
 
 def paths(baseline_dir, scene_name: str) -> tuple[Path, Path]:
@@ -394,8 +399,9 @@ def render_records(scene: Scene, technique, out_dir: Path, progress=None) -> lis
         for view in scene.views:
             for light in scene.lights:
                 record = compare_view(scene, prepared, view, light, replace(settings, mode=mode), out_dir)
-                settle_timing(record, lambda: measure_frame_times(prepared, view, light, settings,
-                                                                  timing_size(scene, view, light)))
+                if record.get("speed_case"):  # the only ratio judged (groovebench.compare)
+                    settle_timing(record, lambda: measure_frame_times(prepared, view, light, settings,
+                                                                      timing_size(scene, view, light)))
                 records.append(record)
                 if progress:
                     progress(record)

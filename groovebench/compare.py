@@ -128,7 +128,8 @@ def _compare_view(scene, prepared, view, light, settings, out_dir, reference) ->
     width, height = view.resolution
     reference = reference if reference is not None else reference_frame(scene, view, light, settings)
     realtime = prepared.render(view, light, settings.mode, settings.k)
-    times = measure_frame_times(prepared, view, light, settings, timing_size(scene, view, light))
+    times = measure_frame_times(prepared, view, light, settings,
+                                timing_size(scene, view, light) if settings.mode == "center" else None)
 
     mask = interior_mask(scene.surface, view, edge_margin(scene, prepared))
     view_deg, light_deg = base_angles(scene.surface, view, light)
@@ -164,7 +165,7 @@ def _compare_view(scene, prepared, view, light, settings, out_dir, reference) ->
         "within_validity": bool(np.all(view_deg[mask] <= max_angle) and np.all(light_deg[mask] <= max_angle)),
         "max_angle_deg": max_angle,
         **times,
-        "speed_case": is_speed_case(scene, view, light),
+        "speed_case": is_speed_case(scene, view, light) and settings.mode == "center",
         "timing_size": "x".join(map(str, timing_size(scene, view, light))),
         "gl_renderer": prepared.facts["gl_renderer"],
         "technique": realtime.info.get("technique", ""),

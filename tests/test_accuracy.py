@@ -86,6 +86,21 @@ def test_center_mode_accuracy(gl, prepare, report_dir, record_result, baselines,
     assert not record["failures"], _explain(record, report_dir)
 
 
+@pytest.mark.parametrize("name, view, light", PARITY + GROOVED)
+def test_area_mode_against_its_baseline(gl, prepare, report_dir, record_result, baselines, request, record_property,
+                                        name, view, light):
+    """Pixel-area averages (Mitsuba's stratified samples against the shader's k x k grid): their
+    gap depends on the sample counts, so only its regression against the baseline is judged."""
+    from dataclasses import replace
+
+    settings = replace(baseline_settings(), mode="area")
+    scene, record = _compare(prepare, report_dir, record_result, name, view, light, settings,
+                             judge=_judge(baselines, request))
+    _properties(record_property, record)
+    assert record["samples_reference"] == settings.spp and record["samples_realtime"] == settings.k ** 2
+    assert not record["failures"], _explain(record, report_dir)
+
+
 # Each level: (reference samples per pixel, real-time k for k x k), coarse to fine.
 AREA_LEVELS = [(4, 2), (16, 4), (64, 8)]
 

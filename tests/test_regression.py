@@ -159,7 +159,7 @@ def test_a_hand_edited_file_is_flagged(stored, v_groove):
 def test_written_baselines_are_sorted_stable_and_describe_themselves(tmp_path, stored, v_groove):
     entries = (stored / "v_groove.json").read_text()
     data = json.loads(entries)
-    assert list(data["entries"]) == sorted(data["entries"]) == B.scene_keys(v_groove)
+    assert list(data["entries"]) == sorted(data["entries"]) == B.scene_keys(v_groove, modes=("center",))
     assert entries == json.dumps(data, indent=2, sort_keys=True) + "\n"
     for entry in data["entries"].values():
         assert sorted(entry["figures"]) == sorted(B.FIGURES)
@@ -177,7 +177,7 @@ def test_written_baselines_are_sorted_stable_and_describe_themselves(tmp_path, s
 def test_a_partial_update_merges_and_stale_entries_go(stored, v_groove):
     B.update_scene(stored, v_groove, [_record(v_groove, rel_rmse=5e-6)], "partial")
     entries = json.loads((stored / "v_groove.json").read_text())["entries"]
-    assert list(entries) == B.scene_keys(v_groove)  # the other three kept
+    assert list(entries) == B.scene_keys(v_groove, modes=("center",))  # the other three kept
     assert entries["oblique-key-center"]["figures"]["rel_rmse"] == 5e-6
     # made from another scene content: the entries not remade are dropped, so their tests ask for an update
     B.update_scene(stored, v_groove, [_record(v_groove, scene_hash="h1")], "changed scene")
