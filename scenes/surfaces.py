@@ -83,7 +83,8 @@ class Sphere(_Parametric):
         q = np.asarray(xyz, dtype=np.float64) - np.asarray(self.center)
         r = np.linalg.norm(q, axis=-1)
         u = np.mod(np.arctan2(q[..., 1], q[..., 0]) / (2 * math.pi), 1.0)
-        v = np.arccos(np.clip(-q[..., 2] / r, -1, 1)) / math.pi
+        # the centre itself has no direction: call it the south pole rather than NaN
+        v = np.arccos(np.clip(-q[..., 2] / np.where(r > 0, r, 1.0), -1, 1)) / math.pi
         h = (r - self.radius) / self.height_scale
         return np.stack([u * self.tiles[0], v * self.tiles[1], h], axis=-1)
 
