@@ -8,11 +8,11 @@ from __future__ import annotations
 
 import datetime as _dt
 import html as _html
-import math
 from pathlib import Path
 from urllib.parse import quote
 
 from ._atomic import atomic_open
+from .table import format_number
 
 _FIGURES = (
     ("realtime_png", "real-time"),
@@ -95,15 +95,7 @@ def _fmt(v, fmt: str = ".4g", scale: float = 1.0, unit: str = "") -> str:
         return "-" if v is None else str(v)
     if isinstance(v, (list, tuple)):
         return " x ".join(str(x) for x in v)
-    try:
-        x = float(v)
-    except (TypeError, ValueError):
-        return str(v)
-    if math.isnan(x):
-        return "-"
-    if math.isinf(x):
-        return "inf" if x > 0 else "-inf"
-    return format(x * scale, fmt) + unit
+    return format_number(v, fmt, scale, unit)
 
 
 def _status(rec: dict) -> str:

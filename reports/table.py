@@ -7,22 +7,22 @@ import math
 # (header, record key, formatter)
 
 
+def format_number(v, fmt: str, scale: float = 1.0, unit: str = "") -> str:
+    """A figure for a report: '-' for missing or NaN, 'inf' for infinite, else ``fmt`` ('d' for an
+    integer) of ``v * scale`` followed by ``unit``; text that is no number is shown as it is."""
+    try:
+        x = float(v)
+    except (TypeError, ValueError):
+        return "-" if v is None else str(v)
+    if math.isnan(x):
+        return "-"
+    if math.isinf(x):
+        return "inf" if x > 0 else "-inf"
+    return (str(int(round(x * scale))) if fmt == "d" else format(x * scale, fmt)) + unit
+
+
 def _num(fmt: str, scale: float = 1.0):
-    def f(v):
-        if v is None or isinstance(v, bool):
-            return "-"
-        try:
-            x = float(v)
-        except (TypeError, ValueError):
-            return str(v)
-        if math.isnan(x):
-            return "-"
-        if math.isinf(x):
-            return "inf" if x > 0 else "-inf"
-        if fmt == "d":
-            return str(int(round(x * scale)))
-        return format(x * scale, fmt)
-    return f
+    return lambda v: "-" if v is None or isinstance(v, bool) else format_number(v, fmt, scale)
 
 
 def _text(v):
