@@ -80,13 +80,13 @@ def reference_frame(scene: Scene, view: Camera, light: Light, settings: Settings
 SPEED_SIZE = (480, 360)
 
 
-def is_speed_case(scene: Scene, view: Camera, light: Light) -> bool:
-    return view.name == scene.views[0].name and light.name == scene.lights[0].name
+def is_speed_case(scene: Scene, view: Camera, light: Light, mode: str = "center") -> bool:
+    return mode == "center" and view.name == scene.views[0].name and light.name == scene.lights[0].name
 
 
-def timing_size(scene: Scene, view: Camera, light: Light) -> tuple[int, int]:
+def timing_size(scene: Scene, view: Camera, light: Light, mode: str = "center") -> tuple[int, int]:
     """Where frames are timed: ``SPEED_SIZE`` for the speed case, else the view's own size."""
-    return SPEED_SIZE if is_speed_case(scene, view, light) else tuple(view.resolution)
+    return SPEED_SIZE if is_speed_case(scene, view, light, mode) else tuple(view.resolution)
 
 
 def measure_frame_times(prepared: PreparedScene, view: Camera, light: Light, settings: Settings,
@@ -128,8 +128,7 @@ def _compare_view(scene, prepared, view, light, settings, out_dir, reference) ->
     width, height = view.resolution
     reference = reference if reference is not None else reference_frame(scene, view, light, settings)
     realtime = prepared.render(view, light, settings.mode, settings.k)
-    times = measure_frame_times(prepared, view, light, settings,
-                                timing_size(scene, view, light) if settings.mode == "center" else None)
+    times = measure_frame_times(prepared, view, light, settings, timing_size(scene, view, light, settings.mode))
 
     mask = interior_mask(scene.surface, view, edge_margin(scene, prepared))
     view_deg, light_deg = base_angles(scene.surface, view, light)
@@ -165,8 +164,8 @@ def _compare_view(scene, prepared, view, light, settings, out_dir, reference) ->
         "within_validity": bool(np.all(view_deg[mask] <= max_angle) and np.all(light_deg[mask] <= max_angle)),
         "max_angle_deg": max_angle,
         **times,
-        "speed_case": is_speed_case(scene, view, light) and settings.mode == "center",
-        "timing_size": "x".join(map(str, timing_size(scene, view, light))),
+        "speed_case": is_speed_case(scene, view, light, settings.mode),
+        "timing_size": "x".join(map(str, timing_size(scene, view, light, settings.mode))),
         "gl_renderer": prepared.facts["gl_renderer"],
         "technique": realtime.info.get("technique", ""),
         "mitsuba_variant": reference.info.get("mitsuba_variant", ""),
