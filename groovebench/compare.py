@@ -124,7 +124,7 @@ def compare_view(scene: Scene, prepared: PreparedScene, view: Camera, light: Lig
 def _compare_view(scene, prepared, view, light, settings, out_dir, reference) -> dict:
     if settings.size is not None:
         scene = scene.with_resolution(*settings.size)
-        view = next(v for v in scene.views if v.name == view.name)
+        view = scene.view(view.name)
     width, height = view.resolution
     reference = reference if reference is not None else reference_frame(scene, view, light, settings)
     realtime = prepared.render(view, light, settings.mode, settings.k)

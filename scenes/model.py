@@ -315,6 +315,20 @@ class Scene:
         """Highest groove height of the scene (>= 0), groove units."""
         return max([0.0] + [self.profiles[g.profile].h_max for g in self.grooves])
 
+    def view(self, name: str) -> Camera:
+        """The view called ``name``."""
+        for v in self.views:
+            if v.name == name:
+                return v
+        raise KeyError(f"scene '{self.name}' has no view '{name}' (views: {', '.join(v.name for v in self.views)})")
+
+    def light(self, name: str) -> Light:
+        """The light called ``name``."""
+        for lt in self.lights:
+            if lt.name == name:
+                return lt
+        raise KeyError(f"scene '{self.name}' has no light '{name}' (lights: {', '.join(lt.name for lt in self.lights)})")
+
     def tolerance(self, key: str) -> Tolerance:
         from scenes.tolerances import DEFAULTS
 

@@ -30,8 +30,8 @@ def _compare(prepare, report_dir, record_result, name, view, light, settings=Non
     """One comparison, its absolute bounds, and with ``judge`` (the ``baselines`` fixture's) its
     baseline; settings default to those the baselines are made with."""
     scene = catalogue_scene(name)
-    cam = next(v for v in scene.views if v.name == view)
-    lamp = next(lt for lt in scene.lights if lt.name == light)
+    cam = scene.view(view)
+    lamp = scene.light(light)
     settings = settings or baseline_settings()
     prepared = prepare(scene)
     record = compare_view(scene, prepared, cam, lamp, settings, report_dir)

@@ -26,8 +26,8 @@ def irradiance_and_direction(light, points):
 @pytest.mark.parametrize("light", ["key", "low_sun"])
 def test_flat_plane_matches_the_shading_formula(gl, prepare, view, light):
     scene = catalogue_scene("flat")
-    cam = next(v for v in scene.views if v.name == view)
-    lamp = next(lt for lt in scene.lights if lt.name == light)
+    cam = scene.view(view)
+    lamp = scene.light(light)
     frame = prepare(scene).render(cam, lamp)
     uv, hit = base_points(scene.surface, cam)
     points = scene.surface.to_world(np.concatenate([uv, np.zeros(uv.shape[:-1] + (1,))], -1))
@@ -44,8 +44,8 @@ def test_flat_plane_matches_the_shading_formula(gl, prepare, view, light):
 def test_plain_shader_equals_groove_shader_without_grooves(gl, prepare, view, light):
     """The plain shader, the overhead ratio's baseline, shades the same surface the same way."""
     scene = catalogue_scene("flat")
-    cam = next(v for v in scene.views if v.name == view)
-    lamp = next(lt for lt in scene.lights if lt.name == light)
+    cam = scene.view(view)
+    lamp = scene.light(light)
     plain = prepare(scene).render(cam, lamp, program="plain")
     grooves = prepare(scene).render(cam, lamp)
     assert plain.hit.all() and grooves.hit.all()
@@ -78,7 +78,7 @@ def on_true_surface(scene, uvh, tol=1e-6):
 def test_visible_point_is_the_first_hit_on_the_true_surface(gl, prepare, name, view):
     """Every pixel's point lies on H (to 1e-6, walls included) and nothing of H stands between it and the eye."""
     scene = catalogue_scene(name)
-    cam = next(v for v in scene.views if v.name == view)
+    cam = scene.view(view)
     frame = prepare(scene).render(cam, scene.lights[0])
     hit = frame.hit.ravel()
     uvh = _to_groove(scene, frame.position)[hit]
@@ -100,7 +100,7 @@ def test_visible_point_is_the_first_hit_on_the_true_surface(gl, prepare, name, v
 def test_lit_state_matches_the_height_oracle(gl, prepare, name, light):
     scene = catalogue_scene(name)
     cam = scene.views[0]
-    lamp = next(lt for lt in scene.lights if lt.name == light)
+    lamp = scene.light(light)
     frame = prepare(scene).render(cam, lamp)
     hit = frame.hit.ravel()
     world = frame.position.reshape(-1, 3)[hit]

@@ -67,7 +67,7 @@ def test_bsdf_equals_shading_contract(material):
 @pytest.mark.parametrize("view", ["oblique", "grazing"])
 def test_flat_point_light_is_analytic(view):
     s = scene("flat")
-    cam = next(v for v in s.views if v.name == view)
+    cam = s.view(view)
     light = next(lt for lt in s.lights if isinstance(lt, PointLight))
     frame = render_center(s, cam, light)
     origin, dirs = pixel_rays(cam)
@@ -92,8 +92,8 @@ def test_flat_point_light_is_analytic(view):
 @pytest.mark.parametrize("light", ["key", "low_sun"])
 def test_own_rays_equal_mitsuba_sensor(name, view, light):
     s = scene(name)
-    cam = next(v for v in s.views if v.name == view)
-    lt = next(x for x in s.lights if x.name == light)
+    cam = s.view(view)
+    lt = s.light(light)
     ours, theirs = render_center(s, cam, lt), render_center_sensor(s, cam, lt)
     peak = float(theirs.radiance.max())
     assert peak > 0
@@ -111,7 +111,7 @@ def test_own_rays_equal_mitsuba_sensor(name, view, light):
 
 def test_v_groove_shows_its_facet_normals():
     s = scene("v_groove")
-    cam = next(v for v in s.views if v.name == "oblique")
+    cam = s.view("oblique")
     frame = render_center(s, cam, s.lights[0])
     (groove,) = s.grooves
     profile = s.profiles[groove.profile]

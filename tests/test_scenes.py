@@ -527,3 +527,10 @@ def test_camera_frame_is_right_handed_orthonormal():
     f, r, u = camera_frame(_camera((0.05, -0.12, 0.18), (0.0, 0.0, 0.0)))
     np.testing.assert_allclose(np.stack([f, r, u]) @ np.stack([f, r, u]).T, np.eye(3), atol=1e-15)
     np.testing.assert_allclose(np.cross(f, u), r, atol=1e-15)
+
+
+def test_views_and_lights_are_found_by_name():
+    scene = load_scene(CATALOGUE / "v_groove.toml")
+    assert scene.view("grazing") is scene.views[1] and scene.light("low_sun") is scene.lights[1]
+    with pytest.raises(KeyError, match="no view 'top' \\(views: oblique, grazing\\)"):
+        scene.view("top")
