@@ -108,7 +108,7 @@ def groove_elements(scene: Scene) -> list[Element]:
                 start_is_free=not has_prev,
                 end_is_free=not has_next,
             )
-            _check_caps_do_not_cross(gi, groove.name, element, m0, m1)
+            _check_caps_do_not_cross(gi, groove.name, element)
             elements.append(element)
     return elements
 
@@ -146,13 +146,10 @@ def _miter(index: int, groove: str, vertex: int, t_in: np.ndarray, t_out: np.nda
     return _unit(t_in + t_out)
 
 
-def _check_caps_do_not_cross(index: int, groove: str, e: Element, m0: np.ndarray, m1: np.ndarray) -> None:
-    t = e.tangent
-    n = np.array([-t[1], t[0]])
-    for d in (e.profile.d_min, e.profile.d_max):
-        s_start = -d * (m0 @ n) / (m0 @ t)
-        s_end = e.length - d * (m1 @ n) / (m1 @ t)
-        if s_start >= s_end:
+def _check_caps_do_not_cross(index: int, groove: str, e: Element) -> None:
+    along = _cap_positions(e)
+    for k, d in enumerate((e.profile.d_min, e.profile.d_max)):
+        if along[0, k] >= along[1, k]:
             raise GeometryError(
                 index,
                 f"groove '{groove}': segment {e.segment} is too short for its miter caps at "
@@ -228,16 +225,26 @@ def reach_radius(scene: Scene) -> float:
     return t * (max(scene.h_max, -scene.h_min) + scene.h_max - scene.h_min)
 
 
+def _cap_positions(e: Element) -> np.ndarray:
+    """(2, 2): distance along the segment from its start at which the start / end cap line meets
+    ``d = d_min`` / ``d = d_max``."""
+    t = e.tangent
+    n = np.array([-t[1], t[0]])
+    a = np.asarray(e.start)
+    out = np.empty((2, 2))
+    for i, cap in enumerate((e.cap_start, e.cap_end)):
+        m, c = np.array(cap[:2]), cap[2]
+        for k, d in enumerate((e.profile.d_min, e.profile.d_max)):
+            out[i, k] = -(m @ a + d * (m @ n) + c) / (m @ t)  # m . (a + s t + d n) + c = 0
+    return out
+
+
 def footprint_corners(e: Element) -> np.ndarray:
     """Shape (4, 2): the footprint quad's corners, where ``d = d_min`` and ``d = d_max`` meet the caps."""
     t = e.tangent
     n = np.array([-t[1], t[0]])
     a = np.asarray(e.start)
-    corners = []
-    for cap in (e.cap_start, e.cap_end):
-        m, c = np.array(cap[:2]), cap[2]
-        for d in (e.profile.d_min, e.profile.d_max):
-            # m . (a + s t + d n) + c = 0, solved for s
-            s = -(m @ a + d * (m @ n) + c) / (m @ t)
-            corners.append(a + s * t + d * n)
-    return np.array([corners[0], corners[1], corners[3], corners[2]])
+    along = _cap_positions(e)
+    corner = lambda i, k, d: a + along[i, k] * t + d * n  # noqa: E731
+    d0, d1 = e.profile.d_min, e.profile.d_max
+    return np.array([corner(0, 0, d0), corner(0, 1, d1), corner(1, 1, d1), corner(1, 0, d0)])
