@@ -87,7 +87,8 @@ def _interrupted() -> bool:
 
 
 class _Outcomes:
-    """Per test: 'passed', 'failed', 'skipped' or 'error' (setup/teardown failures); registered
+    """Per test: 'passed', 'failed', 'skipped', 'xfailed' (an expected failure, which pytest
+    reports as skipped) or 'error' (setup/teardown failures); registered
     in the controlling process, where xdist forwards every worker's reports."""
 
     def __init__(self):
@@ -97,6 +98,8 @@ class _Outcomes:
     def pytest_runtest_logreport(self, report):
         if report.when == "call" or (report.when == "setup" and not report.passed):
             outcome = report.outcome if report.when == "call" else ("skipped" if report.skipped else "error")
+            if report.skipped and hasattr(report, "wasxfail"):
+                outcome = "xfailed"
             self.by_test[report.nodeid] = outcome
             if report.failed:
                 self.longrepr[report.nodeid] = str(report.longrepr)[-2000:]
