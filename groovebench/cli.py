@@ -83,6 +83,15 @@ def build_parser() -> argparse.ArgumentParser:
     costs.add_argument("--csg-budget", type=float, default=300.0, metavar="S",
                        help="stop building CSG meshes once one takes over a tenth of this")
     costs.add_argument("--no-csg", action="store_true", help="time only the real-time side")
+    reproduce = sub.add_parser("reproduce", help="the paper's Figures 8-11 and Table 1: montages, table1.md/json")
+    reproduce.add_argument("--out", type=Path, default=Path("out/paper"), metavar="DIR")
+    reproduce.add_argument("--only", default=None, metavar="GLOB", help="scenes of scenes/paper whose name matches, e.g. 'fig09*'")
+    reproduce.add_argument("--size", type=_size, default=None, metavar="WxH", help="override the scenes' image size")
+    reproduce.add_argument("--fps-size", type=_size, default=(1920, 1080), metavar="WxH", help="where frames are timed")
+    reproduce.add_argument("--frames", type=_count(1), default=30, help="timed frames per panel (median reported)")
+    reproduce.add_argument("--warmup", type=_count(0), default=5)
+    reproduce.add_argument("--gpu-table", type=Path, default=None, metavar="table1.json",
+                           help="a table1.json measured on a GPU: its FPS fill the GPU column")
     base = sub.add_parser("baselines", help="the committed baselines that tests judge regressions against")
     base_sub = base.add_subparsers(dest="baselines_command", required=True)
     update = base_sub.add_parser("update", help="render every view x light of the scenes and write their baselines")
@@ -105,6 +114,8 @@ def main(argv: list[str] | None = None) -> int:
                          totals, command=_command(argv))
         print(f"cost curves: {page}")
         return 0
+    if args.command == "reproduce":
+        return _reproduce(args, argv)
     try:
         scenes = [load_scene(path) for path in args.scenes]
     except SceneError as exc:
@@ -123,6 +134,21 @@ def main(argv: list[str] | None = None) -> int:
         print(page.read_text())
         return 0
     return _compare(args, scenes, argv)
+
+
+def _reproduce(args, argv) -> int:
+    from groovebench.reproduce import ReproduceError, run_reproduce
+    from realtime.packing import PackingError
+
+    try:
+        result = run_reproduce(args.out, args.only, args.size, args.fps_size, args.frames, args.warmup,
+                               args.gpu_table, _command(argv),
+                               progress=lambda line: print(line, file=sys.stderr, flush=True))
+    except (SceneError, PackingError, ReproduceError) as exc:
+        print(f"groovebench: error: {exc}", file=sys.stderr)
+        return 2
+    print((args.out / "table1.md").read_text())
+    return 0 if all(r["passed"] for r in result["records"]) else 1
 
 
 def _baselines(args, argv) -> int:

@@ -1,0 +1,268 @@
+"""``groovebench reproduce``: the paper's Figures 8-11 and Table 1, rebuilt and measured.
+
+Every scene in ``scenes/paper`` is rendered on both sides (center mode, so geometry is compared
+pixel by pixel), judged against the same absolute bounds as the catalogue (``check_record``),
+and timed at ``fps_size``. Outputs in ``out``: a montage per figure (``figNN.png``: real-time,
+reference, error map, mismatch classes per panel), ``table1.md`` / ``table1.json`` (each Table 1
+row beside ours), and the usual comparison report (``index.html``, ``results.json``) the
+montages' images come from.
+"""
+
+from __future__ import annotations
+
+import fnmatch
+import json
+import platform
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from groovebench.compare import Settings, check_record, compare_view, measure_frame_times
+from groovebench.paper import TABLE1, paper_arithmetic
+from reports.images import write_png
+from reports.results import write_json
+from reports.table import format_number
+from reports._atomic import atomic_open
+from scenes.loader import load_scene
+
+PAPER_SCENES = Path(__file__).resolve().parent.parent / "scenes" / "paper"
+#: Montage columns: the compare step's images, in this order, with their captions.
+MONTAGE_COLUMNS = (("realtime_png", "real-time (GLSL)"), ("reference_png", "reference (Mitsuba, CSG mesh)"),
+                   ("error_png", "error"), ("mismatch_png", "geometric mismatch"))
+
+
+class ReproduceError(RuntimeError):
+    """A reproduction that cannot run as asked (no scene matches, a Table 1 row has no scene)."""
+
+
+def paper_scene_files(only: str | None = None, folder: Path = PAPER_SCENES) -> list[Path]:
+    files = sorted(folder.glob("fig*.toml"))
+    if only:
+        files = [f for f in files if fnmatch.fnmatch(f.stem, only)]
+        if not files:
+            raise ReproduceError(f"--only {only!r} matches no scene in {folder} "
+                                 f"(there are: {', '.join(f.stem for f in sorted(folder.glob('fig*.toml')))})")
+    return files
+
+
+def figure_of(scene_name: str) -> str:
+    """``fig08_top_left`` -> ``fig08``."""
+    return scene_name.split("_", 1)[0]
+
+
+def run_reproduce(out: Path, only: str | None = None, size: tuple[int, int] | None = None,
+                  fps_size: tuple[int, int] = (1920, 1080), frames: int = 30, warmup: int = 5,
+                  gpu_table: Path | None = None, command: str = "", progress=print) -> dict:
+    """Render, judge and time every paper scene; write montages, Table 1 and the report.
+    Returns ``{"records": [...], "table1": {...}}``."""
+    from realtime.groove_shader import GrooveShader
+    from reports.html import write_html_report
+
+    files = paper_scene_files(only)
+    scenes = [load_scene(f) for f in files]
+    gpu_rows = _read_gpu_table(gpu_table) if gpu_table else {}
+    out.mkdir(parents=True, exist_ok=True)
+    compare_dir = out / "compare"
+    # compare_view times its own speed case; reproduce times every panel itself at fps_size
+    settings = Settings(mode="center", size=size, timing_frames=1, timing_rounds=1, timing_warmup=1,
+                        timing_budget_ms=0.0)
+    timing = Settings(timing_frames=frames, timing_warmup=warmup)
+    technique = GrooveShader()
+    total = sum(len(s.views) for s in scenes)
+    records, start = [], time.perf_counter()
+    for scene in scenes:
+        t0 = time.perf_counter()
+        prepared = technique.prepare(scene)
+        light = scene.lights[0]
+        for view in scene.views:
+            record = compare_view(scene, prepared, view, light, settings, compare_dir)
+            record["failures"] = check_record(scene, record)
+            record["passed"] = not record["failures"]
+            times = measure_frame_times(prepared, view, light, timing, fps_size)
+            record.update({f"fps_{k}": v for k, v in times.items()})
+            record["fps_size"] = "x".join(map(str, fps_size))
+            record["fps"] = 1000.0 / times["frame_ms"]
+            record["figure"] = figure_of(scene.name)
+            records.append(record)
+            progress(f"[{len(records)}/{total}] {scene.name} {view.name}: facets "
+                     f"{_percent(record['facet_agreement'])} shadows {_percent(record['shadow_agreement'])} "
+                     f"rel_rmse {record['rel_rmse']:.2e}, {record['fps']:.1f} FPS at {record['fps_size']} "
+                     f"({time.perf_counter() - t0:.1f} s){'' if record['passed'] else ' FAILED'}")
+            t0 = time.perf_counter()
+    write_json(compare_dir / "results.json", records)
+    write_html_report(records, compare_dir, title="Groovebench: the paper's figures", command=command)
+
+    montages = {}
+    for figure in sorted({r["figure"] for r in records}):
+        path = out / f"{figure}.png"
+        write_montage(path, [r for r in records if r["figure"] == figure], compare_dir)
+        montages[figure] = path.name
+    table = table1(records, gpu_rows, complete=only is None)
+    table.update({"command": command, "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+                  "host": platform.node(), "montages": montages, "report": "compare/index.html",
+                  "elapsed_s": time.perf_counter() - start})
+    write_json(out / "table1.json", table)
+    with atomic_open(out / "table1.md", "w") as fp:
+        fp.write(table1_markdown(table))
+    return {"records": records, "table1": table}
+
+
+def _percent(v) -> str:
+    return "-" if v is None else f"{100 * v:.2f}%"
+
+
+def _read_gpu_table(path: Path) -> dict:
+    """Rows of an earlier ``table1.json`` measured on a GPU, by Table 1 figure label."""
+    try:
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ReproduceError(f"{path}: cannot read a table1.json: {exc}") from exc
+    rows = data.get("rows") if isinstance(data, dict) else None
+    if not isinstance(rows, list):
+        raise ReproduceError(f"{path}: rows: expected a list of Table 1 rows (a table1.json of groovebench reproduce)")
+    out = {}
+    for i, row in enumerate(rows):
+        for key in ("figure", "fps_here", "renderer", "fps_size"):
+            if key not in row:
+                raise ReproduceError(f"{path}: rows[{i}].{key}: missing")
+        out[row["figure"]] = {"fps": row["fps_here"], "renderer": row["renderer"], "fps_size": row["fps_size"],
+                              "date": data.get("date", "")}
+    return out
+
+
+def table1(records: list[dict], gpu_rows: dict, complete: bool = True) -> dict:
+    """Each Table 1 row beside ours. ``complete``: every row must have been reproduced."""
+    by_panel = {(r["scene"], r["view"]): r for r in records}
+    rows = []
+    for paper in TABLE1:
+        ours = by_panel.get((paper.scene, paper.view))
+        if ours is None:
+            if complete:
+                raise ReproduceError(f"Table 1 row '{paper.figure}' needs scene {paper.scene!r} view "
+                                     f"{paper.view!r}, which scenes/paper does not have")
+            continue
+        arithmetic = paper_arithmetic(paper)
+        gpu = gpu_rows.get(paper.figure)
+        rows.append({
+            "figure": paper.figure,
+            "scene": paper.scene,
+            "view": paper.view,
+            "paper_fps": paper.fps,
+            "paper_memory_kb": paper.memory_kb,
+            "paper_grid": "x".join(map(str, paper.grid)),
+            "paper_data": "x".join(map(str, paper.data)),
+            "paper_formula_kb": arithmetic["formula_kb"],
+            "paper_formula_fits": arithmetic["fits"],
+            "paper_formula_note": arithmetic.get("explained_by"),
+            "grid": ours["grid_res"],
+            "data": ours["data_res"],
+            "memory_kb": ours["memory_kb"],
+            "fps_here": ours["fps"],
+            "frame_ms_here": ours["fps_frame_ms"],
+            "plain_frame_ms_here": ours["fps_plain_frame_ms"],
+            "renderer": ours["gl_renderer"],
+            "timing_method": ours["fps_timing_method"],
+            "fps_size": ours["fps_size"],
+            "fps_gpu": gpu["fps"] if gpu else None,
+            "gpu_renderer": gpu["renderer"] if gpu else None,
+            "gpu_fps_size": gpu["fps_size"] if gpu else None,
+            "gpu_date": gpu["date"] if gpu else None,
+            "image_size": f"{ours['width']}x{ours['height']}",
+            "facet_agreement": ours["facet_agreement"],
+            "shadow_agreement": ours["shadow_agreement"],
+            "height_agreement": ours["height_agreement"],
+            "rel_rmse": ours["rel_rmse"],
+            "passed": ours["passed"],
+            "failures": ours["failures"],
+        })
+    figures = []
+    for figure in sorted({r["figure"] for r in records}):
+        panel = [r for r in records if r["figure"] == figure]
+        figures.append({"figure": figure, "panels": [f"{r['scene']}/{r['view']}" for r in panel],
+                        "min_facet_agreement": min(r["facet_agreement"] for r in panel),
+                        "min_shadow_agreement": min(r["shadow_agreement"] for r in panel),
+                        "max_rel_rmse": max(r["rel_rmse"] for r in panel),
+                        "passed": all(r["passed"] for r in panel)})
+    return {"rows": rows, "figures": figures, "notes": NOTES}
+
+
+NOTES = [
+    "Paper FPS: a GeForce 8800 with Cg, image size not stated (the paper's figures give none), so FPS "
+    "here are measured at the size in each row instead; they compare as ratios between rows of one run, "
+    "not with the paper's absolute numbers.",
+    "Memory follows the paper's accounting: 4 bytes a grid cell plus 16 bytes an RGBA32F data texel, "
+    "the whole texture including padding (realtime.packing.PackedScene.memory_bytes).",
+    "Our data textures are larger than the paper's for the same grid: a groove block here is 3 texels "
+    "(the line equation, then each end's cap half-plane with the material and groove ids) where the "
+    "paper's is one (line + packed ids): the caps make ends, corners and T-junctions exact instead of "
+    "the paper's hand-set priority flags. And a cell lists every element within the reach "
+    "tan(max angle) x (profile heights), so a groove is repeated in every cell it can be seen from.",
+    "The paper's arithmetic: the 'formula' column is 4 B x grid + 16 B x data texels from the printed "
+    "resolutions; a row 'fits' when that is within one unit of the printed KB.",
+]
+
+
+def table1_markdown(table: dict) -> str:
+    lines = ["# Table 1, reproduced", ""]
+    if table.get("command"):
+        lines += [f"- command: `{table['command']}`"]
+    lines += [f"- date: {table.get('date', '')}; host: {table.get('host', '')}",
+              f"- montages: {', '.join(f'[{k}]({v})' for k, v in table.get('montages', {}).items())}; "
+              f"full report: [{table.get('report', '')}]({table.get('report', '')})", ""]
+    renderers = sorted({r["renderer"] for r in table["rows"]})
+    lines += [f"- FPS here: {', '.join(renderers)}" if renderers else "- FPS here: none", ""]
+    header = ["figure", "paper FPS", "paper KB", "paper grid / data", "paper formula KB", "our grid / data",
+              "our KB", "FPS here (size)", "FPS GPU (size)", "facets", "shadows", "rel_rmse", "judged"]
+    lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for r in table["rows"]:
+        formula = format_number(r["paper_formula_kb"], ".1f")
+        formula += " (fits)" if r["paper_formula_fits"] else \
+            f" (does not fit{'; ' + r['paper_formula_note'] if r['paper_formula_note'] else ''})"
+        gpu = "not measured" if r["fps_gpu"] is None else f"{r['fps_gpu']:.1f} ({r['gpu_fps_size']})"
+        lines.append("| " + " | ".join([
+            r["figure"], format_number(r["paper_fps"], ".1f"), format_number(r["paper_memory_kb"], ".0f"),
+            f"{r['paper_grid']} / {r['paper_data']}", formula, f"{r['grid']} / {r['data']}",
+            format_number(r["memory_kb"], ".1f"), f"{r['fps_here']:.1f} ({r['fps_size']})", gpu,
+            _percent(r["facet_agreement"]), _percent(r["shadow_agreement"]), f"{r['rel_rmse']:.2e}",
+            "pass" if r["passed"] else "FAIL: " + "; ".join(r["failures"]),
+        ]) + " |")
+    gpus = sorted({f"{r['gpu_renderer']} ({r['gpu_date']})" for r in table["rows"] if r["gpu_renderer"]})
+    if gpus:
+        lines += ["", f"- FPS GPU: {', '.join(gpus)}"]
+    lines += ["", "## Accuracy per figure (center mode, against the ray-traced CSG mesh)", "",
+              "| figure | panels | min facet agreement | min shadow agreement | max rel_rmse | judged |",
+              "|---|---|---:|---:|---:|---|"]
+    for f in table["figures"]:
+        lines.append(f"| {f['figure']} | {', '.join(f['panels'])} | {_percent(f['min_facet_agreement'])} | "
+                     f"{_percent(f['min_shadow_agreement'])} | {f['max_rel_rmse']:.2e} | "
+                     f"{'pass' if f['passed'] else 'FAIL'} |")
+    lines += ["", "## Notes", ""] + [f"- {n}" for n in table["notes"]]
+    return "\n".join(lines) + "\n"
+
+
+def write_montage(path: Path, records: list[dict], image_root: Path) -> Path:
+    """One row per panel, the columns of ``MONTAGE_COLUMNS``, captions above, panel names left."""
+    from PIL import Image, ImageDraw
+
+    caption_h, label_w, pad = 18, 150, 4
+    tiles = [[Image.open(image_root / r["images"][key]).convert("RGB") for key, _ in MONTAGE_COLUMNS]
+             for r in records]
+    w = max(t.width for row in tiles for t in row)
+    h = max(t.height for row in tiles for t in row)
+    canvas = Image.new("RGB", (label_w + len(MONTAGE_COLUMNS) * (w + pad), caption_h + len(tiles) * (h + pad)),
+                       (255, 255, 255))
+    draw = ImageDraw.Draw(canvas)
+    for j, (_, caption) in enumerate(MONTAGE_COLUMNS):
+        draw.text((label_w + j * (w + pad) + 2, 3), caption, fill=(0, 0, 0))
+    for i, (record, row) in enumerate(zip(records, tiles)):
+        y = caption_h + i * (h + pad)
+        label = [record["scene"], record["view"], f"facets {_percent(record['facet_agreement'])}",
+                 f"rel_rmse {record['rel_rmse']:.1e}", f"error: yellow = {record['error_scale']:.1e}",
+                 f"{record['fps']:.1f} FPS @ {record['fps_size']}"]
+        draw.multiline_text((4, y + 2), "\n".join(label), fill=(0, 0, 0), spacing=2)
+        for j, tile in enumerate(row):
+            canvas.paste(tile, (label_w + j * (w + pad), y))
+    write_png(path, np.asarray(canvas))
+    return path

@@ -1,0 +1,246 @@
+"""Writes the scene files of the paper's figures (``scenes/paper/*.toml``) from the patterns below.
+
+The paper gives pictures and Table 1, no scene files; each scene here rebuilds one figure panel
+from the paper's text, and its header says what came from the paper and what was chosen. The
+patterns are generated (a brick wall has dozens of grooves) and the files committed, so the
+report is regenerated from files anyone can read; ``tests/test_paper.py`` checks that the
+committed files are what this module writes.
+
+    python -m scenes.paper.generate           # rewrite the files
+    python -m scenes.paper.generate --check   # exit 1 if a committed file differs
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+
+MATERIALS = {
+    "base": {"albedo": [0.55, 0.5, 0.45], "specular": [0.3, 0.3, 0.3], "roughness": 0.35},
+    "groove": {"albedo": [0.25, 0.3, 0.6], "specular": [0.5, 0.5, 0.5], "roughness": 0.2},
+    "gold": {"albedo": [0.45, 0.3, 0.08], "specular": [0.8, 0.6, 0.3], "roughness": 0.15},
+    "red": {"albedo": [0.6, 0.15, 0.1], "specular": [0.2, 0.2, 0.2], "roughness": 0.4},
+    "brick": {"albedo": [0.5, 0.18, 0.1], "specular": [0.05, 0.05, 0.05], "roughness": 0.6},
+    "mortar": {"albedo": [0.7, 0.68, 0.62], "specular": [0.02, 0.02, 0.02], "roughness": 0.8},
+}
+
+#: Figure 8's one cross-section for every pattern: a flat-bottomed V (groove units; the plane is
+#: 1 m, so 6 mm wide and 3 mm deep).
+TRAPEZOID = [[-0.006, 0.0], [-0.002, -0.003], [0.002, -0.003], [0.006, 0.0]]
+#: Figure 9's two cross-sections (shown in the top left of its panels): a square groove, and a
+#: lipped groove with a stepped floor (many facets: the paper's slower panel).
+SQUARE = [[-0.005, 0.0], [-0.005, -0.004], [0.005, -0.004], [0.005, 0.0]]
+LIPPED_STEPS = [[-0.009, 0.0], [-0.006, 0.0015], [-0.004, -0.002], [-0.002, -0.002], [-0.001, -0.004],
+                [0.001, -0.004], [0.002, -0.002], [0.004, -0.002], [0.006, 0.0015], [0.009, 0.0]]
+#: Mortar joint: steep brick sides (the bricks' material, "surface") and a concave mortar floor.
+MORTAR = [[-0.008, 0.0], [-0.006, -0.004], [-0.003, -0.005], [0.003, -0.005], [0.006, -0.004], [0.008, 0.0]]
+MORTAR_FACES = ["surface", "groove", "groove", "groove", "surface"]
+
+
+@dataclass
+class SceneFile:
+    name: str
+    description: str
+    notes: list[str]
+    surface: dict
+    grid: tuple[int, int]
+    resolution: tuple[int, int]
+    profiles: dict
+    grooves: list[dict]
+    views: list[dict]
+    lights: list[dict]
+    max_angle_deg: float = 80.0
+    materials: tuple[str, ...] = ("base", "groove")
+    tolerances: dict = field(default_factory=dict)
+
+
+def _line(a, b, profile, material, name):
+    return {"name": name, "profile": profile, "material": material, "path": [list(a), list(b)]}
+
+
+def _circle(cx, cy, r, n=64):
+    return [[round(cx + r * math.cos(2 * math.pi * i / n), 6), round(cy + r * math.sin(2 * math.pi * i / n), 6)]
+            for i in range(n)]
+
+
+def grid_of_lines(count: int, profile: str, material: str, lo=0.2, hi=0.8, margin=0.05):
+    """``count`` horizontal and ``count`` vertical grooves across the plane: crossings only."""
+    grooves = []
+    for i in range(count):
+        c = round(lo + (hi - lo) * i / (count - 1), 6)
+        grooves.append(_line((-margin, c), (1 + margin, c), profile, material, f"h{i}"))
+        grooves.append(_line((c, -margin), (c, 1 + margin), profile, material, f"v{i}"))
+    return grooves
+
+
+def overlapping_circles(profile: str, material: str):
+    """Five closed 64-gon circles that cut each other: curves, corners at every vertex, crossings."""
+    centres = [(0.5, 0.5, 0.22), (0.32, 0.36, 0.16), (0.68, 0.36, 0.16), (0.32, 0.66, 0.16), (0.68, 0.66, 0.16)]
+    return [{"name": f"circle{i}", "profile": profile, "material": material, "path": _circle(*c), "closed": True}
+            for i, c in enumerate(centres)]
+
+
+def ends_corners_junctions(profile: str, material: str):
+    """Figure 8 bottom right's kind of pattern: zig-zags (corners), short strokes (isolated ends)
+    and strokes ending on a through groove (T-junctions)."""
+    grooves = [_line((-0.05, 0.5), (1.05, 0.5), profile, material, "through")]
+    for i, x in enumerate((0.2, 0.4, 0.6, 0.8)):
+        grooves.append(_line((x, 0.5), (x, 0.7 + 0.05 * (i % 2)), profile, material, f"tee{i}"))
+    for j, y in enumerate((0.15, 0.3)):
+        points = [[round(0.1 + 0.1 * k, 6), round(y + (0.06 if k % 2 else 0.0), 6)] for k in range(9)]
+        grooves.append({"name": f"zigzag{j}", "profile": profile, "material": material, "path": points})
+    for k, (a, b) in enumerate((((0.15, 0.82), (0.35, 0.9)), ((0.5, 0.85), (0.62, 0.8)), ((0.72, 0.88), (0.9, 0.84)))):
+        grooves.append(_line(a, b, profile, material, f"stroke{k}"))
+    return grooves
+
+
+def hash_pattern(profile: str, material: str):
+    """Figure 9's "set of intersecting grooves": a # of four grooves and a diagonal through it."""
+    return [
+        _line((0.35, -0.05), (0.35, 1.05), profile, material, "v0"),
+        _line((0.65, -0.05), (0.65, 1.05), profile, material, "v1"),
+        _line((-0.05, 0.35), (1.05, 0.35), profile, material, "h0"),
+        _line((-0.05, 0.65), (1.05, 0.65), profile, material, "h1"),
+        _line((-0.05, -0.05), (1.05, 1.05), profile, material, "diagonal"),
+    ]
+
+
+def brick_tile(profile: str, material: str, rows: int = 8, bricks: int = 4):
+    """One tile of running-bond brickwork: ``rows`` bed joints across the tile (past its edges, so
+    tiled copies overlap into one seamless joint) and head joints between them, offset by half a
+    brick on alternate rows, each a T-junction at both ends."""
+    grooves = []
+    pitch = 1.0 / rows
+    for j in range(rows):
+        y = round((j + 0.5) * pitch, 6)
+        grooves.append(_line((-0.02, y), (1.02, y), profile, material, f"bed{j}"))
+    for j in range(rows):
+        y0, y1 = round((j + 0.5) * pitch, 6), round((j + 1.5) * pitch, 6)
+        if j == rows - 1:
+            y1 = round(1.0 + 0.5 * pitch, 6)  # up to the next tile's first bed joint
+        offset = 0.5 / bricks if j % 2 else 0.0
+        for i in range(bricks):
+            x = round(offset + i / bricks + 0.125 / bricks, 6)
+            grooves.append(_line((x, y0), (x, y1), profile, material, f"head{j}_{i}"))
+    return grooves
+
+
+FLAT_SURFACE = {"type": "plane", "size": [1.0, 1.0], "height_scale": 1.0, "material": "base"}
+KEY_LIGHT = {"name": "key", "type": "point", "position": [0.35, -0.45, 0.6], "intensity": [0.6, 0.6, 0.6]}
+
+FROM_PAPER_FLAT = "From the paper: a flat plane; the grid resolution of Table 1's row for this panel."
+#: The view and light of the flat panels reach 63.3 and 64.5 degrees from the normal at the plane's
+#: far corners; the grid's guarantee covers that and no more, since the reach it implies (and so the
+#: data texture) grows with tan(max angle).
+FLAT_MAX_ANGLE = 66.0
+MAX_ANGLE_NOTE = ("Chosen: grid.max_angle_deg = 66, just above the view's and light's largest angle "
+                  "(63.3 / 64.5 deg at the far corners): it sets each cell's reach, so the data texture.")
+
+
+def scenes() -> list[SceneFile]:
+    out = []
+    fig8_view = {"name": "panel", "position": [0.15, -0.75, 0.75], "target": [0.0, 0.0, 0.0], "fov_deg": 45}
+    fig8 = [
+        ("fig08_top_left", "Figure 8 (top left): a grid of crossing grooves, one cross-section.", (60, 60),
+         grid_of_lines(6, "trapezoid", "groove"),
+         "a grid of 6 x 6 straight grooves (crossings only)"),
+        ("fig08_top_middle", "Figure 8 (top middle): overlapping circles, one cross-section.", (150, 150),
+         overlapping_circles("trapezoid", "groove"),
+         "five overlapping 64-gon circles (curves as polylines, corners, crossings)"),
+        ("fig08_top_right", "Figure 8 (top right): running-bond brickwork; the pattern the house of Figure 11 reuses.",
+         (100, 100), brick_tile("mortar", "mortar"),
+         "a running bond of 8 rows x 4 bricks with mortar joints; bricks' sides in the brick material"),
+        ("fig08_bottom_right", "Figure 8 (bottom right): corners, ends and T-junctions, one cross-section.", (150, 150),
+         ends_corners_junctions("trapezoid", "groove"),
+         "zig-zags (corners), short strokes (isolated ends), strokes ending on a through groove (T-junctions)"),
+    ]
+    for name, description, grid, grooves, chosen in fig8:
+        brick = name == "fig08_top_right"
+        out.append(SceneFile(
+            name=name, description=description,
+            notes=[FROM_PAPER_FLAT + (" Table 1 has no row for this panel; grid as the house's."
+                                      if brick else ""),
+                   "From the paper: every pattern of Figure 8 shares one cross-section." if not brick else
+                   "From the paper (Fig. 11 text): some facets take the base surface's material (bricks), others the groove's (mortar).",
+                   f"Chosen: {chosen}; the cross-section, materials, view, light and 320 x 240 pixels.",
+                   MAX_ANGLE_NOTE],
+            surface={**FLAT_SURFACE, "material": "brick" if brick else "base"}, grid=grid, resolution=(320, 240),
+            profiles={"mortar": (MORTAR, MORTAR_FACES)} if brick else {"trapezoid": (TRAPEZOID, None)},
+            grooves=grooves, views=[fig8_view], lights=[KEY_LIGHT],
+            materials=("brick", "mortar") if brick else ("base", "groove"), max_angle_deg=FLAT_MAX_ANGLE,
+        ))
+    fig9_view = {"name": "panel", "position": [0.1, -0.55, 0.6], "target": [0.0, 0.0, 0.0], "fov_deg": 40}
+    for name, profile_name, profile, chosen in (
+        ("fig09_bottom_left", "square", SQUARE, "a square cross-section"),
+        ("fig09_bottom_right", "lipped_steps", LIPPED_STEPS, "a lipped cross-section with a stepped floor (9 facets)"),
+    ):
+        out.append(SceneFile(
+            name=name, description=f"Figure 9 ({name.split('_', 1)[1].replace('_', ' ')}): intersecting grooves, {chosen}.",
+            notes=[FROM_PAPER_FLAT, "From the paper: a set of intersecting grooves; each panel another cross-section.",
+                   f"Chosen: a # of four grooves and a diagonal; {chosen}; materials, view, light, 320 x 240 pixels.",
+                   MAX_ANGLE_NOTE],
+            surface=FLAT_SURFACE, grid=(25, 25), resolution=(320, 240),
+            profiles={profile_name: (profile, None)}, grooves=hash_pattern(profile_name, "groove"),
+            views=[fig9_view], lights=[KEY_LIGHT], max_angle_deg=FLAT_MAX_ANGLE,
+        ))
+    return out
+
+
+def _value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(v)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    return "[" + ", ".join(_value(x) for x in v) + "]"
+
+
+def to_toml(s: SceneFile) -> str:
+    lines = [f"# {note}" for note in s.notes]
+    lines += [f"# Written by `python -m scenes.paper.generate`; edit the generator, not this file.",
+              f"name = {_value(s.name)}", f"description = {_value(s.description)}", "", "[surface]"]
+    lines += [f"{k} = {_value(v)}" for k, v in s.surface.items()]
+    lines += ["", "[grid]", f"resolution = {_value(list(s.grid))}", f"max_angle_deg = {_value(s.max_angle_deg)}",
+              "", "[render]", f"resolution = {_value(list(s.resolution))}"]
+    for m in s.materials:
+        lines += ["", f"[materials.{m}]"] + [f"{k} = {_value(v)}" for k, v in MATERIALS[m].items()]
+    for name, (points, faces) in s.profiles.items():
+        lines += ["", f"[profiles.{name}]", f"points = {_value(points)}"]
+        if faces is not None:
+            lines.append(f"face_materials = {_value(faces)}")
+    for g in s.grooves:
+        lines += ["", "[[grooves]]"] + [f"{k} = {_value(v)}" for k, v in g.items()]
+    for table, items in (("views", s.views), ("lights", s.lights)):
+        for item in items:
+            lines += ["", f"[[{table}]]"] + [f"{k} = {_value(v)}" for k, v in item.items()]
+    for key, (value, reason) in s.tolerances.items():
+        lines += ["", f"[tolerances.{key}]", f"value = {_value(value)}", f"reason = {_value(reason)}"]
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--check", action="store_true", help="compare with the committed files instead of writing")
+    args = parser.parse_args(argv)
+    stale = []
+    for s in scenes():
+        path, text = HERE / f"{s.name}.toml", to_toml(s)
+        if args.check:
+            if not path.exists() or path.read_text() != text:
+                stale.append(path.name)
+        else:
+            path.write_text(text)
+            print(f"wrote {path}")
+    if stale:
+        print("differ from the generator: " + ", ".join(stale) + " (run python -m scenes.paper.generate)")
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
