@@ -7,6 +7,7 @@ from .geometry import (Agreement, height_agreement, label_agreement, normal_agre
                        shadow_agreement)
 from .image import (LUMA_709, FlipResult, flip_exposures, flip_hdr, luminance, max_abs_error, psnr,
                     rel_rmse, rmse, ssim)
+from .silhouette import outline, silhouette_band
 from .maps import MAGMA, VIRIDIS, diff_x16, error_map_rgb, magma_rgb, mismatch_rgb, preview_srgb
 
 __all__ = [
@@ -14,5 +15,6 @@ __all__ = [
     "shadow_agreement",
     "LUMA_709", "FlipResult", "flip_exposures", "flip_hdr", "luminance", "max_abs_error", "psnr",
     "rel_rmse", "rmse", "ssim",
+    "outline", "silhouette_band",
     "MAGMA", "VIRIDIS", "diff_x16", "error_map_rgb", "magma_rgb", "mismatch_rgb", "preview_srgb",
 ]

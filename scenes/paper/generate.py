@@ -187,7 +187,65 @@ def scenes() -> list[SceneFile]:
             profiles={profile_name: (profile, None)}, grooves=hash_pattern(profile_name, "groove"),
             views=[fig9_view], lights=[KEY_LIGHT], max_angle_deg=FLAT_MAX_ANGLE,
         ))
+    out.append(SceneFile(
+        name="fig10_bottom_left", description="Figure 10 (bottom left): rings crossed by meridian strokes on a sphere.",
+        notes=SPHERE_NOTES, surface=SPHERE_SURFACE, grid=(60, 60), resolution=(160, 120),
+        profiles={"v": (SPHERE_V, None)}, grooves=rings_and_meridians("v", "groove"),
+        views=[{"name": "panel", "position": [0.3, -0.2, 0.06], "target": [0.0, 0.0, 0.0], "fov_deg": 40}],
+        lights=[SPHERE_LIGHT], tolerances=SPHERE_TOLERANCES["fig10_bottom_left"],
+    ))
+    out.append(SceneFile(
+        name="fig10_bottom_right",
+        description="Figure 10 (bottom middle and right): crosses, a chevron and a ring on a sphere, and a close-up.",
+        notes=SPHERE_NOTES + ["From the paper: the right panel is a close-up of the middle one (views 'middle', 'closeup')."],
+        surface=SPHERE_SURFACE, grid=(25, 25), resolution=(160, 120),
+        profiles={"lipped": (SPHERE_LIPPED, None)}, grooves=crosses_and_corners("lipped", "gold"),
+        views=[{"name": "middle", "position": [0.3, -0.2, 0.05], "target": [0.0, 0.0, 0.0], "fov_deg": 40},
+               {"name": "closeup", "position": [0.16, -0.13, 0.07], "target": [0.06, -0.07, 0.02], "fov_deg": 35}],
+        lights=[SPHERE_LIGHT], materials=("base", "gold"), tolerances=SPHERE_TOLERANCES["fig10_bottom_right"],
+    ))
     return out
+
+
+#: Measured per-scene bounds of the sphere panels (see each reason).
+SPHERE_TOLERANCES: dict[str, dict] = {"fig10_bottom_left": {}, "fig10_bottom_right": {}}
+
+
+def rings_and_meridians(profile: str, material: str):
+    """Figure 10 bottom left's kind of pattern, one tile: two rings crossed by four meridian
+    strokes that end above and below them (intersections and isolated ends)."""
+    grooves = [_line((-0.05, y), (1.05, y), profile, material, f"ring{i}") for i, y in enumerate((0.42, 0.58))]
+    grooves += [_line((x, 0.32), (x, 0.68), profile, material, f"meridian{i}")
+                for i, x in enumerate((0.125, 0.375, 0.625, 0.875))]
+    return grooves
+
+
+def crosses_and_corners(profile: str, material: str):
+    """Figure 10 bottom middle's kind of pattern, one tile: an X of two strokes (an intersection
+    and four ends) beside a chevron (a corner) and a ring the chevron's tips end on (T-junctions)."""
+    return [
+        _line((0.1, 0.38), (0.4, 0.62), profile, material, "x0"),
+        _line((0.1, 0.62), (0.4, 0.38), profile, material, "x1"),
+        {"name": "chevron", "profile": profile, "material": material,
+         "path": [[0.55, 0.62], [0.7, 0.45], [0.85, 0.62]]},
+        _line((-0.05, 0.62), (1.05, 0.62), profile, material, "ring"),
+    ]
+
+
+SPHERE_SURFACE = {"type": "sphere", "center": [0.0, 0.0, 0.0], "radius": 0.1,
+                  "height_scale": 0.3141592653589793, "material": "base", "tiles": [2, 1], "thickness": 0.05}
+SPHERE_LIGHT = {"name": "key", "type": "point", "position": [0.4, -0.1, 0.3], "intensity": [0.5, 0.5, 0.5]}
+SPHERE_V = [[-0.006, 0.0], [0.0, -0.004], [0.006, 0.0]]
+SPHERE_LIPPED = [[-0.008, 0.0], [-0.005, 0.0015], [0.0, -0.004], [0.005, 0.0015], [0.008, 0.0]]
+SPHERE_NOTES = [
+    "From the paper: a sphere; groove patterns with ends and intersections; the grid resolution of "
+    "Table 1's row for this panel.",
+    "Chosen: radius 0.1 m, tiles 2 x 1 (u runs 2 pi R around, v only pi R pole to pole, so two tiles "
+    "around make a groove unit pi R both ways at the equator, and k = pi R makes heights isotropic too); "
+    "the pattern, profiles, materials, views, light, 160 x 120 pixels.",
+    "Tolerances: measured on this scene (commands in each reason); on a curved surface the shader's "
+    "linearisation and its base mesh are the method's own error (groovebench/curved.py).",
+]
 
 
 def _value(v) -> str:
