@@ -39,7 +39,7 @@ def _canonical(obj):
         # Fields at their default are left out, so a new model field with a default leaves the
         # hash of every existing scene as it was.
         fields = {f.name: _canonical(getattr(obj, f.name)) for f in dataclasses.fields(obj)
-                  if not _is_default(f, getattr(obj, f.name))}
+                  if not _is_default(obj, f)}
         return {"__type__": type(obj).__name__, **fields}
     if isinstance(obj, dict):
         return {str(k): _canonical(v) for k, v in obj.items()}
@@ -50,12 +50,17 @@ def _canonical(obj):
     return repr(obj)
 
 
-def _is_default(f: dataclasses.Field, value) -> bool:
+def _is_default(obj, f: dataclasses.Field) -> bool:
     if f.default is not dataclasses.MISSING:
-        return value == f.default
-    if f.default_factory is not dataclasses.MISSING:
-        return value == f.default_factory()
-    return False
+        default = f.default
+    elif f.default_factory is not dataclasses.MISSING:
+        default = f.default_factory()
+    else:
+        return False
+    value = getattr(obj, f.name)
+    # A default that __post_init__ fills in (Profile.face_materials: one per face) counts as the
+    # value it becomes.
+    return value == default or value == getattr(dataclasses.replace(obj, **{f.name: default}), f.name)
 
 
 def scene_content_hash(scene: Scene) -> str:

@@ -15,8 +15,11 @@ Data texture (``RGBA32F``, texel ``i`` at ``(i % width, i // width)``), in this 
   to its cell's corner ``(u0, v0) = (iu / nu, iv / nv)``: the shader then subtracts nearly equal
   coordinates once, exactly, instead of cancelling ``a u + c`` for every groove, so distances
   carry the float32 rounding of a cell's size (~2e-9), not of the texture's (~6e-8);
-* the profiles: a header ``(point count, internal-face bit mask, d_min, d_max)``, then the points
-  two per texel ``(d0, h0, d1, h1)``;
+* the profiles: a header ``(±point count, internal-face bit mask, d_min, d_max)``, then the points
+  two per texel ``(d0, h0, d1, h1)``. A profile with faces shaded with the base surface's
+  material (``Profile.face_materials``) has one texel more, just before its header:
+  ``(surface-face bit mask, 0, 0, 0)``, and a negative point count says it is there; the header
+  has no slot left for it, and profiles without such faces keep their size;
 * the materials: ``(albedo rgb, roughness)``, ``(specular rgb, 0)``.
 
 All integers are stored as exact float values (below 2^24), never as reinterpreted bits, so no
@@ -31,11 +34,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from scenes.geometry import Element, footprint_corners, groove_elements, periodic_copies, reach_radius
-from scenes.model import Scene
+from scenes.model import Profile, Scene
 
 GROOVE_BLOCK_TEXELS = 3
 MATERIAL_TEXELS = 2
-#: The internal-face mask is an exact float, so a profile may have at most 24 faces.
+#: The internal- and surface-face masks are exact floats, so a profile may have at most 24 faces.
 MAX_PROFILE_FACES = 24
 #: The most elements one cell may list: the shader keeps two spans per element and face in
 #: registers and compares every candidate with every span, so its cost grows with the square of
@@ -162,6 +165,7 @@ def pack_scene(scene: Scene) -> PackedScene:
     profile_offsets = {}
     cursor = n_blocks * GROOVE_BLOCK_TEXELS
     for name in used_profiles:
+        cursor += _surface_texels(scene.profiles[name])
         profile_offsets[name] = cursor
         cursor += 1 + math.ceil(len(scene.profiles[name].points) / 2)
     material_base = cursor
@@ -197,7 +201,11 @@ def pack_scene(scene: Scene) -> PackedScene:
         p = scene.profiles[name]
         mask = sum(1 << j for j, c in enumerate(p.face_classes) if c == "internal")
         base = profile_offsets[name]
-        data[base] = (len(p.points), mask, p.d_min, p.d_max)
+        count = len(p.points)
+        if p.surface_faces():
+            data[base - 1] = (sum(1 << j for j in p.surface_faces()), 0.0, 0.0, 0.0)
+            count = -count
+        data[base] = (count, mask, p.d_min, p.d_max)
         flat = np.array(p.points, dtype=np.float64).ravel()
         flat = np.concatenate([flat, np.zeros((-len(flat)) % 4)])
         data[base + 1: base + 1 + len(flat) // 4] = flat.reshape(-1, 4)
@@ -220,6 +228,11 @@ def pack_scene(scene: Scene) -> PackedScene:
     )
 
 
+def _surface_texels(profile: Profile) -> int:
+    """Texels before the profile's header: its surface-face mask, where it has such faces."""
+    return 1 if profile.surface_faces() else 0
+
+
 def decode_cell(packed: PackedScene, iu: int, iv: int) -> list[dict]:
     """The groove blocks of one cell, read back from the textures as the shader reads them.
 
@@ -232,7 +245,8 @@ def decode_cell(packed: PackedScene, iu: int, iv: int) -> list[dict]:
     while True:
         line, cap0, cap1 = data[cursor], data[cursor + 1], data[cursor + 2]
         header = data[int(abs(line[3])) - 1]
-        n_points = int(header[0])
+        n_points = int(abs(header[0]))
+        surface_mask = int(data[int(abs(line[3])) - 2][0]) if header[0] < 0 else 0
         flat = data[int(abs(line[3])): int(abs(line[3])) + math.ceil(n_points / 2)].ravel()[: 2 * n_points]
         blocks.append({
             "origin": (iu / packed.grid_res[0], iv / packed.grid_res[1]),
@@ -243,6 +257,7 @@ def decode_cell(packed: PackedScene, iu: int, iv: int) -> list[dict]:
             "groove": int(cap1[3]),
             "points": [tuple(float(x) for x in flat[2 * j: 2 * j + 2]) for j in range(n_points)],
             "internal_mask": int(header[1]),
+            "surface_mask": surface_mask,
         })
         if line[3] > 0:
             return blocks

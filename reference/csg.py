@@ -49,7 +49,8 @@ class GroovedMesh:
 
     ``vertices``: (N, 3) float64, world space; ``groove_vertices``: (N, 3) the same in groove space
     ``(u, v, h)``; ``faces``: (M, 3) int64, counter-clockwise seen from outside; ``material``: (M,)
-    int index into ``material_names`` per face; ``groove``: (M,) int, the index in
+    int index into ``material_names`` per face (a groove's, or the base surface's on the profile
+    faces marked ``"surface"``); ``groove``: (M,) int, the index in
     ``scene.grooves`` of the groove whose solid the face came from, -1 for the slab; ``kind``: (M,)
     int, 0 for the slab, 1 for an addition, 2 for a subtraction; ``build_s``: seconds spent.
     """
@@ -244,6 +245,50 @@ def _build(scene: Scene) -> tuple[m3d.Manifold, dict[int, tuple[str, int, int]]]
     return result, source_of
 
 
+#: How far (groove units) a triangle's vertices may lie from a profile face's surface and still
+#: be on it: the booleans and the refinement compute vertices in double precision (~1e-15), and
+#: the narrowest catalogue profile is 8e-3 wide.
+ON_FACE_TOL = 1e-9
+
+
+def profile_face_of(scene: Scene, gi: int, triangles: np.ndarray) -> np.ndarray:
+    """For triangles (K, 3, 3) in groove space from groove ``gi``'s solids, the index of the
+    profile face whose surface each lies on, -1 for none (caps, the subtraction's top, the
+    internal range's edge).
+
+    A triangle is on face ``j`` of an element (a tile's copy included) when its centroid lies
+    between the element's caps and all three vertices lie on the face's plane: ``h`` on the
+    face's line at their ``d``, within the face's ``d`` range for a sloped face; ``d`` equal to
+    the face's for a vertical one, at any height. The whole wall is the vertical face's, as in
+    the shader, where that wall bounds the neighbouring faces' spans (docs/geometry.md).
+    """
+    profile = scene.profiles[scene.grooves[gi].profile]
+    d_pts, h_pts = profile.d, profile.h
+    face = np.full(len(triangles), -1, dtype=np.int64)
+    centroid = triangles.mean(axis=1)
+    own = [e for e in groove_elements(scene) if e.groove == gi]
+    for dx, dy in _pattern_shifts(scene.surface):
+        xy = triangles[..., :2] - (dx, dy)
+        c_xy = centroid[:, :2] - (dx, dy)
+        for e in own:
+            inside = np.ones(len(triangles), dtype=bool)
+            for a, b, c in (e.cap_start, e.cap_end):
+                inside &= c_xy @ (a, b) + c >= -ON_FACE_TOL
+            a, b, c = e.line
+            d = xy @ (a, b) + c
+            d_c = c_xy @ (a, b) + c
+            for j in range(profile.face_count):
+                dd, dh = d_pts[j + 1] - d_pts[j], h_pts[j + 1] - h_pts[j]
+                if dd == 0:
+                    on = np.all(np.abs(d - d_pts[j]) <= ON_FACE_TOL, axis=1)
+                else:
+                    off = np.abs(dd * (triangles[..., 2] - h_pts[j]) - dh * (d - d_pts[j])) / math.hypot(dd, dh)
+                    on = (np.all(off <= ON_FACE_TOL, axis=1) & (d_c >= d_pts[j] - ON_FACE_TOL)
+                          & (d_c <= d_pts[j + 1] + ON_FACE_TOL))
+                face[(face < 0) & inside & on] = j
+    return face
+
+
 def build_solid(scene: Scene) -> m3d.Manifold:
     """The grooved solid in groove space ``(u, v, h)``, zero-volume components dropped."""
     return _build(scene)[0]
@@ -303,6 +348,13 @@ def grooved_mesh(scene: Scene, refine: float | None = None) -> GroovedMesh:
     material, groove, kind = (np.repeat(per_run[:, c], np.diff(run_index)) for c in range(3))
     if len(material) != len(tris):
         raise CsgError(f"scene '{scene.name}': material runs cover {len(material)} of {len(tris)} triangles")
+    surface_material = names.index(scene.surface.material)
+    for gi, g in enumerate(scene.grooves):
+        faces = scene.profiles[g.profile].surface_faces()
+        if faces:
+            mine = np.flatnonzero(groove == gi)
+            on = profile_face_of(scene, gi, verts[tris[mine]])
+            material[mine[np.isin(on, faces)]] = surface_material
     return GroovedMesh(
         vertices=scene.surface.to_world(verts),
         groove_vertices=verts,

@@ -189,7 +189,7 @@ def _material(r: _Reader, name: str, m: Any) -> Material:
 
 def _profile(r: _Reader, name: str, p: Any) -> Profile:
     f = f"profiles.{name}"
-    r.table(p, f, {"points"}, {"faces"})
+    r.table(p, f, {"points"}, {"faces", "face_materials"})
     raw = p["points"]
     if not isinstance(raw, list) or len(raw) < 3:
         r.fail(f"{f}.points", f"expected at least 3 [d, h] points, got {raw!r}")
@@ -214,7 +214,25 @@ def _profile(r: _Reader, name: str, p: Any) -> Profile:
             if c == "external" and min(points[j][1], points[j + 1][1]) < 0:
                 r.fail(f"{f}.faces[{j}]", "an external face below h = 0 would silently vanish")
         classes = tuple(faces)
-    return Profile(name=name, points=points, face_classes=classes)
+    face_materials = ()  # left out: Profile marks every face "groove"
+    if "face_materials" in p:
+        face_materials = _face_materials(r, f"{f}.face_materials", p["face_materials"], points)
+    return Profile(name=name, points=points, face_classes=classes, face_materials=face_materials)
+
+
+def _face_materials(r: _Reader, field: str, raw: Any, points: tuple) -> tuple:
+    n_faces = len(points) - 1
+    if not isinstance(raw, list) or len(raw) != n_faces:
+        r.fail(field, f"expected {n_faces} entries (one per face), got {raw!r}")
+    for j, m in enumerate(raw):
+        if m not in ("groove", "surface"):
+            r.fail(f"{field}[{j}]", f"expected 'groove' or 'surface', got {m!r}")
+        # Collinear vertical faces are one wall, and a wall has one material: the renderers tell
+        # a wall's faces apart by d, never by height.
+        if j > 0 and m != raw[j - 1] and points[j - 1][0] == points[j][0] == points[j + 1][0]:
+            r.fail(f"{field}[{j}]", f"faces {j - 1} and {j} are one vertical wall (d = {points[j][0]:g}) "
+                                    "and must have the same material")
+    return tuple(raw)
 
 
 _SURFACE_KEYS = {

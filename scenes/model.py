@@ -19,6 +19,7 @@ import numpy as np
 Vec2 = tuple[float, float]
 Vec3 = tuple[float, float, float]
 FaceClass = Literal["internal", "external"]
+FaceMaterial = Literal["groove", "surface"]
 
 
 @dataclass(frozen=True)
@@ -44,11 +45,24 @@ class Profile:
     direction), non-decreasing; ``h`` is the height above the base surface. The profile starts
     and ends at ``h = 0``. ``face_classes`` holds one class per face (segment ``j`` joins points
     ``j`` and ``j + 1``): computed by ``classify_faces`` unless the scene file overrides it.
+    ``face_materials`` holds one entry per face as well: ``"groove"`` shades the face with its
+    groove's material, ``"surface"`` with the base surface's (paper Fig. 11: facets of brick and
+    of mortar); left empty, every face is ``"groove"``. A vertical face's entry covers the whole
+    wall it stands on (``docs/geometry.md``, "Face materials").
     """
 
     name: str
     points: tuple[Vec2, ...]
     face_classes: tuple[FaceClass, ...]
+    face_materials: tuple[FaceMaterial, ...] = ()
+
+    def __post_init__(self):
+        # Filled here, not by a default, because the default's length is the profile's.
+        if not self.face_materials:
+            object.__setattr__(self, "face_materials", ("groove",) * self.face_count)
+        elif len(self.face_materials) != self.face_count:
+            raise ValueError(f"profile '{self.name}': {len(self.face_materials)} face materials for "
+                             f"{self.face_count} faces")
 
     @property
     def d(self) -> np.ndarray:
@@ -82,6 +96,10 @@ class Profile:
 
     def internal_faces(self) -> list[int]:
         return [j for j, c in enumerate(self.face_classes) if c == "internal"]
+
+    def surface_faces(self) -> list[int]:
+        """The faces shaded with the base surface's material."""
+        return [j for j, m in enumerate(self.face_materials) if m == "surface"]
 
     def internal_spans(self) -> list[tuple[float, float]]:
         """The ``d`` spans of the internal, non-vertical faces (the internal range, as pieces)."""

@@ -63,8 +63,21 @@ def mitered(tmp_path_factory):
     return load_scene(path)
 
 
+# The same with the lipped square's slopes into the groove shaded with the surface's material:
+# one profile with a surface-face mask texel and one without, in one texture.
+FACETED_GROOVES = MITERED_GROOVES.replace(
+    "[[grooves]]", 'face_materials = ["groove", "surface", "groove", "surface"]\n\n[[grooves]]', 1)
+
+
+@pytest.fixture(scope="module")
+def faceted(tmp_path_factory):
+    path = tmp_path_factory.mktemp("faceted") / "faceted.toml"
+    path.write_text(with_grooves(FACETED_GROOVES))
+    return load_scene(path)
+
+
 def get_scene(name, request):
-    return request.getfixturevalue("mitered") if name == "mitered" else catalogue(name)
+    return request.getfixturevalue(name) if name in ("mitered", "faceted") else catalogue(name)
 
 
 def f32(values) -> tuple[float, ...]:
@@ -74,7 +87,7 @@ def f32(values) -> tuple[float, ...]:
 # ---------------------------------------------------------------------------------------------
 # Round trip.
 
-@pytest.mark.parametrize("name", ALL + ["mitered"])
+@pytest.mark.parametrize("name", ALL + ["mitered", "faceted"])
 def test_decode_cell_round_trips_every_block(name, request):
     scene = get_scene(name, request)
     packed = pack_scene(scene)
@@ -100,13 +113,15 @@ def test_decode_cell_round_trips_every_block(name, request):
                 assert block["points"] == [f32(p) for p in e.profile.points]
                 assert block["internal_mask"] == sum(
                     1 << j for j, c in enumerate(e.profile.face_classes) if c == "internal")
+                assert block["surface_mask"] == sum(
+                    1 << j for j, m in enumerate(e.profile.face_materials) if m == "surface")
                 checked += 1
     assert checked == packed.cell_counts.sum()
     if name != "flat":
         assert checked > 0
 
 
-@pytest.mark.parametrize("name", ALL + ["mitered"])
+@pytest.mark.parametrize("name", ALL + ["mitered", "faceted"])
 def test_material_texels_round_trip(name, request):
     scene = get_scene(name, request)
     packed = pack_scene(scene)
@@ -198,10 +213,34 @@ def test_v_groove_cells_by_hand():
     assert packed.data_res == (25, 24)  # ceil(sqrt 583) = 25, ceil(583 / 25) = 24
 
 
+def test_surface_face_mask_by_hand(tmp_path):
+    """v_groove with its first face marked "surface": one texel more, (1, 0, 0, 0), just before a
+    header whose point count is negated; the points and the blocks' profile offsets follow."""
+    path = tmp_path / "v_faces.toml"
+    path.write_text(V_GROOVE_TEXT.replace("[0.004, 0.0]]", '[0.004, 0.0]]\nface_materials = ["surface", "groove"]'))
+    packed = pack_scene(load_scene(path))
+    data = packed.data.reshape(-1, 4)
+    header = 192 * 3 + 1
+    assert packed.texels_used == 192 * 3 + 1 + 3 + 4 == 584
+    assert tuple(map(float, data[header - 1])) == (1.0, 0.0, 0.0, 0.0)
+    assert tuple(map(float, data[header])) == f32((-3, 0b11, -0.004, 0.004))
+    assert abs(data[0, 3]) == header + 1
+    assert pack_scene(catalogue("v_groove")).texels_used == 583  # unmarked: as before
+
+
+def test_profile_with_24_surface_faces_packs_an_exact_mask(tmp_path):
+    path, scene = _many_faces_scene(tmp_path, 24)
+    marks = "face_materials = [" + ", ".join(['"surface"'] * 24) + "]"
+    path.write_text(path.read_text().replace("\n\n[[grooves]]", f"\n{marks}\n\n[[grooves]]", 1))
+    (block,) = decode_cell(pack_scene(load_scene(path)), 5, 16)
+    assert block["surface_mask"] == 2**24 - 1
+    assert len(block["points"]) == 25
+
+
 # ---------------------------------------------------------------------------------------------
 # Memory, as Table 1 counts it.
 
-@pytest.mark.parametrize("name", ALL + ["mitered"])
+@pytest.mark.parametrize("name", ALL + ["mitered", "faceted"])
 def test_memory_follows_table_1_formula(name, request):
     scene = get_scene(name, request)
     packed = pack_scene(scene)
@@ -232,7 +271,7 @@ def test_memory_of_the_papers_60x60_row():
 # ---------------------------------------------------------------------------------------------
 # The "next" flag, limits, counts.
 
-@pytest.mark.parametrize("name", GROOVED + ["mitered"])
+@pytest.mark.parametrize("name", GROOVED + ["mitered", "faceted"])
 def test_next_flag_is_negative_except_on_each_cells_last_block(name, request):
     packed = pack_scene(get_scene(name, request))
     data = packed.data.reshape(-1, 4)

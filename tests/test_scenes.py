@@ -97,6 +97,23 @@ BAD_CASES = [
     pytest.param(V_POINTS, V_POINTS + '\nfaces = ["internal"]',
                  "profiles.v.faces", "expected 2 classes (one per face), got ['internal']",
                  id="face-override-wrong-length"),
+    pytest.param(V_POINTS, V_POINTS + '\nface_materials = ["surface"]',
+                 "profiles.v.face_materials", "expected 2 entries (one per face), got ['surface']",
+                 id="face-materials-wrong-length"),
+    pytest.param(V_POINTS, V_POINTS + '\nface_materials = ["surface", "mortar"]',
+                 "profiles.v.face_materials[1]", "expected 'groove' or 'surface', got 'mortar'",
+                 id="face-materials-bad-word"),
+    pytest.param(V_POINTS, V_POINTS + '\nface_materials = "surface"',
+                 "profiles.v.face_materials", "expected 2 entries (one per face), got 'surface'",
+                 id="face-materials-not-a-list"),
+    pytest.param(V_POINTS, V_POINTS + '\nface_material = ["surface", "groove"]',
+                 "profiles.v.face_material", "unknown key (allowed: face_materials, faces, points)",
+                 id="typo-face-materials-key"),
+    pytest.param(V_POINTS, "points = [[-0.004, 0.0], [-0.004, -0.001], [-0.004, -0.003], [0.004, -0.003], "
+                 '[0.004, 0.0]]\nface_materials = ["surface", "groove", "groove", "groove"]',
+                 "profiles.v.face_materials[1]",
+                 "faces 0 and 1 are one vertical wall (d = -0.004) and must have the same material",
+                 id="face-materials-split-vertical-wall"),
     pytest.param("roughness = 0.2", "roughness = 0.0",
                  "materials.groove.roughness", "must lie in (0, 1], got 0", id="roughness-zero"),
     pytest.param('type = "point"', 'type = "spot"',
@@ -251,6 +268,26 @@ def test_face_override_is_kept_by_the_loader(tmp_path):
     scene = load_scene(write(tmp_path, text))
     assert scene.profiles["v"].face_classes == (I, I, I, E)
     assert classify_faces(scene.profiles["v"].points) == (E, I, I, E)
+
+
+def test_face_materials_are_read_per_face_and_default_to_the_groove(tmp_path):
+    square = "[[-0.004, 0.0], [-0.004, -0.003], [0.004, -0.003], [0.004, 0.0]]"
+    marked = load_scene(write(tmp_path, edited(V_POINTS, f'points = {square}\n'
+                                                        'face_materials = ["surface", "groove", "surface"]')))
+    assert marked.profiles["v"].face_materials == ("surface", "groove", "surface")
+    assert marked.profiles["v"].surface_faces() == [0, 2]
+    plain = load_scene(write(tmp_path, V_GROOVE_TEXT, "plain.toml"))
+    assert plain.profiles["v"].face_materials == ("groove", "groove")
+    assert plain.profiles["v"].surface_faces() == []
+
+
+def test_a_profile_built_in_code_gets_one_face_material_per_face():
+    from scenes.model import Profile
+
+    points = ((-1.0, 0.0), (0.0, -1.0), (1.0, 0.0))
+    assert Profile("v", points, classify_faces(points)).face_materials == ("groove", "groove")
+    with pytest.raises(ValueError, match="profile 'v': 1 face materials for 2 faces"):
+        Profile("v", points, classify_faces(points), ("surface",))
 
 
 # ---------------------------------------------------------------------------------------------

@@ -6,7 +6,9 @@
 // S_i = {h >= profile(d)} (internal faces) is an intersection of half-lines, one per linear
 // constraint: the face's d range, the two caps, the face's own line. The solid along the ray is
 // (Base ∪ A) − S with Base = {t <= 0}; its highest point is the first hit from above. The isolated
-// groove of Algorithm 2 is the one-element case of the same computation.
+// groove of Algorithm 2 is the one-element case of the same computation. The constraint that
+// bounds a span is the surface there: its gradient is the normal and its material the material,
+// so the facet shaded is always the facet the CSG picked.
 //
 // Needs: MAX_CELL_ELEMENTS, MAX_PROFILE_POINTS (defines), fetch_data(int), u_grid and
 // u_height_band (the scene's lowest and highest groove height, slightly widened).
@@ -16,6 +18,7 @@
 const float BIG = 1e30;
 
 // Spans of additions (material): only their top matters, with the outward normal there.
+// Materials are indices, -1 for the base surface's.
 float add_lo[MAX_SPANS];
 float add_hi[MAX_SPANS];
 vec3 add_normal[MAX_SPANS];
@@ -31,14 +34,16 @@ int sub_material[MAX_SPANS];
 int n_sub;
 
 // Intersect [lo, hi] with {t : g0 + g1 t >= 0}. grad is the constraint's gradient in groove
-// space; the one that bounds a span is kept, as it is the surface normal there.
-void clip(float g0, float g1, vec3 grad, inout float lo, inout float hi, inout vec3 grad_lo, inout vec3 grad_hi) {
+// space and mat the material of the surface it is; those of the constraint that bounds a span
+// are kept, as they are the surface normal and material there.
+void clip(float g0, float g1, vec3 grad, int mat, inout float lo, inout float hi, inout vec3 grad_lo,
+          inout vec3 grad_hi, inout int mat_lo, inout int mat_hi) {
     if (g1 > 0.0) {
         float t = -g0 / g1;
-        if (t > lo) { lo = t; grad_lo = grad; }
+        if (t > lo) { lo = t; grad_lo = grad; mat_lo = mat; }
     } else if (g1 < 0.0) {
         float t = -g0 / g1;
-        if (t < hi) { hi = t; grad_hi = grad; }
+        if (t < hi) { hi = t; grad_hi = grad; mat_hi = mat; }
     } else if (g0 < 0.0) {
         lo = BIG; hi = -BIG;
     }
@@ -55,6 +60,12 @@ vec2 profile_point(int first, int j) {
 #endif
 }
 
+// The material a face is shaded with: its groove's, or -1 (the base surface's) for a face the
+// profile marks "surface".
+int face_material(int surface_mask, int j, int groove_material) {
+    return ((surface_mask >> j) & 1) == 1 ? -1 : groove_material;
+}
+
 void collect_spans(uint cell_first, vec2 base_xy, vec2 e_xy) {
     n_add = 0;
     n_sub = 0;
@@ -66,8 +77,11 @@ void collect_spans(uint cell_first, vec2 base_xy, vec2 e_xy) {
         vec4 cap1 = fetch_data(cursor + 2);
         int points = int(abs(line.w));
         vec4 header = fetch_data(points - 1);
-        int n_points = int(header.x);
+        int n_points = int(abs(header.x));
         int internal_mask = int(header.y);
+        // A negative count: the texel before the header holds the faces shaded with the base
+        // surface's material (realtime/packing.py).
+        int surface_mask = header.x < 0.0 ? int(fetch_data(points - 2).x) : 0;
         int material = int(cap0.w);
         int groove = int(cap1.w);
 
@@ -77,8 +91,11 @@ void collect_spans(uint cell_first, vec2 base_xy, vec2 e_xy) {
         // there; a slightly wider band never binds where a candidate lies.
         float lo = u_height_band.x, hi = u_height_band.y;
         vec3 g_lo = vec3(0.0), g_hi = vec3(0.0);
-        clip(dot(cap0.xy, base_xy) + cap0.z, dot(cap0.xy, e_xy), vec3(cap0.xy, 0.0), lo, hi, g_lo, g_hi);
-        clip(dot(cap1.xy, base_xy) + cap1.z, dot(cap1.xy, e_xy), vec3(cap1.xy, 0.0), lo, hi, g_lo, g_hi);
+        int m_lo = material, m_hi = material;
+        clip(dot(cap0.xy, base_xy) + cap0.z, dot(cap0.xy, e_xy), vec3(cap0.xy, 0.0), material,
+             lo, hi, g_lo, g_hi, m_lo, m_hi);
+        clip(dot(cap1.xy, base_xy) + cap1.z, dot(cap1.xy, e_xy), vec3(cap1.xy, 0.0), material,
+             lo, hi, g_lo, g_hi, m_lo, m_hi);
         // Skip the element when the ray's stretch within the band passes beside its footprint:
         // most of a dense cell's elements, at the cost of one comparison.
         float d_at_lo = d_b + lo * k_d, d_at_hi = d_b + hi * k_d;
@@ -86,18 +103,28 @@ void collect_spans(uint cell_first, vec2 base_xy, vec2 e_xy) {
 
         if (lo <= hi && !beside) {
             vec2 p0 = profile_point(points, 0);
+            vec2 p1 = profile_point(points, 1);
+            // The material of the wall at p0.x (and wall1 at p1.x): a vertical face's there,
+            // else the groove's (the edge of the internal range). Collinear vertical faces share
+            // one (scenes/loader.py). The first point has no face before it.
+            int wall0 = material;
             for (int j = 0; j < MAX_FACES; ++j) {
                 if (j >= n_points - 1) break;
-                vec2 p1 = profile_point(points, j + 1);
+                vec2 p2 = j + 2 < n_points ? profile_point(points, j + 2) : p1;
                 float dd = p1.x - p0.x;
                 float dh = p1.y - p0.y;
+                int face_mat = face_material(surface_mask, j, material);
+                int wall1 = dd == 0.0 ? face_mat
+                          : (j + 2 < n_points && p2.x == p1.x) ? face_material(surface_mask, j + 1, material)
+                          : material;
                 // Vertical faces have no span of their own: the neighbouring faces' d limits
-                // are the wall, with the wall's normal.
+                // are the wall, with the wall's normal and material.
                 if (dd > 0.0) {
                     float f_lo = lo, f_hi = hi;
                     vec3 fg_lo = g_lo, fg_hi = g_hi;
-                    clip(d_b - p0.x, k_d, vec3(line.xy, 0.0), f_lo, f_hi, fg_lo, fg_hi);
-                    clip(p1.x - d_b, -k_d, vec3(-line.xy, 0.0), f_lo, f_hi, fg_lo, fg_hi);
+                    int fm_lo = m_lo, fm_hi = m_hi;
+                    clip(d_b - p0.x, k_d, vec3(line.xy, 0.0), wall0, f_lo, f_hi, fg_lo, fg_hi, fm_lo, fm_hi);
+                    clip(p1.x - d_b, -k_d, vec3(-line.xy, 0.0), wall1, f_lo, f_hi, fg_lo, fg_hi, fm_lo, fm_hi);
                     if (f_lo <= f_hi) {
                         // above(t) >= 0 where the ray is above the face's line.
                         float above0 = -dh * (d_b - p0.x) - dd * p0.y;
@@ -106,33 +133,38 @@ void collect_spans(uint cell_first, vec2 base_xy, vec2 e_xy) {
                         if (((internal_mask >> j) & 1) == 1) {
                             float s_lo = f_lo, s_hi = f_hi;
                             vec3 sg_lo = fg_lo, sg_hi = fg_hi;
-                            clip(above0, above1, above_grad, s_lo, s_hi, sg_lo, sg_hi);
+                            int sm_lo = fm_lo, sm_hi = fm_hi;
+                            clip(above0, above1, above_grad, face_mat, s_lo, s_hi, sg_lo, sg_hi, sm_lo, sm_hi);
                             if (s_lo <= s_hi) {
                                 sub_lo[n_sub] = s_lo;
                                 sub_hi[n_sub] = s_hi;
                                 sub_normal[n_sub] = sg_lo;
                                 sub_groove[n_sub] = groove;
-                                sub_material[n_sub] = material;
+                                sub_material[n_sub] = sm_lo;
                                 ++n_sub;
                             }
                         }
                         if (max(p0.y, p1.y) > 0.0) {
                             float a_lo = f_lo, a_hi = f_hi;
                             vec3 ag_lo = fg_lo, ag_hi = fg_hi;
-                            clip(-above0, -above1, -above_grad, a_lo, a_hi, ag_lo, ag_hi);
-                            clip(0.0, 1.0, vec3(0.0, 0.0, 1.0), a_lo, a_hi, ag_lo, ag_hi);
+                            int am_lo = fm_lo, am_hi = fm_hi;
+                            clip(-above0, -above1, -above_grad, face_mat, a_lo, a_hi, ag_lo, ag_hi, am_lo, am_hi);
+                            // h >= 0 bounds the span's bottom, never its top: its material is moot.
+                            clip(0.0, 1.0, vec3(0.0, 0.0, 1.0), -1, a_lo, a_hi, ag_lo, ag_hi, am_lo, am_hi);
                             if (a_lo <= a_hi) {
                                 add_lo[n_add] = a_lo;
                                 add_hi[n_add] = a_hi;
                                 add_normal[n_add] = -ag_hi;
                                 add_groove[n_add] = groove;
-                                add_material[n_add] = material;
+                                add_material[n_add] = am_hi;
                                 ++n_add;
                             }
                         }
                     }
                 }
                 p0 = p1;
+                p1 = p2;
+                wall0 = wall1;
             }
         }
         if (line.w > 0.0) break;
