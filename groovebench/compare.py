@@ -21,7 +21,7 @@ from metrics.maps import MISMATCH_COLOURS, diff_x16, error_map_rgb, magma_rgb, m
 from realtime.technique import PreparedScene
 from reports.exr import write_exr
 from reports.images import write_png
-from scenes.camera import base_angles, interior_mask
+from scenes.camera import base_angles, base_points, interior_mask
 from scenes.frames import Frame
 from scenes.model import Camera, Light, Scene
 
@@ -133,6 +133,9 @@ def _compare_view(scene, prepared, view, light, settings, out_dir, reference) ->
     mask = interior_mask(scene.surface, view, edge_margin(scene, prepared))
     view_deg, light_deg = base_angles(scene.surface, view, light)
     max_angle = scene.grid.max_angle_deg
+    silhouette = silhouette_numbers(scene, view, view_deg, realtime, reference)
+    if silhouette:
+        mask = mask & ~silhouette.pop("band")
     test, ref = realtime.radiance, reference.radiance
     flip = metrics.flip_hdr(np.where(mask[..., None], test, 0).astype(np.float32),
                             np.where(mask[..., None], ref, 0).astype(np.float32))
@@ -161,6 +164,7 @@ def _compare_view(scene, prepared, view, light, settings, out_dir, reference) ->
         "groove_agreement": None,
         "height_agreement": None,
         "masked_fraction": float(1.0 - mask.mean()),
+        **silhouette,
         "within_validity": bool(np.all(view_deg[mask] <= max_angle) and np.all(light_deg[mask] <= max_angle)),
         "max_angle_deg": max_angle,
         **times,
@@ -217,6 +221,24 @@ def _compare_view(scene, prepared, view, light, settings, out_dir, reference) ->
         record["mismatch_legend"] = {kind: "#%02x%02x%02x" % MISMATCH_COLOURS[kind] for kind in agreements}
     record["images"] = {k: str(v) for k, v in images.items()}
     return record
+
+
+def silhouette_numbers(scene: Scene, view: Camera, view_deg: np.ndarray, realtime: Frame, reference: Frame) -> dict:
+    """On a curved surface, the silhouette band (``metrics.silhouette_band``) is judged apart from
+    the interior: its coverage agreement (does each side see the surface at all) and its radiance
+    error, and the interior metrics leave it out. On a plane the edge margin of ``interior_mask``
+    already leaves the outline out, and a plane's views stay within the grid's angle. Returns {}
+    when there is nothing to judge (a plane, or no coverage AOVs); else the numbers and ``band``."""
+    if scene.surface.kind == "plane" or realtime.hit is None or reference.hit is None:
+        return {}
+    _, base_hit = base_points(scene.surface, view)
+    band = metrics.silhouette_band(base_hit, view_deg, scene.grid.max_angle_deg, reference.hit)
+    out = {"band": band, "silhouette_pixels": int(band.sum()),
+           "silhouette_coverage_agreement": float(np.mean(realtime.hit[band] == reference.hit[band])) if band.any() else None,
+           "silhouette_rel_rmse": None}
+    if band.any() and np.any(reference.radiance[band] > 0):
+        out["silhouette_rel_rmse"] = metrics.rel_rmse(realtime.radiance, reference.radiance, band)
+    return out
 
 
 def geometric_agreement(scene: Scene, realtime: Frame, reference: Frame, mask: np.ndarray) -> dict:

@@ -444,3 +444,45 @@ def test_mismatch_rgb():
         M.mismatch_rgb(np.ones((3, 2), bool), base)
     with pytest.raises(ValueError, match="base_preview"):
         M.mismatch_rgb(dis, base.astype(np.float32))
+
+
+# --- silhouette band -------------------------------------------------------------------------
+
+def _disc(h=9, w=11, r=3.2):
+    y, x = np.mgrid[0:h, 0:w]
+    return (y - h // 2) ** 2 + (x - w // 2) ** 2 <= r * r
+
+
+def test_outline_is_both_sides_of_the_boundary():
+    hit = _disc()
+    edge = M.outline(hit)
+    # each marked pixel has a 4-neighbour of the other kind, and every such pixel is marked
+    padded = np.pad(hit, 1, mode="edge")
+    neighbours = [padded[1 + dy:1 + dy + hit.shape[0], 1 + dx:1 + dx + hit.shape[1]] for dy, dx in
+                  ((0, 1), (0, -1), (1, 0), (-1, 0))]
+    expected = np.any([n != hit for n in neighbours], axis=0)
+    assert np.array_equal(edge, expected)
+    assert edge[hit].any() and edge[~hit].any()
+    assert not M.outline(np.ones((4, 5), bool)).any()
+
+
+def test_silhouette_band_takes_grazing_pixels_and_coverage_changes():
+    base = _disc()
+    angles = np.full(base.shape, 30.0)
+    angles[4, 5] = 85.0  # one grazing pixel in the middle
+    true_hit = base.copy()
+    true_hit[0:2, 0:2] = True  # the true geometry covers a corner the base surface does not
+    band = M.silhouette_band(base, angles, 80.0, true_hit)
+    assert band[4, 5]
+    assert band[0:2, 0:2].all()
+    assert band[M.outline(base)].all()
+    interior = base & ~M.outline(base)
+    interior[4, 5] = False
+    assert not band[interior].any()
+
+
+def test_silhouette_band_rejects_mismatched_shapes():
+    with pytest.raises(ValueError, match="shapes differ"):
+        M.silhouette_band(np.ones((3, 3), bool), np.zeros((3, 4)), 80.0, np.ones((3, 3), bool))
+    with pytest.raises(ValueError, match="base_hit"):
+        M.silhouette_band(np.ones((3, 3)), np.zeros((3, 3)), 80.0, np.ones((3, 3), bool))
