@@ -204,6 +204,7 @@ def scenes() -> list[SceneFile]:
                {"name": "closeup", "position": [0.16, -0.13, 0.07], "target": [0.06, -0.07, 0.02], "fov_deg": 35}],
         lights=[SPHERE_LIGHT], materials=("base", "gold"), tolerances=SPHERE_TOLERANCES["fig10_bottom_right"],
     ))
+    out.append(house_scene())
     return out
 
 
@@ -248,6 +249,78 @@ SPHERE_NOTES = [
 ]
 
 
+#: The house of Figure 11: four walls of a 2 m x 1.5 m footprint, 1.5 m high. Each wall is one uv
+#: island of whole brick tiles (0.5 m), the islands side by side in u with one empty tile between
+#: neighbours: the pattern, periodic in tiles, then runs on round each corner in phase, and each
+#: wall's map from uv to space is affine (no fold inside an island, so no bent normals to refine).
+HOUSE_FOOTPRINT = (2.0, 1.5)
+HOUSE_HEIGHT = 1.5
+HOUSE_TILE = 0.5
+
+
+def _house_layout():
+    w, d = HOUSE_FOOTPRINT
+    corners = [(0.0, 0.0), (w, 0.0), (w, d), (0.0, d)]
+    lengths = [w, d, w, d]
+    tiles_u = sum(round(length / HOUSE_TILE) for length in lengths) + len(lengths) - 1
+    tiles_v = round(HOUSE_HEIGHT / HOUSE_TILE)
+    return corners, lengths, (tiles_u, tiles_v)
+
+
+def house_walls_obj() -> str:
+    """The walls as an OBJ with positions, uv and (flat) vertex normals: two triangles a wall."""
+    corners, lengths, (tiles_u, _) = _house_layout()
+    outward = [(0.0, -1.0), (1.0, 0.0), (0.0, 1.0), (-1.0, 0.0)]  # wall i runs from corner i to i + 1
+    lines = ["# Written by `python -m scenes.paper.generate`: the walls of fig11_house.toml.",
+             f"# Footprint {HOUSE_FOOTPRINT[0]} x {HOUSE_FOOTPRINT[1]} m, {HOUSE_HEIGHT} m high; one uv island a wall, "
+             f"{tiles_u} tiles of {HOUSE_TILE} m along u with one empty tile between islands."]
+    v, vt, vn, f = [], [], [], []
+    u0 = 0
+    for i, length in enumerate(lengths):
+        (ax, ay), (bx, by) = corners[i], corners[(i + 1) % 4]
+        span = round(length / HOUSE_TILE)
+        for (x, y), u in (((ax, ay), u0), ((bx, by), u0 + span)):
+            for z, t in ((0.0, 0.0), (HOUSE_HEIGHT, 1.0)):
+                v.append(f"v {x:.6f} {y:.6f} {z:.6f}")
+                vt.append(f"vt {u / tiles_u:.12f} {t:.1f}")
+                vn.append(f"vn {outward[i][0]:.1f} {outward[i][1]:.1f} 0.0")
+        a = 4 * i + 1  # OBJ indices start at 1: bottom-a, top-a, bottom-b, top-b
+        bottom_a, top_a, bottom_b, top_b = a, a + 1, a + 2, a + 3
+        f.append(f"f {bottom_a}/{bottom_a}/{bottom_a} {bottom_b}/{bottom_b}/{bottom_b} {top_b}/{top_b}/{top_b}")
+        f.append(f"f {bottom_a}/{bottom_a}/{bottom_a} {top_b}/{top_b}/{top_b} {top_a}/{top_a}/{top_a}")
+        u0 += span + 1
+    return "\n".join(lines + v + vt + vn + f) + "\n"
+
+
+def house_scene() -> SceneFile:
+    w, d = HOUSE_FOOTPRINT
+    _, lengths, tiles = _house_layout()
+    wall_tiles = sum(round(length / HOUSE_TILE) for length in lengths) * tiles[1]
+    grooves = brick_tile("mortar", "mortar")
+    return SceneFile(
+        name="fig11_house",
+        description="Figure 11: a house whose walls are tiled running-bond brickwork (Figure 8 top right's pattern).",
+        notes=["From the paper: several grooved walls with the pattern of Figure 8 top right, tiled; some facets take "
+               "the base surface's material (bricks), others the groove's (mortar); three views, the third a "
+               "close-up; the grid resolution of Table 1's rows (100 x 100).",
+               f"Chosen: four walls ({w} x {d} m footprint, {HOUSE_HEIGHT} m high) as one mesh, one uv island a "
+               f"wall (house_walls.obj, written by the generator), a brick tile of {HOUSE_TILE} m repeated "
+               f"{tiles[0]} x {tiles[1]} times over the chart, {wall_tiles} of them on the walls "
+               f"({len(grooves) * wall_tiles} grooves across the walls), no roof, materials, views, a sun, "
+               "240 x 180 pixels.", MAX_ANGLE_NOTE.replace("66", "80").replace(
+                   " (63.3 / 64.5 deg at the far corners)", "")],
+        surface={"type": "mesh", "file": "house_walls.obj", "height_scale": HOUSE_TILE, "material": "brick",
+                 "tiles": list(tiles), "thickness": 0.02},
+        grid=(100, 100), resolution=(240, 180), max_angle_deg=80.0,
+        profiles={"mortar": (MORTAR, MORTAR_FACES)}, grooves=grooves,
+        views=[{"name": "top_left", "position": [4.2, -3.4, 1.3], "target": [1.0, 0.75, 0.7], "fov_deg": 40},
+               {"name": "top_middle", "position": [-2.2, -2.6, 1.0], "target": [1.0, 0.75, 0.7], "fov_deg": 50},
+               {"name": "bottom_right", "position": [2.5, -0.6, 0.8], "target": [2.0, 0.05, 0.7], "fov_deg": 35}],
+        lights=[{"name": "sun", "type": "directional", "direction": [-0.45, 0.6, -0.66], "irradiance": [2.5, 2.4, 2.2]}],
+        materials=("brick", "mortar"),
+    )
+
+
 def _value(v) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
@@ -286,6 +359,13 @@ def main(argv=None) -> int:
     parser.add_argument("--check", action="store_true", help="compare with the committed files instead of writing")
     args = parser.parse_args(argv)
     stale = []
+    obj = HERE / "house_walls.obj"
+    if args.check:
+        if not obj.exists() or obj.read_text() != house_walls_obj():
+            stale.append(obj.name)
+    else:
+        obj.write_text(house_walls_obj())
+        print(f"wrote {obj}")
     for s in scenes():
         path, text = HERE / f"{s.name}.toml", to_toml(s)
         if args.check:
