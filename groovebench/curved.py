@@ -13,6 +13,7 @@ Both sides are rendered in center mode (one ray per pixel centre) so that per-pi
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import replace
 
 import numpy as np
@@ -85,7 +86,8 @@ def with_tessellation(scene: Scene, detail: tuple[int, int]) -> Scene:
     base_tessellate = cls.tessellate
     sub = type(f"{cls.__name__}At{detail[0]}x{detail[1]}", (cls,),
                {"tessellate": lambda self, d=tuple(detail): base_tessellate(self, d)})
-    fields = {f: getattr(scene.surface, f) for f in cls.__dataclass_fields__}
+    # init fields only: a mesh surface's digest is computed, not passed
+    fields = {f.name: getattr(scene.surface, f.name) for f in dataclasses.fields(cls) if f.init}
     return replace(scene, surface=sub(**fields))
 
 

@@ -236,12 +236,166 @@ def _build(scene: Scene) -> tuple[m3d.Manifold, dict[int, tuple[str, int, int]]]
         result = m3d.Manifold.batch_boolean([result] + subtractions, m3d.OpType.Subtract)
     if result.status() != m3d.Error.NoError:
         raise CsgError(f"scene '{scene.name}': the boolean failed ({result.status()})")
+    if surface.kind == "mesh" and not surface.covers_unit_square():
+        # The slab and the grooves fill the tiles' whole rectangle; the surface is only the
+        # chart. The crop's walls are slab side walls (the comparisons mask them likewise). A
+        # chart of the whole square would only retriangulate the walls: it is left as it is.
+        crop = _chart_prism(surface, -surface.thickness - 1.0, top + 1.0).as_original()
+        source_of[crop.original_id()] = source_of[slab.original_id()]
+        result = result ^ crop
     limit = ZERO_VOLUME_FRACTION * slab.volume()
     parts = [p for p in result.decompose() if p.volume() > limit]
     if not parts:
         raise CsgError(f"scene '{scene.name}': the grooved solid is empty")
     result = parts[0] if len(parts) == 1 else m3d.Manifold.compose(parts)
     return result, source_of
+
+
+def _chart_prism(surface, lo: float, hi: float) -> m3d.Manifold:
+    """The mesh surface's uv chart (scaled to the tiles) extruded from ``h = lo`` to ``hi``, as
+    one closed double-precision mesh: the chart on top, reversed below, a wall on each
+    boundary edge (wound with the chart on its left, so the walls face out)."""
+    uv, faces = surface._welded
+    xy = uv * np.asarray(surface.tiles, dtype=np.float64)
+    verts = np.concatenate([np.column_stack([xy, np.full(len(xy), lo)]), np.column_stack([xy, np.full(len(xy), hi)])])
+    up = len(xy)
+    edges, owners = surface._edges
+    a, b = edges[owners[:, 1] < 0].T
+    tris = np.concatenate([faces + up, faces[:, ::-1], np.stack([a, b, b + up], 1), np.stack([a, b + up, a + up], 1)])
+    prism = m3d.Manifold(m3d.Mesh64(vert_properties=np.ascontiguousarray(verts), tri_verts=tris.astype(np.uint64)))
+    if prism.status() != m3d.Error.NoError or prism.volume() <= 0:
+        raise CsgError(f"{surface.file}: the uv chart does not extrude to a closed solid ({prism.status()}): "
+                       "a uv vertex lying on another triangle's edge (a T-junction) does that")
+    return prism
+
+
+#: Groove units: vertices this close to a split line lie on it; split points this close to a
+#: segment's ends still split (coordinates ~1, manifold3d's vertices good to ~1e-9 after booleans).
+SPLIT_TOL = 1e-9
+
+
+def _split_edges(verts, tris, parent, new_point):
+    """Split every triangle at the new points on its edges: ``new_point`` maps an undirected edge
+    ``(i, j)``, ``i < j``, to its new vertex's index. One new vertex per edge, shared by both
+    triangles on it, so the mesh stays closed; every piece keeps its triangle's winding."""
+    if not new_point:
+        return tris, parent
+    n = len(verts)
+    keys = np.array([i * n + j for i, j in new_point], dtype=np.int64)
+    values = np.array(list(new_point.values()), dtype=np.int64)
+    order = np.argsort(keys)
+    keys, values = keys[order], values[order]
+    following = np.roll(tris, -1, 1)
+    edge_id = np.minimum(tris, following) * n + np.maximum(tris, following)  # column c: edge c -> c + 1
+    at = np.clip(np.searchsorted(keys, edge_id), 0, len(keys) - 1)
+    mid = np.where(keys[at] == edge_id, values[at], -1)
+    count = (mid >= 0).sum(1)
+    out, out_parent = [tris[count == 0]], [parent[count == 0]]
+    for f in np.flatnonzero(count):
+        v, m = tris[f], mid[f]
+        if count[f] == 3:
+            pieces = [(v[0], m[0], m[2]), (m[0], v[1], m[1]), (m[2], m[1], v[2]), (m[0], m[1], m[2])]
+        else:
+            # rotate so that edge 0 -> 1 is split, and for two, edge 1 -> 2 too
+            r = next(c for c in range(3) if m[c] >= 0 and (count[f] == 1 or m[(c + 1) % 3] >= 0))
+            v, m = np.roll(v, -r), np.roll(m, -r)
+            if count[f] == 1:
+                pieces = [(v[0], m[0], v[2]), (m[0], v[1], v[2])]
+            else:
+                pieces = [(m[0], v[1], m[1]), (v[0], m[0], m[1]), (v[0], m[1], v[2])]
+        out.append(np.array(pieces, dtype=np.int64))
+        out_parent.append(np.full(len(pieces), parent[f]))
+    return np.concatenate(out), np.concatenate(out_parent)
+
+
+def _unique_edges(tris):
+    e = np.concatenate([tris[:, [0, 1]], tris[:, [1, 2]], tris[:, [2, 0]]])
+    return np.unique(np.sort(e, axis=1), axis=0)
+
+
+def _insert_point(verts, tris, parent, p):
+    """Make the groove-space point ``p`` (x, y) a vertex of every face above or below it:
+    interior points of the non-vertical faces containing it, split points of the edges
+    passing over it (vertical walls are split by those)."""
+    xy = verts[:, :2]
+    at_p = np.linalg.norm(xy - p, axis=1) <= SPLIT_TOL
+    edges = _unique_edges(tris)
+    a, b = xy[edges[:, 0]], xy[edges[:, 1]]
+    ab = b - a
+    length2 = np.sum(ab * ab, 1)
+    t = np.sum((p - a) * ab, 1) / np.where(length2 > 0, length2, 1.0)
+    dist = np.abs(ab[:, 0] * (p[1] - a[:, 1]) - ab[:, 1] * (p[0] - a[:, 0])) / np.sqrt(np.where(length2 > 0, length2, 1.0))
+    on_edge = (length2 > 0) & (dist <= SPLIT_TOL) & (t > 0) & (t < 1) & ~at_p[edges].any(1)
+    new_verts, new_point = [], {}
+    for (i, j), w in zip(edges[on_edge], t[on_edge]):
+        new_point[(int(i), int(j))] = len(verts) + len(new_verts)
+        new_verts.append(verts[i] + w * (verts[j] - verts[i]))
+    # interior: barycentric in xy strictly inside, no vertex or split edge at p
+    tri = xy[tris]
+    d1, d2, dp = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0], p - tri[:, 0]
+    det = d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]
+    ok = np.abs(det) > SPLIT_TOL**2
+    safe = np.where(ok, det, 1.0)
+    w1 = (dp[:, 0] * d2[:, 1] - dp[:, 1] * d2[:, 0]) / safe
+    w2 = (d1[:, 0] * dp[:, 1] - d1[:, 1] * dp[:, 0]) / safe
+    w0 = 1 - w1 - w2
+    scale = np.sqrt(np.abs(safe))  # barycentric margin to distance: about the triangle's size
+    inside = ok & (np.minimum(np.minimum(w0, w1), w2) * scale > SPLIT_TOL) & ~at_p[tris].any(1)
+    out, out_parent = [tris[~inside]], [parent[~inside]]
+    for f in np.flatnonzero(inside):
+        c = len(verts) + len(new_verts)
+        new_verts.append(w0[f] * verts[tris[f, 0]] + w1[f] * verts[tris[f, 1]] + w2[f] * verts[tris[f, 2]])
+        v = tris[f]
+        out.append(np.array([(v[0], v[1], c), (v[1], v[2], c), (v[2], v[0], c)]))
+        out_parent.append(np.full(3, parent[f]))
+    tris, parent = np.concatenate(out), np.concatenate(out_parent)
+    if new_verts:
+        verts = np.concatenate([verts, np.array(new_verts)])
+    tris, parent = _split_edges(verts, tris, parent, new_point)
+    return verts, tris, parent
+
+
+def _cut_segment(verts, tris, parent, a, b):
+    """Split the mesh along the vertical plane through the groove-space segment ``a -> b``,
+    between its ends only: every edge crossing it there gets one new vertex."""
+    ab = b - a
+    length = float(np.hypot(*ab))
+    normal = np.array([-ab[1], ab[0]]) / length
+    d = (verts[:, :2] - a) @ normal
+    d = np.where(np.abs(d) <= SPLIT_TOL, 0.0, d)
+    edges = _unique_edges(tris)
+    di, dj = d[edges[:, 0]], d[edges[:, 1]]
+    crossing = di * dj < 0
+    edges, di, dj = edges[crossing], di[crossing], dj[crossing]
+    w = di / (di - dj)
+    points = verts[edges[:, 0]] + w[:, None] * (verts[edges[:, 1]] - verts[edges[:, 0]])
+    s = (points[:, :2] - a) @ ab / length**2
+    within = (s >= -SPLIT_TOL / length) & (s <= 1 + SPLIT_TOL / length)
+    new_point = {(int(i), int(j)): len(verts) + k for k, (i, j) in enumerate(edges[within])}
+    verts = np.concatenate([verts, points[within]])
+    tris, parent = _split_edges(verts, tris, parent, new_point)
+    return verts, tris, parent
+
+
+def split_at_folds(surface, verts: np.ndarray, tris: np.ndarray):
+    """``(verts, tris, parent)``: the groove-space mesh split so that each triangle lies in one
+    triangle of the mesh surface (``parent``: the input triangle each output one came from).
+
+    The warp is affine (or, with varying normals, smooth) only inside a base triangle; a face
+    across a fold would be warped at its corners only and cut the fold's corner. So the mesh is
+    split along every fold edge (``MeshSurface.fold_edges``: not along chart boundaries, where
+    the crop already put walls, nor across a planar quad's diagonal), the fold edges' ends
+    first made vertices so that the cuts meet there."""
+    tiles = np.asarray(surface.tiles, dtype=np.float64)
+    segments = surface.fold_edges() * tiles
+    parent = np.arange(len(tris))
+    if not len(segments):
+        return verts, tris, parent
+    for p in np.unique(segments.reshape(-1, 2), axis=0):
+        verts, tris, parent = _insert_point(verts, tris, parent, p)
+    for a, b in segments:
+        verts, tris, parent = _cut_segment(verts, tris, parent, a, b)
+    return verts, tris, parent
 
 
 def build_solid(scene: Scene) -> m3d.Manifold:
@@ -259,18 +413,25 @@ SAGITTA_OF_DEPTH = 0.01
 def refine_length(scene: Scene) -> float:
     """Longest edge (groove units) of the mesh handed to the ray tracer."""
     surface = scene.surface
-    if surface.kind == "plane":
+    if surface.piecewise_affine:
         return REFINE_LENGTH
     depth = surface.height_scale * (scene.h_max - scene.h_min or 1e-3)
     sagitta = SAGITTA_OF_DEPTH * depth
-    chord = math.sqrt(8 * surface.radius * sagitta)  # sagitta = chord^2 / (8 R)
-    world_per_unit = 2 * math.pi * surface.radius / surface.tiles[0]  # the fastest direction, u
+    if surface.kind == "mesh":
+        # P is flat on each triangle; the offset k h N bends with the interpolated normals, as
+        # a cylinder's of the radius over which they turn would (MeshSurface.bend_radius).
+        radius, world_per_unit = surface.bend_radius, surface.world_per_unit
+    else:
+        radius = surface.radius
+        world_per_unit = 2 * math.pi * surface.radius / surface.tiles[0]  # the fastest direction, u
+    chord = math.sqrt(8 * radius * sagitta)  # sagitta = chord^2 / (8 R)
     return min(REFINE_LENGTH, chord / world_per_unit)
 
 
 def grooved_mesh(scene: Scene, refine: float | None = None) -> GroovedMesh:
     """The grooved solid as a mesh with one material per face (world and groove space), warped
-    onto the surface: vertex ``(x, y, h)`` goes to ``P + k h N`` (``surface.to_world``).
+    onto the surface: vertex ``(x, y, h)`` goes to ``P + k h N`` (``surface.to_world``). On a
+    mesh surface the solid is first split at the mesh's folds (``split_at_folds``).
 
     Edges are split to at most ``refine`` (default ``refine_length(scene)``) so that float32 ray
     tracing of it is as exact as the float32 rays themselves (see ``REFINE_LENGTH``) and, on a
@@ -303,6 +464,9 @@ def grooved_mesh(scene: Scene, refine: float | None = None) -> GroovedMesh:
     material, groove, kind = (np.repeat(per_run[:, c], np.diff(run_index)) for c in range(3))
     if len(material) != len(tris):
         raise CsgError(f"scene '{scene.name}': material runs cover {len(material)} of {len(tris)} triangles")
+    if scene.surface.kind == "mesh":
+        verts, tris, parent = split_at_folds(scene.surface, verts, tris)
+        material, groove, kind = material[parent], groove[parent], kind[parent]
     return GroovedMesh(
         vertices=scene.surface.to_world(verts),
         groove_vertices=verts,

@@ -118,7 +118,7 @@ def shapes_from_mesh(scene: Scene, mesh: GroovedMesh) -> list:
     normals (``reference.normals``): its faces are chords whose own normals are off by half a
     chord's angle; on a plane the face normals are exact and are kept."""
     shapes = []
-    curved = scene.surface.kind != "plane"
+    curved = not scene.surface.piecewise_affine  # a plane, or a mesh of one normal per triangle
     for index, name in enumerate(mesh.material_names):
         bsdf = mi.load_dict(bsdf_dict(scene.materials[name]))
         mine = mesh.material == index

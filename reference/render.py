@@ -40,7 +40,8 @@ def _build_s(scene: Scene) -> float:
 #: where the ray meets that warped face: Newton's method on ``to_world(X + a e1 + b e2) = o + t d``
 #: from the chord hit (a = b = 0), quadratic, NEWTON_STEPS steps. Which face is hit (visibility,
 #: shadows) is still the chord mesh's, and so are radiance and lit state; the normal AOV is the
-#: exact shading normal (reference.normals). On a plane the mesh is exact and si.p is reported.
+#: exact shading normal (reference.normals). On a plane, or a mesh surface whose triangles each have one
+#: normal (``piecewise_affine``), the mesh is exact and si.p is reported.
 EXACT_POSITION = True
 NEWTON_STEPS = 3
 
@@ -126,7 +127,7 @@ def trace(mscene, origins: np.ndarray, directions: np.ndarray, light: Light, hei
     hit = np.asarray(valid, dtype=bool)
     groove = np.asarray(si.shape.eval_attribute_1("face_groove", si, valid), dtype=np.float64)
     groove = np.where(hit, np.rint(groove).astype(np.int32) - 1, -1)
-    if EXACT_POSITION and surface is not None and surface.kind != "plane":
+    if EXACT_POSITION and surface is not None and not surface.piecewise_affine:
         xyh = _np3(si.shape.eval_attribute_3("vertex_xyh", si, valid))
         edges = [_np3(si.shape.eval_attribute_3(name, si, valid)) for name in ("face_e1", "face_e2")]
         t_hit = np.where(hit, np.asarray(si.t, dtype=np.float64), 0.0)

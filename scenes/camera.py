@@ -61,9 +61,14 @@ def interior_mask(surface, cam: Camera, margin: float) -> np.ndarray:
 
     Near a plane's edges the reference slab's side walls and the finite plane's end change the
     image in ways that are not part of either method; a sphere's poles (where ``dP/du`` vanishes)
-    and a cylinder's open ends likewise. Comparisons leave those pixels out.
+    and a cylinder's open ends likewise, and a mesh's chart boundary. Comparisons leave those
+    pixels out.
     """
     uv, hit = base_points(surface, cam)
+    if surface.kind == "mesh":
+        # the chart's boundary is where the reference's crop walls stand (on a chart of the
+        # whole unit square: the same pixels as a plane's test below)
+        return hit & (surface.boundary_distance(uv) >= margin)
     if surface.kind == "plane":
         return hit & np.all((uv >= margin) & (uv <= 1 - margin), axis=-1)
     return hit & (uv[..., 1] >= margin) & (uv[..., 1] <= 1 - margin)

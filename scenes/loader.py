@@ -13,7 +13,7 @@ from pathlib import Path as FsPath
 from typing import Any
 
 from scenes.geometry import GeometryError, groove_elements
-from scenes.surfaces import Cylinder, Sphere
+from scenes.surfaces import Cylinder, MeshError, MeshSurface, Sphere
 from scenes.model import (
     Camera,
     DirectionalLight,
@@ -221,6 +221,7 @@ _SURFACE_KEYS = {
     "plane": ({"type", "size", "material"}, {"height_scale", "thickness", "tiles"}),
     "sphere": ({"type", "center", "radius", "material", "height_scale"}, {"thickness", "tiles"}),
     "cylinder": ({"type", "base_center", "radius", "length", "material", "height_scale"}, {"thickness", "tiles"}),
+    "mesh": ({"type", "file", "material", "height_scale"}, {"thickness", "tiles"}),
 }
 
 
@@ -244,6 +245,13 @@ def _surface(r: _Reader, s: Any, materials: dict):
             material=material, thickness=thickness, tiles=tiles,
         )
     height_scale = r.number(s["height_scale"], "surface.height_scale", 0.0, lo_open=True)
+    if kind == "mesh":
+        # relative to the scene file, so a scene and its mesh move together
+        file = FsPath(r.source).parent / r.string(s["file"], "surface.file")
+        try:
+            return MeshSurface.load(file, height_scale=height_scale, material=material, tiles=tiles, thickness=thickness)
+        except MeshError as exc:
+            r.fail("surface.file", str(exc))
     radius = r.number(s["radius"], "surface.radius", 0.0, lo_open=True)
     if kind == "sphere":
         if thickness * height_scale >= radius:

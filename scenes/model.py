@@ -161,6 +161,7 @@ class Plane:
 
     kind: Literal["plane"] = "plane"
     wraps = (False, False)
+    piecewise_affine = True
 
     @property
     def origin(self) -> np.ndarray:
@@ -218,9 +219,9 @@ class Plane:
                 "triangles": np.array([[0, 1, 2], [0, 2, 3]])}
 
 
-from scenes.surfaces import Cylinder, Sphere  # noqa: E402  (they use nothing from here)
+from scenes.surfaces import Cylinder, MeshSurface, Sphere  # noqa: E402  (they use nothing from here)
 
-Surface = Union[Plane, Sphere, Cylinder]
+Surface = Union[Plane, Sphere, Cylinder, MeshSurface]
 
 
 @dataclass(frozen=True)

@@ -4,7 +4,8 @@ is ``P + k H N`` (DESIGN.md). With ``tiles = (n, m)`` the groove pattern repeats
 groove space is then ``(x, y) = (n u, m v)`` and the pattern is read at ``(x mod 1, y mod 1)``.
 
 Every surface offers the same methods as ``scenes.model.Plane``: ``frame``, ``to_world``,
-``to_groove``, ``intersect`` and ``tessellate``.
+``to_groove``, ``intersect`` and ``tessellate``. ``MeshSurface`` (any triangle mesh with uv,
+``scenes.mesh_surface``) is re-exported here.
 """
 
 from __future__ import annotations
@@ -27,6 +28,9 @@ class _Parametric:
     height_scale: float
     #: Whether u (v) meets itself: u = 1 is u = 0 on a sphere or a cylinder.
     wraps: tuple[bool, bool] = (True, False)
+    #: Whether ``to_world`` is affine on each piece of the reference's flat mesh (a plane, a flat
+    #: triangle mesh): then warped flat faces stay flat and their own normals are exact.
+    piecewise_affine: bool = False
 
     def frame(self, uv):  # pragma: no cover - each surface defines it
         raise NotImplementedError
@@ -158,3 +162,6 @@ class Cylinder(_Parametric):
     #: cylinder is straight, so few rows are exact.
     def tessellate(self, detail=(512, 16)):
         return super().tessellate(detail)
+
+
+from scenes.mesh_surface import MeshError, MeshSurface  # noqa: E402,F401  (it builds on _Parametric)
