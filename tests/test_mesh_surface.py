@@ -313,25 +313,67 @@ def test_reference_on_a_bent_mesh_is_watertight_and_kinks_at_the_fold(tmp_path):
     assert np.all(h >= np.min(around, 0) - 2e-7) and np.all(h <= np.max(around, 0) + 2e-7)
 
 
-def test_reference_on_a_chart_with_a_hole_is_cropped_to_it(tmp_path):
-    """A chart that leaves out part of the unit square (a 3 x 3 grid without its middle cell, and
-    with one corner cell only half there): the solid ends at the chart's edge, closed."""
+def _holed(centroid):
+    """A 3 x 3 grid without its middle cell, one corner cell only half there."""
+    keep = ~np.all((centroid > 1 / 3) & (centroid < 2 / 3), axis=1)
+    return keep & (~np.all(centroid > [2 / 3, 2 / 3], axis=1) | (centroid[:, 1] > centroid[:, 0]))
+
+
+def _islands(centroid):
+    """Two separate blocks: the bottom-left cell and the top row."""
+    return np.all(centroid < 1 / 3, axis=1) | (centroid[:, 1] > 2 / 3)
+
+
+@pytest.mark.parametrize("chart", [_holed, _islands], ids=["hole", "islands"])
+def test_reference_on_a_partial_chart_is_cropped_to_it(tmp_path, chart):
+    """A chart that leaves out part of the unit square: the solid ends at the chart's edge,
+    closed, with no vertex off the chart and nothing where the chart is not."""
     from reference.csg import grooved_mesh
 
     uv, faces = grid(4, 4)
-    centroid = uv[faces].mean(axis=1)
-    keep = ~np.all((centroid > 1 / 3) & (centroid < 2 / 3), axis=1)
-    keep &= ~np.all(centroid > [2 / 3, 2 / 3], axis=1) | (centroid[:, 1] > centroid[:, 0])
+    keep = chart(uv[faces].mean(axis=1))
     scene = catalogue_scene("star4")
-    file = write_obj(tmp_path / "holed.obj", plane_positions(scene.surface, uv), uv, faces[keep])
+    file = write_obj(tmp_path / "partial.obj", plane_positions(scene.surface, uv), uv, faces[keep])
     scene = mesh_scene(scene, file)
+    assert not scene.surface.covers_unit_square()
     mesh = grooved_mesh(scene)
     assert _watertight(mesh)
     xy = mesh.groove_vertices[:, :2]
     _, w = scene.surface.locate(xy)
     assert w.min() >= -1e-9, "a vertex lies off the chart"
-    middle = np.all((xy > 1 / 3 + 1e-9) & (xy < 2 / 3 - 1e-9), axis=1)
-    assert not middle.any(), "the hole is filled"
+    _, w = scene.surface.locate(mesh.groove_vertices[mesh.faces].mean(axis=1)[:, :2])
+    assert w.min() >= -1e-9, "a face lies where the chart is not"
+
+
+def test_tiled_plane_as_a_mesh_builds_the_planes_reference_mesh(tmp_path):
+    """Tiles repeat the pattern over the mesh's chart as over the plane's: the same solid."""
+    from reference.csg import grooved_mesh
+
+    base = catalogue_scene("star4")
+    plane_scene = replace(base, surface=replace(base.surface, tiles=(2, 3)))
+    scene = mesh_scene(plane_scene, plane_mesh_file(tmp_path, plane_scene.surface))
+    a, b = grooved_mesh(plane_scene), grooved_mesh(scene)
+    assert (a.faces == b.faces).all()
+    np.testing.assert_allclose(b.vertices, a.vertices, atol=1e-14)
+
+
+@pytest.mark.parametrize("suffix", ["ply", "glb"])
+def test_ply_and_gltf_give_the_surface_of_the_obj(tmp_path, suffix):
+    """The same mesh written by trimesh as PLY or glTF (float32, uv and normals) reads back as
+    the same surface (to float32 rounding), normals from the file."""
+    import trimesh
+
+    file = bent_mesh(tmp_path)
+    obj = MeshSurface.load(file, 1.0, "base")
+    loaded = trimesh.load_scene(file, process=False)
+    mesh = next(iter(loaded.geometry.values()))
+    other = tmp_path / f"bent.{suffix}"
+    mesh.export(other, **({"include_normals": True} if suffix == "glb" else {"include_attributes": True}))
+    surface = MeshSurface.load(other, 1.0, "base")
+    uv = np.random.default_rng(2).uniform(0, 1, (500, 2))
+    for a, b in zip(surface.frame(uv), obj.frame(uv)):
+        np.testing.assert_allclose(a, b, atol=1e-6)
+    np.testing.assert_allclose(surface.normals[surface.faces], obj.normals[obj.faces], atol=1e-6)
 
 
 # -- both renderers: a plane as a mesh is the plane ---------------------------------------------
