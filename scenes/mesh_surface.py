@@ -65,7 +65,7 @@ class MeshSurface(_Parametric):
     """A triangle mesh read from ``file`` (OBJ, PLY or glTF, by trimesh), its uv chart as surface
     coordinates.
 
-    ``file``: the mesh file's path (as resolved by the loader). ``height_scale``: world length of
+    ``file``: the mesh file's path (as resolved by the loader; not compared). ``height_scale``: world length of
     one groove-space height unit (the ``k`` of DESIGN.md). ``material``: the base material's
     name. ``positions`` (V, 3) metres, ``uv`` (V, 2) in [0, 1] (trimesh's convention: v up, so a
     glTF's v is flipped on reading), ``normals`` (V, 3) unit (the file's vertex normals where it
@@ -75,7 +75,8 @@ class MeshSurface(_Parametric):
     ``hash`` and every content key. ``tiles``, ``thickness``: as on ``Plane``.
     """
 
-    file: str
+    #: where it was read from (messages only): like ``Scene.source``, no part of the content
+    file: str = field(compare=False)
     height_scale: float
     material: str
     positions: np.ndarray = field(compare=False, repr=False)

@@ -117,6 +117,11 @@ def test_equal_meshes_are_equal_and_a_changed_file_changes_the_keys(tmp_path):
     c = mesh_scene(scene, file)
     assert c.surface != a.surface and c.surface.digest != a.surface.digest
     assert scene_content_hash(c) != scene_content_hash(a)
+    # the same mesh under another name (a scene moved with its mesh) is the same content
+    other = tmp_path / "moved"
+    other.mkdir()
+    moved = mesh_scene(scene, plane_mesh_file(other, scene.surface))
+    assert moved.surface == a.surface and scene_content_hash(moved) == scene_content_hash(a)
 
 
 # -- the scene file and its errors --------------------------------------------------------------
