@@ -207,18 +207,7 @@ class MeshSurface(_Parametric):
     def _bins(self):
         """Triangles binned by their uv bounding boxes on a G x G grid: ``(G, table (G*G, K))``,
         each row the cell's triangles padded with -1."""
-        g = max(1, min(256, int(math.sqrt(len(self.faces)))))
-        t_uv = self.uv[self.faces]
-        lo = np.clip(np.floor(t_uv.min(axis=1) * g - 1e-9).astype(np.int64), 0, g - 1)
-        hi = np.clip(np.floor(t_uv.max(axis=1) * g + 1e-9).astype(np.int64), 0, g - 1)
-        cells, tris = [], []
-        for f in range(len(self.faces)):
-            ii, jj = np.meshgrid(np.arange(lo[f, 0], hi[f, 0] + 1), np.arange(lo[f, 1], hi[f, 1] + 1))
-            cells.append((ii * g + jj).ravel())
-            tris.append(np.full(ii.size, f))
-        cells, tris = np.concatenate(cells), np.concatenate(tris)
-        order = np.argsort(cells, kind="stable")
-        cells, tris = cells[order], tris[order]
+        g, cells, tris = _bin_triangles(self.uv[self.faces])
         counts = np.bincount(cells, minlength=g * g)
         table = np.full((g * g, max(1, counts.max())), -1, dtype=np.int64)
         starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
@@ -494,22 +483,28 @@ def _check_welds(surface, positions, normals, uv, used, diagonal):
                           f"{what}: the grooved surface would tear along that edge (join them, or split the uv chart there)")
 
 
+def _bin_triangles(t_uv: np.ndarray):
+    """``(G, cells, triangles)``: each uv triangle (F, 3, 2) listed in every cell of a G x G grid
+    over [0, 1]^2 that its bounding box (widened by 1e-9) meets, sorted by cell, then triangle."""
+    g = max(1, min(256, int(math.sqrt(len(t_uv)))))
+    lo = np.clip(np.floor(t_uv.min(axis=1) * g - 1e-9).astype(np.int64), 0, g - 1)
+    hi = np.clip(np.floor(t_uv.max(axis=1) * g + 1e-9).astype(np.int64), 0, g - 1)
+    cells, tris = [], []
+    for f in range(len(t_uv)):
+        ii, jj = np.meshgrid(np.arange(lo[f, 0], hi[f, 0] + 1), np.arange(lo[f, 1], hi[f, 1] + 1))
+        cells.append((ii * g + jj).ravel())
+        tris.append(np.full(ii.size, f))
+    cells, tris = np.concatenate(cells), np.concatenate(tris)
+    order = np.lexsort((tris, cells))
+    return g, cells[order], tris[order]
+
+
 def _check_overlaps(surface, uv, faces):
     """Positive-area overlap of two uv triangles, by separating axes on the pairs whose bounding
     boxes meet (triangles binned on a grid)."""
     t = uv[faces]
     lo, hi = t.min(axis=1), t.max(axis=1)
-    g = max(1, min(256, int(math.sqrt(len(faces)))))
-    clo = np.clip(np.floor(lo * g).astype(np.int64), 0, g - 1)
-    chi = np.clip(np.floor(hi * g).astype(np.int64), 0, g - 1)
-    cells, tris = [], []
-    for f in range(len(faces)):
-        ii, jj = np.meshgrid(np.arange(clo[f, 0], chi[f, 0] + 1), np.arange(clo[f, 1], chi[f, 1] + 1))
-        cells.append((ii * g + jj).ravel())
-        tris.append(np.full(ii.size, f))
-    cells, tris = np.concatenate(cells), np.concatenate(tris)
-    order = np.lexsort((tris, cells))
-    cells, tris = cells[order], tris[order]
+    _, cells, tris = _bin_triangles(t)
     pairs = []
     for start, stop in zip(*_runs(cells)):
         members = tris[start:stop]

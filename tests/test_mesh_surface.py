@@ -104,6 +104,21 @@ def test_frame_interpolates_vertex_normals_and_extends_past_the_chart(tmp_path):
     assert not mesh.piecewise_affine
 
 
+def test_triangles_wound_clockwise_in_uv_are_turned(tmp_path):
+    """Counter-clockwise in uv is the side the rasteriser draws and the slab's +h: a file wound
+    the other way (normals along +z all the same) gives the same surface."""
+    plane = catalogue_scene("star4").surface
+    uv, faces = grid(4, 4)
+    file = write_obj(tmp_path / "cw.obj", plane_positions(plane, uv), uv, faces[:, ::-1],
+                     normals=np.tile([0.0, 0.0, 1.0], (len(uv), 1)))
+    mesh = MeshSurface.load(file, 1.0, "base")
+    t = mesh.uv[mesh.faces]
+    area = (t[:, 1, 0] - t[:, 0, 0]) * (t[:, 2, 1] - t[:, 0, 1]) - (t[:, 2, 0] - t[:, 0, 0]) * (t[:, 1, 1] - t[:, 0, 1])
+    assert (area > 0).all()
+    q = np.random.default_rng(5).uniform(0, 1, (100, 2))
+    np.testing.assert_allclose(mesh.frame(q)[0], plane.frame(q)[0], atol=1e-14)
+
+
 def test_equal_meshes_are_equal_and_a_changed_file_changes_the_keys(tmp_path):
     scene = catalogue_scene("star4")
     file = plane_mesh_file(tmp_path, scene.surface)
