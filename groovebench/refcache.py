@@ -37,9 +37,8 @@ _AOVS = ("hit", "position", "normal", "lit", "groove")
 def _canonical(obj):
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
         # Fields at their default are left out, so a new model field with a default leaves the
-        # hash of every existing scene as it was.
-        # Fields left out of comparison (a mesh surface's arrays) are stood for by a compared
-        # digest of them.
+        # hash of every existing scene as it was; so are fields left out of comparison (a mesh
+        # surface's arrays and file name: its compared digest stands for the arrays).
         fields = {f.name: _canonical(getattr(obj, f.name)) for f in dataclasses.fields(obj)
                   if f.compare and not _is_default(f, getattr(obj, f.name))}
         return {"__type__": type(obj).__name__, **fields}

@@ -255,11 +255,11 @@ def _chart_prism(surface, lo: float, hi: float) -> m3d.Manifold:
     """The mesh surface's uv chart (scaled to the tiles) extruded from ``h = lo`` to ``hi``, as
     one closed double-precision mesh: the chart on top, reversed below, a wall on each
     boundary edge (wound with the chart on its left, so the walls face out)."""
-    uv, faces = surface._welded
+    uv, faces = surface.chart
     xy = uv * np.asarray(surface.tiles, dtype=np.float64)
     verts = np.concatenate([np.column_stack([xy, np.full(len(xy), lo)]), np.column_stack([xy, np.full(len(xy), hi)])])
     up = len(xy)
-    edges, owners = surface._edges
+    edges, owners = surface.chart_edges
     a, b = edges[owners[:, 1] < 0].T
     tris = np.concatenate([faces + up, faces[:, ::-1], np.stack([a, b, b + up], 1), np.stack([a, b + up, a + up], 1)])
     prism = m3d.Manifold(m3d.Mesh64(vert_properties=np.ascontiguousarray(verts), tri_verts=tris.astype(np.uint64)))

@@ -116,9 +116,10 @@ def _mi_mesh(name: str, vertices: np.ndarray, faces: np.ndarray, bsdf, groove: n
 def shapes_from_mesh(scene: Scene, mesh: GroovedMesh) -> list:
     """One Mitsuba mesh per material of ``mesh``. On a curved surface each carries exact shading
     normals (``reference.normals``): its faces are chords whose own normals are off by half a
-    chord's angle; on a plane the face normals are exact and are kept."""
+    chord's angle; on a plane (or a mesh with one normal per triangle) the face normals are exact
+    and are kept."""
     shapes = []
-    curved = not scene.surface.piecewise_affine  # a plane, or a mesh of one normal per triangle
+    curved = not scene.surface.piecewise_affine  # neither a plane nor a mesh of one normal per triangle
     for index, name in enumerate(mesh.material_names):
         bsdf = mi.load_dict(bsdf_dict(scene.materials[name]))
         mine = mesh.material == index

@@ -40,8 +40,8 @@ def _build_s(scene: Scene) -> float:
 #: where the ray meets that warped face: Newton's method on ``to_world(X + a e1 + b e2) = o + t d``
 #: from the chord hit (a = b = 0), quadratic, NEWTON_STEPS steps. Which face is hit (visibility,
 #: shadows) is still the chord mesh's, and so are radiance and lit state; the normal AOV is the
-#: exact shading normal (reference.normals). On a plane, or a mesh surface whose triangles each have one
-#: normal (``piecewise_affine``), the mesh is exact and si.p is reported.
+#: exact shading normal (reference.normals). On a plane, or a mesh surface whose triangles each
+#: have one normal (``piecewise_affine``), the mesh is exact and si.p is reported.
 EXACT_POSITION = True
 NEWTON_STEPS = 3
 

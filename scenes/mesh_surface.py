@@ -215,17 +215,17 @@ class MeshSurface(_Parametric):
         return g, table
 
     @cached_property
-    def _welded(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(uv (W, 2), faces (F, 3))``: the chart with vertices of equal uv joined (a file splits
-        vertices where only its normals or materials change)."""
+    def chart(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(uv (W, 2), faces (F, 3))``: the uv chart's own topology, vertices of equal uv
+        joined (a file splits vertices where only its normals or materials change)."""
         uv, inverse = np.unique(self.uv, axis=0, return_inverse=True)
         return uv, inverse.reshape(-1)[self.faces]
 
     @cached_property
-    def _edges(self):
+    def chart_edges(self):
         """The chart's edges: ``(edges (E, 2) welded vertex pairs, faces (E, 2) the one or two
         triangles on them, -1 for none)``; ``faces[:, 0]`` winds the edge as listed."""
-        _, faces = self._welded
+        _, faces = self.chart
         directed = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
         owner = np.tile(np.arange(len(faces)), 3)
         key = np.sort(directed, axis=1)
@@ -250,8 +250,8 @@ class MeshSurface(_Parametric):
 
     def boundary_edges(self) -> np.ndarray:
         """(B, 2, 2): the chart's boundary segments in uv, each wound with the chart on its left."""
-        uv, _ = self._welded
-        edges, owners = self._edges
+        uv, _ = self.chart
+        edges, owners = self.chart_edges
         return uv[edges[owners[:, 1] < 0]]
 
     def fold_edges(self) -> np.ndarray:
@@ -259,8 +259,8 @@ class MeshSurface(_Parametric):
         ``N`` changes its affine form (a kink of the grooved surface): all inner edges but those
         between two triangles of one affine map for both (a planar quad's diagonal). ``P`` and
         ``N`` are continuous across every edge, so equal gradients mean one affine piece."""
-        uv, _ = self._welded
-        edges, owners = self._edges
+        uv, _ = self.chart
+        edges, owners = self.chart_edges
         inner = owners[:, 1] >= 0
         a, b = owners[inner, 0], owners[inner, 1]
         dp, dn = self._maps[1], self._normal_maps

@@ -291,8 +291,8 @@ def _affine_pieces(surface) -> np.ndarray:
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
 
-    edges, owners = surface._edges
-    uv, _ = surface._welded
+    edges, owners = surface.chart_edges
+    uv, _ = surface.chart
     folds = {tuple(map(tuple, np.round(e, 12))) for e in surface.fold_edges()}
     joined = [(a, b) for e, (a, b) in zip(edges, owners)
               if b >= 0 and tuple(map(tuple, np.round(uv[e], 12))) not in folds]
