@@ -250,9 +250,14 @@ def test_bad_mesh_file_names_scene_field_mesh_and_problem(tmp_path, kind, proble
     assert info.value.problem == f"{mesh_file}: {problem}"
 
 
-def test_mesh_error_names_the_file():
+def test_mesh_error_names_the_file(tmp_path):
     with pytest.raises(MeshError, match=r"^nowhere\.obj: no such file$"):
         MeshSurface.load("nowhere.obj", 1.0, "base")
+    broken = tmp_path / "broken.ply"
+    broken.write_bytes(b"\x00\x01 not a ply header at all")
+    with pytest.raises(MeshError) as info:
+        MeshSurface.load(broken, 1.0, "base")
+    assert str(info.value).startswith(f"{broken}: not a readable mesh (")
 
 
 # -- the reference mesh on a mesh surface -------------------------------------------------------
