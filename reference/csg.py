@@ -392,10 +392,21 @@ def split_at_folds(surface, verts: np.ndarray, tris: np.ndarray):
     if not len(segments):
         return verts, tris, parent
     for p in np.unique(segments.reshape(-1, 2), axis=0):
-        verts, tris, parent = _insert_point(verts, tris, parent, p)
+        verts, tris, parent = _near(verts, tris, parent, p, p, lambda v, t, q: _insert_point(v, t, q, p))
     for a, b in segments:
-        verts, tris, parent = _cut_segment(verts, tris, parent, a, b)
+        verts, tris, parent = _near(verts, tris, parent, np.minimum(a, b), np.maximum(a, b),
+                                    lambda v, t, q: _cut_segment(v, t, q, a, b))
     return verts, tris, parent
+
+
+def _near(verts, tris, parent, lo, hi, split):
+    """``split`` applied to the faces whose xy bounding boxes meet the box ``lo..hi`` only: an
+    edge that gets a new point there has it in both its faces' boxes, so both are among them
+    (the mesh stays closed), and the many faces far away cost nothing."""
+    xy = verts[tris][:, :, :2]
+    near = np.all((xy.min(axis=1) <= hi + SPLIT_TOL) & (xy.max(axis=1) >= lo - SPLIT_TOL), axis=1)
+    verts, split_tris, split_parent = split(verts, tris[near], parent[near])
+    return verts, np.concatenate([tris[~near], split_tris]), np.concatenate([parent[~near], split_parent])
 
 
 def build_solid(scene: Scene) -> m3d.Manifold:

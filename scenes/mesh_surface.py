@@ -277,15 +277,16 @@ class MeshSurface(_Parametric):
 
     @cached_property
     def bend_radius(self) -> float:
-        """Smallest radius over which the vertex normals turn (metres): per triangle its longest
-        edge over the largest angle between its vertex normals; inf on a piecewise-flat mesh."""
-        n = self.normals[self.faces]
-        cos = np.minimum.reduce([np.sum(n[:, i] * n[:, j], axis=1) for i, j in ((0, 1), (1, 2), (2, 0))])
-        angle = np.arccos(np.clip(cos, -1, 1))
-        p = self.positions[self.faces]
-        longest = np.max([np.linalg.norm(p[:, i] - p[:, j], axis=1) for i, j in ((0, 1), (1, 2), (2, 0))], axis=0)
-        bent = angle > 0
-        return float((longest[bent] / angle[bent]).min()) if bent.any() else math.inf
+        """Smallest radius over which the vertex normals turn (metres): over every edge, its
+        length over the angle between its two vertex normals; inf on a piecewise-flat mesh."""
+        n, p = self.normals[self.faces], self.positions[self.faces]
+        radii = []
+        for i, j in ((0, 1), (1, 2), (2, 0)):
+            angle = np.arccos(np.clip(np.sum(n[:, i] * n[:, j], axis=1), -1, 1))
+            bent = angle > 0
+            radii.append(np.linalg.norm(p[bent, i] - p[bent, j], axis=1) / angle[bent])
+        radii = np.concatenate(radii)
+        return float(radii.min()) if len(radii) else math.inf
 
     @cached_property
     def world_per_unit(self) -> float:
