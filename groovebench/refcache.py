@@ -37,9 +37,10 @@ _AOVS = ("hit", "position", "normal", "lit", "groove")
 def _canonical(obj):
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
         # Fields at their default are left out, so a new model field with a default leaves the
-        # hash of every existing scene as it was.
+        # hash of every existing scene as it was; so are fields left out of comparison (a mesh
+        # surface's arrays and file name: its compared digest stands for the arrays).
         fields = {f.name: _canonical(getattr(obj, f.name)) for f in dataclasses.fields(obj)
-                  if not _is_default(obj, f)}
+                  if f.compare and not _is_default(obj, f)}
         return {"__type__": type(obj).__name__, **fields}
     if isinstance(obj, dict):
         return {str(k): _canonical(v) for k, v in obj.items()}
