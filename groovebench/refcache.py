@@ -52,6 +52,8 @@ def _canonical(obj):
 
 
 def _is_default(obj, f: dataclasses.Field) -> bool:
+    if not f.init:
+        return False  # computed in __post_init__ (MeshSurface.digest): content, always hashed
     if f.default is not dataclasses.MISSING:
         default = f.default
     elif f.default_factory is not dataclasses.MISSING:

@@ -18,7 +18,7 @@ from pathlib import Path as FsPath
 import manifold3d as m3d
 import numpy as np
 
-from scenes.geometry import Element, groove_elements
+from scenes.geometry import Element, footprint_corners, groove_elements
 from scenes.model import Profile, Scene
 
 #: Components of the boolean result smaller than this fraction of the slab's volume are fins.
@@ -274,11 +274,19 @@ def profile_face_of(scene: Scene, gi: int, triangles: np.ndarray) -> np.ndarray:
     face = np.full(len(triangles), -1, dtype=np.int64)
     centroid = triangles.mean(axis=1)
     own = [e for e in groove_elements(scene) if e.groove == gi]
+    # A tiled surface has a copy of each element per tile: only the triangles whose centroid lies
+    # in a copy's footprint box can be on its faces, so each copy looks at those alone.
+    boxes = [(footprint_corners(e).min(axis=0) - ON_FACE_TOL, footprint_corners(e).max(axis=0) + ON_FACE_TOL)
+             for e in own]
     for dx, dy in _pattern_shifts(scene.surface):
-        xy = triangles[..., :2] - (dx, dy)
-        c_xy = centroid[:, :2] - (dx, dy)
-        for e in own:
-            inside = np.ones(len(triangles), dtype=bool)
+        c_all = centroid[:, :2] - (dx, dy)
+        for e, (lo, hi) in zip(own, boxes):
+            near = np.flatnonzero(np.all((c_all >= lo) & (c_all <= hi), axis=1) & (face < 0))
+            if not len(near):
+                continue
+            tri = triangles[near]
+            xy, c_xy = tri[..., :2] - (dx, dy), c_all[near]
+            inside = np.ones(len(near), dtype=bool)
             for a, b, c in (e.cap_start, e.cap_end):
                 inside &= c_xy @ (a, b) + c >= -ON_FACE_TOL
             a, b, c = e.line
@@ -289,10 +297,11 @@ def profile_face_of(scene: Scene, gi: int, triangles: np.ndarray) -> np.ndarray:
                 if dd == 0:
                     on = np.all(np.abs(d - d_pts[j]) <= ON_FACE_TOL, axis=1)
                 else:
-                    off = np.abs(dd * (triangles[..., 2] - h_pts[j]) - dh * (d - d_pts[j])) / math.hypot(dd, dh)
+                    off = np.abs(dd * (tri[..., 2] - h_pts[j]) - dh * (d - d_pts[j])) / math.hypot(dd, dh)
                     on = (np.all(off <= ON_FACE_TOL, axis=1) & (d_c >= d_pts[j] - ON_FACE_TOL)
                           & (d_c <= d_pts[j + 1] + ON_FACE_TOL))
-                face[(face < 0) & inside & on] = j
+                hit = (face[near] < 0) & inside & on
+                face[near[hit]] = j
     return face
 
 

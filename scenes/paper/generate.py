@@ -292,6 +292,16 @@ def house_walls_obj() -> str:
     return "\n".join(lines + v + vt + vn + f) + "\n"
 
 
+#: Measured with `groovebench compare scenes/paper/fig11_house.toml` (llvmpipe, Mitsuba llvm_ad_rgb).
+HOUSE_TOLERANCES: dict = {
+    "center_rel_rmse": (0.04, "measured 1.8e-2 / 1.0e-5 / 1.9e-2 (views top_left / top_middle / bottom_right): a handful "
+                              "of the 10,000-17,000 interior pixels, on shadow edges and where a brick face meets the "
+                              "mortar, see the other side of the edge (float32 ray parameters decide) and carry all "
+                              "of it; a mortar-or-brick pixel differs by most of its value, and this scene has "
+                              "thousands of such edges where the catalogue has a few"),
+}
+
+
 def house_scene() -> SceneFile:
     w, d = HOUSE_FOOTPRINT
     _, lengths, tiles = _house_layout()
@@ -311,10 +321,10 @@ def house_scene() -> SceneFile:
                    " (63.3 / 64.5 deg at the far corners)", "")],
         surface={"type": "mesh", "file": "house_walls.obj", "height_scale": HOUSE_TILE, "material": "brick",
                  "tiles": list(tiles), "thickness": 0.02},
-        grid=(100, 100), resolution=(240, 180), max_angle_deg=80.0,
+        grid=(100, 100), resolution=(320, 240), max_angle_deg=80.0, tolerances=HOUSE_TOLERANCES,
         profiles={"mortar": (MORTAR, MORTAR_FACES)}, grooves=grooves,
-        views=[{"name": "top_left", "position": [4.2, -3.4, 1.3], "target": [1.0, 0.75, 0.7], "fov_deg": 40},
-               {"name": "top_middle", "position": [-2.2, -2.6, 1.0], "target": [1.0, 0.75, 0.7], "fov_deg": 50},
+        views=[{"name": "top_left", "position": [3.6, -2.3, 1.7], "target": [1.0, 0.75, 0.55], "fov_deg": 42},
+               {"name": "top_middle", "position": [1.3, -2.4, 1.3], "target": [1.0, 0.0, 0.7], "fov_deg": 50},
                {"name": "bottom_right", "position": [2.5, -0.6, 0.8], "target": [2.0, 0.05, 0.7], "fov_deg": 35}],
         lights=[{"name": "sun", "type": "directional", "direction": [-0.45, 0.6, -0.66], "irradiance": [2.5, 2.4, 2.2]}],
         materials=("brick", "mortar"),

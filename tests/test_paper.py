@@ -1,0 +1,104 @@
+"""The paper's reproduction: its scene files, Table 1's arithmetic, and ``groovebench reproduce``
+run end to end at a reduced size (issue 5's CI check)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from groovebench.paper import TABLE1, paper_arithmetic, texture_kb
+from groovebench.reproduce import ReproduceError, paper_scene_files, run_reproduce, table1
+from scenes import load_scene
+from scenes.paper import generate
+
+
+def test_committed_scene_files_are_what_the_generator_writes(capsys):
+    assert generate.main(["--check"]) == 0, capsys.readouterr().out
+
+
+@pytest.mark.parametrize("row", TABLE1, ids=lambda r: r.figure.replace(" ", "_"))
+def test_every_table1_row_has_its_scene_and_grid(row):
+    scene = load_scene(generate.HERE / f"{row.scene}.toml")
+    assert row.view in [v.name for v in scene.views]
+    assert scene.grid.resolution == row.grid
+
+
+def test_texture_kb_is_four_bytes_a_cell_and_sixteen_a_texel():
+    assert texture_kb((60, 60), (61, 61)) == (3600 * 4 + 3721 * 16) / 1024
+
+
+@pytest.mark.parametrize("figure, fits", [("8 top left", True), ("8 top middle", True), ("8 bottom right", True),
+                                          ("10 bottom left", True), ("11 top left", True),
+                                          ("9 bottom left", False), ("10 bottom right", False)])
+def test_paper_arithmetic(figure, fits):
+    """60x60 / 61x61 gives the printed 72 KB; the 25x25 / 16x16 rows print 8 KB where the formula
+    gives 6.4, which a grid padded to 32x32 explains exactly (8.0)."""
+    row = next(r for r in TABLE1 if r.figure == figure)
+    result = paper_arithmetic(row)
+    assert result["fits"] is fits
+    if not fits:
+        assert result["formula_kb"] == pytest.approx(6.44, abs=0.01)
+        assert "32x32 / 16x16 gives 8.0 KB" in result["explained_by"]
+
+
+def test_only_that_matches_nothing_names_the_scenes():
+    with pytest.raises(ReproduceError, match="matches no scene.*fig08_top_left"):
+        paper_scene_files("fig99*")
+
+
+def test_table1_without_a_rows_scene_is_an_error():
+    with pytest.raises(ReproduceError, match="8 top left.*fig08_top_left"):
+        table1([], {}, complete=True)
+
+
+def test_a_gpu_table_without_rows_is_an_error(tmp_path):
+    bad = tmp_path / "table1.json"
+    bad.write_text(json.dumps({"date": "x"}))
+    with pytest.raises(ReproduceError, match=r"table1.json: rows: expected a list"):
+        run_reproduce(tmp_path / "out", only="fig09_bottom_left", gpu_table=bad)
+    assert not (tmp_path / "out" / "table1.json").exists()
+
+
+@pytest.fixture(scope="module")
+def reproduction(tmp_path_factory, gl_context):
+    out = tmp_path_factory.mktemp("paper")
+    lines = []
+    result = run_reproduce(out, size=(96, 72), fps_size=(96, 72), frames=2, warmup=1, command="test",
+                           progress=lines.append)
+    return out, result, lines
+
+
+def test_reproduce_writes_every_table1_row(reproduction):
+    out, result, lines = reproduction
+    data = json.loads((out / "table1.json").read_text())
+    assert [r["figure"] for r in data["rows"]] == [r.figure for r in TABLE1]
+    for row in data["rows"]:
+        assert row["fps_here"] > 0 and row["memory_kb"] > 0 and row["renderer"], row
+        assert row["fps_gpu"] is None  # no GPU table given: "not measured", never a guess
+        assert row["grid"] == row["paper_grid"]
+    markdown = (out / "table1.md").read_text()
+    for r in TABLE1:
+        assert f"| {r.figure} |" in markdown
+    assert "not measured" in markdown
+    assert len(lines) == len(result["records"])  # one progress line per panel
+
+
+def test_reproduce_writes_a_montage_per_figure(reproduction):
+    from PIL import Image
+
+    out, result, _ = reproduction
+    figures = sorted({r["figure"] for r in result["records"]})
+    assert figures == ["fig08", "fig09", "fig10", "fig11"]
+    for figure in figures:
+        image = np.asarray(Image.open(out / f"{figure}.png").convert("L"))
+        panels = sum(r["figure"] == figure for r in result["records"])
+        assert image.shape[0] >= panels * 72 and image.shape[1] >= 4 * 96
+        assert image.std() > 10  # pictures, not a blank canvas
+
+
+def test_every_figure_meets_the_geometry_thresholds(reproduction):
+    _, result, _ = reproduction
+    failures = {f"{r['scene']}/{r['view']}": r["failures"] for r in result["records"] if not r["passed"]}
+    assert not failures
