@@ -92,6 +92,12 @@ def build_parser() -> argparse.ArgumentParser:
     reproduce.add_argument("--warmup", type=_count(0), default=5)
     reproduce.add_argument("--gpu-table", type=Path, default=None, metavar="table1.json",
                            help="a table1.json measured on a GPU: its FPS fill the GPU column")
+    sweep = sub.add_parser("sweep", help="the method's error on a curved surface against groove depth / radius, plotted")
+    sweep.add_argument("scene", type=Path, metavar="SCENE.toml")
+    sweep.add_argument("--out", type=Path, default=Path("out/sweep"), metavar="DIR")
+    sweep.add_argument("--view", default=None, help="the scene's view to sweep (default: its first)")
+    sweep.add_argument("--scales", type=lambda t: tuple(float(x) for x in t.split(",")), default=(1.0, 0.5, 0.25, 0.125),
+                       help="profile depth scales, comma-separated")
     base = sub.add_parser("baselines", help="the committed baselines that tests judge regressions against")
     base_sub = base.add_subparsers(dest="baselines_command", required=True)
     update = base_sub.add_parser("update", help="render every view x light of the scenes and write their baselines")
@@ -116,6 +122,18 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.command == "reproduce":
         return _reproduce(args, argv)
+    if args.command == "sweep":
+        from groovebench.sweep import run_sweep
+
+        try:
+            scene = load_scene(args.scene)
+            run_sweep(scene, args.out, args.scales, args.view, _command(argv),
+                      progress=lambda line: print(line, file=sys.stderr, flush=True))
+        except (SceneError, KeyError, ValueError) as exc:
+            print(f"groovebench: error: {exc}", file=sys.stderr)
+            return 2
+        print((args.out / "sweep.md").read_text())
+        return 0
     try:
         scenes = [load_scene(path) for path in args.scenes]
     except SceneError as exc:

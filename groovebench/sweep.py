@@ -1,0 +1,85 @@
+"""``groovebench sweep``: the method's own error on a curved surface against groove depth / radius.
+
+The shader linearises the surface around each base point (DESIGN.md); the error that leaves is
+the method's, and it must shrink as the grooves get small against the radius. This runs
+``groovebench.curved.sweep_depth`` over depth scales and writes ``sweep.json``, ``sweep.md`` and
+``sweep.html`` (log-log plots of each error against depth / radius, with the fitted slopes).
+"""
+
+from __future__ import annotations
+
+import html
+import time
+from pathlib import Path
+
+from groovebench.costs import svg_plot
+from groovebench.curved import log_slope, sweep_depth
+from reports._atomic import atomic_open
+from reports.results import write_json
+from scenes.model import Scene
+
+#: What is plotted: frame_errors keys, with their captions.
+SERIES = (("height_rel_p90", "|h_shader - h_ref| / depth, 90th percentile"),
+          ("normal_deg_mean", "visible normal, mean angle (deg)"),
+          ("rel_rmse", "radiance rel_rmse"))
+
+
+def depth_over_radius(scene: Scene) -> float:
+    """The scene's groove depth in world units over the surface's radius."""
+    return scene.surface.height_scale * (scene.h_max - scene.h_min) / scene.surface.radius
+
+
+def run_sweep(scene: Scene, out: Path, scales=(1.0, 0.5, 0.25, 0.125), view_name: str | None = None,
+              command: str = "", progress=print) -> dict:
+    if not hasattr(scene.surface, "radius"):
+        raise ValueError(f"{scene.source}: surface.type: a sweep of depth / radius needs a sphere or a cylinder, "
+                         f"got {scene.surface.kind!r}")
+    view = scene.view(view_name) if view_name else scene.views[0]
+    light = scene.lights[0]
+    start = time.perf_counter()
+    rows = sweep_depth(scene, scales, view=view, light=light)
+    ratio = depth_over_radius(scene)
+    for row in rows:
+        row["depth_over_radius"] = row["s"] * ratio
+        progress(f"s = {row['s']:g} (depth / radius {row['depth_over_radius']:.2e}): height p90 "
+                 f"{row['height_rel_p90']:.2e} of depth, normal {row['normal_deg_mean']:.3f} deg, "
+                 f"rel_rmse {row['rel_rmse']:.2e} over {row['pixels']} pixels")
+    result = {"scene": scene.name, "scene_file": str(scene.source), "view": view.name, "light": light.name,
+              "command": command, "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+              "rows": rows, "slopes": {key: log_slope(rows, key) for key, _ in SERIES},
+              "elapsed_s": time.perf_counter() - start}
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / "sweep.json", result)
+    with atomic_open(out / "sweep.md", "w") as fp:
+        fp.write(sweep_markdown(result))
+    with atomic_open(out / "sweep.html", "w") as fp:
+        fp.write(sweep_html(result))
+    return result
+
+
+def sweep_markdown(result: dict) -> str:
+    lines = [f"# Method error against depth / radius: {result['scene']} ({result['view']}, {result['light']})", "",
+             f"- command: `{result['command']}`", f"- date: {result['date']}", "",
+             "| s | depth / radius | pixels | height p90 / depth | normal deg (mean) | rel_rmse |",
+             "|---:|---:|---:|---:|---:|---:|"]
+    for r in result["rows"]:
+        lines.append(f"| {r['s']:g} | {r['depth_over_radius']:.3e} | {r['pixels']} | {r['height_rel_p90']:.3e} | "
+                     f"{r['normal_deg_mean']:.4f} | {r['rel_rmse']:.3e} |")
+    lines += ["", "Log-log slopes against depth (1 = the error relative to depth falls linearly with depth / radius):", ""]
+    lines += [f"- {caption}: {result['slopes'][key]:.2f}" for key, caption in SERIES]
+    return "\n".join(lines) + "\n"
+
+
+def sweep_html(result: dict) -> str:
+    plots = [svg_plot([(r["depth_over_radius"], r[key]) for r in result["rows"]], "depth / radius",
+                      f"{caption} (slope {result['slopes'][key]:.2f})") for key, caption in SERIES]
+    return f"""<!doctype html><html><head><meta charset="utf-8"><title>Groovebench depth sweep</title>
+<style>body{{font-family:system-ui,sans-serif;margin:1.5em;color:#222}} .plots{{display:flex;flex-wrap:wrap;gap:1em}}
+code{{background:#f3f3f3;padding:0 .3em}}</style></head><body>
+<h1>Method error against depth / radius</h1>
+<p>{html.escape(result['scene'])}, view {html.escape(result['view'])}, light {html.escape(result['light'])};
+command: <code>{html.escape(result['command'])}</code>. Log-log axes; hover a point for its value.</p>
+<div class="plots">{''.join(plots)}</div>
+<pre>{html.escape(sweep_markdown(result))}</pre>
+</body></html>
+"""
