@@ -62,8 +62,10 @@ def test_a_gpu_table_without_rows_is_an_error(tmp_path):
 
 
 @pytest.fixture(scope="module")
-def reproduction(tmp_path_factory, gl_context):
-    out = tmp_path_factory.mktemp("paper")
+def reproduction(report_dir, gl_context):
+    """The whole reproduction at 96 x 72, written into the test report (paper/) so that its
+    montages, table and every panel's comparison are in the run's HTML report."""
+    out = report_dir / "paper"
     lines = []
     result = run_reproduce(out, size=(96, 72), fps_size=(96, 72), frames=2, warmup=1, command="test",
                            progress=lines.append)
@@ -98,7 +100,9 @@ def test_reproduce_writes_a_montage_per_figure(reproduction):
         assert image.std() > 10  # pictures, not a blank canvas
 
 
-def test_every_figure_meets_the_geometry_thresholds(reproduction):
+def test_every_figure_meets_the_geometry_thresholds(reproduction, record_result):
     _, result, _ = reproduction
+    for record in result["records"]:
+        record_result({**record, "images": {k: f"paper/compare/{v}" for k, v in record["images"].items()}})
     failures = {f"{r['scene']}/{r['view']}": r["failures"] for r in result["records"] if not r["passed"]}
     assert not failures
