@@ -83,13 +83,15 @@ def content_key(scene: Scene) -> str:
 
 def _mi_mesh(name: str, vertices: np.ndarray, faces: np.ndarray, bsdf, groove: np.ndarray,
              kind: np.ndarray, normals: np.ndarray | None = None,
-             groove_vertices: np.ndarray | None = None) -> "mi.Mesh":
+             groove_vertices: np.ndarray | None = None, face_ids: np.ndarray | None = None) -> "mi.Mesh":
     """One Mitsuba mesh of ``faces`` (indices into ``vertices``). Without ``normals`` it has no
     vertex normals: the shading frame is the face's own, so grooves shade faceted (exact on a
     plane). With ``normals`` (per vertex, as ``reference.normals.shading_mesh`` makes them: split
     at creases) the shading frame is the interpolated exact normal of the curved surface.
     ``groove_vertices``: per vertex groove-space ``(x, y, h)``, kept as the vertex attribute
-    ``vertex_xyh`` (interpolated at a hit: the point of the flat solid the hit stands for)."""
+    ``vertex_xyh`` (interpolated at a hit: the point of the flat solid the hit stands for).
+    ``face_ids``: per face its index in the ``GroovedMesh`` (face attribute ``face_id``), for
+    ``reference.exact``."""
     used, local = np.unique(faces, return_inverse=True)
     props = mi.Properties()
     props["bsdf"] = bsdf
@@ -110,6 +112,10 @@ def _mi_mesh(name: str, vertices: np.ndarray, faces: np.ndarray, bsdf, groove: n
         tri = groove_vertices[faces]
         for k, edge in ((1, "face_e1"), (2, "face_e2")):
             mesh.add_attribute(edge, 3, mi.Float((tri[:, k] - tri[:, 0]).astype(np.float32).ravel()))
+    if face_ids is not None:
+        if len(face_ids) and face_ids.max() >= 2**24:
+            raise ValueError("face ids past 2^24 do not survive a float32 attribute")
+        mesh.add_attribute("face_id", 1, mi.Float(face_ids.astype(np.float32)))
     return mesh
 
 
@@ -126,20 +132,37 @@ def shapes_from_mesh(scene: Scene, mesh: GroovedMesh) -> list:
             vertex_of, faces, normals = shading_mesh(scene.surface, mesh.vertices, mesh.groove_vertices,
                                                      mesh.faces[mine])
             shapes.append(_mi_mesh(f"{scene.name}.{name}", mesh.vertices[vertex_of], faces, bsdf,
-                                   mesh.groove[mine], mesh.kind[mine], normals, mesh.groove_vertices[vertex_of]))
+                                   mesh.groove[mine], mesh.kind[mine], normals, mesh.groove_vertices[vertex_of],
+                                   np.flatnonzero(mine)))
         else:
             shapes.append(_mi_mesh(f"{scene.name}.{name}", mesh.vertices, mesh.faces[mine], bsdf,
                                    mesh.groove[mine], mesh.kind[mine]))
     return shapes
 
 
-def mitsuba_shapes(scene: Scene) -> tuple[GroovedMesh, list]:
-    """The grooved mesh and one Mitsuba mesh per material, built once per scene content."""
-    key = content_key(scene)
+def mitsuba_shapes(scene: Scene, refine: float | None = None) -> tuple[GroovedMesh, list]:
+    """The grooved mesh and one Mitsuba mesh per material, built once per scene content (and
+    refine length, when not the default)."""
+    key = content_key(scene) if refine is None else (content_key(scene), float(refine))
     if key not in _GEOMETRY_CACHE:
-        mesh = grooved_mesh(scene)
+        mesh = grooved_mesh(scene, refine=refine)
         _GEOMETRY_CACHE[key] = (mesh, shapes_from_mesh(scene, mesh))
     return _GEOMETRY_CACHE[key]
+
+
+_EXACT_CACHE: dict = {}
+
+
+def exact_visibility(scene: Scene, refine: float | None = None):
+    """``reference.exact.ExactVisibility`` of the scene's mesh (curved surfaces), built once."""
+    from reference.csg import refine_length
+    from reference.exact import ExactVisibility
+
+    key = content_key(scene) if refine is None else (content_key(scene), float(refine))
+    if key not in _EXACT_CACHE:
+        mesh, _ = mitsuba_shapes(scene, refine)
+        _EXACT_CACHE[key] = ExactVisibility(scene.surface, mesh, refine or refine_length(scene))
+    return _EXACT_CACHE[key]
 
 
 def mitsuba_scene(scene: Scene, view: Camera | None = None, light: Light | None = None, spp: int = 1,
@@ -147,11 +170,8 @@ def mitsuba_scene(scene: Scene, view: Camera | None = None, light: Light | None 
                   refine: float | None = None) -> "mi.Scene":
     """A Mitsuba scene of the grooved mesh, with the light and sensor when given. ``refine``: a
     refine length other than ``reference.csg.refine_length(scene)`` (convergence studies; the
-    mesh is then built afresh and not cached)."""
-    if refine is None:
-        _, shapes = mitsuba_shapes(scene)
-    else:
-        shapes = shapes_from_mesh(scene, grooved_mesh(scene, refine=refine))
+    mesh is cached per refine length too)."""
+    _, shapes = mitsuba_shapes(scene, refine)
     desc: dict = {"type": "scene", "integrator": {"type": integrator}}
     for k, shape in enumerate(shapes):
         desc[f"shape_{k}"] = shape

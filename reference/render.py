@@ -9,7 +9,7 @@ import time
 
 import numpy as np
 
-from reference.mitsuba_scene import dr, mi, mitsuba_scene, mitsuba_shapes, versions
+from reference.mitsuba_scene import bsdf_dict, dr, exact_visibility, mi, mitsuba_scene, mitsuba_shapes, versions
 from scenes.camera import pixel_rays
 from scenes.frames import Frame
 from scenes.geometry import SHADOW_OFFSET
@@ -89,12 +89,17 @@ def exact_hits(surface, origins, directions, t, xyh, e1, e2, steps: int | None =
 
 
 def trace(mscene, origins: np.ndarray, directions: np.ndarray, light: Light, height_scale: float = 1.0,
-          surface=None) -> dict[str, np.ndarray]:
+          surface=None, exact=None, bsdfs=None) -> dict[str, np.ndarray]:
     """Shade rays (N, 3) world space under a delta light: radiance and AOVs per ray (numpy).
 
     ``height_scale``: world length of a groove unit (the shadow rays' offset is given in those).
     ``surface``: given and curved, ``position`` is the point of the true grooved surface the mesh
-    hit stands for (see ``EXACT_POSITION``), not the chord's."""
+    hit stands for (see ``EXACT_POSITION``), not the chord's. ``exact``: a
+    ``reference.exact.ExactVisibility`` of the scene's curved mesh, with ``bsdfs`` (one Mitsuba
+    BSDF per material of its mesh): then which face is seen and whether the light is blocked are
+    the true surface's too (``trace_exact``)."""
+    if exact is not None:
+        return trace_exact(mscene, exact, bsdfs, origins, directions, light, height_scale)
     n = len(directions)
     o = np.broadcast_to(np.asarray(origins, dtype=np.float64), (n, 3))
     ray = mi.Ray3f(_vec(o, mi.Point3f), _vec(directions))
@@ -142,17 +147,96 @@ def trace(mscene, origins: np.ndarray, directions: np.ndarray, light: Light, hei
             "lit": np.asarray(lit, dtype=bool), "groove": groove, "t": np.where(hit, np.asarray(si.t, dtype=np.float64), np.inf)}
 
 
+def _chord_hits(mscene, o: np.ndarray, d: np.ndarray, t_max: np.ndarray | None = None):
+    """(face id in the GroovedMesh or -1, t) of rays against the chord mesh (shapes carrying ``face_id``)."""
+    ray = mi.Ray3f(_vec(o, mi.Point3f), _vec(d))
+    if t_max is not None:
+        ray.maxt = mi.Float(np.minimum(t_max, 3e38).astype(np.float32))
+    si = mscene.ray_intersect(ray)
+    valid = si.is_valid()
+    hit = np.asarray(valid, dtype=bool)
+    face = np.asarray(si.shape.eval_attribute_1("face_id", si, valid), dtype=np.float64)
+    return np.where(hit, np.rint(face).astype(np.int64), -1), np.where(hit, np.asarray(si.t, dtype=np.float64), np.inf)
+
+
+def trace_exact(mscene, exact, bsdfs, origins, directions, light: Light, height_scale: float) -> dict[str, np.ndarray]:
+    """``trace`` on a curved surface with the true surface's visibility (``reference.exact``):
+    the seen face, its exact point and normal, and the shadow test along the light ray, are the
+    warped faces', the chord mesh only proposing candidates. Shading is Mitsuba's BSDF of the
+    seen face's material, evaluated in the frame of its exact normal."""
+    n = len(directions)
+    o = np.array(np.broadcast_to(np.asarray(origins, dtype=np.float64), (n, 3)))
+    d = np.asarray(directions, dtype=np.float64)
+    face, t = _chord_hits(mscene, o, d)
+    seen = exact.first_hits(o, d, face, t, np.full(n, np.inf))
+    hit = seen["face"] >= 0
+    p, nrm = np.where(hit[:, None], seen["point"], 0.0), seen["normal"]
+    if isinstance(light, PointLight):
+        to_light = np.asarray(light.position, dtype=np.float64) - p
+        dist2 = np.sum(to_light**2, axis=1)
+        wo = to_light / np.sqrt(np.maximum(dist2, 1e-300))[:, None]
+        incident = np.asarray(light.intensity, dtype=np.float64)[None] / np.maximum(dist2, 1e-300)[:, None]
+    elif isinstance(light, DirectionalLight):
+        wo = np.broadcast_to(-np.asarray(light.direction, dtype=np.float64) / np.linalg.norm(light.direction), (n, 3))
+        incident = np.broadcast_to(np.asarray(light.irradiance, dtype=np.float64), (n, 3))
+    else:
+        raise TypeError(f"unknown light type {type(light).__name__}")
+    offset = np.maximum(SHADOW_OFFSET * height_scale, MIN_OFFSET_OF_COORDINATE * np.max(np.abs(p), axis=1))
+    start = p + offset[:, None] * nrm
+    if isinstance(light, PointLight):
+        s_max = np.linalg.norm(np.asarray(light.position) - start, axis=1) * (1.0 - 1e-6)
+    else:
+        s_max = np.full(n, np.inf)
+    towards = hit & (np.sum(nrm * wo, axis=1) > 0)
+    idx = np.flatnonzero(towards)
+    blocked = np.zeros(n, dtype=bool)
+    if len(idx):
+        s_face, s_t = _chord_hits(mscene, start[idx], wo[idx], s_max[idx])
+        shadow = exact.first_hits(start[idx], wo[idx], s_face, s_t, s_max[idx])
+        blocked[idx] = shadow["face"] >= 0
+    lit = towards & ~blocked
+    f = np.where(hit, seen["face"], 0)
+    material = exact.mesh.material[f]
+    si = mi.SurfaceInteraction3f()
+    frame = mi.Frame3f(_vec(np.where(hit[:, None], nrm, np.array([0.0, 0.0, 1.0]))))
+    si.sh_frame = frame
+    si.n = frame.n
+    si.p = _vec(p, mi.Point3f)
+    si.wi = si.to_local(_vec(-d))
+    wo_local = si.to_local(_vec(wo))
+    value = np.zeros((n, 3))
+    for index, bsdf in enumerate(bsdfs):
+        active = lit & (material == index)
+        if active.any():
+            v = _np3(bsdf.eval(mi.BSDFContext(), si, wo_local, mi.Bool(active)))
+            value = np.where(active[:, None], v, value)
+    radiance = np.where(lit[:, None], value * incident, 0.0)
+    groove = np.where(hit, exact.mesh.groove[f], -1).astype(np.int32)
+    return {"radiance": radiance, "hit": hit, "position": np.where(hit[:, None], p, np.nan),
+            "normal": np.where(hit[:, None], nrm, 0.0), "lit": lit, "groove": groove,
+            "t": np.where(hit, seen["t"], np.inf), "chord_only": seen["chord_only"]}
+
+
+#: On a curved surface the reference's visibility is the true surface's (reference.exact): the
+#: chord mesh's own moved with its sagitta, a displacement proportional to the depth.
+EXACT_VISIBILITY = True
+
+
 def render_center(scene: Scene, view: Camera, light: Light, refine: float | None = None) -> Frame:
     """One ray per exact pixel centre (``scenes.camera.pixel_rays``), radiance plus AOVs.
 
     ``refine``: the reference mesh's refine length, when not ``reference.csg.refine_length``
     (convergence studies: the mesh is built afresh, uncached)."""
     mscene = mitsuba_scene(scene, refine=refine)
+    exact = bsdfs = None
+    if EXACT_VISIBILITY and scene.surface.kind != "plane":
+        exact = exact_visibility(scene, refine)
+        bsdfs = [mi.load_dict(bsdf_dict(scene.materials[name])) for name in exact.mesh.material_names]
     t0 = time.perf_counter()
     origin, dirs = pixel_rays(view)
     h, w = dirs.shape[:2]
     out = trace(mscene, origin, dirs.reshape(-1, 3), light, height_scale=scene.surface.height_scale,
-                surface=scene.surface)
+                surface=scene.surface, exact=exact, bsdfs=bsdfs)
     render_s = time.perf_counter() - t0
     return Frame(
         radiance=out["radiance"].reshape(h, w, 3).astype(np.float32),
