@@ -137,10 +137,12 @@ def test_reference_converges_in_height_and_facets(convergence):
     assert ref["facet_disagreement"] <= max(0.15 * method["facet_disagreement"], 1e-3)
 
 
-@pytest.mark.xfail(strict=True, reason="measured: the reference's own radiance moves by rel_rmse 0.020 between "
-                   "its refine length and half of it, the shader's differs by 0.023: visibility and shadow edges "
-                   "of the chord mesh and interpolated shading normals; the reference is not converged in radiance")
 def test_reference_converges_in_radiance(convergence):
+    """The reference at its refine length against itself at half of it, in radiance, is at most a
+    tenth of the shader's disagreement with it (measured, front view: 1e-5 against 1.1e-2; with
+    the chord mesh's own visibility it was 2.0e-2 against 2.3e-2, all of it three lip pixels
+    whose facet the chords got wrong: reference.exact)."""
+    assert convergence["method"]["rel_rmse"] > 1e-3, "the shader agrees so well that this proves nothing"
     assert convergence["reference"]["rel_rmse"] <= 0.1 * convergence["method"]["rel_rmse"]
 
 
@@ -154,18 +156,66 @@ def _closeup() -> Camera:
     return Camera("closeup", tuple(pos), tuple(p), (0.0, 0.0, 1.0), 30.0, (320, 240))
 
 
-@pytest.mark.xfail(strict=True, reason="measured slopes (2048x1024 base mesh, exact-surface reference): "
-                   "height p90/depth 0.095, normal mean -0.05, rel_rmse -0.11: the interior error does not "
-                   "fall with depth yet; see the report")
-def test_method_error_falls_at_least_linearly_with_depth(groove_shader):
-    """The shader's linearisation error inside a groove is about (depth tan)^2 / (2R): relative
-    to the depth, linear in the depth. Metric: the 90th percentile of |h_shader - h_ref| / depth
-    over interior in-groove pixels (robust to the few edge pixels that see another facet, whose
-    count does not scale), fitted log-log over s = 1 .. 1/8."""
-    from groovebench.curved import log_slope, sweep_depth
+@pytest.fixture(scope="module")
+def depth_sweep(groove_shader):
+    from groovebench.curved import sweep_depth
 
     scene = fig10_top()
     rows = sweep_depth(scene, (1.0, 0.5, 0.25, 0.125), view=_closeup(), light=scene.lights[0],
                        shader=groove_shader)
     assert min(r["pixels"] for r in rows) > 500, "too few in-groove pixels at the smallest scale"
-    assert log_slope(rows, "height_rel_p90") >= 0.9
+    return rows
+
+
+def test_method_normal_error_falls_at_least_linearly_with_depth(depth_sweep):
+    """The shader evaluates its Jacobian at the base point, not at the hit, a distance about
+    ``depth tan`` away on a surface of radius R: its wall normals are off by about
+    ``depth tan / R``, linear in the depth. Metric: the mean angle between the shader's and the
+    reference's normals over interior in-groove pixels, fitted log-log over s = 1 .. 1/8
+    (measured: 0.298, 0.160, 0.086, 0.040 deg, slope 0.95; against an analytic ray cast of the
+    ring grooves the reference's normals are exact to 1e-3 deg and the shader's are off by the
+    same amounts: docs/geometry.md). With the chord mesh's visibility the reference saw another
+    facet on 1.1-1.8 % of these pixels at every scale and the slope was -0.05."""
+    from groovebench.curved import log_slope
+
+    assert log_slope(depth_sweep, "normal_deg_mean") >= 0.9
+
+
+#: The shader's rasterised base point lies on a chord of the SWEEP_TESSELLATION base mesh, up to
+#: R (dphi^2 + dtheta^2) / 8 inside the sphere (groove units below).
+def _base_mesh_chord_bound(scene) -> float:
+    from groovebench.curved import SWEEP_TESSELLATION
+
+    nu, nv = SWEEP_TESSELLATION
+    surface = scene.surface
+    return surface.radius * ((2 * np.pi / nu) ** 2 + (np.pi / nv) ** 2) / 8 / surface.height_scale
+
+
+def test_method_height_error_is_linear_in_depth_plus_the_base_mesh_floor(depth_sweep):
+    """Relative to the depth, the linearisation's height error is linear in the depth, but the
+    shader's base point sits on a chord of its base mesh, a depth-independent absolute offset
+    (a floor relative to the depth that grows as 1/s). Measured p90 of |dh| / depth: 6.4e-4,
+    3.6e-4, 3.1e-4, 5.6e-4 at s = 1 .. 1/8 (slope 0.08); with a base mesh 4x finer around the
+    close-up s = 1/8 gave 9.8e-5 and s = 1 6.0e-4 (slope 0.87 between them): the floor is the
+    base mesh's, not the method's. Bound: each p90 within the s = 1 value times s plus the chord
+    bound (7.5e-7 groove units, 1.1e-3 of the depth at s = 1/8)."""
+    scene = fig10_top()
+    base = depth_sweep[0]["height_rel_p90"]
+    assert base < 2e-3
+    for row in depth_sweep[1:]:
+        depth = row["depth"]
+        bound = base * row["s"] + _base_mesh_chord_bound(scene) / depth
+        assert row["height_rel_p90"] <= 1.2 * bound, (row["s"], row["height_rel_p90"], bound)
+    # and it does fall before the floor takes over: at s = 1/4 (measured 0.49 of s = 1's)
+    assert depth_sweep[2]["height_rel_p90"] <= 0.75 * base
+
+
+def test_method_facet_and_radiance_errors_fall_with_depth(depth_sweep):
+    """Facet and radiance disagreement, measured over s = 1 .. 1/8: facet-off fraction 2.1e-3,
+    1.2e-3, 7.8e-4, 7.8e-4 (slope 0.49: a facet edge moves by the method's error, ~s^2, but the
+    last few pixels on it are float32 ties), rel_rmse 0.036, 0.028, 0.020, 0.009 (slope 0.63,
+    dominated by shadow-edge pixels). Both fall; neither as fast as s."""
+    from groovebench.curved import log_slope
+
+    assert log_slope(depth_sweep, "rel_rmse") >= 0.4
+    assert log_slope(depth_sweep, "facet_off_fraction") >= 0.3
