@@ -139,7 +139,7 @@ def test_reference_converges_in_height_and_facets(convergence):
 
 def test_reference_converges_in_radiance(convergence):
     """The reference at its refine length against itself at half of it, in radiance, is at most a
-    tenth of the shader's disagreement with it (measured, front view: 1e-5 against 1.1e-2; with
+    tenth of the shader's disagreement with it (measured, front view: 2.6e-9 against 1.1e-2; with
     the chord mesh's own visibility it was 2.0e-2 against 2.3e-2, all of it three lip pixels
     whose facet the chords got wrong: reference.exact)."""
     assert convergence["method"]["rel_rmse"] > 1e-3, "the shader agrees so well that this proves nothing"
