@@ -49,9 +49,16 @@ BARY_TOL = 1e-9
 def max_sagitta(surface, refine: float) -> float:
     """Upper bound (world) on how far a warped face strays from its chord, for edges of at most
     ``refine`` groove units: ``chord^2 / (8 R)`` with the fastest direction's chord."""
-    world_per_unit = 2 * np.pi * surface.radius / min(surface.tiles)
-    chord = refine * max(world_per_unit, getattr(surface, "length", 0.0) / surface.tiles[1])
-    return chord**2 / (8 * surface.radius)
+    if surface.kind == "mesh":
+        # P is flat on each triangle; the offset bends with the normals as a cylinder's of the
+        # radius over which they turn would (as reference.csg.refine_length reads it)
+        radius, world_per_unit = surface.bend_radius, surface.world_per_unit
+    else:
+        radius = surface.radius
+        world_per_unit = max(2 * np.pi * surface.radius / min(surface.tiles),
+                             getattr(surface, "length", 0.0) / surface.tiles[1])
+    chord = refine * world_per_unit
+    return chord**2 / (8 * radius)
 
 
 class ExactVisibility:

@@ -230,7 +230,7 @@ def render_center(scene: Scene, view: Camera, light: Light, refine: float | None
     (convergence studies: the mesh is built afresh, uncached)."""
     mscene = mitsuba_scene(scene, refine=refine)
     exact = bsdfs = None
-    if EXACT_VISIBILITY and scene.surface.kind != "plane":
+    if EXACT_VISIBILITY and not scene.surface.piecewise_affine:  # a flat mesh's faces are exact already
         exact = exact_visibility(scene, refine)
         bsdfs = [mi.load_dict(bsdf_dict(scene.materials[name])) for name in exact.mesh.material_names]
     t0 = time.perf_counter()

@@ -17,11 +17,11 @@ from scenes.model import Camera, Scene
 from scenes.surfaces import Cylinder, Sphere
 from tests.conftest import catalogue_scene
 
-CURVED = Path(__file__).resolve().parent.parent / "scenes" / "curved"
+PAPER = Path(__file__).resolve().parent.parent / "scenes" / "paper"
 
 
 def fig10_top() -> Scene:
-    return load_scene(CURVED / "fig10_top.toml")
+    return load_scene(PAPER / "fig10_top.toml")
 
 
 def _tiled_plane() -> Scene:

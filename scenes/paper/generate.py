@@ -209,7 +209,26 @@ def scenes() -> list[SceneFile]:
 
 
 #: Measured per-scene bounds of the sphere panels (see each reason).
-SPHERE_TOLERANCES: dict[str, dict] = {"fig10_bottom_left": {}, "fig10_bottom_right": {}}
+#: Measured with `GROOVEBENCH_CACHE=off groovebench compare scenes/paper/fig10_bottom_*.toml` at the
+#: files' 160 x 120 and at the CI test's 96 x 72 (llvmpipe, Mitsuba llvm_ad_rgb, exact visibility).
+_SPHERE_COMMON = {
+    "facet_agreement": (0.993, "measured 0.9957-0.9997 over both panels and sizes: facet edges on a curved "
+                               "surface move with the shader's linearisation (the method's error, "
+                               "docs/geometry.md)"),
+    "shadow_agreement": (0.998, "measured 0.9991-0.9996: shadow edges move with the linearisation as facet "
+                                "edges do"),
+    "height_agreement": (0.78, "measured 0.809-0.848 at the 1e-5 height tolerance: the rasterised base point of "
+                               "the 512 x 256 base mesh lies up to 6e-6 groove units inside the sphere (a chord), "
+                               "plus the linearisation's own error inside grooves"),
+}
+SPHERE_TOLERANCES: dict[str, dict] = {
+    "fig10_bottom_left": {**_SPHERE_COMMON, "center_rel_rmse": (
+        0.02, "measured 1.0e-2 / 1.05e-2 (160 x 120 / 96 x 72): edge pixels the linearisation moves")},
+    "fig10_bottom_right": {**_SPHERE_COMMON, "center_rel_rmse": (
+        0.1, "measured 6.6e-2 / 8.9e-3 (views middle / closeup, 160 x 120) and 8.7e-3 / 7.4e-3 at 96 x 72: "
+             "in the middle view at 160 x 120 one pixel on a shadow edge inside the chevron's specular "
+             "highlight (radiance 2.7 of a peak of 4.0) carries 99 % of it; the rest is as in the other panels")},
+}
 
 
 def rings_and_meridians(profile: str, material: str):
