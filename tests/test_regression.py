@@ -272,7 +272,9 @@ def test_an_interrupted_pytest_run_leaves_the_earlier_report_and_the_baselines_w
     assert "index.html" in earlier and any(k.endswith("realtime.png") for k in earlier)
 
     shutil.rmtree(report / ".records")  # (not part of the report) so that only the second run's records count below
-    second = _pytest(["tests/test_accuracy.py", "-k", "flat or v_groove", "--update-baselines",
+    # More cases than it needs to get through before the signal: on a loaded 2-core machine this
+    # process can be starved for seconds while cached cases finish (a 17-case run once ended first)
+    second = _pytest(["tests/test_accuracy.py", "-k", "flat or v_groove or star8 or circle or dense_cell", "--update-baselines",
                       f"--report-dir={report}", f"--baseline-dir={folder}"])
     try:
         deadline = time.monotonic() + 300
