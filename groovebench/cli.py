@@ -96,6 +96,7 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("scene", type=Path, metavar="SCENE.toml")
     sweep.add_argument("--out", type=Path, default=Path("out/sweep"), metavar="DIR")
     sweep.add_argument("--view", default=None, help="the scene's view to sweep (default: its first)")
+    sweep.add_argument("--size", type=_size, default=None, metavar="WxH", help="override the view's image size")
     sweep.add_argument("--scales", type=lambda t: tuple(float(x) for x in t.split(",")), default=(1.0, 0.5, 0.25, 0.125),
                        help="profile depth scales, comma-separated")
     base = sub.add_parser("baselines", help="the committed baselines that tests judge regressions against")
@@ -127,7 +128,7 @@ def main(argv: list[str] | None = None) -> int:
 
         try:
             scene = load_scene(args.scene)
-            run_sweep(scene, args.out, args.scales, args.view, _command(argv),
+            run_sweep(scene, args.out, args.scales, args.view, args.size, _command(argv),
                       progress=lambda line: print(line, file=sys.stderr, flush=True))
         except (SceneError, KeyError, ValueError) as exc:
             print(f"groovebench: error: {exc}", file=sys.stderr)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import html
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from groovebench.costs import svg_plot
@@ -30,11 +31,13 @@ def depth_over_radius(scene: Scene) -> float:
 
 
 def run_sweep(scene: Scene, out: Path, scales=(1.0, 0.5, 0.25, 0.125), view_name: str | None = None,
-              command: str = "", progress=print) -> dict:
+              size: tuple[int, int] | None = None, command: str = "", progress=print) -> dict:
     if not hasattr(scene.surface, "radius"):
         raise ValueError(f"{scene.source}: surface.type: a sweep of depth / radius needs a sphere or a cylinder, "
                          f"got {scene.surface.kind!r}")
     view = scene.view(view_name) if view_name else scene.views[0]
+    if size is not None:
+        view = replace(view, resolution=tuple(size))
     light = scene.lights[0]
     start = time.perf_counter()
     rows = sweep_depth(scene, scales, view=view, light=light)
@@ -45,6 +48,7 @@ def run_sweep(scene: Scene, out: Path, scales=(1.0, 0.5, 0.25, 0.125), view_name
                  f"{row['height_rel_p90']:.2e} of depth, normal {row['normal_deg_mean']:.3f} deg, "
                  f"rel_rmse {row['rel_rmse']:.2e} over {row['pixels']} pixels")
     result = {"scene": scene.name, "scene_file": str(scene.source), "view": view.name, "light": light.name,
+              "size": "x".join(map(str, view.resolution)),
               "command": command, "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
               "rows": rows, "slopes": {key: log_slope(rows, key) for key, _ in SERIES},
               "elapsed_s": time.perf_counter() - start}
@@ -58,7 +62,8 @@ def run_sweep(scene: Scene, out: Path, scales=(1.0, 0.5, 0.25, 0.125), view_name
 
 
 def sweep_markdown(result: dict) -> str:
-    lines = [f"# Method error against depth / radius: {result['scene']} ({result['view']}, {result['light']})", "",
+    lines = [f"# Method error against depth / radius: {result['scene']} ({result['view']}, {result['light']}, "
+             f"{result['size']})", "",
              f"- command: `{result['command']}`", f"- date: {result['date']}", "",
              "| s | depth / radius | pixels | height p90 / depth | normal deg (mean) | rel_rmse |",
              "|---:|---:|---:|---:|---:|---:|"]

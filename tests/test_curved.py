@@ -149,11 +149,7 @@ def test_reference_converges_in_radiance(convergence):
 #: A close-up across groove b (lipped, on the equator) at 55 degrees from the normal, 2 cm away:
 #: at s = 0.125 the groove is still ~10 pixels wide, and the method's error grows with tan^2.
 def _closeup() -> Camera:
-    p = np.array([0.0707107, -0.0707107, 0.0])
-    n = p / np.linalg.norm(p)
-    a = np.radians(55)
-    pos = p + 0.02 * (np.cos(a) * n + np.sin(a) * np.array([0.0, 0.0, 1.0]))
-    return Camera("closeup", tuple(pos), tuple(p), (0.0, 0.0, 1.0), 30.0, (320, 240))
+    return replace(fig10_top().view("closeup"), resolution=(320, 240))
 
 
 @pytest.fixture(scope="module")
