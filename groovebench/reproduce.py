@@ -210,7 +210,8 @@ def table1_markdown(table: dict) -> str:
         lines += [f"- command: `{table['command']}`"]
     lines += [f"- date: {table.get('date', '')}; host: {table.get('host', '')}",
               f"- montages: {', '.join(f'[{k}]({v})' for k, v in table.get('montages', {}).items())}; "
-              f"full report: [{table.get('report', '')}]({table.get('report', '')})", ""]
+              f"full report (written by the run; not committed with reports/paper): "
+              f"[{table.get('report', '')}]({table.get('report', '')})", ""]
     renderers = sorted({r["renderer"] for r in table["rows"]})
     lines += [f"- FPS here: {', '.join(renderers)}" if renderers else "- FPS here: none", ""]
     header = ["figure", "paper FPS", "paper KB", "paper grid / data", "paper formula KB", "our grid / data",

@@ -61,7 +61,10 @@ def shading_mesh(surface, world_vertices: np.ndarray, groove_vertices: np.ndarra
     faces = np.asarray(faces, dtype=np.int64)
     tri_g = groove_vertices[faces]
     n_g = np.cross(tri_g[:, 1] - tri_g[:, 0], tri_g[:, 2] - tri_g[:, 0])
-    n_g /= np.linalg.norm(n_g, axis=1, keepdims=True)
+    length = np.linalg.norm(n_g, axis=1, keepdims=True)
+    # zero-area faces (the booleans leave a few on crossing patterns) are never hit; they join
+    # the base's group rather than making a NaN one
+    n_g = np.where(length > 0, n_g / np.where(length > 0, length, 1.0), (0.0, 0.0, 1.0))
     _, group = np.unique(np.round(n_g, NORMAL_DECIMALS), axis=0, return_inverse=True)
     group = group.reshape(-1)
     keys = np.stack([faces.reshape(-1), np.repeat(group, 3)], axis=-1)
