@@ -181,6 +181,8 @@ def _compare_view(scene, prepared, view, light, settings, out_dir, reference) ->
         "data_res": "x".join(map(str, prepared.facts["data_res"])),
         "memory_kb": prepared.facts["memory_kb"],
         "max_cell_elements": prepared.facts["max_cell_elements"],
+        "texels_used": prepared.facts.get("texels_used"),
+        "cell_entries": prepared.facts.get("cell_entries"),
         "reference_render_s": reference.timings.get("render_s"),
         "csg_build_s": reference.timings.get("build_s"),
         "realtime_render_s": realtime.timings.get("render_s"),

@@ -159,6 +159,8 @@ def table1(records: list[dict], gpu_rows: dict, complete: bool = True) -> dict:
             "grid": ours["grid_res"],
             "data": ours["data_res"],
             "memory_kb": ours["memory_kb"],
+            "cell_entries": ours["cell_entries"],
+            "memory_kb_one_texel_blocks": one_texel_block_kb(ours),
             "fps_here": ours["fps"],
             "frame_ms_here": ours["fps_frame_ms"],
             "plain_frame_ms_here": ours["fps_plain_frame_ms"],
@@ -199,9 +201,22 @@ NOTES = [
     "paper's is one (line + packed ids): the caps make ends, corners and T-junctions exact instead of "
     "the paper's hand-set priority flags. And a cell lists every element within the reach "
     "tan(max angle) x (profile heights), so a groove is repeated in every cell it can be seen from.",
+    "'our KB, 1-texel blocks': our memory had each block been one texel as in the paper (no caps, "
+    "unpadded): the caps account for the difference between it and 'our KB', the reach for the rest.",
     "The paper's arithmetic: the 'formula' column is 4 B x grid + 16 B x data texels from the printed "
     "resolutions; a row 'fits' when that is within one unit of the printed KB.",
 ]
+
+
+def one_texel_block_kb(record: dict) -> float:
+    """Our scene's memory had its groove blocks been the paper's one texel (no caps), unpadded:
+    what is left of the difference from the paper's is the reach (a groove listed in every cell it
+    can be seen from at the scene's max angle)."""
+    from realtime.packing import GROOVE_BLOCK_TEXELS
+
+    grid_w, grid_h = (int(n) for n in record["grid_res"].split("x"))
+    texels = record["texels_used"] - (GROOVE_BLOCK_TEXELS - 1) * record["cell_entries"]
+    return (grid_w * grid_h * 4 + texels * 16) / 1024.0
 
 
 def table1_markdown(table: dict) -> str:
@@ -215,7 +230,7 @@ def table1_markdown(table: dict) -> str:
     renderers = sorted({r["renderer"] for r in table["rows"]})
     lines += [f"- FPS here: {', '.join(renderers)}" if renderers else "- FPS here: none", ""]
     header = ["figure", "paper FPS", "paper KB", "paper grid / data", "paper formula KB", "our grid / data",
-              "our KB", "FPS here (size)", "FPS GPU (size)", "facets", "shadows", "rel_rmse", "judged"]
+              "our KB", "our KB, 1-texel blocks", "FPS here (size)", "FPS GPU (size)", "facets", "shadows", "rel_rmse", "judged"]
     lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for r in table["rows"]:
         formula = format_number(r["paper_formula_kb"], ".1f")
@@ -225,7 +240,8 @@ def table1_markdown(table: dict) -> str:
         lines.append("| " + " | ".join([
             r["figure"], format_number(r["paper_fps"], ".1f"), format_number(r["paper_memory_kb"], ".0f"),
             f"{r['paper_grid']} / {r['paper_data']}", formula, f"{r['grid']} / {r['data']}",
-            format_number(r["memory_kb"], ".1f"), f"{r['fps_here']:.1f} ({r['fps_size']})", gpu,
+            format_number(r["memory_kb"], ".1f"), format_number(r["memory_kb_one_texel_blocks"], ".1f"),
+            f"{r['fps_here']:.1f} ({r['fps_size']})", gpu,
             _percent(r["facet_agreement"]), _percent(r["shadow_agreement"]), f"{r['rel_rmse']:.2e}",
             "pass" if r["passed"] else "FAIL: " + "; ".join(r["failures"]),
         ]) + " |")

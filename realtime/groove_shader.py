@@ -104,6 +104,7 @@ class PreparedGrooves(PreparedScene):
             "data_res": self.packed.data_res,
             "memory_kb": self.packed.memory_kb,
             "texels_used": self.packed.texels_used,
+            "cell_entries": int(self.packed.cell_counts.sum()),
             "max_cell_elements": self.packed.max_cell_elements,
             "reach": self.packed.reach,
             "pack_s": pack_s,

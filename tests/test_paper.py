@@ -80,6 +80,10 @@ def test_reproduce_writes_every_table1_row(reproduction):
         assert row["fps_here"] > 0 and row["memory_kb"] > 0 and row["renderer"], row
         assert row["fps_gpu"] is None  # no GPU table given: "not measured", never a guess
         assert row["grid"] == row["paper_grid"]
+        # the paper's one-texel blocks can only shrink ours (by 2 texels a block), never below the grid
+        assert row["paper_formula_kb"] > 0
+        grid_kb = np.prod([int(n) for n in row["grid"].split("x")]) * 4 / 1024
+        assert grid_kb < row["memory_kb_one_texel_blocks"] < row["memory_kb"]
     markdown = (out / "table1.md").read_text()
     for r in TABLE1:
         assert f"| {r.figure} |" in markdown
