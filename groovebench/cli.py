@@ -48,6 +48,16 @@ def _count(minimum: int):
     return parse
 
 
+def _scales(text: str) -> tuple[float, ...]:
+    try:
+        scales = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
+    if not all(s > 0 for s in scales) or len(set(scales)) < 2:
+        raise argparse.ArgumentTypeError(f"expected at least two distinct positive scales (a slope needs two), got {text!r}")
+    return scales
+
+
 def _square(text: str) -> int:
     value = _count(1)(text)
     if round(value ** 0.5) ** 2 != value:
@@ -88,7 +98,8 @@ def build_parser() -> argparse.ArgumentParser:
     reproduce.add_argument("--only", default=None, metavar="GLOB", help="scenes of scenes/paper whose name matches, e.g. 'fig09*'")
     reproduce.add_argument("--size", type=_size, default=None, metavar="WxH", help="override the scenes' image size")
     reproduce.add_argument("--fps-size", type=_size, default=(1920, 1080), metavar="WxH", help="where frames are timed")
-    reproduce.add_argument("--frames", type=_count(1), default=30, help="timed frames per panel (median reported)")
+    reproduce.add_argument("--frames", type=_count(1), default=30,
+                           help="timed frames per panel, at least (more rounds until 200 ms are timed; median reported)")
     reproduce.add_argument("--warmup", type=_count(0), default=5)
     reproduce.add_argument("--gpu-table", type=Path, default=None, metavar="table1.json",
                            help="a table1.json measured on a GPU: its FPS fill the GPU column")
@@ -97,8 +108,8 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--out", type=Path, default=Path("out/sweep"), metavar="DIR")
     sweep.add_argument("--view", default=None, help="the scene's view to sweep (default: its first)")
     sweep.add_argument("--size", type=_size, default=None, metavar="WxH", help="override the view's image size")
-    sweep.add_argument("--scales", type=lambda t: tuple(float(x) for x in t.split(",")), default=(1.0, 0.5, 0.25, 0.125),
-                       help="profile depth scales, comma-separated")
+    sweep.add_argument("--scales", type=_scales, default=(1.0, 0.5, 0.25, 0.125),
+                       help="profile depth scales, comma-separated: at least two distinct, all positive")
     base = sub.add_parser("baselines", help="the committed baselines that tests judge regressions against")
     base_sub = base.add_subparsers(dest="baselines_command", required=True)
     update = base_sub.add_parser("update", help="render every view x light of the scenes and write their baselines")
@@ -158,12 +169,13 @@ def main(argv: list[str] | None = None) -> int:
 def _reproduce(args, argv) -> int:
     from groovebench.reproduce import ReproduceError, run_reproduce
     from realtime.packing import PackingError
+    from reference.csg import CsgError
 
     try:
         result = run_reproduce(args.out, args.only, args.size, args.fps_size, args.frames, args.warmup,
                                args.gpu_table, _command(argv),
                                progress=lambda line: print(line, file=sys.stderr, flush=True))
-    except (SceneError, PackingError, ReproduceError) as exc:
+    except (SceneError, PackingError, ReproduceError, CsgError) as exc:
         print(f"groovebench: error: {exc}", file=sys.stderr)
         return 2
     print((args.out / "table1.md").read_text())

@@ -133,6 +133,7 @@ def _compare_view(scene, prepared, view, light, settings, out_dir, reference) ->
     mask = interior_mask(scene.surface, view, edge_margin(scene, prepared))
     view_deg, light_deg = base_angles(scene.surface, view, light)
     max_angle = scene.grid.max_angle_deg
+    within_validity = bool(np.all(view_deg[mask] <= max_angle) and np.all(light_deg[mask] <= max_angle))
     silhouette = silhouette_numbers(scene, view, view_deg, realtime, reference)
     if silhouette:
         mask = mask & ~silhouette.pop("band")
@@ -165,7 +166,7 @@ def _compare_view(scene, prepared, view, light, settings, out_dir, reference) ->
         "height_agreement": None,
         "masked_fraction": float(1.0 - mask.mean()),
         **silhouette,
-        "within_validity": bool(np.all(view_deg[mask] <= max_angle) and np.all(light_deg[mask] <= max_angle)),
+        "within_validity": within_validity,
         "max_angle_deg": max_angle,
         **times,
         "speed_case": is_speed_case(scene, view, light, settings.mode),
@@ -228,10 +229,11 @@ def _compare_view(scene, prepared, view, light, settings, out_dir, reference) ->
 def silhouette_numbers(scene: Scene, view: Camera, view_deg: np.ndarray, realtime: Frame, reference: Frame) -> dict:
     """On a curved surface, the silhouette band (``metrics.silhouette_band``) is judged apart from
     the interior: its coverage agreement (does each side see the surface at all) and its radiance
-    error, and the interior metrics leave it out. On a plane the edge margin of ``interior_mask``
-    already leaves the outline out, and a plane's views stay within the grid's angle. Returns {}
-    when there is nothing to judge (a plane, or no coverage AOVs); else the numbers and ``band``."""
-    if scene.surface.kind == "plane" or realtime.hit is None or reference.hit is None:
+    error, and the interior metrics leave it out. On a piecewise-flat surface (a plane, a flat
+    mesh) the outline is the surface's edge, which the edge margin of ``interior_mask`` already
+    leaves out, and the grooves cannot move it. Returns {} when there is nothing to judge (a
+    piecewise-flat surface, or no coverage AOVs); else the numbers and ``band``."""
+    if scene.surface.piecewise_affine or realtime.hit is None or reference.hit is None:
         return {}
     _, base_hit = base_points(scene.surface, view)
     band = metrics.silhouette_band(base_hit, view_deg, scene.grid.max_angle_deg, reference.hit)

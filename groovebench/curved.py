@@ -123,8 +123,11 @@ def sweep_depth(scene: Scene, scales=(1.0, 0.5, 0.25, 0.125), view: Camera | Non
 
 def log_slope(rows: list[dict], key: str) -> float:
     """Least-squares slope of log(row[key]) against log(row['s'])."""
+    values = [r[key] for r in rows]
+    if not all(v > 0 for v in values) or not all(r["s"] > 0 for r in rows):
+        raise ValueError(f"{key}: a log-log slope needs positive values and scales, got {values}")
     s = np.log([r["s"] for r in rows])
-    e = np.log([r[key] for r in rows])
+    e = np.log(values)
     return float(np.polyfit(s, e, 1)[0])
 
 

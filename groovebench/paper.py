@@ -55,8 +55,9 @@ def _next_power_of_two(n: int) -> int:
 
 def paper_arithmetic(row: Table1Row) -> dict:
     """Does the printed memory follow from the printed resolutions? ``formula_kb``: 4 bytes a cell
-    plus 16 bytes a data texel; ``fits``: within the printed number's rounding (one unit, since the
-    paper truncates some rows and rounds others); when it does not, ``padded_kb`` tries the grid
+    plus 16 bytes a data texel; ``fits``: within one unit of the printed number (the paper rounds
+    its rows neither one way nor another: 131.8 is printed 131, 99.1 is printed 100, so one unit
+    accepts floor, ceiling and rounding alike); when it does not, ``padded_kb`` tries the grid
     and data padded to powers of two, which old GPUs needed for some texture targets."""
     formula = texture_kb(row.grid, row.data)
     padded_grid = tuple(_next_power_of_two(n) for n in row.grid)

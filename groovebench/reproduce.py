@@ -103,9 +103,10 @@ def run_reproduce(out: Path, only: str | None = None, size: tuple[int, int] | No
     table.update({"command": command, "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
                   "host": platform.node(), "montages": montages, "report": "compare/index.html",
                   "elapsed_s": time.perf_counter() - start})
+    markdown = table1_markdown(table)  # before either file: a failure leaves both as they were
     write_json(out / "table1.json", table)
     with atomic_open(out / "table1.md", "w") as fp:
-        fp.write(table1_markdown(table))
+        fp.write(markdown)
     return {"records": records, "table1": table}
 
 
@@ -124,9 +125,14 @@ def _read_gpu_table(path: Path) -> dict:
         raise ReproduceError(f"{path}: rows: expected a list of Table 1 rows (a table1.json of groovebench reproduce)")
     out = {}
     for i, row in enumerate(rows):
+        if not isinstance(row, dict):
+            raise ReproduceError(f"{path}: rows[{i}]: expected an object, got {type(row).__name__}")
         for key in ("figure", "fps_here", "renderer", "fps_size"):
             if key not in row:
                 raise ReproduceError(f"{path}: rows[{i}].{key}: missing")
+        fps = row["fps_here"]
+        if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not fps > 0:
+            raise ReproduceError(f"{path}: rows[{i}].fps_here: expected a positive number, got {fps!r}")
         out[row["figure"]] = {"fps": row["fps_here"], "renderer": row["renderer"], "fps_size": row["fps_size"],
                               "date": data.get("date", "")}
     return out
@@ -202,7 +208,8 @@ NOTES = [
     "the paper's hand-set priority flags. And a cell lists every element within the reach "
     "tan(max angle) x (profile heights), so a groove is repeated in every cell it can be seen from.",
     "'our KB, 1-texel blocks': our memory had each block been one texel as in the paper (no caps, "
-    "unpadded): the caps account for the difference between it and 'our KB', the reach for the rest.",
+    "unpadded): the caps and our square texture's padding account for the difference between it and "
+    "'our KB', the reach for the rest.",
     "The paper's arithmetic: the 'formula' column is 4 B x grid + 16 B x data texels from the printed "
     "resolutions; a row 'fits' when that is within one unit of the printed KB.",
 ]

@@ -227,7 +227,7 @@ def render_center(scene: Scene, view: Camera, light: Light, refine: float | None
     """One ray per exact pixel centre (``scenes.camera.pixel_rays``), radiance plus AOVs.
 
     ``refine``: the reference mesh's refine length, when not ``reference.csg.refine_length``
-    (convergence studies: the mesh is built afresh, uncached)."""
+    (convergence studies; ``reference.mitsuba_scene`` caches the mesh per refine length)."""
     mscene = mitsuba_scene(scene, refine=refine)
     exact = bsdfs = None
     if EXACT_VISIBILITY and not scene.surface.piecewise_affine:  # a flat mesh's faces are exact already

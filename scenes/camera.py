@@ -57,7 +57,8 @@ def base_points(surface, cam: Camera, offset=(0.5, 0.5)) -> tuple[np.ndarray, np
 
 
 def interior_mask(surface, cam: Camera, margin: float) -> np.ndarray:
-    """Pixels whose base point lies at least ``margin`` (surface uv) inside the surface's edges.
+    """Pixels whose base point lies at least ``margin`` inside the surface's edges: in groove
+    units (uv times the tiles) from a mesh's chart boundary, in surface uv elsewhere.
 
     Near a plane's edges the reference slab's side walls and the finite plane's end change the
     image in ways that are not part of either method; a sphere's poles (where ``dP/du`` vanishes)

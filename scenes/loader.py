@@ -267,9 +267,14 @@ def _surface(r: _Reader, s: Any, materials: dict):
         # relative to the scene file, so a scene and its mesh move together
         file = FsPath(r.source).parent / r.string(s["file"], "surface.file")
         try:
-            return MeshSurface.load(file, height_scale=height_scale, material=material, tiles=tiles, thickness=thickness)
+            mesh = MeshSurface.load(file, height_scale=height_scale, material=material, tiles=tiles, thickness=thickness)
         except MeshError as exc:
             r.fail("surface.file", str(exc))
+        if thickness * height_scale >= mesh.bend_radius:
+            # as on a sphere: the slab's underside, offset against the normals, would fold over itself
+            r.fail("surface.thickness", f"the slab ({thickness * height_scale:g} m) must be thinner than the radius "
+                                        f"over which {file.name}'s normals turn ({mesh.bend_radius:g} m)")
+        return mesh
     radius = r.number(s["radius"], "surface.radius", 0.0, lo_open=True)
     if kind == "sphere":
         if thickness * height_scale >= radius:

@@ -299,8 +299,10 @@ class MeshSurface(_Parametric):
 
     def locate(self, uv) -> tuple[np.ndarray, np.ndarray]:
         """``(triangle (...,), barycentric (..., 3))`` of surface coordinates ``uv`` (..., 2): the
-        triangle containing each point; off the chart, the one it lies least far outside
-        (its affine map extended, as a plane extends past its edges)."""
+        triangle containing each point; off the chart, the candidate whose smallest barycentric
+        coordinate is largest (nearly the nearest triangle, though that measure scales with the
+        triangle's size, not a distance), its affine map extended as a plane extends past its
+        edges."""
         uv = np.asarray(uv, dtype=np.float64)
         flat = uv.reshape(-1, 2)
         g, table = self._bins
@@ -346,7 +348,8 @@ class MeshSurface(_Parametric):
     def to_groove(self, xyz) -> np.ndarray:
         """World points (..., 3) to groove space: per triangle, Newton's method on
         ``P(w) + k h N(w) = x`` (w barycentric); the triangle that holds the solution (or, off
-        the chart, the one it lies least far outside), the smallest |h| among several."""
+        the chart, the one whose smallest barycentric coordinate is largest, as ``locate``), the
+        smallest |h| among several."""
         xyz = np.asarray(xyz, dtype=np.float64)
         flat = xyz.reshape(-1, 3)
         out = np.zeros((len(flat), 3))
@@ -418,10 +421,12 @@ class MeshSurface(_Parametric):
         return uv_out.reshape(dirs.shape[:-1] + (2,)), hit.reshape(dirs.shape[:-1])
 
     def boundary_distance(self, uv) -> np.ndarray:
-        """(...,): distance in uv from each point to the chart's boundary (its crop walls)."""
+        """(...,): distance in groove units (uv times the tiles, the units of a groove's reach)
+        from each point to the chart's boundary (its crop walls)."""
         uv = np.asarray(uv, dtype=np.float64)
-        flat = uv.reshape(-1, 2)
-        seg = self.boundary_edges()
+        tiles = np.asarray(self.tiles, dtype=np.float64)
+        flat = uv.reshape(-1, 2) * tiles
+        seg = self.boundary_edges() * tiles
         a, ab = seg[:, 0], seg[:, 1] - seg[:, 0]
         out = np.empty(len(flat))
         step = max(1, CHUNK_PAIRS // len(seg))

@@ -110,3 +110,40 @@ def test_every_figure_meets_the_geometry_thresholds(reproduction, record_result)
         record_result({**record, "images": {k: f"paper/compare/{v}" for k, v in record["images"].items()}})
     failures = {f"{r['scene']}/{r['view']}": r["failures"] for r in result["records"] if not r["passed"]}
     assert not failures
+
+
+def test_one_texel_blocks_take_two_texels_off_each_cell_entry():
+    from groovebench.reproduce import one_texel_block_kb
+
+    record = {"grid_res": "10x20", "texels_used": 500, "cell_entries": 100}
+    assert one_texel_block_kb(record) == (10 * 20 * 4 + (500 - 2 * 100) * 16) / 1024
+
+
+@pytest.mark.parametrize("bad, field", [(["not a row"], r"rows\[0\]: expected an object"),
+                                        ([{"figure": "8 top left", "fps_here": "fast", "renderer": "x",
+                                           "fps_size": "1x1"}], r"rows\[0\].fps_here: expected a positive number")])
+def test_a_gpu_table_with_a_bad_row_is_an_error(tmp_path, bad, field):
+    path = tmp_path / "table1.json"
+    path.write_text(json.dumps({"rows": bad}))
+    with pytest.raises(ReproduceError, match=field):
+        run_reproduce(tmp_path / "out", only="fig09_bottom_left", gpu_table=path)
+
+
+def test_the_house_is_judged_on_most_of_its_walls():
+    """The interior margin is a groove's reach in groove units (uv times the tiles): read as uv it
+    would leave half of each wall out on a chart tiled 17 x 3."""
+    from scenes.camera import base_points, interior_mask
+
+    scene = load_scene(generate.HERE / "fig11_house.toml")
+    for view in scene.views:
+        _, hit = base_points(scene.surface, view)
+        assert interior_mask(scene.surface, view, 0.0567).sum() >= 0.85 * hit.sum(), view.name
+
+
+@pytest.mark.parametrize("scales", ["1", "1,1", "1,0", "1,-0.5", "1,x"])
+def test_sweep_rejects_scales_that_cannot_give_a_slope(scales, capsys):
+    from groovebench.cli import main
+
+    with pytest.raises(SystemExit) as exc:
+        main(["sweep", str(generate.HERE / "fig10_top.toml"), "--scales", scales])
+    assert exc.value.code == 2 and "--scales" in capsys.readouterr().err

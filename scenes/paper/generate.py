@@ -311,13 +311,16 @@ def house_walls_obj() -> str:
     return "\n".join(lines + v + vt + vn + f) + "\n"
 
 
+HOUSE_MAX_ANGLE_NOTE = ("Chosen: grid.max_angle_deg = 80: the views see the judged wall pixels at up to 76.9 deg "
+                        "from the normal (bottom_right's far wall), the sun at up to 63.2; it sets each cell's reach, "
+                        "so the data texture.")
 #: Measured with `groovebench compare scenes/paper/fig11_house.toml` (llvmpipe, Mitsuba llvm_ad_rgb).
 HOUSE_TOLERANCES: dict = {
-    "center_rel_rmse": (0.04, "measured 1.8e-2 / 1.0e-5 / 1.9e-2 (views top_left / top_middle / bottom_right): a handful "
-                              "of the 10,000-17,000 interior pixels, on shadow edges and where a brick face meets the "
-                              "mortar, see the other side of the edge (float32 ray parameters decide) and carry all "
-                              "of it; a mortar-or-brick pixel differs by most of its value, and this scene has "
-                              "thousands of such edges where the catalogue has a few"),
+    "center_rel_rmse": (0.04, "measured 1.5e-2 / 2.5e-2 / 1.2e-2 (views top_left / top_middle / bottom_right at 320 x "
+                              "240; at most 5e-5 at 96 x 72): a handful of the 23,000-72,000 judged pixels, on shadow "
+                              "edges and where a brick face meets the mortar, see the other side of the edge (float32 "
+                              "ray parameters decide) and carry all of it; a mortar-or-brick pixel differs by most of "
+                              "its value, and this scene has thousands of such edges where the catalogue has a few"),
 }
 
 
@@ -336,8 +339,7 @@ def house_scene() -> SceneFile:
                f"wall (house_walls.obj, written by the generator), a brick tile of {HOUSE_TILE} m repeated "
                f"{tiles[0]} x {tiles[1]} times over the chart, {wall_tiles} of them on the walls "
                f"({len(grooves) * wall_tiles} grooves across the walls), no roof, materials, views, a sun, "
-               "240 x 180 pixels.", MAX_ANGLE_NOTE.replace("66", "80").replace(
-                   " (63.3 / 64.5 deg at the far corners)", "")],
+               "320 x 240 pixels.", HOUSE_MAX_ANGLE_NOTE],
         surface={"type": "mesh", "file": "house_walls.obj", "height_scale": HOUSE_TILE, "material": "brick",
                  "tiles": list(tiles), "thickness": 0.02},
         grid=(100, 100), resolution=(320, 240), max_angle_deg=80.0, tolerances=HOUSE_TOLERANCES,
