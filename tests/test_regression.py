@@ -255,8 +255,9 @@ def _tree(folder: Path) -> dict[str, bytes]:
             if p.is_file() and ".records" not in p.parts}
 
 
-def _pytest(args, **kw):
+def _pytest(args, extra_env=None, **kw):
     env = {k: v for k, v in os.environ.items() if not k.startswith(("PYTEST_XDIST", "PYTEST_CURRENT"))}
+    env.update(extra_env or {})
     return subprocess.Popen([PY, "-m", "pytest", "-p", "no:cacheprovider", "-n", "0", "-q", *args], cwd=ROOT, env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, **kw)
 
@@ -272,10 +273,10 @@ def test_an_interrupted_pytest_run_leaves_the_earlier_report_and_the_baselines_w
     assert "index.html" in earlier and any(k.endswith("realtime.png") for k in earlier)
 
     shutil.rmtree(report / ".records")  # (not part of the report) so that only the second run's records count below
-    # More cases than it needs to get through before the signal: on a loaded 2-core machine this
-    # process can be starved for seconds while cached cases finish (a 17-case run once ended first)
-    second = _pytest(["tests/test_accuracy.py", "-k", "flat or v_groove or star8 or circle or dense_cell", "--update-baselines",
-                      f"--report-dir={report}", f"--baseline-dir={folder}"])
+    # Uncached, so that every case renders its reference and takes a second or more: with a warm
+    # cache on a loaded 2-core machine this process was once starved while all 17 cases finished
+    second = _pytest(["tests/test_accuracy.py", "-k", "flat or v_groove", "--update-baselines",
+                      f"--report-dir={report}", f"--baseline-dir={folder}"], extra_env={"GROOVEBENCH_CACHE": "off"})
     try:
         deadline = time.monotonic() + 300
         while not any(p.stat().st_size for p in (report / ".records").glob("*.jsonl")):
