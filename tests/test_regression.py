@@ -255,11 +255,18 @@ def _tree(folder: Path) -> dict[str, bytes]:
             if p.is_file() and ".records" not in p.parts}
 
 
-def _pytest(args, extra_env=None, **kw):
+def _default_sigint():
+    # A shell starts background jobs with SIGINT ignored, and an ignored signal stays ignored
+    # across exec: Python then installs no KeyboardInterrupt handler and the Ctrl-C test's signal
+    # does nothing (seen when the suite itself ran as a background job).
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+def _pytest(args, **kw):
     env = {k: v for k, v in os.environ.items() if not k.startswith(("PYTEST_XDIST", "PYTEST_CURRENT"))}
-    env.update(extra_env or {})
     return subprocess.Popen([PY, "-m", "pytest", "-p", "no:cacheprovider", "-n", "0", "-q", *args], cwd=ROOT, env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, **kw)
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            preexec_fn=_default_sigint, **kw)
 
 
 @pytest.mark.cpu_lock_free
@@ -273,10 +280,8 @@ def test_an_interrupted_pytest_run_leaves_the_earlier_report_and_the_baselines_w
     assert "index.html" in earlier and any(k.endswith("realtime.png") for k in earlier)
 
     shutil.rmtree(report / ".records")  # (not part of the report) so that only the second run's records count below
-    # Uncached, so that every case renders its reference and takes a second or more: with a warm
-    # cache on a loaded 2-core machine this process was once starved while all 17 cases finished
     second = _pytest(["tests/test_accuracy.py", "-k", "flat or v_groove", "--update-baselines",
-                      f"--report-dir={report}", f"--baseline-dir={folder}"], extra_env={"GROOVEBENCH_CACHE": "off"})
+                      f"--report-dir={report}", f"--baseline-dir={folder}"])
     try:
         deadline = time.monotonic() + 300
         while not any(p.stat().st_size for p in (report / ".records").glob("*.jsonl")):
