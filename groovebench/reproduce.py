@@ -134,7 +134,8 @@ def _read_gpu_table(path: Path) -> dict:
         if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not fps > 0:
             raise ReproduceError(f"{path}: rows[{i}].fps_here: expected a positive number, got {fps!r}")
         out[row["figure"]] = {"fps": row["fps_here"], "renderer": row["renderer"], "fps_size": row["fps_size"],
-                              "date": data.get("date", "")}
+                              "date": data.get("date", ""),
+                              "missed": [f.split(" ", 1)[0] for f in row.get("failures") or []]}
     return out
 
 
@@ -177,6 +178,7 @@ def table1(records: list[dict], gpu_rows: dict, complete: bool = True) -> dict:
             "gpu_renderer": gpu["renderer"] if gpu else None,
             "gpu_fps_size": gpu["fps_size"] if gpu else None,
             "gpu_date": gpu["date"] if gpu else None,
+            "gpu_missed_bounds": gpu["missed"] if gpu else None,
             "image_size": f"{ours['width']}x{ours['height']}",
             "facet_agreement": ours["facet_agreement"],
             "shadow_agreement": ours["shadow_agreement"],
@@ -244,6 +246,8 @@ def table1_markdown(table: dict) -> str:
         formula += " (fits)" if r["paper_formula_fits"] else \
             f" (does not fit{'; ' + r['paper_formula_note'] if r['paper_formula_note'] else ''})"
         gpu = "not measured" if r["fps_gpu"] is None else f"{r['fps_gpu']:.1f} ({r['gpu_fps_size']})"
+        if r.get("gpu_missed_bounds"):
+            gpu += "; there missed: " + ", ".join(r["gpu_missed_bounds"])
         lines.append("| " + " | ".join([
             r["figure"], format_number(r["paper_fps"], ".1f"), format_number(r["paper_memory_kb"], ".0f"),
             f"{r['paper_grid']} / {r['paper_data']}", formula, f"{r['grid']} / {r['data']}",

@@ -147,3 +147,14 @@ def test_sweep_rejects_scales_that_cannot_give_a_slope(scales, capsys):
     with pytest.raises(SystemExit) as exc:
         main(["sweep", str(generate.HERE / "fig10_top.toml"), "--scales", scales])
     assert exc.value.code == 2 and "--scales" in capsys.readouterr().err
+
+
+def test_a_gpu_tables_missed_bounds_come_with_its_fps(tmp_path):
+    from groovebench.reproduce import _read_gpu_table
+
+    path = tmp_path / "table1.json"
+    path.write_text(json.dumps({"date": "d", "rows": [
+        {"figure": "11 top left", "fps_here": 54.2, "renderer": "GPU", "fps_size": "1920x1080",
+         "failures": ["height_agreement = 0.95, must be >= 0.999 (reason)"]}]}))
+    assert _read_gpu_table(path)["11 top left"] == {"fps": 54.2, "renderer": "GPU", "fps_size": "1920x1080",
+                                                    "date": "d", "missed": ["height_agreement"]}
