@@ -57,8 +57,8 @@ def base_points(surface, cam: Camera, offset=(0.5, 0.5)) -> tuple[np.ndarray, np
 
 
 def interior_mask(surface, cam: Camera, margin: float) -> np.ndarray:
-    """Pixels whose base point lies at least ``margin`` inside the surface's edges: in groove
-    units (uv times the tiles) from a mesh's chart boundary, in surface uv elsewhere.
+    """Pixels whose base point lies at least ``margin`` (groove units: uv times the tiles, the
+    units of a groove's reach) inside the surface's edges.
 
     Near a plane's edges the reference slab's side walls and the finite plane's end change the
     image in ways that are not part of either method; a sphere's poles (where ``dP/du`` vanishes)
@@ -70,9 +70,11 @@ def interior_mask(surface, cam: Camera, margin: float) -> np.ndarray:
         # the chart's boundary is where the reference's crop walls stand (on a chart of the
         # whole unit square: the same pixels as a plane's test below)
         return hit & (surface.boundary_distance(uv) >= margin)
+    # the margin is a reach, in groove units: a tile of uv holds 1 / tiles of it
+    per_axis = margin / np.asarray(surface.tiles, dtype=np.float64)
     if surface.kind == "plane":
-        return hit & np.all((uv >= margin) & (uv <= 1 - margin), axis=-1)
-    return hit & (uv[..., 1] >= margin) & (uv[..., 1] <= 1 - margin)
+        return hit & np.all((uv >= per_axis) & (uv <= 1 - per_axis), axis=-1)
+    return hit & (uv[..., 1] >= per_axis[1]) & (uv[..., 1] <= 1 - per_axis[1])
 
 
 def base_angles(surface, cam: Camera, light: Light) -> tuple[np.ndarray, np.ndarray]:
