@@ -130,11 +130,12 @@ def _compare_view(scene, prepared, view, light, settings, out_dir, reference) ->
     realtime = prepared.render(view, light, settings.mode, settings.k)
     times = measure_frame_times(prepared, view, light, settings, timing_size(scene, view, light, settings.mode))
 
-    mask = interior_mask(scene.surface, view, edge_margin(scene, prepared))
-    view_deg, light_deg = base_angles(scene.surface, view, light)
+    base = base_points(scene.surface, view)
+    mask = interior_mask(scene.surface, view, edge_margin(scene, prepared), base)
+    view_deg, light_deg = base_angles(scene.surface, view, light, base)
     max_angle = scene.grid.max_angle_deg
     within_validity = bool(np.all(view_deg[mask] <= max_angle) and np.all(light_deg[mask] <= max_angle))
-    silhouette = silhouette_numbers(scene, view, view_deg, realtime, reference)
+    silhouette = silhouette_numbers(scene, base[1], view_deg, realtime, reference)
     if silhouette:
         mask = mask & ~silhouette.pop("band")
     test, ref = realtime.radiance, reference.radiance
@@ -226,7 +227,8 @@ def _compare_view(scene, prepared, view, light, settings, out_dir, reference) ->
     return record
 
 
-def silhouette_numbers(scene: Scene, view: Camera, view_deg: np.ndarray, realtime: Frame, reference: Frame) -> dict:
+def silhouette_numbers(scene: Scene, base_hit: np.ndarray, view_deg: np.ndarray, realtime: Frame,
+                       reference: Frame) -> dict:
     """On a curved surface, the silhouette band (``metrics.silhouette_band``) is judged apart from
     the interior: its coverage agreement (does each side see the surface at all) and its radiance
     error, and the interior metrics leave it out. On a piecewise-flat surface (a plane, a flat
@@ -235,7 +237,6 @@ def silhouette_numbers(scene: Scene, view: Camera, view_deg: np.ndarray, realtim
     piecewise-flat surface, or no coverage AOVs); else the numbers and ``band``."""
     if scene.surface.piecewise_affine or realtime.hit is None or reference.hit is None:
         return {}
-    _, base_hit = base_points(scene.surface, view)
     band = metrics.silhouette_band(base_hit, view_deg, scene.grid.max_angle_deg, reference.hit)
     out = {"band": band, "silhouette_pixels": int(band.sum()),
            "silhouette_coverage_agreement": float(np.mean(realtime.hit[band] == reference.hit[band])) if band.any() else None,

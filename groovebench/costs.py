@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from reports.plots import svg_plot
 from scenes.model import Camera, Grid, Groove, Material, Path as GroovePath, Plane, PointLight, Profile, Scene, classify_faces
 
 PER_CELL = (1, 2, 4, 8, 16)
@@ -142,41 +143,6 @@ def costs_markdown(series: dict, command: str) -> str:
                          f"{r['memory_kb']:.1f} | {csg} |")
         lines.append("")
     return "\n".join(lines)
-
-
-def svg_plot(points: list[tuple[float, float]], x_label: str, y_label: str, width=420, height=280) -> str:
-    """A small log-log line plot as inline SVG (no plotting library needed)."""
-    points = [(x, y) for x, y in points if x and y and x > 0 and y > 0]
-    if len(points) < 1:
-        return f'<p class="muted">{html.escape(y_label)}: no data</p>'
-    lx = [math.log10(x) for x, _ in points]
-    ly = [math.log10(y) for _, y in points]
-    x0, x1 = math.floor(min(lx)), math.ceil(max(lx) + 1e-9)
-    y0, y1 = math.floor(min(ly)), math.ceil(max(ly) + 1e-9)
-    x1, y1 = max(x1, x0 + 1), max(y1, y0 + 1)
-    m = 50
-
-    def px(v):
-        return m + (v - x0) / (x1 - x0) * (width - 2 * m)
-
-    def py(v):
-        return height - m + (v - y0) / (y1 - y0) * -(height - 2 * m)
-
-    parts = [f'<svg width="{width}" height="{height}" xmlns="http://www.w3.org/2000/svg" font-size="11">',
-             f'<rect x="{m}" y="{m}" width="{width - 2 * m}" height="{height - 2 * m}" fill="none" stroke="#999"/>']
-    for e in range(x0, x1 + 1):
-        parts.append(f'<text x="{px(e):.1f}" y="{height - m + 15}" text-anchor="middle">1e{e}</text>')
-    for e in range(y0, y1 + 1):
-        parts.append(f'<text x="{m - 5}" y="{py(e) + 4:.1f}" text-anchor="end">1e{e}</text>')
-        parts.append(f'<line x1="{m}" x2="{width - m}" y1="{py(e):.1f}" y2="{py(e):.1f}" stroke="#eee"/>')
-    path = " ".join(f"{'M' if i == 0 else 'L'}{px(a):.1f},{py(b):.1f}" for i, (a, b) in enumerate(zip(lx, ly)))
-    parts.append(f'<path d="{path}" fill="none" stroke="#1f6feb" stroke-width="2"/>')
-    for a, b, (x, y) in zip(lx, ly, points):
-        parts.append(f'<circle cx="{px(a):.1f}" cy="{py(b):.1f}" r="3" fill="#1f6feb"><title>{x:g}: {y:.4g}</title></circle>')
-    parts.append(f'<text x="{width / 2}" y="{height - 8}" text-anchor="middle">{html.escape(x_label)}</text>')
-    parts.append(f'<text x="12" y="{height / 2}" transform="rotate(-90 12 {height / 2})" text-anchor="middle">{html.escape(y_label)}</text>')
-    parts.append("</svg>")
-    return "".join(parts)
 
 
 def costs_html(series: dict, command: str) -> str:

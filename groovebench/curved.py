@@ -39,9 +39,10 @@ def scale_profiles(scene: Scene, s: float) -> Scene:
     return replace(scene, profiles=profiles, name=f"{scene.name}@s={s:g}")
 
 
-def in_groove(scene: Scene, view: Camera) -> np.ndarray:
-    """(H, W) bool: the pixel's base point lies in some groove element's footprint."""
-    uv, hit = base_points(scene.surface, view)
+def in_groove(scene: Scene, view: Camera, base=None) -> np.ndarray:
+    """(H, W) bool: the pixel's base point lies in some groove element's footprint (``base``:
+    the view's ``base_points`` if already cast)."""
+    uv, hit = base if base is not None else base_points(scene.surface, view)
     xy = uv.reshape(-1, 2) * np.asarray(scene.surface.tiles, dtype=np.float64)
     pattern = xy - np.floor(xy)
     inside = np.zeros(len(pattern), dtype=bool)
@@ -51,11 +52,13 @@ def in_groove(scene: Scene, view: Camera) -> np.ndarray:
 
 
 def interior_groove_mask(scene: Scene, view: Camera, light: Light, realtime, reference) -> np.ndarray:
-    """In-groove pixels off the silhouette band: base view angle within the grid's max angle,
-    both sides hit, away from the poles."""
-    view_deg, _ = base_angles(scene.surface, view, light)
-    band = (view_deg > scene.grid.max_angle_deg) | (realtime.hit != reference.hit)
-    return in_groove(scene, view) & interior_mask(scene.surface, view, POLE_MARGIN) & ~band & realtime.hit
+    """In-groove pixels the shader hits, off the silhouette band (``metrics.silhouette_band``, as
+    the comparisons judge it) and away from the poles."""
+    base = base_points(scene.surface, view)
+    view_deg, _ = base_angles(scene.surface, view, light, base)
+    band = metrics.silhouette_band(base[1], view_deg, scene.grid.max_angle_deg, reference.hit)
+    return (in_groove(scene, view, base) & interior_mask(scene.surface, view, POLE_MARGIN, base) & ~band
+            & realtime.hit)
 
 
 def frame_errors(scene: Scene, realtime, reference, mask: np.ndarray) -> dict:

@@ -111,7 +111,7 @@ def run_reproduce(out: Path, only: str | None = None, size: tuple[int, int] | No
 
 
 def _percent(v) -> str:
-    return "-" if v is None else f"{100 * v:.2f}%"
+    return format_number(v, ".2f", 100.0, "%")
 
 
 def _read_gpu_table(path: Path) -> dict:

@@ -13,9 +13,9 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from groovebench.costs import svg_plot
 from groovebench.curved import log_slope, sweep_depth
 from reports._atomic import atomic_open
+from reports.plots import svg_plot
 from reports.results import write_json
 from scenes.model import Scene
 

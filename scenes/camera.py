@@ -56,16 +56,17 @@ def base_points(surface, cam: Camera, offset=(0.5, 0.5)) -> tuple[np.ndarray, np
     return surface.intersect(origin, dirs)
 
 
-def interior_mask(surface, cam: Camera, margin: float) -> np.ndarray:
+def interior_mask(surface, cam: Camera, margin: float, base=None) -> np.ndarray:
     """Pixels whose base point lies at least ``margin`` (groove units: uv times the tiles, the
-    units of a groove's reach) inside the surface's edges.
+    units of a groove's reach) inside the surface's edges. ``base``: the view's ``base_points``,
+    when the caller has them already (on a mesh each is a ray cast against every triangle).
 
     Near a plane's edges the reference slab's side walls and the finite plane's end change the
     image in ways that are not part of either method; a sphere's poles (where ``dP/du`` vanishes)
     and a cylinder's open ends likewise, and a mesh's chart boundary. Comparisons leave those
     pixels out.
     """
-    uv, hit = base_points(surface, cam)
+    uv, hit = base if base is not None else base_points(surface, cam)
     if surface.kind == "mesh":
         # the chart's boundary is where the reference's crop walls stand (on a chart of the
         # whole unit square: the same pixels as a plane's test below)
@@ -77,9 +78,10 @@ def interior_mask(surface, cam: Camera, margin: float) -> np.ndarray:
     return hit & (uv[..., 1] >= per_axis[1]) & (uv[..., 1] <= 1 - per_axis[1])
 
 
-def base_angles(surface, cam: Camera, light: Light) -> tuple[np.ndarray, np.ndarray]:
-    """``(view_deg, light_deg)`` per pixel: angles from the base normal at each base point."""
-    uv, _ = base_points(surface, cam)
+def base_angles(surface, cam: Camera, light: Light, base=None) -> tuple[np.ndarray, np.ndarray]:
+    """``(view_deg, light_deg)`` per pixel: angles from the base normal at each base point
+    (``base``: the view's ``base_points`` if already cast, as for ``interior_mask``)."""
+    uv, _ = base if base is not None else base_points(surface, cam)
     points, _, _, n = surface.frame(uv)
     to_eye = np.asarray(cam.position) - points
     if isinstance(light, PointLight):
