@@ -28,6 +28,7 @@ from pathlib import Path
 
 from reports._atomic import atomic_open
 from scenes.model import Scene
+from scenes.errors import GroovebenchError
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_DIR = ROOT / "baselines"
@@ -44,7 +45,7 @@ MODES = ("center", "area")
 _SAME_RUN = ("scene_hash", "mitsuba_version", "drjit_version", "mitsuba_variant", "gl_renderer")
 
 
-class BaselineError(ValueError):
+class BaselineError(GroovebenchError, ValueError):
     """A baseline file that cannot be used: the message names the file, field and problem."""
 
 

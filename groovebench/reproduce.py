@@ -26,6 +26,7 @@ from reports.results import write_json
 from reports.table import format_number
 from reports._atomic import atomic_open
 from scenes.loader import load_scene
+from scenes.errors import GroovebenchError
 
 PAPER_SCENES = Path(__file__).resolve().parent.parent / "scenes" / "paper"
 #: Montage columns: the compare step's images, in this order, with their captions.
@@ -33,7 +34,7 @@ MONTAGE_COLUMNS = (("realtime_png", "real-time (GLSL)"), ("reference_png", "refe
                    ("error_png", "error"), ("mismatch_png", "geometric mismatch"))
 
 
-class ReproduceError(RuntimeError):
+class ReproduceError(GroovebenchError, RuntimeError):
     """A reproduction that cannot run as asked (no scene matches, a Table 1 row has no scene)."""
 
 

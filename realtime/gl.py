@@ -5,9 +5,10 @@ from __future__ import annotations
 import functools
 
 import moderngl
+from scenes.errors import GroovebenchError
 
 
-class GLError(RuntimeError):
+class GLError(GroovebenchError, RuntimeError):
     pass
 
 

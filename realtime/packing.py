@@ -35,6 +35,7 @@ import numpy as np
 
 from scenes.geometry import Element, footprint_corners, groove_elements, periodic_copies, reach_radius
 from scenes.model import Profile, Scene
+from scenes.errors import GroovebenchError
 
 GROOVE_BLOCK_TEXELS = 3
 MATERIAL_TEXELS = 2
@@ -48,7 +49,7 @@ MAX_CELL_ELEMENTS = 64
 _EXACT_INT = 2**24
 
 
-class PackingError(ValueError):
+class PackingError(GroovebenchError, ValueError):
     """A scene that the textures or the shader cannot represent exactly."""
 
 

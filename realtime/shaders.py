@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import re
 from pathlib import Path
+from scenes.errors import GroovebenchError
 
 SHADER_DIR = Path(__file__).parent / "shaders"
 _INCLUDE = re.compile(r'^\s*#include\s+"([^"]+)"\s*$', re.MULTILINE)
 
 
-class ShaderSourceError(RuntimeError):
+class ShaderSourceError(GroovebenchError, RuntimeError):
     pass
 
 

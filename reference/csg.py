@@ -20,6 +20,7 @@ import numpy as np
 
 from scenes.geometry import Element, footprint_corners, groove_elements
 from scenes.model import Profile, Scene
+from scenes.errors import GroovebenchError
 
 #: Components of the boolean result smaller than this fraction of the slab's volume are fins.
 ZERO_VOLUME_FRACTION = 1e-12
@@ -39,7 +40,7 @@ ZERO_VOLUME_FRACTION = 1e-12
 REFINE_LENGTH = 0.02
 
 
-class CsgError(RuntimeError):
+class CsgError(GroovebenchError, RuntimeError):
     """The CSG build produced something that is not a valid solid (names the scene and the step)."""
 
 

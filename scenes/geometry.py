@@ -13,6 +13,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from scenes.model import Profile, Scene
+from scenes.errors import GroovebenchError
 
 #: Light rays start this far off the visible point along its normal, in groove units: the
 #: contract both renderers share (docs/shading.md). Large against float32 rounding of texture
@@ -24,7 +25,7 @@ SHADOW_OFFSET = 1e-6
 MAX_TURN_DEG = 150.0
 
 
-class GeometryError(ValueError):
+class GeometryError(GroovebenchError, ValueError):
     """A groove whose geometry cannot be built. ``groove``: its index in ``scene.grooves``."""
 
     def __init__(self, groove: int, message: str):

@@ -28,9 +28,10 @@ from scenes.model import (
     Tolerance,
     classify_faces,
 )
+from scenes.errors import GroovebenchError
 
 
-class SceneError(ValueError):
+class SceneError(GroovebenchError, ValueError):
     """A scene file that cannot be used. ``str()`` reads ``FILE: FIELD: PROBLEM``."""
 
     def __init__(self, source: str, field: str, problem: str):

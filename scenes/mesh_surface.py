@@ -24,6 +24,7 @@ from typing import Literal
 import numpy as np
 
 from scenes.surfaces import _Parametric
+from scenes.errors import GroovebenchError
 
 #: Triangles of less area than this (uv: of the unit square; space: of the squared bounding box
 #: diagonal) are degenerate: the uv -> space map of such a triangle is singular or meaningless.
@@ -46,7 +47,7 @@ SAME_MAP_TOL = 1e-12
 CHUNK_PAIRS = 500_000
 
 
-class MeshError(ValueError):
+class MeshError(GroovebenchError, ValueError):
     """A mesh file that cannot be a surface. ``str()`` reads ``FILE: PROBLEM``."""
 
     def __init__(self, file: str, problem: str):
