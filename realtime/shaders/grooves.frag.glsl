@@ -6,6 +6,15 @@
 // deliberate error that tests/test_regression.py expects the baselines to catch.
 #include "shading.glsl"
 
+// Renderer diagnosis (groovebench/renderer_diagnosis.py): NV_FASTMATH_OFF asks NVIDIA's compiler
+// for IEEE arithmetic (no contracted multiply-adds, exact division); other drivers ignore the
+// pragma. OUTPUT_BASE_POINT writes the rasterised base point instead of the hit point, to
+// measure the interpolation of world positions apart from the CSG.
+#ifdef NV_FASTMATH_OFF
+#pragma optionNV(fastmath off)
+#pragma optionNV(fastprecision off)
+#endif
+
 uniform usampler2D u_grid;
 uniform sampler2D u_data;
 uniform ivec2 u_grid_res;
@@ -107,5 +116,9 @@ void main() {
 
     o_radiance = vec4(radiance, 1.0);
     o_normal = vec4(n, lit ? 1.0 : 0.0);
+#ifdef OUTPUT_BASE_POINT
+    o_position = vec4(v_world, float(groove + 1));
+#else
     o_position = vec4(hit_world, float(groove + 1));
+#endif
 }
