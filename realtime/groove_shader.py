@@ -44,6 +44,15 @@ def view_projection(cam: Camera) -> np.ndarray:
     return proj @ view
 
 
+def camera_uniforms(cam: Camera, width: int, height: int) -> dict[str, tuple]:
+    """The shader's exact pixel rays (``scenes.camera.pixel_rays``) for a ``width`` x ``height``
+    framebuffer: ``u_cam_right`` and ``u_cam_up`` scaled to the image plane's half-extents."""
+    forward, right, up = camera_frame(cam)
+    tan_half = math.tan(math.radians(cam.fov_deg) / 2)
+    return {"u_cam_forward": tuple(forward), "u_cam_right": tuple(right * tan_half * width / height),
+            "u_cam_up": tuple(up * tan_half), "u_viewport": (float(width), float(height))}
+
+
 def surface_vertices(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
     """Interleaved vertex data of the base surface (position, uv, dP/du, dP/dv, normal) and the
     triangle indices, from the surface's own tessellation."""
@@ -135,6 +144,7 @@ class PreparedGrooves(PreparedScene):
             "u_eps": EPSILON,
             "u_shadow_offset": SHADOW_OFFSET,
             "u_height_band": self._height_band(),
+            **camera_uniforms(view, width, height),
             "u_grid": 0,
             "u_data": 1,
         }

@@ -8,8 +8,8 @@
 
 // Renderer diagnosis (groovebench/renderer_diagnosis.py): NV_FASTMATH_OFF asks NVIDIA's compiler
 // for IEEE arithmetic (no contracted multiply-adds, exact division); other drivers ignore the
-// pragma. OUTPUT_BASE_POINT writes the rasterised base point instead of the hit point, to
-// measure the interpolation of world positions apart from the CSG.
+// pragma. OUTPUT_BASE_POINT writes the base point instead of the hit point, to
+// check the base point apart from the CSG.
 #ifdef NV_FASTMATH_OFF
 #pragma optionNV(fastmath off)
 #pragma optionNV(fastprecision off)
@@ -30,6 +30,13 @@ uniform vec3 u_light_power;      // intensity (point) or irradiance (directional
 uniform float u_eps;             // groove units: ties between coincident surfaces
 uniform float u_shadow_offset;   // groove units: light rays start this far off the surface
 uniform vec2 u_height_band;      // groove units: below / above every groove surface
+// The camera (scenes/camera.py): the ray through framebuffer point (x, y) has the direction
+// u_cam_forward + ndc.x u_cam_right + ndc.y u_cam_up, ndc = 2 (x, y) / u_viewport - 1; right and
+// up are scaled to the image plane's half-extents at unit distance.
+uniform vec3 u_cam_forward;
+uniform vec3 u_cam_right;
+uniform vec3 u_cam_up;
+uniform vec2 u_viewport;
 
 in vec3 v_world;
 in vec2 v_uv;
@@ -65,14 +72,33 @@ uint cell_at(vec2 pattern_uv) {
 }
 #endif
 
+// Where the pixel centre's exact ray meets the rasterised triangle, as a step from v_world. The
+// rasteriser interpolates v_world (and v_uv with it) near the pixel centre, not at it: on an
+// NVIDIA H100 the interpolated point lay up to 2.6e-5 m off the pixel's ray on the 4 m house
+// (0.2 % of a pixel; llvmpipe: 1e-6), and on a groove's steep faces that sideways step moved hit
+// heights by up to 1e-4 groove units (reports/gpu/diagnosis.md). The triangle's plane comes from
+// the screen derivatives of v_world: exact for the flat triangle being drawn, whatever the
+// interpolated normals.
+vec3 step_to_pixel_ray() {
+    vec2 ndc = 2.0 * gl_FragCoord.xy / u_viewport - 1.0;
+    vec3 dir = u_cam_forward + ndc.x * u_cam_right + ndc.y * u_cam_up;
+    vec3 plane_normal = cross(dFdx(v_world), dFdy(v_world));
+    float facing = dot(plane_normal, dir);
+    // a triangle seen edge-on has no usable plane: keep the interpolated point there
+    if (abs(facing) <= 1e-6 * length(plane_normal) * length(dir)) return vec3(0.0);
+    return (u_eye - v_world) + (dot(plane_normal, v_world - u_eye) / facing) * dir;
+}
+
 void main() {
     // The base surface's local linearisation: groove space (u, v, h) to world (DESIGN.md).
     // Groove space is the tiled pattern's: x = n u, y = m v (scenes/surfaces.py).
-    vec2 groove_xy = v_uv * vec2(u_tiles);
-    vec2 pattern_uv = groove_xy - clamp(floor(groove_xy), vec2(0.0), vec2(u_tiles - 1));
     mat3 jacobian = mat3(v_dpdu / float(u_tiles.x), v_dpdv / float(u_tiles.y), u_height_scale * normalize(v_normal));
     mat3 to_groove = inverse(jacobian);
-    vec3 eye_g = to_groove * (u_eye - v_world);
+    vec3 step_world = step_to_pixel_ray();
+    vec3 base_world = v_world + step_world;
+    vec2 groove_xy = v_uv * vec2(u_tiles) + (to_groove * step_world).xy;
+    vec2 pattern_uv = groove_xy - clamp(floor(groove_xy), vec2(0.0), vec2(u_tiles - 1));
+    vec3 eye_g = to_groove * (u_eye - base_world);
     if (eye_g.z <= 0.0) discard;  // the back of the surface
     vec3 e = eye_g / eye_g.z;     // ray direction with unit height step
 
@@ -91,7 +117,7 @@ void main() {
     groove = hit.groove;
     if (hit.material >= 0) material = hit.material;
 #endif
-    vec3 hit_world = v_world + t_hit * (jacobian * e);
+    vec3 hit_world = base_world + t_hit * (jacobian * e);
     vec3 to_light = u_light_is_point ? u_light_position - hit_world : -u_light_direction;
     vec3 light_g = to_groove * to_light;
     bool shadowed = light_g.z <= 0.0;
@@ -117,7 +143,7 @@ void main() {
     o_radiance = vec4(radiance, 1.0);
     o_normal = vec4(n, lit ? 1.0 : 0.0);
 #ifdef OUTPUT_BASE_POINT
-    o_position = vec4(v_world, float(groove + 1));
+    o_position = vec4(base_world, float(groove + 1));
 #else
     o_position = vec4(hit_world, float(groove + 1));
 #endif
