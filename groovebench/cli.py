@@ -6,6 +6,7 @@
                       [--warmup N] [--no-reference]
     groovebench costs [--out DIR] [--size WxH] [--max-total N] [--csg-budget S | --no-csg]
     groovebench baselines update [SCENE.toml ...] [--baseline-dir DIR]
+    groovebench mutate [--only NAME ...] [--out DIR] [--full] [--list]
 
 Every scene file is read and validated before anything is rendered or written, so a bad file
 stops the run with its file, field and problem, exit status 2, and no output.
@@ -116,6 +117,11 @@ def build_parser() -> argparse.ArgumentParser:
     update.add_argument("scenes", nargs="*", type=Path, metavar="SCENE.toml",
                         help="default: every scene of scenes/catalogue")
     update.add_argument("--baseline-dir", type=Path, default=None, metavar="DIR", help="default: baselines/ of the repository")
+    mutate = sub.add_parser("mutate", help="the mutation check: plausible bugs, each of which some test must catch")
+    mutate.add_argument("--only", action="append", default=None, metavar="NAME", help="this mutation only (repeatable)")
+    mutate.add_argument("--out", type=Path, default=Path("out/mutations"), metavar="DIR")
+    mutate.add_argument("--full", action="store_true", help="also run the fast test subset against each mutation")
+    mutate.add_argument("--list", action="store_true", help="list the mutations and whether they apply, run nothing")
     return parser
 
 
@@ -124,6 +130,10 @@ def main(argv: list[str] | None = None) -> int:
     argv = argv if argv is not None else sys.argv[1:]
     if args.command == "baselines":
         return _baselines(args, argv)
+    if args.command == "mutate":
+        from groovebench.mutations import run_command
+
+        return run_command(args.only, args.out, args.full, args.list, _command(argv))
     if args.command == "costs":
         from groovebench.costs import TOTALS, run_costs
 

@@ -215,6 +215,31 @@ def height_field(scene: Scene, uv: np.ndarray, elements: list[Element] | None = 
     return np.minimum(added, subtracted)
 
 
+def surface_groove(scene: Scene, uv: np.ndarray, elements: list[Element] | None = None,
+                   tol: float = 1e-9) -> np.ndarray:
+    """Which groove's surface ``H`` is at ``uv`` (N, 2): its index in ``scene.grooves``, -1 for
+    the base surface. The tie rule of DESIGN.md: a subtraction at ``H`` beats the base, the base
+    beats additions, and among equals (within ``tol`` groove units) the lowest groove index wins.
+    Off vertical walls only (on a wall ``H`` is not the height of the point seen)."""
+    uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
+    elements = groove_elements(scene) if elements is None else elements
+    h = height_field(scene, uv, elements)
+    sub = np.full(len(uv), -1)
+    add = np.full(len(uv), -1)
+    for e in elements:  # groove order: the first to claim a point keeps it
+        d, inside = element_footprint(e, uv)
+        if not inside.any():
+            continue
+        p = e.profile.height_at(d)
+        at = inside & (np.abs(p - h) <= tol)
+        internal = np.zeros(len(uv), dtype=bool)
+        for lo, hi in e.profile.internal_spans():
+            internal |= (d >= lo) & (d <= hi)
+        sub = np.where((sub < 0) & at & internal, e.groove, sub)
+        add = np.where((add < 0) & at & (p > 0), e.groove, add)
+    return np.where(sub >= 0, sub, np.where(np.abs(h) <= tol, -1, add))
+
+
 def reach_radius(scene: Scene) -> float:
     """How far (groove units) beyond its footprint an element can change a pixel's result.
 

@@ -1,0 +1,376 @@
+"""The mutation check: plausible bugs, each of which some test must catch.
+
+Every entry of ``MUTATIONS`` is a named, documented textual patch (a file, its exact old text,
+the new text, and why such a bug is plausible). ``run_mutations`` applies each to a temporary
+copy of the source tree (never the tree itself), runs the tests chosen to catch it there (pytest
+with ``PYTHONPATH`` at the copy), and calls it *caught* when some test fails. A patch whose old
+text no longer occurs exactly once in the source is a failure of the check itself, so the list
+cannot rot silently when the code it patches changes (``tests/test_mutations.py`` checks that in
+CI). Before any mutation, the union of the selected tests runs on the unpatched copy: a failure
+there would make every "caught" meaningless, so it stops the check.
+
+The ``PROFILE_OFFSET`` define of ``realtime/shaders/grooves.frag.glsl`` is the same idea built into
+the shader (tests/test_regression.py); these patches reach code that has no such switch.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Callable
+
+from reports._atomic import atomic_open
+from scenes.errors import GroovebenchError
+
+ROOT = Path(__file__).resolve().parent.parent
+
+#: What a copy of the tree holds: the packages, the tests and what they read (baselines, the
+#: pytest configuration). Reports, outputs and the virtual environment stay behind.
+COPIED = ("groovebench", "realtime", "reference", "scenes", "metrics", "reports", "tests", "baselines",
+          "pyproject.toml")
+_IGNORED = shutil.ignore_patterns("__pycache__", "*.pyc", "cpu", "gpu", "paper", ".records")
+
+#: The fast tests (no reference renders of the catalogue, small images) that ``--full`` runs
+#: against every mutation as well as its own.
+FAST_TESTS = ("tests/test_realtime.py", "tests/test_shadow_edge.py", "tests/test_reach.py", "tests/test_geometry_contract.py",
+              "tests/test_scenes.py", "tests/test_packing.py", "tests/test_reference_csg.py")
+
+#: Seconds one mutation's tests may take before the check gives up on it (a mutation that makes
+#: the shader loop forever is then reported as a failure of the check, not as caught).
+TEST_TIMEOUT_S = 600
+
+
+class MutationError(GroovebenchError):
+    """A mutation that cannot be applied (its old text is gone or ambiguous), or a check whose
+    unpatched control run fails."""
+
+
+@dataclass(frozen=True)
+class Mutation:
+    """One plausible bug. ``file``: relative to the repository root; ``old`` must occur exactly
+    once there and becomes ``new``. ``side``: ``realtime``, ``reference`` or ``shared`` (read by
+    both renderers, so the two sides agree on it and only a test against truth can catch it).
+    ``tests``: pytest arguments (node ids, ``-k`` expressions) of the tests meant to catch it."""
+
+    name: str
+    side: str
+    file: str
+    old: str
+    new: str
+    why: str
+    tests: tuple[str, ...]
+
+
+_REALTIME = "tests/test_realtime.py"
+
+MUTATIONS: tuple[Mutation, ...] = (
+    Mutation(
+        "shadow_offset_x10", "shared", "scenes/geometry.py",
+        "SHADOW_OFFSET = 1e-6", "SHADOW_OFFSET = 1e-5",
+        "The light ray's start offset is a numerical device both renderers share, so they keep agreeing "
+        "when it grows; 1e-5 still looks 'small' next to millimetre grooves, but moves a grazing shadow's "
+        "edge by offset / tan(elevation).",
+        ("tests/test_shadow_edge.py",),
+    ),
+    Mutation(
+        "tie_rule_flipped", "realtime", "realtime/shaders/groove_csg.glsl",
+        "if (t > best.t + eps && in_material(t, eps) && !removed(t, eps))",
+        "if (t > best.t - eps && in_material(t, eps) && !removed(t, eps))",
+        "One sign in the comparison that decides ties between coincident subtractions: flipped, the "
+        "later groove wins where two floors coincide (a T-junction's, equal-depth crossings).",
+        (f"{_REALTIME}::test_groove_seen_follows_the_tie_rule",),
+    ),
+    Mutation(
+        "cap_clip_dropped", "realtime", "realtime/shaders/groove_csg.glsl",
+        "        clip(dot(cap1.xy, base_xy) + cap1.z, dot(cap1.xy, e_xy), vec3(cap1.xy, 0.0), material,\n"
+        "             lo, hi, g_lo, g_hi, m_lo, m_hi);\n",
+        "",
+        "The end cap's clip deleted (say, while merging the two cap clips): straight grooves that run "
+        "off the texture look the same, ends, corners and T-junctions do not.",
+        (f"{_REALTIME}::test_visible_point_lies_on_the_height_oracle",),
+    ),
+    Mutation(
+        "ggx_d_exponent", "realtime", "realtime/shaders/shading.glsl",
+        "float d = 1.0 / (PI * a2 * s * s);", "float d = 1.0 / (PI * a2 * s);",
+        "GGX's D has the denominator squared; dropping one factor is a classic transcription slip that "
+        "only changes specular highlights.",
+        (f"{_REALTIME}::test_flat_plane_matches_the_shading_formula", f"{_REALTIME}::test_facets_shade_as_the_analytic_ggx"),
+    ),
+    Mutation(
+        "smith_g1_cosine", "realtime", "realtime/shaders/shading.glsl",
+        "return 2.0 / (1.0 + sqrt(1.0 + xy_alpha2 / c2));", "return 2.0 / (1.0 + sqrt(1.0 + xy_alpha2 / cos_v));",
+        "Smith's G1 uses tan^2 = sin^2 / cos^2; dividing by the cosine once is a plausible slip that "
+        "matters only at grazing angles.",
+        (f"{_REALTIME}::test_flat_plane_matches_the_shading_formula", f"{_REALTIME}::test_facets_shade_as_the_analytic_ggx"),
+    ),
+    Mutation(
+        "reference_alpha_squared", "reference", "reference/mitsuba_scene.py",
+        '"alpha": float(material.roughness),', '"alpha": float(material.roughness) ** 2,',
+        "Roughness versus alpha (alpha = roughness^2 in many engines): squaring it on one side only is "
+        "the most common GGX mismatch between renderers.",
+        ("tests/test_reference_render.py", "-k", "bsdf_equals or flat_point_light"),
+    ),
+    Mutation(
+        "wall_normal_sign", "realtime", "realtime/shaders/groove_csg.glsl",
+        "clip(p1.x - d_b, -k_d, vec3(-line.xy, 0.0), wall1,",
+        "clip(p1.x - d_b, -k_d, vec3(line.xy, 0.0), wall1,",
+        "The gradient of the face's right limit written with the left limit's sign: the wall at d = "
+        "p1.x then faces into the material. Heights stay right; only the normal (and shading) of one "
+        "wall goes wrong.",
+        (f"{_REALTIME}::test_normals_are_the_height_oracles",),
+    ),
+    Mutation(
+        "reach_one_cell_short", "realtime", "realtime/packing.py",
+        "iu = iu_all[max(lo[0], 0): min(hi[0], nu - 1) + 1]", "iu = iu_all[max(lo[0], 0): min(hi[0], nu - 1)]",
+        "An inclusive cell range written as a half-open slice: the last column of cells within reach "
+        "misses the element.",
+        ("tests/test_reach.py", "tests/test_packing.py::test_cell_lists_every_element_within_reach"),
+    ),
+    Mutation(
+        "reach_without_light_ray", "shared", "scenes/geometry.py",
+        "return t * (max(scene.h_max, -scene.h_min) + scene.h_max - scene.h_min)",
+        "return t * max(scene.h_max, -scene.h_min)",
+        "The reach covering only the eye ray's travel through the groove layer, as paper 3.2 describes "
+        "it, forgetting the light ray's travel from there up to the highest protrusion.",
+        ("tests/test_reach.py",),
+    ),
+    Mutation(
+        "miter_not_bisector", "shared", "scenes/geometry.py",
+        "return _unit(t_in + t_out)", "return _unit(t_out)",
+        "A corner's cap taken perpendicular to the outgoing segment, as at a free end: both sides read "
+        "the same caps, so only the contract (the two footprints meet on the bisector) can tell.",
+        ("tests/test_scenes.py", "-k", "miter or closed or open_path or footprint", "tests/test_geometry_contract.py"),
+    ),
+    Mutation(
+        "reference_miter_stretch", "reference", "reference/csg.py",
+        "offsets.append(w / (w @ n_in))", "offsets.append(w)",
+        "The swept cross-section at a miter placed one unit of d along the bisector instead of "
+        "1 / cos(half-turn) units: the corner of the reference mesh is too narrow.",
+        ("tests/test_reference_csg.py", "-k", "vertical_heights or mitered"),
+    ),
+    Mutation(
+        "face_class_horizontal", "shared", "scenes/model.py",
+        "        if dh[j] < 0:\n            break\n        external[j] = True",
+        "        if dh[j] <= 0:\n            break\n        external[j] = True",
+        "'Until the first face that descends' read as 'until the first face that does not rise': a "
+        "horizontal rim then turns internal and is subtracted from another groove's lip.",
+        ("tests/test_scenes.py", "-k", "classify"),
+    ),
+    Mutation(
+        "early_out_at_base_point", "realtime", "realtime/shaders/groove_csg.glsl",
+        "bool beside = max(d_at_lo, d_at_hi) < header.z || min(d_at_lo, d_at_hi) > header.w;",
+        "bool beside = d_b < header.z || d_b > header.w;",
+        "The early-out tested at the ray's base point only, not over its stretch through the height "
+        "band: it skips elements the ray meets above or below h = 0 (lips seen obliquely, walls).",
+        (f"{_REALTIME}::test_visible_point_lies_on_the_height_oracle",),
+    ),
+    Mutation(
+        "oracle_tie_last_groove", "shared", "scenes/geometry.py",
+        "    for e in elements:  # groove order: the first to claim a point keeps it",
+        "    for e in reversed(elements):  # groove order: the first to claim a point keeps it",
+        "The height oracle's tie rule (lowest groove index wins among equals) walked the wrong way: the "
+        "last writer wins, which is what a plain overwrite loop does.",
+        (f"{_REALTIME}::test_groove_seen_follows_the_tie_rule",),
+    ),
+)
+
+
+def mutation(name: str) -> Mutation:
+    for m in MUTATIONS:
+        if m.name == name:
+            return m
+    raise MutationError(f"no mutation named {name!r}; known: {', '.join(m.name for m in MUTATIONS)}")
+
+
+def patched_text(m: Mutation, root: Path = ROOT) -> str:
+    """The file's text with the mutation applied; raises ``MutationError`` unless ``old``
+    occurs exactly once."""
+    path = root / m.file
+    if not path.is_file():
+        raise MutationError(f"{m.name}: {m.file}: file not found")
+    text = path.read_text()
+    count = text.count(m.old)
+    if count != 1:
+        raise MutationError(f"{m.name}: {m.file}: the old text occurs {count} times (must be once): "
+                            f"the source changed; update the mutation")
+    return text.replace(m.old, m.new)
+
+
+def copy_tree(dest: Path, root: Path = ROOT) -> Path:
+    """A copy of what the tests need of ``root`` under ``dest``."""
+    for name in COPIED:
+        source = root / name
+        if source.is_dir():
+            shutil.copytree(source, dest / name, ignore=_IGNORED)
+        elif source.is_file():
+            shutil.copy2(source, dest / name)
+    return dest
+
+
+def _pytest(copy: Path, args: tuple[str, ...], cache: str | None) -> tuple[int, str, float]:
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("PYTEST_", "PYTHONPATH"))}
+    env["PYTHONPATH"] = str(copy)
+    if cache is not None:
+        env["GROOVEBENCH_CACHE"] = cache
+    command = [sys.executable, "-m", "pytest", "-p", "no:cacheprovider", "-p", "no:xdist", "-q", "-rf",
+               f"--report-dir={copy / 'test-report'}", *args]
+    start = time.perf_counter()
+    try:
+        done = subprocess.run(command, cwd=copy, env=env, capture_output=True, text=True, timeout=TEST_TIMEOUT_S)
+    except subprocess.TimeoutExpired as exc:
+        out = (exc.stdout or b"").decode() if isinstance(exc.stdout, bytes) else (exc.stdout or "")
+        return -1, out + f"\n(timed out after {TEST_TIMEOUT_S} s)", time.perf_counter() - start
+    return done.returncode, done.stdout + done.stderr, time.perf_counter() - start
+
+
+def _failed_tests(output: str) -> list[str]:
+    return sorted(set(re.findall(r"^FAILED (\S+)", output, flags=re.MULTILINE)))
+
+
+def _counts(output: str) -> dict[str, int]:
+    found = re.findall(r"(\d+) (passed|failed|error|errors|skipped|deselected)", output)
+    counts: dict[str, int] = {}
+    for number, what in found:
+        counts["error" if what == "errors" else what] = int(number)
+    return counts
+
+
+def _imports_from(copy: Path) -> None:
+    """The copy's packages are the ones a test run imports (PYTHONPATH beats the editable install)."""
+    code = ("import importlib.util, sys; print('\\n'.join(importlib.util.find_spec(p).origin for p in "
+            "('scenes', 'realtime', 'reference', 'groovebench', 'metrics', 'reports')))")
+    env = {**os.environ, "PYTHONPATH": str(copy)}
+    out = subprocess.run([sys.executable, "-c", code], cwd=copy, env=env, capture_output=True, text=True, check=True)
+    stray = [line for line in out.stdout.split() if not Path(line).resolve().is_relative_to(copy.resolve())]
+    if stray:
+        raise MutationError(f"the copy's tests would import {stray[0]}, not the copy's code")
+
+
+def run_mutations(names: list[str] | None = None, root: Path = ROOT, full: bool = False,
+                  progress: Callable[[str], None] = lambda line: None) -> dict:
+    """Apply each selected mutation (default: all) to a fresh copy of ``root`` and run its tests
+    (with ``full``, then ``FAST_TESTS`` too, to count every fast test that catches it).
+
+    Returns the run's record: per mutation its name, side, file, why, tests, outcome (``caught``
+    / ``survived`` / ``error``), the failing tests, pytest's counts and the seconds it took; and
+    the control runs of the unpatched tree."""
+    selected = [mutation(n) for n in names] if names else list(MUTATIONS)
+    for m in selected:  # every patch first, so a stale one stops the check before any test runs
+        patched_text(m, root)
+    start = time.perf_counter()
+    results = []
+    with tempfile.TemporaryDirectory(prefix="groovebench-mutate-") as tmp:
+        tmp = Path(tmp)
+        control_copy = copy_tree(tmp / "control", root)
+        _imports_from(control_copy)
+        control = []
+        # each mutation's arguments as given (their -k expressions must not be merged)
+        for args in sorted({m.tests for m in selected} | ({FAST_TESTS} if full else set())):
+            rc, out, seconds = _pytest(control_copy, args, None)
+            progress(f"control {' '.join(args)}: exit {rc} in {seconds:.0f} s")
+            control.append({"tests": list(args), "exit": rc, "seconds": round(seconds, 1), "counts": _counts(out)})
+            if rc != 0:
+                raise MutationError(f"the unpatched tree fails {' '.join(args)} (exit {rc}); fix that before "
+                                    f"judging mutations:\n{out[-3000:]}")
+        for m in selected:
+            copy = copy_tree(tmp / m.name, root)
+            (copy / m.file).write_text(patched_text(m, root))
+            # Renders of a patched reference or scene model go to a cache of their own: their keys
+            # (which hash reference/ and scenes/) can never match the true code's, so they would
+            # only litter the shared cache.
+            cache = None if m.side == "realtime" else str(tmp / "cache")
+            rc, out, seconds = _pytest(copy, m.tests, cache)
+            if full:
+                rc_fast, out_fast, seconds_fast = _pytest(copy, FAST_TESTS, cache)
+                rc = rc if rc_fast == 0 else 1 if rc_fast == 1 and rc in (0, 1) else rc_fast
+                out, seconds = out + out_fast, seconds + seconds_fast
+            outcome = "caught" if rc == 1 else "survived" if rc == 0 else "error"
+            progress(f"{m.name}: {outcome} (exit {rc}) in {seconds:.0f} s")
+            results.append({
+                **{k: v for k, v in asdict(m).items() if k not in ("old", "new")},
+                "old": m.old, "new": m.new, "tests": list(m.tests), "outcome": outcome, "exit": rc,
+                "failed": _failed_tests(out), "counts": _counts(out), "seconds": round(seconds, 1),
+                **({"output_tail": out[-2000:]} if outcome != "caught" else {}),
+            })
+            shutil.rmtree(copy, ignore_errors=True)
+    return {"mutations": results, "control": control, "seconds": round(time.perf_counter() - start, 1),
+            "all_caught": all(r["outcome"] == "caught" for r in results)}
+
+
+def write_report(record: dict, out: Path, command: str) -> tuple[Path, Path]:
+    """``mutations.json`` and ``mutations.md`` under ``out`` (the command and the time at the top)."""
+    out.mkdir(parents=True, exist_ok=True)
+    record = {"command": command, **record}
+    json_path, md_path = out / "mutations.json", out / "mutations.md"
+    with atomic_open(json_path) as f:
+        f.write(json.dumps(record, indent=2, sort_keys=True) + "\n")
+    rows = record["mutations"]
+    caught = sum(r["outcome"] == "caught" for r in rows)
+    lines = [
+        "# Mutation check", "",
+        f"Command: `{command}`", "",
+        f"Took {record['seconds']:.0f} s. {caught} of {len(rows)} mutations caught"
+        + ("." if caught == len(rows) else f"; {len(rows) - caught} NOT caught (see below)."), "",
+        "Each mutation is applied to a temporary copy of the source tree and its tests run there; "
+        "caught = some test fails. The same tests passed on the unpatched copy first "
+        f"({sum(c['counts'].get('passed', 0) for c in record['control'])} tests, "
+        f"{sum(c['seconds'] for c in record['control']):.0f} s).", "",
+        "| mutation | side | file | outcome | failing tests | of | s |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        ran = r["counts"].get("passed", 0) + r["counts"].get("failed", 0)
+        lines.append(f"| `{r['name']}` | {r['side']} | `{r['file']}` | {r['outcome']} | "
+                     f"{len(r['failed'])} | {ran} | {r['seconds']:.0f} |")
+    lines += ["", "## The mutations", ""]
+    for r in rows:
+        lines += [f"### `{r['name']}` ({r['outcome']})", "", r["why"], "",
+                  f"`{r['file']}`: `{r['old'].strip()}` -> `{r['new'].strip() or '(deleted)'}`", "",
+                  "Tests run: `" + " ".join(r["tests"]) + "`", ""]
+        if r["failed"]:
+            lines += ["Caught by:", ""] + [f"- `{t}`" for t in r["failed"]] + [""]
+        if r["outcome"] != "caught":
+            lines += ["Output (tail):", "", "```", r.get("output_tail", "").strip()[-1500:], "```", ""]
+    with atomic_open(md_path) as f:
+        f.write("\n".join(lines))
+    return json_path, md_path
+
+
+def list_mutations(root: Path = ROOT) -> list[str]:
+    """One line per mutation: name, side, file, and whether its patch applies."""
+    lines = []
+    for m in MUTATIONS:
+        try:
+            patched_text(m, root)
+            state = "applies"
+        except MutationError as exc:
+            state = f"STALE: {exc}"
+        lines.append(f"{m.name:26} {m.side:9} {m.file:38} {state}")
+    return lines
+
+
+def run_command(only: list[str] | None, out: Path, full: bool, list_only: bool, command: str) -> int:
+    """``groovebench mutate``: 0 when every mutation is caught, 1 when one survives, 2 when the
+    check itself fails (a stale patch, an unknown name, a failing control run)."""
+    if list_only:
+        lines = list_mutations()
+        print("\n".join(lines))
+        return 2 if any("STALE" in line for line in lines) else 0
+    try:
+        record = run_mutations(only, full=full, progress=lambda line: print(line, file=sys.stderr, flush=True))
+    except MutationError as exc:
+        print(f"groovebench: error: {exc}", file=sys.stderr)
+        return 2
+    _, md = write_report(record, out, command)
+    print(md.read_text())
+    if any(r["outcome"] == "error" for r in record["mutations"]):
+        return 2
+    return 0 if record["all_caught"] else 1
