@@ -36,7 +36,9 @@ ROOT = Path(__file__).resolve().parent.parent
 #: pytest configuration). Reports, outputs and the virtual environment stay behind.
 COPIED = ("groovebench", "realtime", "reference", "scenes", "metrics", "reports", "tests", "baselines",
           "pyproject.toml")
-_IGNORED = shutil.ignore_patterns("__pycache__", "*.pyc", "cpu", "gpu", "paper", ".records")
+#: Left out of the copy: byte code, and the committed runs under reports/ (megabytes no test reads).
+_IGNORED = shutil.ignore_patterns("__pycache__", "*.pyc")
+_REPORT_RUNS = ("cpu", "gpu", "paper")
 
 #: The fast tests (no reference renders of the catalogue, small images) that ``--full`` runs
 #: against every mutation as well as its own.
@@ -86,6 +88,14 @@ MUTATIONS: tuple[Mutation, ...] = (
         "if (t > best.t - eps && in_material(t, eps) && !removed(t, eps))",
         "One sign in the comparison that decides ties between coincident subtractions: flipped, the "
         "later groove wins where two floors coincide (a T-junction's, equal-depth crossings).",
+        (f"{_REALTIME}::test_groove_seen_follows_the_tie_rule",),
+    ),
+    Mutation(
+        "tie_rule_flipped_additions", "realtime", "realtime/shaders/groove_csg.glsl",
+        "if (t > best.t + eps && !removed(t, eps))",
+        "if (t > best.t - eps && !removed(t, eps))",
+        "The same sign in the additions' loop: where two grooves' raised faces coincide (crossing "
+        "flat-topped ridges) the later groove's material wins.",
         (f"{_REALTIME}::test_groove_seen_follows_the_tie_rule",),
     ),
     Mutation(
@@ -204,14 +214,28 @@ def patched_text(m: Mutation, root: Path = ROOT) -> str:
     return text.replace(m.old, m.new)
 
 
+def _ignore(report_folder: Path):
+    def ignore(folder: str, names: list[str]) -> set[str]:
+        skipped = set(_IGNORED(folder, names))
+        if Path(folder) == report_folder:
+            skipped |= {n for n in names if n in _REPORT_RUNS}
+        return skipped
+    return ignore
+
+
 def copy_tree(dest: Path, root: Path = ROOT) -> Path:
     """A copy of what the tests need of ``root`` under ``dest``."""
     for name in COPIED:
         source = root / name
         if source.is_dir():
-            shutil.copytree(source, dest / name, ignore=_IGNORED)
+            shutil.copytree(source, dest / name, ignore=_ignore(root / "reports"))
         elif source.is_file():
             shutil.copy2(source, dest / name)
+    # Tests that start the installed command find it at ROOT/.venv: the copy links the
+    # environment this check runs in (its PYTHONPATH still makes the copy's code win).
+    venv = root / ".venv" if (root / ".venv").is_dir() else Path(sys.prefix) if sys.prefix != sys.base_prefix else None
+    if venv is not None:
+        (dest / ".venv").symlink_to(venv.resolve(), target_is_directory=True)
     return dest
 
 
@@ -236,10 +260,12 @@ def _failed_tests(output: str) -> list[str]:
 
 
 def _counts(output: str) -> dict[str, int]:
-    found = re.findall(r"(\d+) (passed|failed|error|errors|skipped|deselected)", output)
+    """pytest's totals, summed over the summary lines (``1 failed, 7 passed in 2.1s``) of the runs in ``output``."""
     counts: dict[str, int] = {}
-    for number, what in found:
-        counts["error" if what == "errors" else what] = int(number)
+    for summary in re.findall(r"^=* ?(\d+ \w+(?:, \d+ \w+)*) in [\d.]+s", output, flags=re.MULTILINE):
+        for number, what in re.findall(r"(\d+) (\w+)", summary):
+            what = {"errors": "error", "warnings": "warning"}.get(what, what)
+            counts[what] = counts.get(what, 0) + int(number)
     return counts
 
 
@@ -254,15 +280,15 @@ def _imports_from(copy: Path) -> None:
         raise MutationError(f"the copy's tests would import {stray[0]}, not the copy's code")
 
 
-def run_mutations(names: list[str] | None = None, root: Path = ROOT, full: bool = False,
+def run_mutations(selected: list[Mutation] | None = None, root: Path = ROOT, full: bool = False,
                   progress: Callable[[str], None] = lambda line: None) -> dict:
-    """Apply each selected mutation (default: all) to a fresh copy of ``root`` and run its tests
+    """Apply each of ``selected`` (default: all) to a fresh copy of ``root`` and run its tests
     (with ``full``, then ``FAST_TESTS`` too, to count every fast test that catches it).
 
     Returns the run's record: per mutation its name, side, file, why, tests, outcome (``caught``
     / ``survived`` / ``error``), the failing tests, pytest's counts and the seconds it took; and
     the control runs of the unpatched tree."""
-    selected = [mutation(n) for n in names] if names else list(MUTATIONS)
+    selected = list(MUTATIONS) if selected is None else selected
     for m in selected:  # every patch first, so a stale one stops the check before any test runs
         patched_text(m, root)
     start = time.perf_counter()
@@ -288,15 +314,17 @@ def run_mutations(names: list[str] | None = None, root: Path = ROOT, full: bool 
             # only litter the shared cache.
             cache = None if m.side == "realtime" else str(tmp / "cache")
             rc, out, seconds = _pytest(copy, m.tests, cache)
+            codes = [rc]
             if full:
                 rc_fast, out_fast, seconds_fast = _pytest(copy, FAST_TESTS, cache)
-                rc = rc if rc_fast == 0 else 1 if rc_fast == 1 and rc in (0, 1) else rc_fast
+                codes.append(rc_fast)
                 out, seconds = out + out_fast, seconds + seconds_fast
-            outcome = "caught" if rc == 1 else "survived" if rc == 0 else "error"
-            progress(f"{m.name}: {outcome} (exit {rc}) in {seconds:.0f} s")
+            # pytest: 1 = some test failed; 0 = all passed; anything else (usage error, nothing
+            # collected, interrupted, timed out) says nothing about the mutation
+            outcome = "error" if any(c not in (0, 1) for c in codes) else "caught" if 1 in codes else "survived"
+            progress(f"{m.name}: {outcome} (exit {'/'.join(map(str, codes))}) in {seconds:.0f} s")
             results.append({
-                **{k: v for k, v in asdict(m).items() if k not in ("old", "new")},
-                "old": m.old, "new": m.new, "tests": list(m.tests), "outcome": outcome, "exit": rc,
+                **asdict(m), "tests": list(m.tests), "outcome": outcome, "exit": codes,
                 "failed": _failed_tests(out), "counts": _counts(out), "seconds": round(seconds, 1),
                 **({"output_tail": out[-2000:]} if outcome != "caught" else {}),
             })
@@ -333,7 +361,10 @@ def write_report(record: dict, out: Path, command: str) -> tuple[Path, Path]:
     lines += ["", "## The mutations", ""]
     for r in rows:
         lines += [f"### `{r['name']}` ({r['outcome']})", "", r["why"], "",
-                  f"`{r['file']}`: `{r['old'].strip()}` -> `{r['new'].strip() or '(deleted)'}`", "",
+                  f"`{r['file']}`:", "", "```diff"]
+        lines += [f"- {line}" for line in r["old"].strip("\n").split("\n")]
+        lines += [f"+ {line}" for line in r["new"].strip("\n").split("\n") if r["new"]]
+        lines += ["```", "",
                   "Tests run: `" + " ".join(r["tests"]) + "`", ""]
         if r["failed"]:
             lines += ["Caught by:", ""] + [f"- `{t}`" for t in r["failed"]] + [""]
@@ -365,7 +396,7 @@ def run_command(only: list[str] | None, out: Path, full: bool, list_only: bool, 
         print("\n".join(lines))
         return 2 if any("STALE" in line for line in lines) else 0
     try:
-        record = run_mutations(only, full=full, progress=lambda line: print(line, file=sys.stderr, flush=True))
+        record = run_mutations([mutation(n) for n in only] if only else None, full=full, progress=lambda line: print(line, file=sys.stderr, flush=True))
     except MutationError as exc:
         print(f"groovebench: error: {exc}", file=sys.stderr)
         return 2

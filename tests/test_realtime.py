@@ -239,11 +239,18 @@ def test_normals_are_the_height_oracles(gl, prepare, name):
 
 
 def _square_pair(kind):
-    """Two square grooves of equal depth (catalogue square_groove's profile) whose floors overlap:
-    crossing at right angles, or a T-junction whose ending groove (index 0) stops on the through
-    groove's centre line. Both must show groove 0 on the shared floor (the tie rule)."""
+    """Two grooves whose faces coincide on a patch: square grooves of equal depth (catalogue
+    square_groove's profile) crossing at right angles, or a T-junction whose ending groove
+    (index 0) stops on the through groove's centre line (their floors coincide); or two
+    flat-topped ridges (protrude_dig_crossing's) crossing (their tops coincide). Each must show
+    groove 0 on the shared patch (the tie rule)."""
     from scenes.model import Groove, Path
 
+    if kind == "ridges":
+        scene = catalogue_scene("protrude_dig_crossing")
+        grooves = (Groove("a", Path(((0.5, 0.3), (0.5, 0.7))), "ridge", "groove"),
+                   Groove("b", Path(((0.3, 0.5), (0.7, 0.5))), "ridge", "red"))
+        return replace(scene, name="ridges", grooves=grooves)
     scene = catalogue_scene("square_groove")
     if kind == "crossing":
         grooves = (Groove("a", Path(((0.5, 0.3), (0.5, 0.7))), "square", "groove"),
@@ -254,7 +261,7 @@ def _square_pair(kind):
     return replace(scene, name=f"square_{kind}", grooves=grooves)
 
 
-@pytest.mark.parametrize("kind", ["crossing", "t_junction"])
+@pytest.mark.parametrize("kind", ["crossing", "t_junction", "ridges"])
 def test_groove_seen_follows_the_tie_rule(gl, prepare, kind):
     """On the faces of H, the groove AOV is the oracle's (scenes.geometry.surface_groove: a
     subtraction beats the base, the base an addition, the lowest index among equals), and the
@@ -262,7 +269,8 @@ def test_groove_seen_follows_the_tie_rule(gl, prepare, kind):
     scene = _square_pair(kind)
     shared = 0
     for name in ("above", "left", "low"):
-        frame = prepare(scene).render(close_view(scene, name), scene.lights[0])
+        # zoomed in on the shared patch (a few millimetres wide)
+        frame = prepare(scene).render(replace(close_view(scene, name), fov_deg=10.0), scene.lights[0])
         uvh, _, groove = seen_points(scene, frame)
         _, smooth, h = oracle_normal(scene, uvh[:, :2])
         on_face = smooth & (np.abs(h - uvh[:, 2]) <= 1e-7)
@@ -270,10 +278,11 @@ def test_groove_seen_follows_the_tie_rule(gl, prepare, kind):
         wrong = on_face & (groove != expected)
         assert wrong.sum() <= max(2, 2e-3 * on_face.sum()), \
             f"{name}: {wrong.sum()} of {on_face.sum()} pixels show another groove than the tie rule's"
-        # the floor both grooves share (each one's floor is at H there)
-        both = on_face & (np.abs(uvh[:, 0] - 0.5) < 0.0035) & (np.abs(uvh[:, 1] - 0.5) < 0.0035)
+        # the patch both grooves share (each one's floor, or top, is at H there)
+        half = 0.0035 if kind != "ridges" else 0.0009
+        both = on_face & (np.abs(uvh[:, 0] - 0.5) < half) & (np.abs(uvh[:, 1] - 0.5) < half)
         shared += both.sum()
-    assert shared > 100, "the views do not see the shared floor"
+    assert shared > 100, "the views do not see the shared patch"
 
 
 @pytest.mark.parametrize("name", ["v_groove", "lipped_scratch", "protrude_dig_crossing"])

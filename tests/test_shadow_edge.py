@@ -75,3 +75,33 @@ def test_reference_shadow_edge_on_a_floor_is_where_the_rim_puts_it():
     uvh = scene.surface.to_groove(out["position"])
     assert np.allclose(uvh[:, 2], scene.h_min, atol=1e-6), "the strip is not on the floor"
     _check(uvh[:, 0], out["lit"], edge_u, tan)
+
+
+def test_a_wall_under_grazing_light_is_lit_down_to_the_opposite_rims_shadow(gl, prepare):
+    """The square groove's wall facing the light, lit at 80 deg from its normal: a point on it is
+    lit exactly when its ray to the light clears the opposite rim, ``h + (w / cos a) tan(theta)
+    >= 0`` (``a`` the light's azimuth from the wall's normal, ``w`` the groove's width): the light
+    ray leaves the wall itself, the case the start offset along the facet's normal is for."""
+    scene = catalogue_scene("square_groove")
+    [element] = groove_elements(scene)
+    width = element.profile.d_max - element.profile.d_min
+    azimuth, theta = np.radians(80.0), np.radians(3.0)
+    light = DirectionalLight("grazing", (float(np.cos(azimuth) * np.cos(theta)), float(np.sin(azimuth) * np.cos(theta)),
+                                         float(-np.sin(theta))), (2.0, 2.0, 2.0))
+    # along +v, d = 0.52 - u: the wall at d_min is the +u one, facing -u, where the light comes from
+    assert np.allclose(element.line, (-1.0, 0.0, 0.52))
+    wall_u = 0.52 - element.profile.d_min
+    line_h = -width / np.cos(azimuth) * np.tan(theta)
+    assert scene.h_min < line_h < 0
+    wall_x = wall_u - 0.5
+    cam = Camera("wall", (wall_x - 0.012, -0.004, 0.008), (wall_x, 0.0, scene.h_min / 2), (0.0, 0.0, 1.0), 16.0, (64, 64))
+    scene = replace(scene, lights=(light,), views=(cam,))
+    frame = prepare(scene).render(cam, light)
+    uvh = scene.surface.to_groove(frame.position.reshape(-1, 3))
+    on_wall = frame.hit.ravel() & (np.abs(uvh[:, 0] - wall_u) < 1e-6) & (uvh[:, 2] < -1e-5) & (uvh[:, 2] > scene.h_min + 1e-5)
+    assert on_wall.sum() > 200, "the view does not see the wall"
+    h, lit = uvh[on_wall, 2], frame.lit.ravel()[on_wall]
+    band = 1e-6 / np.tan(theta)  # the rim's edge at float32 rounding, as height on the wall
+    assert lit[h > line_h + band].all(), f"{(~lit[h > line_h + band]).sum()} wall pixels above the shadow line are dark"
+    assert not lit[h < line_h - band].any(), f"{lit[h < line_h - band].sum()} wall pixels below the shadow line are lit"
+    assert (h > line_h + band).sum() > 50 and (h < line_h - band).sum() > 50
