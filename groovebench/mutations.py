@@ -33,7 +33,7 @@ from scenes.errors import GroovebenchError
 ROOT = Path(__file__).resolve().parent.parent
 
 #: What a copy of the tree holds: the packages, the tests and what they read (baselines, the
-#: pytest configuration). Reports, outputs and the virtual environment stay behind.
+#: pytest configuration). Outputs stay behind; the virtual environment is linked (copy_tree).
 COPIED = ("groovebench", "realtime", "reference", "scenes", "metrics", "reports", "tests", "baselines",
           "pyproject.toml")
 #: Left out of the copy: byte code, and the committed runs under reports/ (megabytes no test reads).
@@ -188,7 +188,7 @@ MUTATIONS: tuple[Mutation, ...] = (
         "    for e in reversed(elements):  # groove order: the first to claim a point keeps it",
         "The height oracle's tie rule (lowest groove index wins among equals) walked the wrong way: the "
         "last writer wins, which is what a plain overwrite loop does.",
-        (f"{_REALTIME}::test_groove_seen_follows_the_tie_rule",),
+        (f"{_REALTIME}::test_groove_seen_follows_the_tie_rule", "tests/test_geometry_contract.py::test_surface_groove_by_hand"),
     ),
 )
 

@@ -53,3 +53,23 @@ def test_corner_footprints_meet_on_the_bisector(name):
                   & (d_a >= after.profile.d_min) & (d_a <= after.profile.d_max))
         assert not (in_before & in_after).any(), "the two footprints overlap at the corner"
         assert (in_before | in_after)[within].all(), "the two footprints leave a gap at the corner"
+
+
+def test_surface_groove_by_hand():
+    """Two square grooves of equal depth crossing (a along v, index 0; b along u, index 1) and a
+    flat-topped ridge (index 2) beside them: the shared floor is a's (lowest index), b's own floor
+    b's, the base -1, the ridge's top the ridge's, and where a's subtraction cuts the ridge, a's."""
+    from dataclasses import replace
+
+    from scenes.geometry import surface_groove
+    from scenes.model import Groove, Path
+
+    ridge = catalogue_scene("protrude_dig_crossing").profiles["ridge"]
+    scene = catalogue_scene("square_groove")
+    scene = replace(scene, profiles={**scene.profiles, "ridge": ridge}, grooves=(
+        Groove("a", Path(((0.5, 0.3), (0.5, 0.7))), "square", "groove"),
+        Groove("b", Path(((0.3, 0.5), (0.7, 0.5))), "square", "groove"),
+        Groove("ridge", Path(((0.3, 0.6), (0.7, 0.6))), "ridge", "groove")))
+    points = {(0.5, 0.5): 0, (0.6, 0.5): 1, (0.6, 0.55): -1, (0.6, 0.6): 2, (0.5, 0.6): 0}
+    got = surface_groove(scene, np.array(list(points)))
+    assert got.tolist() == list(points.values())

@@ -67,6 +67,7 @@ def _digest(path):
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
+@pytest.mark.cpu_lock_free  # it waits on pytest subprocesses, which hold the lock themselves
 def test_caught_and_survived_are_told_apart_and_the_tree_is_untouched(tmp_path):
     m = M.mutation("face_class_horizontal")
     before = _digest(ROOT / m.file)

@@ -1,4 +1,11 @@
-"""The groove shader against analytic truth: the shading formula and the height oracle."""
+"""The groove shader against analytic truth: the shading formula and the height oracle.
+
+Straight grooves first (the point seen and the lit state against H); then the catalogue's ends,
+corners, T-junctions, crossings and lips from above and oblique: the point seen on H, the normal
+H's (faces and walls), the groove seen the tie rule's (``scenes.geometry.surface_groove``), and
+each lit facet's radiance the analytic GGX's. ``groovebench mutate`` relies on these to catch a
+dropped cap clip, a flipped tie rule, a wall normal's sign, an early-out too eager, a GGX term.
+"""
 
 from dataclasses import replace
 
@@ -215,7 +222,7 @@ def test_normals_are_the_height_oracles(gl, prepare, name):
         expected /= np.linalg.norm(expected, axis=1, keepdims=True)
         cos = np.sum(expected * normal, axis=1)
         wrong = on_face & (cos < np.cos(2e-3))
-        assert wrong.sum() <= max(2, 2e-3 * on_face.sum()), \
+        assert wrong.sum() <= max(2, 1e-3 * on_face.sum()), \
             f"{cam.name}: {wrong.sum()} of {on_face.sum()} face pixels with another normal than H's (cos down to {cos[on_face].min():.4f})"
         # on a wall: the point lies strictly between H's values a little way either side
         n_wall = normal @ jacobian  # groove-space direction of the normal (rows: J^T n)
@@ -231,7 +238,7 @@ def test_normals_are_the_height_oracles(gl, prepare, name):
         horizontal = np.abs(n_wall[:, 2] / np.linalg.norm(n_wall, axis=1)) <= 1e-3
         facing_out = (low <= uvh[:, 2] + 1e-7) & (high >= uvh[:, 2] - 1e-7)
         wrong_wall = on_wall & ~(horizontal & facing_out)
-        assert wrong_wall.sum() <= max(2, 2e-2 * on_wall.sum()), \
+        assert wrong_wall.sum() <= max(2, 5e-3 * on_wall.sum()), \
             f"{cam.name}: {wrong_wall.sum()} of {on_wall.sum()} wall pixels with a normal that is not the wall's"
         walls_seen += on_wall.sum()
     if name in WALLED:
@@ -276,7 +283,7 @@ def test_groove_seen_follows_the_tie_rule(gl, prepare, kind):
         on_face = smooth & (np.abs(h - uvh[:, 2]) <= 1e-7)
         expected = surface_groove(scene, uvh[:, :2])
         wrong = on_face & (groove != expected)
-        assert wrong.sum() <= max(2, 2e-3 * on_face.sum()), \
+        assert wrong.sum() <= max(2, 1e-3 * on_face.sum()), \
             f"{name}: {wrong.sum()} of {on_face.sum()} pixels show another groove than the tie rule's"
         # the patch both grooves share (each one's floor, or top, is at H there)
         half = 0.0035 if kind != "ridges" else 0.0009
@@ -312,7 +319,7 @@ def test_facets_shade_as_the_analytic_ggx(gl, prepare, name):
                                    to_light[mine], irradiance[mine])
         got = frame.radiance.reshape(-1, 3)[hit]
         err = np.abs(got - expected).max(axis=1)[on_face] / expected[on_face].max()
-        assert (err > 1e-4).sum() <= max(2, 2e-3 * on_face.sum()), \
+        assert (err > 1e-4).sum() <= 2, \
             f"{cam.name}: {(err > 1e-4).sum()} of {on_face.sum()} lit facet pixels off the analytic GGX (worst {err.max():.2e})"
         checked += on_face.sum()
     assert checked > 1000
