@@ -1,25 +1,29 @@
 """What a real-time technique is, so the paper's shader is one technique among several.
 
 A technique turns a scene into something it can draw (``prepare``) and then draws views of it
-into ``scenes.frames.Frame`` objects, the type the reference fills too. Normal mapping, parallax
-occlusion mapping or rasterising the true mesh plug in by implementing these two classes and
-registering in ``TECHNIQUES``.
+into ``scenes.frames.Frame`` objects, the type the reference fills too. Every technique is found
+by name in one registry (``realtime.registry``: ``create(name, **params)``) and draws through one
+shared GL harness (``realtime.harness``). docs/design.md says how to add one.
 """
 
 from __future__ import annotations
 
 import statistics
 from abc import ABC, abstractmethod
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from scenes.frames import Frame
 from scenes.model import Camera, Light, Scene
 
+#: The two ways frames are timed (DESIGN.md): GPU timer queries on a real GPU, wall time around
+#: ``glFinish`` on a software rasteriser, whose timer queries are meaningless.
+TIMING_METHODS = ("gpu-timer-query", "wall-clock-finish")
+
 
 @dataclass(frozen=True)
 class FrameTimes:
-    """Frame times in milliseconds, median after warm-up. ``method``: 'gpu-timer-query' or
-    'wall-clock-finish' (software rasterisers); ``renderer``: the GL renderer string."""
+    """Frame times in milliseconds, median after warm-up. ``method``: one of ``TIMING_METHODS``;
+    ``renderer``: the GL renderer string; ``width`` x ``height``: pixels drawn."""
 
     median_ms: float
     samples_ms: tuple[float, ...]
@@ -33,11 +37,55 @@ class FrameTimes:
         return FrameTimes(statistics.median(samples), tuple(samples), method, renderer, width, height)
 
 
+@dataclass(frozen=True)
+class TechniqueFacts:
+    """What every technique reports about one prepared scene, the same fields for all of them.
+
+    ``name``: the registered name; ``gl_renderer``: renderer and version strings of the context;
+    ``memory_bytes``: GPU memory of the scene's data (textures, buffers the technique adds; the
+    base surface's mesh, which every technique draws, is not counted); ``memory_rule``: how that
+    number is counted, in words (a report prints it beside the number); ``timing_method``: how
+    ``frame_times`` measures (one of ``TIMING_METHODS``); ``extras``: the technique's own facts
+    (resolutions, limits it was built with), JSON-serialisable values.
+    """
+
+    name: str
+    gl_renderer: str
+    memory_bytes: int
+    memory_rule: str
+    timing_method: str
+    extras: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        if self.memory_bytes < 0:
+            raise ValueError(f"memory_bytes must be >= 0, got {self.memory_bytes}")
+        if self.timing_method not in TIMING_METHODS:
+            raise ValueError(f"timing_method must be one of {TIMING_METHODS}, got {self.timing_method!r}")
+
+    @property
+    def memory_kb(self) -> float:
+        return self.memory_bytes / 1024.0
+
+    def as_dict(self) -> dict:
+        """The flat ``facts`` dict the pipeline reads: the typed fields, ``memory_kb``, then the
+        extras (an extra never overrides a typed field)."""
+        typed = {"technique": self.name, "gl_renderer": self.gl_renderer, "memory_bytes": self.memory_bytes,
+                 "memory_kb": self.memory_kb, "memory_rule": self.memory_rule,
+                 "timing_method": self.timing_method}
+        return {**self.extras, **typed}
+
+
 class PreparedScene(ABC):
     """A scene made ready to draw: textures uploaded, programs compiled."""
 
-    #: Facts for the report: texture resolutions, memory, limits the program was built with.
-    facts: dict
+    #: The typed facts (``TechniqueFacts``).
+    technique_facts: TechniqueFacts
+
+    @property
+    def facts(self) -> dict:
+        """``technique_facts`` as one flat dict (``TechniqueFacts.as_dict``): the form the
+        comparison pipeline and the records read today."""
+        return self.technique_facts.as_dict()
 
     @abstractmethod
     def render(self, view: Camera, light: Light, mode: str = "center", k: int = 1) -> Frame:
@@ -46,11 +94,15 @@ class PreparedScene(ABC):
 
     @abstractmethod
     def frame_times(self, view: Camera, light: Light, warmup: int = 5, frames: int = 30) -> dict[str, FrameTimes]:
-        """Frame times of this technique (key 'technique') and of a plain shader of the same
-        surface at the same resolution (key 'plain'), measured in one run."""
+        """Frame times of this technique (key 'technique') and of the plain technique on the same
+        surface at the same resolution (key 'plain', the denominator of the overhead ratio),
+        measured in one run."""
 
 
 class Technique(ABC):
+    """A real-time method, configured (its parameters are constructor arguments) but not yet
+    bound to a scene. ``name``: the name it is registered under."""
+
     name: str
 
     @abstractmethod

@@ -1,0 +1,230 @@
+"""The GL harness every technique draws through: what is the same for all of them.
+
+One harness per GL context holds the framebuffers (three RGBA32F targets per size: radiance,
+normal, position; ``AOV_LAYOUT``), reads them back into ``scenes.frames.Frame`` (center mode with
+AOVs, area mode by ``k x k`` supersampling), times frames (GPU timer queries, or wall time around
+``glFinish`` on a software rasteriser), and builds the base surface's mesh from
+``scene.surface.tessellate()`` with the camera's projection. A technique supplies a program and
+its own uniforms and textures; ``SurfacePass`` turns that into a ``PreparedScene``.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import time
+from abc import abstractmethod
+from dataclasses import dataclass, replace
+from typing import Callable
+
+import moderngl
+import numpy as np
+
+from realtime.gl import check_errors, is_software, renderer_string
+from realtime.technique import FrameTimes, PreparedScene, TechniqueFacts
+from scenes.camera import camera_frame
+from scenes.frames import Frame
+from scenes.geometry import SHADOW_OFFSET
+from scenes.model import Camera, Light, PointLight, Scene
+
+NEAR, FAR = 1e-3, 1e3
+
+#: What a technique's fragment program writes to its three outputs (every technique the same):
+#: 0: linear radiance RGB, a = 1 where the surface is seen; 1: unit world normal of the visible
+#: facet, w = 1 where lit; 2: world point seen, w = groove index + 1 (0: the base surface).
+AOV_LAYOUT = ("radiance, a: hit", "normal, w: lit", "position, w: groove + 1")
+
+#: The vertex layout of the base surface's mesh, as ``shaders/surface.vert.glsl`` reads it.
+VERTEX_FORMAT = ("3f 2f 3f 3f 3f", "in_position", "in_uv", "in_dpdu", "in_dpdv", "in_normal")
+
+
+def view_projection(cam: Camera) -> np.ndarray:
+    """OpenGL clip-from-world matrix (column vectors) for the convention of ``scenes.camera``."""
+    forward, right, up = camera_frame(cam)
+    eye = np.asarray(cam.position, dtype=np.float64)
+    view = np.eye(4)
+    view[0, :3], view[1, :3], view[2, :3] = right, up, -forward
+    view[:3, 3] = -view[:3, :3] @ eye
+    width, height = cam.resolution
+    f = 1.0 / math.tan(math.radians(cam.fov_deg) / 2)
+    proj = np.zeros((4, 4))
+    proj[0, 0] = f * height / width
+    proj[1, 1] = f
+    proj[2, 2] = (FAR + NEAR) / (NEAR - FAR)
+    proj[2, 3] = 2 * FAR * NEAR / (NEAR - FAR)
+    proj[3, 2] = -1.0
+    return proj @ view
+
+
+def surface_vertices(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
+    """Interleaved vertex data of the base surface (position, uv, dP/du, dP/dv, normal) and the
+    triangle indices, from the surface's own tessellation."""
+    mesh = scene.surface.tessellate()
+    rows = np.concatenate([mesh["position"], mesh["uv"], mesh["dpdu"], mesh["dpdv"], mesh["normal"]], axis=-1)
+    return rows.astype(np.float32), mesh["triangles"].astype(np.uint32)
+
+
+@dataclass(frozen=True)
+class SurfaceMesh:
+    """The base surface uploaded once: vertex and index buffers (``VERTEX_FORMAT``)."""
+
+    vbo: moderngl.Buffer
+    ibo: moderngl.Buffer
+
+
+class Harness:
+    """Framebuffers, readback, timing and the surface mesh for one GL context (``for_context``)."""
+
+    def __init__(self, ctx: moderngl.Context):
+        self.ctx = ctx
+        self.renderer = renderer_string(ctx)
+        self.software = is_software(ctx)
+        self.timing_method = "wall-clock-finish" if self.software else "gpu-timer-query"
+        self._framebuffers: dict[tuple[int, int], moderngl.Framebuffer] = {}
+
+    @staticmethod
+    @functools.cache
+    def for_context(ctx: moderngl.Context) -> "Harness":
+        """The one harness of ``ctx``, so every technique shares its framebuffers."""
+        return Harness(ctx)
+
+    def framebuffer(self, width: int, height: int) -> moderngl.Framebuffer:
+        # Kept per size: releasing the bound framebuffer makes the next one's creation fail
+        # with GL_INVALID_OPERATION in moderngl, and re-creating per frame would be timed too.
+        if (width, height) not in self._framebuffers:
+            attachments = [self.ctx.texture((width, height), 4, dtype="f4") for _ in range(len(AOV_LAYOUT))]
+            self._framebuffers[(width, height)] = self.ctx.framebuffer(color_attachments=attachments)
+        return self._framebuffers[(width, height)]
+
+    def surface_mesh(self, scene: Scene) -> SurfaceMesh:
+        vertices, triangles = surface_vertices(scene)
+        return SurfaceMesh(self.ctx.buffer(vertices.tobytes()), self.ctx.buffer(triangles.tobytes()))
+
+    def vertex_array(self, program: moderngl.Program, mesh: SurfaceMesh) -> moderngl.VertexArray:
+        # skip_errors: a program need not read every attribute (the plain one has no use for uv)
+        return self.ctx.vertex_array(program, [(mesh.vbo, *VERTEX_FORMAT)], index_buffer=mesh.ibo,
+                                     index_element_size=4, skip_errors=True)
+
+    @staticmethod
+    def common_uniforms(scene: Scene, view: Camera, light: Light, width: int, height: int) -> dict:
+        """Uniforms every technique's program may read: camera, surface linearisation, light."""
+        point = isinstance(light, PointLight)
+        return {
+            "u_view_proj": view_projection(replace(view, resolution=(width, height))).T.astype("f4").tobytes(),
+            "u_eye": tuple(view.position),
+            "u_height_scale": scene.surface.height_scale,
+            "u_tiles": tuple(scene.surface.tiles),
+            "u_light_is_point": point,
+            "u_light_position": tuple(light.position) if point else (0.0, 0.0, 0.0),
+            "u_light_direction": (0.0, 0.0, -1.0) if point else tuple(light.direction),
+            "u_light_power": tuple(light.intensity) if point else tuple(light.irradiance),
+            "u_shadow_offset": SHADOW_OFFSET,
+        }
+
+    @staticmethod
+    def set_uniforms(program: moderngl.Program, values: dict) -> None:
+        for name, value in values.items():
+            if name not in program:
+                continue  # the compiler dropped it, or this program does not read it
+            if isinstance(value, bytes):
+                program[name].write(value)
+            else:
+                program[name].value = value
+
+    def draw(self, vao: moderngl.VertexArray, uniforms: dict, textures: list[moderngl.Texture],
+             width: int, height: int, fbo: moderngl.Framebuffer) -> None:
+        """One frame of the base surface into ``fbo``; ``textures`` bound to units 0, 1, ..."""
+        self.set_uniforms(vao.program, uniforms)
+        for unit, texture in enumerate(textures):
+            texture.use(unit)
+        fbo.use()
+        self.ctx.viewport = (0, 0, width, height)
+        fbo.clear(0.0, 0.0, 0.0, 0.0)
+        self.ctx.enable(moderngl.CULL_FACE)
+        vao.render(moderngl.TRIANGLES)
+
+    def render(self, draw: Callable[[int, int, moderngl.Framebuffer], None], view: Camera, mode: str, k: int,
+               info: dict[str, str], what: str) -> Frame:
+        """Draw (``draw(width, height, fbo)``) and read back one ``Frame`` (``PreparedScene.render``)."""
+        if mode not in ("center", "area"):
+            raise ValueError(f"mode must be 'center' or 'area', got {mode!r}")
+        k = 1 if mode == "center" else k
+        width, height = view.resolution
+        fbo = self.framebuffer(width * k, height * k)
+        start = time.perf_counter()
+        draw(width * k, height * k, fbo)
+        images = [np.frombuffer(fbo.read(attachment=i, components=4, dtype="f4"), dtype=np.float32)
+                  .reshape(height * k, width * k, 4)[::-1] for i in range(len(AOV_LAYOUT))]
+        render_s = time.perf_counter() - start
+        check_errors(self.ctx, what)
+        timings = {"render_s": render_s}
+        if mode == "area":
+            radiance = images[0][..., :3].reshape(height, k, width, k, 3).mean(axis=(1, 3))
+            return Frame(radiance=radiance.astype(np.float32), samples=k * k, timings=timings, info=info)
+        radiance, normal, position = images
+        hit = radiance[..., 3] > 0.5
+        return Frame(
+            radiance=np.ascontiguousarray(radiance[..., :3]),
+            samples=1,
+            hit=hit,
+            position=np.where(hit[..., None], position[..., :3], np.nan).astype(np.float32),
+            normal=np.ascontiguousarray(normal[..., :3]),
+            lit=hit & (normal[..., 3] > 0.5),
+            groove=np.where(hit, np.rint(position[..., 3]).astype(np.int32) - 1, -1),
+            timings=timings,
+            info=info,
+        )
+
+    def time_frames(self, draws: dict[str, Callable[[int, int, moderngl.Framebuffer], None]], width: int,
+                    height: int, warmup: int, frames: int) -> dict[str, FrameTimes]:
+        """Per key, ``frames`` frame times after ``warmup`` untimed ones, keys one after another
+        in the dict's order; GPU timer queries, or wall time around ``glFinish`` in software."""
+        fbo = self.framebuffer(width, height)
+        results = {}
+        for key, draw in draws.items():
+            samples = []
+            for i in range(warmup + frames):
+                if self.software:
+                    self.ctx.finish()
+                    start = time.perf_counter()
+                    draw(width, height, fbo)
+                    self.ctx.finish()
+                    elapsed_ms = (time.perf_counter() - start) * 1e3
+                else:
+                    query = self.ctx.query(time=True)
+                    with query:
+                        draw(width, height, fbo)
+                    elapsed_ms = query.elapsed / 1e6
+                if i >= warmup:
+                    samples.append(elapsed_ms)
+            results[key] = FrameTimes.from_samples(samples, self.timing_method, self.renderer, width, height)
+        return results
+
+
+class SurfacePass(PreparedScene):
+    """A prepared scene drawn as one pass over the base surface: subclasses set ``harness``,
+    ``scene``, ``technique_facts`` and ``plain`` (the plain technique's prepared scene of the same
+    surface, or ``self`` for the plain technique) and implement ``draw``."""
+
+    harness: Harness
+    scene: Scene
+    plain: "SurfacePass"
+
+    @abstractmethod
+    def draw(self, view: Camera, light: Light, width: int, height: int, fbo: moderngl.Framebuffer) -> None:
+        """One frame of ``view`` under ``light`` at ``width`` x ``height`` into ``fbo``."""
+
+    def render(self, view: Camera, light: Light, mode: str = "center", k: int = 1) -> Frame:
+        info = {"gl_renderer": self.harness.renderer, "technique": self.technique_facts.name}
+        return self.harness.render(lambda w, h, fbo: self.draw(view, light, w, h, fbo), view, mode, k, info,
+                                   f"rendering '{self.scene.name}' view '{view.name}' ({self.technique_facts.name})")
+
+    def frame_times(self, view: Camera, light: Light, warmup: int = 5, frames: int = 30) -> dict[str, FrameTimes]:
+        width, height = view.resolution
+        # the plain first, as the groove shader always timed them
+        times = self.harness.time_frames({
+            "plain": lambda w, h, fbo: self.plain.draw(view, light, w, h, fbo),
+            "technique": lambda w, h, fbo: self.draw(view, light, w, h, fbo),
+        }, width, height, warmup, frames)
+        check_errors(self.harness.ctx, f"timing '{self.scene.name}' ({self.technique_facts.name})")
+        return times

@@ -1,0 +1,11 @@
+"""The built-in techniques, registered by importing their modules (``realtime.registry``).
+
+    grooves     the paper's shader (realtime/groove_shader.py)
+    normal_map  a tangent-space normal map baked from the exact height field (realtime/normal_map.py)
+    plain       the base surface without grooves, every overhead ratio's denominator (realtime/plain.py)
+
+A new technique adds its module here, one import, and nothing else changes.
+"""
+
+from realtime import groove_shader, normal_map, plain  # noqa: F401  (imported to register)
+from realtime.registry import TECHNIQUES, create, known, parse_names, register  # noqa: F401
