@@ -53,3 +53,33 @@ def prepare(groove_shader):
         return cache[key]
 
     return get
+
+
+def _technique_names() -> list[str]:
+    from realtime.registry import known
+
+    return known()
+
+
+@pytest.fixture(scope="session", params=_technique_names())
+def technique_name(request):
+    """Every registered technique's name (``realtime.registry``): a test taking this fixture is
+    written once against the technique interface and runs for each."""
+    return request.param
+
+
+@pytest.fixture(scope="session")
+def prepare_technique(gl_context):
+    """``prepare_technique(name, scene, **params)``: that technique's prepared scene, built once
+    per technique, parameters and scene content."""
+    from realtime.registry import create
+
+    cache = {}
+
+    def get(name, scene, **params):
+        key = (name, repr(sorted(params.items())), repr(scene))
+        if key not in cache:
+            cache[key] = create(name, gl_context, **params).prepare(scene)
+        return cache[key]
+
+    return get
