@@ -42,11 +42,13 @@ from realtime.registry import register
 from realtime.shaders import load_source
 from realtime.technique import Technique, TechniqueFacts
 from scenes.errors import GroovebenchError
-from scenes.geometry import footprint_corners, groove_elements, height_field, periodic_copies
+from scenes.geometry import element_footprint, footprint_corners, groove_elements, height_field, periodic_copies
 from scenes.model import Camera, Light, Scene
 
 #: Bytes per texel: three half floats (RGB16F).
 TEXEL_BYTES = 6
+#: Bytes per texel of the material map: one material index (R8UI).
+MATERIAL_TEXEL_BYTES = 1
 #: Texel rows of edge samples evaluated at once while baking: bounds the memory of one batch.
 _BAKE_ROWS = 64
 
@@ -61,8 +63,9 @@ def mip_sizes(resolution: int) -> list[int]:
 
 
 def memory_bytes(resolution: int) -> int:
-    """Texels of all mip levels x ``TEXEL_BYTES``."""
-    return sum(side * side for side in mip_sizes(resolution)) * TEXEL_BYTES
+    """Texels of all mip levels x ``TEXEL_BYTES`` plus the material map's texels x
+    ``MATERIAL_TEXEL_BYTES``."""
+    return sum(side * side for side in mip_sizes(resolution)) * TEXEL_BYTES + resolution**2 * MATERIAL_TEXEL_BYTES
 
 
 def _edge_means(scene: Scene, elements, fixed: np.ndarray, resolution: int, edge_samples: int,
@@ -95,6 +98,54 @@ def bake_gradient(scene: Scene, resolution: int, edge_samples: int = 4) -> np.nd
     grad_u = (vertical[1:] - vertical[:-1]).T * resolution   # [iv, iu]
     grad_v = (horizontal[1:] - horizontal[:-1]) * resolution  # [iv, iu]
     return np.stack([grad_u, grad_v], axis=-1)
+
+
+def top_materials(scene: Scene, uv: np.ndarray) -> np.ndarray:
+    """Index (in sorted material names) of the material of the top surface at each point ``uv``
+    (N, 2): the face that gives ``H`` there, with DESIGN.md's ties (subtraction beats addition,
+    the base beats additions, the lowest groove index wins among equals); a face marked
+    ``surface`` has the base surface's material."""
+    names = sorted(scene.materials)
+    base = names.index(scene.surface.material)
+    uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
+    # stable by groove, so a periodic copy never jumps the queue of equal heights
+    elements = sorted(periodic_copies(scene, groove_elements(scene)), key=lambda e: e.groove)
+    added, added_mat = np.zeros(len(uv)), np.full(len(uv), base)
+    subtracted, subtracted_mat = np.full(len(uv), np.inf), np.full(len(uv), base)
+    lo, hi = uv.min(axis=0), uv.max(axis=0)
+    for e in elements:
+        corners = footprint_corners(e)
+        if np.any(corners.max(axis=0) < lo) or np.any(corners.min(axis=0) > hi):
+            continue
+        d, inside = element_footprint(e, uv)
+        if not inside.any():
+            continue
+        p = e.profile.height_at(d)
+        face = np.clip(np.searchsorted(e.profile.d, d, side="right") - 1, 0, e.profile.face_count - 1)
+        surface = np.isin(face, e.profile.surface_faces())
+        material = np.where(surface, base, names.index(scene.grooves[e.groove].material))
+        wins = inside & (p > added)  # strictly higher: the base and lower indices keep ties
+        added, added_mat = np.where(wins, p, added), np.where(wins, material, added_mat)
+        internal = np.zeros(len(uv), dtype=bool)
+        for lo, hi in e.profile.internal_spans():
+            internal |= (d >= lo) & (d <= hi)
+        wins = inside & internal & (p < subtracted)
+        subtracted, subtracted_mat = np.where(wins, p, subtracted), np.where(wins, material, subtracted_mat)
+    return np.where(subtracted <= added, subtracted_mat, added_mat)
+
+
+def bake_materials(scene: Scene, resolution: int) -> np.ndarray:
+    """(resolution, resolution) uint8: the material index at each texel's centre (row ``iv``)."""
+    if len(scene.materials) > 256:
+        raise NormalMapError(f"{scene.source}: materials: {len(scene.materials)}; the material map holds 256")
+    centres = (np.arange(resolution) + 0.5) / resolution
+    u, v = np.meshgrid(centres, centres)
+    out = np.empty(resolution * resolution, dtype=np.uint8)
+    flat = np.stack([u, v], -1).reshape(-1, 2)
+    step = _BAKE_ROWS * resolution
+    for start in range(0, len(flat), step):
+        out[start:start + step] = top_materials(scene, flat[start:start + step])
+    return out.reshape(resolution, resolution)
 
 
 def bake_levels(scene: Scene, resolution: int, edge_samples: int = 4) -> list[np.ndarray]:
@@ -149,27 +200,37 @@ class PreparedNormalMap(SurfacePass):
         surface = scene.surface
         self.texture.repeat_x = surface.tiles[0] > 1 or surface.wraps[0]
         self.texture.repeat_y = surface.tiles[1] > 1 or surface.wraps[1]
+        self.materials = bake_materials(scene, side)
+        self.material_texture = ctx.texture((side, side), 1, self.materials.tobytes(), dtype="u1")
+        self.material_texture.filter = (moderngl.NEAREST, moderngl.NEAREST)
+        self.repeat = (self.texture.repeat_x, self.texture.repeat_y)
+        rows = []
+        for name in sorted(scene.materials):
+            m = scene.materials[name]
+            rows += [(*m.albedo, m.roughness), (*m.specular, 0.0)]
+        self.material_rows = np.array(rows, dtype=np.float32).tobytes()
         self.program = ctx.program(vertex_shader=load_source("surface.vert.glsl"),
-                                   fragment_shader=load_source("normal_map.frag.glsl"))
+                                   fragment_shader=load_source("normal_map.frag.glsl",
+                                                               {"MATERIALS": len(scene.materials)}))
         mesh = harness.surface_mesh(scene)
         self.vao = harness.vertex_array(self.program, mesh)
         self.plain = PreparedPlain(harness, scene, mesh=mesh)
         check_errors(ctx, f"preparing scene '{scene.name}' (normal_map)")
         self.technique_facts = TechniqueFacts(
             name=NormalMap.name, gl_renderer=harness.renderer, memory_bytes=memory_bytes(side),
-            memory_rule=f"texels of all {len(self.levels)} mip levels x {TEXEL_BYTES} B (RGB16F)",
+            memory_rule=f"normal map: texels of all {len(self.levels)} mip levels x {TEXEL_BYTES} B (RGB16F); "
+                        f"material map: texels x {MATERIAL_TEXEL_BYTES} B (R8UI, no mip levels)",
             timing_method=harness.timing_method,
             extras={"resolution": (side, side), "mip_levels": len(self.levels), "texel_size": 1.0 / side,
                     "edge_samples": technique.edge_samples, "anisotropy": technique.anisotropy,
                     "bake_s": bake_s})
 
     def draw(self, view: Camera, light: Light, width: int, height: int, fbo: moderngl.Framebuffer) -> None:
-        material = self.scene.materials[self.scene.surface.material]
         uniforms = {
             **self.harness.common_uniforms(self.scene, view, light, width, height),
-            "u_albedo": tuple(material.albedo),
-            "u_specular": tuple(material.specular),
-            "u_roughness": material.roughness,
+            "u_materials": self.material_rows,
+            "u_repeat": self.repeat,
             "u_normal_map": 0,
+            "u_material_map": 1,
         }
-        self.harness.draw(self.vao, uniforms, [self.texture], width, height, fbo)
+        self.harness.draw(self.vao, uniforms, [self.texture, self.material_texture], width, height, fbo)

@@ -252,9 +252,10 @@ def test_normal_map_render_from_above_shows_the_face_normals(gl, prepare_techniq
 
 
 def test_normal_map_memory_is_its_mip_chain(gl, prepare_technique):
-    """8 x 8 texels and their mip levels (4 x 4, 2 x 2, 1 x 1) at 6 bytes a texel (RGB16F)."""
+    """8 x 8 texels and their mip levels (4 x 4, 2 x 2, 1 x 1) at 6 bytes a texel (RGB16F),
+    plus the 8 x 8 material map at 1 byte a texel."""
     facts = prepare_technique("normal_map", small("v_groove"), resolution=8).technique_facts
-    assert facts.memory_bytes == (64 + 16 + 4 + 1) * 6
+    assert facts.memory_bytes == (64 + 16 + 4 + 1) * 6 + 64
     assert facts.extras["mip_levels"] == 4
 
 
@@ -287,3 +288,41 @@ def test_normal_map_rejects_bad_parameters(gl_context):
                           ({"anisotropy": 0.5}, "anisotropy")):
         with pytest.raises(NormalMapError, match=f"normal_map: {field}:"):
             create("normal_map", gl_context, **params)
+
+
+def test_normal_map_material_map_follows_faces_and_ties():
+    from realtime.normal_map import top_materials
+
+    scene = catalogue_scene("v_groove")
+    names = sorted(scene.materials)
+    v = np.array([0.4, 0.4962, 0.4999, 0.5001, 0.5038, 0.6])
+    uv = np.stack([np.full_like(v, 0.3), v], -1)
+    groove, base = names.index("groove"), names.index("base")
+    assert top_materials(scene, uv).tolist() == [base, groove, groove, groove, groove, base]
+    # the left face (d < 0) marked "surface": the base surface's material there (paper Fig. 11)
+    marked = replace(scene, profiles={"v": replace(scene.profiles["v"], face_materials=("surface", "groove"))})
+    assert top_materials(marked, uv).tolist() == [base, base, base, groove, groove, base]
+    # two crossing grooves: the deeper floor is the top surface where they cross, and its material
+    crossing = catalogue_scene("depths_crossing")
+    names = sorted(crossing.materials)
+    assert top_materials(crossing, np.array([[0.5, 0.5]])).tolist() == [names.index("groove")]
+
+
+def test_normal_map_shades_each_texel_with_its_material(gl, prepare_technique):
+    """Seen from above under the key light, the groove's faces have the groove's albedo: the
+    ratio of two pixels' radiance at equal geometry is the ratio of the albedos."""
+    scene = catalogue_scene("v_groove")
+    cam = Camera("above", (0.0, 0.0, 0.03), (0.0, 0.0, 0.0), (0.0, 1.0, 0.0), 30.0, (160, 120))
+    scene = replace(scene, views=(cam,),
+                    materials={name: replace(m, specular=(0.0, 0.0, 0.0)) for name, m in scene.materials.items()})
+    flat = replace(scene, grooves=(), name="v_groove_as_flat")
+    lamp = scene.light("key")
+    grooved = prepare_technique("normal_map", replace(scene, profiles={"v": replace(
+        scene.profiles["v"], points=((-0.004, 0.0), (0.0, -1e-9), (0.004, 0.0)))})).render(cam, lamp)
+    plain = prepare_technique("plain", flat).render(cam, lamp)
+    uv, hit = base_points(scene.surface, cam)
+    inside = hit & (np.abs(uv[..., 1] - 0.5) < 0.003)
+    assert inside.sum() > 100
+    ratio = grooved.radiance[inside] / plain.radiance[inside]
+    expected = np.asarray(scene.materials["groove"].albedo) / np.asarray(scene.materials["base"].albedo)
+    np.testing.assert_allclose(ratio, np.broadcast_to(expected, ratio.shape), rtol=1e-4)

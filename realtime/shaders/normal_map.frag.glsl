@@ -2,7 +2,8 @@
 // Normal mapping (realtime/normal_map.py): the base point shaded with the mipmapped normal map's
 // trilinearly filtered normal. No parallax (the hit is the rasterised base point, height 0), no
 // occlusion, no cast shadows (the light ray is not marched: only the base surface shadows), the
-// base surface's material everywhere, groove label -1.
+// material of the material map's texel (nearest, no filtering: indices do not average), groove
+// label -1. Needs MATERIALS (define): the scene's number of materials.
 #include "shading.glsl"
 
 uniform sampler2D u_normal_map;  // unit groove-space normals of one pattern tile, RGB16F, mipmapped
@@ -13,9 +14,9 @@ uniform bool u_light_is_point;
 uniform vec3 u_light_position;   // point light, world
 uniform vec3 u_light_direction;  // directional light: direction of travel, world
 uniform vec3 u_light_power;      // intensity (point) or irradiance (directional), RGB
-uniform vec3 u_albedo;           // the base surface's material
-uniform vec3 u_specular;
-uniform float u_roughness;
+uniform usampler2D u_material_map;  // material index at each texel, same tile as the normal map
+uniform bvec2 u_repeat;          // per axis: the pattern repeats (else the map ends at its edge)
+uniform vec4 u_materials[2 * MATERIALS];  // per material: (albedo rgb, roughness), (specular rgb, 0)
 
 in vec3 v_world;
 in vec2 v_uv;
@@ -26,6 +27,18 @@ in vec3 v_normal;
 layout(location = 0) out vec4 o_radiance;  // linear RGB; a = 1 where the surface is seen
 layout(location = 1) out vec4 o_normal;    // unit world normal of the visible facet; w = lit
 layout(location = 2) out vec4 o_position;  // world point seen; w = groove index + 1 (0: base)
+
+int wrap(int i, int n, bool repeat) {
+    return repeat ? ((i % n) + n) % n : clamp(i, 0, n - 1);
+}
+
+Material material_at(vec2 groove_xy) {
+    ivec2 size = textureSize(u_material_map, 0);
+    ivec2 texel = ivec2(floor(groove_xy * vec2(size)));
+    texel = ivec2(wrap(texel.x, size.x, u_repeat.x), wrap(texel.y, size.y, u_repeat.y));
+    int m = int(texelFetch(u_material_map, texel, 0).r);
+    return Material(u_materials[2 * m].rgb, u_materials[2 * m + 1].rgb, u_materials[2 * m].a);
+}
 
 void main() {
     // The same local linearisation as the paper's shader (grooves.frag.glsl), so a normal of
@@ -47,7 +60,7 @@ void main() {
     vec3 wo = normalize(to_light);
     bool lit = !shadowed && dot(n, wo) > 0.0;
     vec3 irradiance = u_light_is_point ? u_light_power / dot(to_light, to_light) : u_light_power;
-    vec3 radiance = lit ? eval_bsdf_cos(Material(u_albedo, u_specular, u_roughness), n, wi, wo) * irradiance : vec3(0.0);
+    vec3 radiance = lit ? eval_bsdf_cos(material_at(groove_xy), n, wi, wo) * irradiance : vec3(0.0);
 
     o_radiance = vec4(radiance, 1.0);
     o_normal = vec4(n, lit ? 1.0 : 0.0);
