@@ -21,7 +21,7 @@ import moderngl
 import numpy as np
 
 from realtime.gl import check_errors, is_software, renderer_string
-from realtime.technique import FrameTimes, PreparedScene, TechniqueFacts
+from realtime.technique import FrameTimes, PreparedScene
 from scenes.camera import camera_frame
 from scenes.frames import Frame
 from scenes.geometry import SHADOW_OFFSET

@@ -187,9 +187,10 @@ class PreparedNormalMap(SurfacePass):
         self.harness, self.scene = harness, scene
         ctx = harness.ctx
         start = time.perf_counter()
-        self.levels = bake_levels(scene, technique.resolution, technique.edge_samples)
-        bake_s = time.perf_counter() - start
         side = technique.resolution
+        self.levels = bake_levels(scene, side, technique.edge_samples)
+        self.materials = bake_materials(scene, side)
+        bake_s = time.perf_counter() - start
         self.texture = ctx.texture((side, side), 3, dtype="f2")
         self.texture.build_mipmaps()  # allocates every level; each is then overwritten with its bake
         for level, normals in enumerate(self.levels):
@@ -200,7 +201,6 @@ class PreparedNormalMap(SurfacePass):
         surface = scene.surface
         self.texture.repeat_x = surface.tiles[0] > 1 or surface.wraps[0]
         self.texture.repeat_y = surface.tiles[1] > 1 or surface.wraps[1]
-        self.materials = bake_materials(scene, side)
         self.material_texture = ctx.texture((side, side), 1, self.materials.tobytes(), dtype="u1")
         self.material_texture.filter = (moderngl.NEAREST, moderngl.NEAREST)
         self.repeat = (self.texture.repeat_x, self.texture.repeat_y)
