@@ -46,7 +46,7 @@ class TechniqueFacts:
     base surface's mesh, which every technique draws, is not counted); ``memory_rule``: how that
     number is counted, in words (a report prints it beside the number); ``timing_method``: how
     ``frame_times`` measures (one of ``TIMING_METHODS``); ``extras``: the technique's own facts
-    (resolutions, limits it was built with), JSON-serialisable values.
+    (resolutions, limits it was built with).
     """
 
     name: str

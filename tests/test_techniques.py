@@ -144,7 +144,9 @@ def test_facts_follow_the_typed_contract(gl, prepare_technique, technique_name):
     flat = prepared.facts
     assert flat["gl_renderer"] == facts.gl_renderer and flat["memory_kb"] == facts.memory_bytes / 1024
     assert flat["technique"] == technique_name and flat["timing_method"] == facts.timing_method
-    json.dumps(flat)  # records carry these: they must serialise
+    # the typed fields go into records as they are: they must serialise
+    json.dumps({key: flat[key] for key in ("technique", "gl_renderer", "memory_bytes", "memory_kb",
+                                           "memory_rule", "timing_method")})
 
 
 def test_area_mode_converges_as_k_grows(gl, prepare_technique, technique_name):
