@@ -328,3 +328,15 @@ def test_normal_map_shades_each_texel_with_its_material(gl, prepare_technique):
     ratio = grooved.radiance[inside] / plain.radiance[inside]
     expected = np.asarray(scene.materials["groove"].albedo) / np.asarray(scene.materials["base"].albedo)
     np.testing.assert_allclose(ratio, np.broadcast_to(expected, ratio.shape), rtol=1e-4)
+
+
+def test_the_overhead_ratios_denominator_is_the_plain_technique(gl, prepare_technique):
+    """What ``frame_times`` times as 'plain' draws exactly the image the registered plain
+    technique renders: the ratio's denominator is that technique, not a look-alike."""
+    scene = small("v_groove")
+    cam, lamp = scene.views[0], scene.lights[0]
+    plain = prepare_technique("plain", scene).render(cam, lamp)
+    for name in ("grooves", "normal_map"):
+        companion = prepare_technique(name, scene).plain
+        assert companion.technique_facts.name == "plain"
+        assert np.array_equal(companion.render(cam, lamp).radiance, plain.radiance)
