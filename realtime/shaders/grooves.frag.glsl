@@ -30,19 +30,14 @@ uniform vec3 u_light_power;      // intensity (point) or irradiance (directional
 uniform float u_eps;             // groove units: ties between coincident surfaces
 uniform float u_shadow_offset;   // groove units: light rays start this far off the surface
 uniform vec2 u_height_band;      // groove units: below / above every groove surface
-// The camera (scenes/camera.py): the ray through framebuffer point (x, y) has the direction
-// u_cam_forward + ndc.x u_cam_right + ndc.y u_cam_up, ndc = 2 (x, y) / u_viewport - 1; right and
-// up are scaled to the image plane's half-extents at unit distance.
-uniform vec3 u_cam_forward;
-uniform vec3 u_cam_right;
-uniform vec3 u_cam_up;
-uniform vec2 u_viewport;
 
 in vec3 v_world;
 in vec2 v_uv;
 in vec3 v_dpdu;
 in vec3 v_dpdv;
 in vec3 v_normal;
+
+#include "pixel_ray.glsl"
 
 layout(location = 0) out vec4 o_radiance;  // linear RGB; a = 1 where the surface is seen
 layout(location = 1) out vec4 o_normal;    // unit world normal of the visible facet; w = lit
@@ -71,23 +66,6 @@ uint cell_at(vec2 pattern_uv) {
     return texelFetch(u_grid, cell_of(pattern_uv), 0).r;
 }
 #endif
-
-// Where the pixel centre's exact ray meets the rasterised triangle, as a step from v_world. The
-// rasteriser interpolates v_world (and v_uv with it) near the pixel centre, not at it: on an
-// NVIDIA H100 the interpolated point lay up to 2.6e-5 m off the pixel's ray on the 4 m house
-// (0.2 % of a pixel; llvmpipe: 1e-6), and on a groove's steep faces that sideways step moved hit
-// heights by up to 1e-4 groove units (reports/gpu/diagnosis.md). The triangle's plane comes from
-// the screen derivatives of v_world: exact for the flat triangle being drawn, whatever the
-// interpolated normals.
-vec3 step_to_pixel_ray() {
-    vec2 ndc = 2.0 * gl_FragCoord.xy / u_viewport - 1.0;
-    vec3 dir = u_cam_forward + ndc.x * u_cam_right + ndc.y * u_cam_up;
-    vec3 plane_normal = cross(dFdx(v_world), dFdy(v_world));
-    float facing = dot(plane_normal, dir);
-    // a triangle seen edge-on has no usable plane: keep the interpolated point there
-    if (abs(facing) <= 1e-6 * length(plane_normal) * length(dir)) return vec3(0.0);
-    return (u_eye - v_world) + (dot(plane_normal, v_world - u_eye) / facing) * dir;
-}
 
 void main() {
     // The base surface's local linearisation: groove space (u, v, h) to world (DESIGN.md).

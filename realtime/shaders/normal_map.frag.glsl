@@ -1,0 +1,72 @@
+#version 330 core
+// Normal mapping (realtime/normal_map.py): the base point shaded with the mipmapped normal map's
+// trilinearly filtered normal. No parallax (the hit is the base point, height 0), no
+// occlusion, no cast shadows (the light ray is not marched: only the base surface shadows), the
+// material of the material map's texel (nearest, no filtering: indices do not average), groove
+// label -1. Needs MATERIALS (define): the scene's number of materials.
+#include "shading.glsl"
+
+uniform sampler2D u_normal_map;  // unit groove-space normals of one pattern tile, RGB16F, mipmapped
+uniform ivec2 u_tiles;           // the pattern repeats u_tiles times over the surface's uv
+uniform float u_height_scale;
+uniform vec3 u_eye;
+uniform bool u_light_is_point;
+uniform vec3 u_light_position;   // point light, world
+uniform vec3 u_light_direction;  // directional light: direction of travel, world
+uniform vec3 u_light_power;      // intensity (point) or irradiance (directional), RGB
+uniform usampler2D u_material_map;  // material index at each texel, same tile as the normal map
+uniform bvec2 u_repeat;          // per axis: the pattern repeats (else the map ends at its edge)
+uniform vec4 u_materials[2 * MATERIALS];  // per material: (albedo rgb, roughness), (specular rgb, 0)
+
+in vec3 v_world;
+in vec2 v_uv;
+in vec3 v_dpdu;
+in vec3 v_dpdv;
+in vec3 v_normal;
+
+#include "pixel_ray.glsl"
+
+layout(location = 0) out vec4 o_radiance;  // linear RGB; a = 1 where the surface is seen
+layout(location = 1) out vec4 o_normal;    // unit world normal of the visible facet; w = lit
+layout(location = 2) out vec4 o_position;  // world point seen; w = groove index + 1 (0: base)
+
+int wrap(int i, int n, bool repeat) {
+    return repeat ? ((i % n) + n) % n : clamp(i, 0, n - 1);
+}
+
+Material material_at(vec2 groove_xy) {
+    ivec2 size = textureSize(u_material_map, 0);
+    ivec2 texel = ivec2(floor(groove_xy * vec2(size)));
+    texel = ivec2(wrap(texel.x, size.x, u_repeat.x), wrap(texel.y, size.y, u_repeat.y));
+    int m = int(texelFetch(u_material_map, texel, 0).r);
+    return Material(u_materials[2 * m].rgb, u_materials[2 * m + 1].rgb, u_materials[2 * m].a);
+}
+
+void main() {
+    // The same local linearisation as the paper's shader (grooves.frag.glsl), so a normal of
+    // groove space maps to world the same way on both.
+    mat3 jacobian = mat3(v_dpdu / float(u_tiles.x), v_dpdv / float(u_tiles.y), u_height_scale * normalize(v_normal));
+    mat3 to_groove = inverse(jacobian);
+    vec3 step_world = step_to_pixel_ray();
+    vec3 base_world = v_world + step_world;
+    vec2 groove_xy = v_uv * vec2(u_tiles) + (to_groove * step_world).xy;
+    vec3 eye_g = to_groove * (u_eye - base_world);
+    if (eye_g.z <= 0.0) discard;  // the back of the surface
+
+    // groove_xy is continuous across tile seams (the texture repeats there), so the derivatives
+    // that pick the mip level are too.
+    vec3 normal_g = texture(u_normal_map, groove_xy).xyz;
+    vec3 to_light = u_light_is_point ? u_light_position - base_world : -u_light_direction;
+    bool shadowed = (to_groove * to_light).z <= 0.0;
+    // a gradient (covector) of groove space: to world by the inverse transpose
+    vec3 n = normalize(transpose(to_groove) * normal_g);
+    vec3 wi = normalize(u_eye - base_world);
+    vec3 wo = normalize(to_light);
+    bool lit = !shadowed && dot(n, wo) > 0.0;
+    vec3 irradiance = u_light_is_point ? u_light_power / dot(to_light, to_light) : u_light_power;
+    vec3 radiance = lit ? eval_bsdf_cos(material_at(groove_xy), n, wi, wo) * irradiance : vec3(0.0);
+
+    o_radiance = vec4(radiance, 1.0);
+    o_normal = vec4(n, lit ? 1.0 : 0.0);
+    o_position = vec4(base_world, 0.0);
+}
