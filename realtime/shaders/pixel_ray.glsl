@@ -1,8 +1,8 @@
 // The exact pixel ray, shared by every technique that draws the base surface. The rasteriser
 // interpolates v_world (and v_uv with it) near the pixel centre, not at it: on an NVIDIA H100 the
 // interpolated point lay up to 2.6e-5 m off the pixel's ray on the 4 m house (0.2 % of a pixel;
-// llvmpipe: up to 7e-6 on a grazing view), and on a groove's steep faces that sideways step moved
-// hit heights by up to 1e-4 groove units (reports/gpu/diagnosis.md). Needs `in vec3 v_world` and
+// llvmpipe's within 3e-7 of the eye distance), and on a groove's steep faces that sideways step
+// moved hit heights by up to 1e-4 groove units (reports/gpu/diagnosis/README.md). Needs `in vec3 v_world` and
 // `uniform vec3 u_eye` declared before it.
 //
 // The camera (scenes/camera.py): the ray through framebuffer point (x, y) has the direction
