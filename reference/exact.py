@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from reference.mitsuba_scene import dr, mi
+from reference.mitsuba_scene import dr, each_ray, float_buffer, mi, to_numpy, uint_buffer, vec
 from reference.normals import surface_jacobian, warped_normals
 
 #: The outer mesh lies this many largest sagittas outside the chord mesh.
@@ -86,8 +86,8 @@ class ExactVisibility:
         shape = mi.Mesh("outer", len(outer), len(faces), props=props, has_vertex_normals=False,
                         has_vertex_texcoords=False)
         params = mi.traverse(shape)
-        params["vertex_positions"] = mi.Float(outer.astype(np.float32).ravel())
-        params["faces"] = mi.UInt32(faces.reshape(-1).astype(np.uint32))
+        params["vertex_positions"] = float_buffer(outer)
+        params["faces"] = uint_buffer(faces)
         params.update()
         self.outer_scene = mi.load_dict({"type": "scene", "outer": shape})
 
@@ -113,12 +113,11 @@ class ExactVisibility:
             if len(idx) == 0:
                 break
             start = o[idx] + t_from[idx, None] * d[idx]
-            ray = mi.Ray3f(_vec(start, mi.Point3f), _vec(d[idx]))
-            si = self.outer_scene.ray_intersect(ray)
-            valid = np.asarray(si.is_valid(), dtype=bool)
-            t = t_from[idx] + np.where(valid, np.asarray(si.t, dtype=np.float64), np.inf)
+            cast = each_ray(self._outer_hit, start, d[idx])
+            valid = cast["hit"]
+            t = t_from[idx] + np.where(valid, cast["t"], np.inf)
             ok = valid & (t < t_max[idx])
-            prim = np.asarray(si.prim_index, dtype=np.int64)
+            prim = cast["prim"]
             rays.append(idx[ok])
             faces.append(prim[ok])
             # step past the crossing by a small fraction of the margin
@@ -127,6 +126,10 @@ class ExactVisibility:
         if not rays:
             return np.zeros(0, np.int64), np.zeros(0, np.int64)
         return np.concatenate(rays), np.concatenate(faces)
+
+    def _outer_hit(self, o: np.ndarray, d: np.ndarray) -> dict[str, np.ndarray]:
+        si = self.outer_scene.ray_intersect(mi.Ray3f(vec(o, mi.Point3f), vec(d)))
+        return {"hit": to_numpy(si.is_valid(), bool), "t": to_numpy(si.t), "prim": to_numpy(si.prim_index, np.int64)}
 
     # -- exact intersection -----------------------------------------------------------------
 
@@ -203,12 +206,6 @@ class ExactVisibility:
         normal = warped_normals(surface_jacobian(self.surface, xyh), self.n_groove[f])
         return {"face": best_face, "t": np.where(hit, best_t, np.inf), "point": point, "xyh": xyh,
                 "normal": np.where(hit[:, None], normal, 0.0), "chord_only": chord_only}
-
-
-def _vec(a: np.ndarray, cls=None):
-    cls = cls or mi.Vector3f
-    a = np.asarray(a, dtype=np.float32).reshape(-1, 3)
-    return cls(mi.Float(a[:, 0]), mi.Float(a[:, 1]), mi.Float(a[:, 2]))
 
 
 __all__ = ["ExactVisibility", "max_sagitta", "dr"]

@@ -23,6 +23,79 @@ from scenes.model import Camera, DirectionalLight, Light, Material, PointLight, 
 
 _GEOMETRY_CACHE: dict[str, tuple[GroovedMesh, list]] = {}
 
+#: In ``scalar_rgb`` (the fallback where neither LLVM 19 nor a GPU is found) Mitsuba's types hold
+#: one value: ``mi.Float`` is a Python float and a ray cast takes one ray. The batch functions of
+#: ``reference.render`` and ``reference.exact`` then run ray by ray (``each_ray``): the same code,
+#: the same float32 arithmetic, far slower (docs/geometry.md, "Mitsuba variants").
+SCALAR = mi.variant().startswith("scalar")
+
+
+def float_buffer(values: np.ndarray):
+    """A mesh buffer (positions, normals, attributes) of float32 ``values``, flattened."""
+    flat = np.ascontiguousarray(values, dtype=np.float32).ravel()
+    return dr.scalar.ArrayXf(flat) if SCALAR else mi.Float(flat)
+
+
+def uint_buffer(values: np.ndarray):
+    """A mesh index buffer of uint32 ``values``, flattened."""
+    flat = np.ascontiguousarray(values, dtype=np.uint32).ravel()
+    return dr.scalar.ArrayXu(flat) if SCALAR else mi.UInt32(flat)
+
+
+def vec(a: np.ndarray, cls=None):
+    """(N, 3) numbers as one Mitsuba vector of N lanes (``cls``, default ``mi.Vector3f``); in
+    ``scalar_rgb`` N must be 1 (``each_ray``)."""
+    cls = cls or mi.Vector3f
+    a = np.asarray(a, dtype=np.float32).reshape(-1, 3)
+    if SCALAR:
+        return cls(*(float(x) for x in _one(a)))
+    return cls(mi.Float(a[:, 0]), mi.Float(a[:, 1]), mi.Float(a[:, 2]))
+
+
+def floats(a: np.ndarray):
+    """(N,) numbers as ``mi.Float`` (a Python float in ``scalar_rgb``, where N must be 1)."""
+    a = np.asarray(a, dtype=np.float32).reshape(-1)
+    return float(_one(a)) if SCALAR else mi.Float(a)
+
+
+def mask(a: np.ndarray):
+    """(N,) bools as ``mi.Bool`` (a Python bool in ``scalar_rgb``, where N must be 1)."""
+    a = np.asarray(a, dtype=bool).reshape(-1)
+    return bool(_one(a)) if SCALAR else mi.Bool(a)
+
+
+def logical_not(m):
+    """``~m`` of a Mitsuba mask: in ``scalar_rgb`` it is a Python bool, whose ``~`` is -1 or -2."""
+    return (not m) if SCALAR else ~m
+
+
+def to_numpy(x, dtype=np.float64) -> np.ndarray:
+    """A Mitsuba value of N lanes (a scalar in ``scalar_rgb``) as an (N,) array."""
+    return np.asarray(x, dtype=dtype).reshape(-1)
+
+
+def np3(v) -> np.ndarray:
+    """A Mitsuba 3-vector of N lanes as an (N, 3) float64 array."""
+    return np.stack([to_numpy(v.x), to_numpy(v.y), to_numpy(v.z)], axis=-1)
+
+
+def _one(a: np.ndarray) -> np.ndarray:
+    if len(a) != 1:
+        raise ValueError(f"scalar_rgb takes one ray at a time, got {len(a)} (run the batch through each_ray)")
+    return a[0]
+
+
+def each_ray(fn, *arrays: np.ndarray) -> dict[str, np.ndarray]:
+    """``fn(*arrays)`` -> dict of arrays whose first axis is the ray (at least one). In a JIT
+    variant one call does the batch; in ``scalar_rgb`` ``fn`` runs on each row (arrays of one
+    row) and the rows are stacked."""
+    if not SCALAR:
+        return fn(*arrays)
+    rows = [fn(*(a[i:i + 1] for a in arrays)) for i in range(len(arrays[0]))]
+    if not rows:
+        raise ValueError("each_ray needs at least one ray")
+    return {k: np.concatenate([r[k] for r in rows]) for k in rows[0]}
+
 
 def _rgb(value: list[float]) -> dict:
     # Doubled reflectances can exceed 1, which Mitsuba's reflectance spectra reject unless unbounded.
@@ -98,24 +171,24 @@ def _mi_mesh(name: str, vertices: np.ndarray, faces: np.ndarray, bsdf, groove: n
     mesh = mi.Mesh(name, len(used), len(faces), props=props, has_vertex_normals=normals is not None,
                    has_vertex_texcoords=False)
     params = mi.traverse(mesh)
-    params["vertex_positions"] = mi.Float(vertices[used].astype(np.float32).ravel())
-    params["faces"] = mi.UInt32(local.reshape(-1).astype(np.uint32))
+    params["vertex_positions"] = float_buffer(vertices[used])
+    params["faces"] = uint_buffer(local)
     if normals is not None:
-        params["vertex_normals"] = mi.Float(normals[used].astype(np.float32).ravel())
+        params["vertex_normals"] = float_buffer(normals[used])
     params.update()
     # Per-face provenance for the geometric AOVs; +1 so that 0 can never mean the slab by accident.
-    mesh.add_attribute("face_groove", 1, mi.Float((groove + 1).astype(np.float32)))
-    mesh.add_attribute("face_kind", 1, mi.Float(kind.astype(np.float32)))
+    mesh.add_attribute("face_groove", 1, float_buffer(groove + 1))
+    mesh.add_attribute("face_kind", 1, float_buffer(kind))
     if groove_vertices is not None:
-        mesh.add_attribute("vertex_xyh", 3, mi.Float(groove_vertices[used].astype(np.float32).ravel()))
+        mesh.add_attribute("vertex_xyh", 3, float_buffer(groove_vertices[used]))
         # The face's groove-space edges: the flat face whose warp is the true surface there.
         tri = groove_vertices[faces]
         for k, edge in ((1, "face_e1"), (2, "face_e2")):
-            mesh.add_attribute(edge, 3, mi.Float((tri[:, k] - tri[:, 0]).astype(np.float32).ravel()))
+            mesh.add_attribute(edge, 3, float_buffer(tri[:, k] - tri[:, 0]))
     if face_ids is not None:
         if len(face_ids) and face_ids.max() >= 2**24:
             raise ValueError("face ids past 2^24 do not survive a float32 attribute")
-        mesh.add_attribute("face_id", 1, mi.Float(face_ids.astype(np.float32)))
+        mesh.add_attribute("face_id", 1, float_buffer(face_ids))
     return mesh
 
 

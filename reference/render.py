@@ -9,21 +9,12 @@ import time
 
 import numpy as np
 
-from reference.mitsuba_scene import bsdf_dict, dr, exact_visibility, mi, mitsuba_scene, mitsuba_shapes, versions
+from reference.mitsuba_scene import (SCALAR, bsdf_dict, dr, each_ray, exact_visibility, floats, logical_not, mask,
+                                     mi, mitsuba_scene, mitsuba_shapes, np3, to_numpy, vec, versions)
 from scenes.camera import pixel_rays
 from scenes.frames import Frame
 from scenes.geometry import SHADOW_OFFSET
 from scenes.model import Camera, DirectionalLight, Light, PointLight, Scene
-
-
-def _vec(a: np.ndarray, cls=None):
-    cls = cls or mi.Vector3f
-    a = np.asarray(a, dtype=np.float32).reshape(-1, 3)
-    return cls(mi.Float(a[:, 0]), mi.Float(a[:, 1]), mi.Float(a[:, 2]))
-
-
-def _np3(v) -> np.ndarray:
-    return np.stack([np.asarray(v.x), np.asarray(v.y), np.asarray(v.z)], axis=-1).astype(np.float64)
 
 
 def _build_s(scene: Scene) -> float:
@@ -102,10 +93,37 @@ def trace(mscene, origins: np.ndarray, directions: np.ndarray, light: Light, hei
     if exact is not None:
         return trace_exact(mscene, exact, bsdfs, origins, directions, light, height_scale)
     n = len(directions)
-    o = np.broadcast_to(np.asarray(origins, dtype=np.float64), (n, 3))
-    ray = mi.Ray3f(_vec(o, mi.Point3f), _vec(directions))
+    o = np.array(np.broadcast_to(np.asarray(origins, dtype=np.float64), (n, 3)))
+    d = np.asarray(directions, dtype=np.float64)
+    exact_position = EXACT_POSITION and surface is not None and not surface.piecewise_affine
+    out = each_ray(lambda o, d: _shade(mscene, o, d, light, height_scale, exact_position), o, d)
+    hit = out["hit"]
+    groove = np.where(hit, np.rint(out["groove"]).astype(np.int32) - 1, -1)
+    if exact_position:
+        t_hit = np.where(hit, out["t"], 0.0)
+        exact = exact_hits(surface, o, d, t_hit, *(np.where(hit[:, None], out[k], 0.0) for k in ("xyh", "e1", "e2")))
+        position = np.where(hit[:, None], exact, np.nan)
+    else:
+        position = np.where(hit[:, None], out["p"], np.nan)
+    normal = out["normal"]
+    # Renormalised in double: float32 components put arccos-based angle checks off by ~0.02 deg.
+    normal = np.where(hit[:, None], normal / np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-30), 0.0)
+    return {"radiance": out["radiance"], "hit": hit, "position": position, "normal": normal,
+            "lit": out["lit"], "groove": groove, "t": np.where(hit, out["t"], np.inf)}
+
+
+def _shade(mscene, o: np.ndarray, d: np.ndarray, light: Light, height_scale: float, with_xyh: bool) -> dict:
+    """The Mitsuba part of ``trace`` for rays ``o + t d`` (N, 3): hit, t, p, shading normal,
+    radiance, lit and the ``face_groove`` attribute (plus ``vertex_xyh`` and the face edges when
+    ``with_xyh``), as numpy arrays of N rows."""
+    ray = mi.Ray3f(vec(o, mi.Point3f), vec(d))
     si = mscene.ray_intersect(ray)
     valid = si.is_valid()
+    if SCALAR and not valid:
+        # one ray that missed: its interaction has no shape, and reading one crashes Mitsuba
+        return {"hit": np.zeros(1, bool), "t": np.full(1, np.inf), "p": np.zeros((1, 3)), "normal": np.zeros((1, 3)),
+                "radiance": np.zeros((1, 3)), "lit": np.zeros(1, bool), "groove": np.zeros(1),
+                **({k: np.zeros((1, 3)) for k in ("xyh", "e1", "e2")} if with_xyh else {})}
     if isinstance(light, PointLight):
         light_pos = mi.Point3f(*[float(x) for x in light.position])
         to_light = light_pos - si.p
@@ -125,39 +143,35 @@ def trace(mscene, origins: np.ndarray, directions: np.ndarray, light: Light, hei
     # the BSDF shades with (si.to_local is the shading frame) and the one the AOV reports. The
     # shadow ray still leaves along the geometric normal: that is what keeps it off the face.
     sh_n = si.sh_frame.n
-    lit = valid & (dr.dot(sh_n, wo) > 0) & ~mscene.ray_test(shadow_ray, valid)
+    lit = valid & (dr.dot(sh_n, wo) > 0) & logical_not(mscene.ray_test(shadow_ray, valid))
     bsdf = si.bsdf(ray)
     value = bsdf.eval(mi.BSDFContext(), si, si.to_local(wo), lit)
     radiance = dr.select(lit, value * incident, 0.0)
-    hit = np.asarray(valid, dtype=bool)
-    groove = np.asarray(si.shape.eval_attribute_1("face_groove", si, valid), dtype=np.float64)
-    groove = np.where(hit, np.rint(groove).astype(np.int32) - 1, -1)
-    if EXACT_POSITION and surface is not None and not surface.piecewise_affine:
-        xyh = _np3(si.shape.eval_attribute_3("vertex_xyh", si, valid))
-        edges = [_np3(si.shape.eval_attribute_3(name, si, valid)) for name in ("face_e1", "face_e2")]
-        t_hit = np.where(hit, np.asarray(si.t, dtype=np.float64), 0.0)
-        exact = exact_hits(surface, o, np.asarray(directions, dtype=np.float64), t_hit, np.where(hit[:, None], xyh, 0.0),
-                           *(np.where(hit[:, None], e, 0.0) for e in edges))
-        position = np.where(hit[:, None], exact, np.nan)
-    else:
-        position = np.where(hit[:, None], _np3(si.p), np.nan)
-    normal = _np3(sh_n)
-    # Renormalised in double: float32 components put arccos-based angle checks off by ~0.02 deg.
-    normal = np.where(hit[:, None], normal / np.maximum(np.linalg.norm(normal, axis=1, keepdims=True), 1e-30), 0.0)
-    return {"radiance": _np3(radiance), "hit": hit, "position": position, "normal": normal,
-            "lit": np.asarray(lit, dtype=bool), "groove": groove, "t": np.where(hit, np.asarray(si.t, dtype=np.float64), np.inf)}
+    out = {"hit": to_numpy(valid, bool), "t": to_numpy(si.t), "p": np3(si.p), "normal": np3(sh_n),
+           "radiance": np3(radiance), "lit": to_numpy(lit, bool),
+           "groove": to_numpy(si.shape.eval_attribute_1("face_groove", si, valid))}
+    if with_xyh:
+        out["xyh"] = np3(si.shape.eval_attribute_3("vertex_xyh", si, valid))
+        out["e1"], out["e2"] = (np3(si.shape.eval_attribute_3(name, si, valid)) for name in ("face_e1", "face_e2"))
+    return out
 
 
 def _chord_hits(mscene, o: np.ndarray, d: np.ndarray, t_max: np.ndarray | None = None):
     """(face id in the GroovedMesh or -1, t) of rays against the chord mesh (shapes carrying ``face_id``)."""
-    ray = mi.Ray3f(_vec(o, mi.Point3f), _vec(d))
-    if t_max is not None:
-        ray.maxt = mi.Float(np.minimum(t_max, 3e38).astype(np.float32))
-    si = mscene.ray_intersect(ray)
-    valid = si.is_valid()
-    hit = np.asarray(valid, dtype=bool)
-    face = np.asarray(si.shape.eval_attribute_1("face_id", si, valid), dtype=np.float64)
-    return np.where(hit, np.rint(face).astype(np.int64), -1), np.where(hit, np.asarray(si.t, dtype=np.float64), np.inf)
+    def cast(o, d, *t_max):
+        ray = mi.Ray3f(vec(o, mi.Point3f), vec(d))
+        if t_max:
+            ray.maxt = floats(np.minimum(t_max[0], 3e38))
+        si = mscene.ray_intersect(ray)
+        valid = si.is_valid()
+        if SCALAR and not valid:  # no shape to read the attribute of (see _shade)
+            return {"face": np.full(1, -1), "t": np.full(1, np.inf)}
+        hit = to_numpy(valid, bool)
+        face = to_numpy(si.shape.eval_attribute_1("face_id", si, valid))
+        return {"face": np.where(hit, np.rint(face).astype(np.int64), -1), "t": np.where(hit, to_numpy(si.t), np.inf)}
+
+    out = each_ray(cast, o, d, *(() if t_max is None else (t_max,)))
+    return out["face"], out["t"]
 
 
 def trace_exact(mscene, exact, bsdfs, origins, directions, light: Light, height_scale: float) -> dict[str, np.ndarray]:
@@ -198,24 +212,33 @@ def trace_exact(mscene, exact, bsdfs, origins, directions, light: Light, height_
     lit = towards & ~blocked
     f = np.where(hit, seen["face"], 0)
     material = exact.mesh.material[f]
-    si = mi.SurfaceInteraction3f()
-    frame = mi.Frame3f(_vec(np.where(hit[:, None], nrm, np.array([0.0, 0.0, 1.0]))))
-    si.sh_frame = frame
-    si.n = frame.n
-    si.p = _vec(p, mi.Point3f)
-    si.wi = si.to_local(_vec(-d))
-    wo_local = si.to_local(_vec(wo))
-    value = np.zeros((n, 3))
-    for index, bsdf in enumerate(bsdfs):
-        active = lit & (material == index)
-        if active.any():
-            v = _np3(bsdf.eval(mi.BSDFContext(), si, wo_local, mi.Bool(active)))
-            value = np.where(active[:, None], v, value)
+    value = each_ray(lambda *rows: {"value": _bsdf_values(bsdfs, *rows)},
+                     np.where(hit[:, None], nrm, np.array([0.0, 0.0, 1.0])), p, d, np.array(wo), material, lit)["value"]
     radiance = np.where(lit[:, None], value * incident, 0.0)
     groove = np.where(hit, exact.mesh.groove[f], -1).astype(np.int32)
     return {"radiance": radiance, "hit": hit, "position": np.where(hit[:, None], p, np.nan),
             "normal": np.where(hit[:, None], nrm, 0.0), "lit": lit, "groove": groove,
             "t": np.where(hit, seen["t"], np.inf), "chord_only": seen["chord_only"]}
+
+
+def _bsdf_values(bsdfs, normal: np.ndarray, p: np.ndarray, d: np.ndarray, wo: np.ndarray, material: np.ndarray,
+                 lit: np.ndarray) -> np.ndarray:
+    """(N, 3) BSDF values of rays ``d`` seen at points ``p`` of shading normal ``normal``, lit
+    from ``wo``, by the BSDF of each ray's ``material`` (index into ``bsdfs``); 0 where not ``lit``."""
+    si = mi.SurfaceInteraction3f()
+    frame = mi.Frame3f(vec(normal))
+    si.sh_frame = frame
+    si.n = frame.n
+    si.p = vec(p, mi.Point3f)
+    si.wi = si.to_local(vec(-d))
+    wo_local = si.to_local(vec(wo))
+    value = np.zeros((len(normal), 3))
+    for index, bsdf in enumerate(bsdfs):
+        active = lit & (material == index)
+        if active.any():
+            v = np3(bsdf.eval(mi.BSDFContext(), si, wo_local, mask(active)))
+            value = np.where(active[:, None], v, value)
+    return value
 
 
 #: On a curved surface the reference's visibility is the true surface's (reference.exact): the

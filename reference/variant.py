@@ -14,6 +14,8 @@ import warnings
 
 import numpy as np
 
+from scenes.errors import GroovebenchError
+
 #: Where Debian/Ubuntu's ``libllvm19`` puts the library, most specific first.
 LLVM19_CANDIDATES = (
     "/usr/lib/x86_64-linux-gnu/libLLVM.so.19.1",
@@ -23,8 +25,14 @@ LLVM19_CANDIDATES = (
 )
 
 FORCE_ENV = "GROOVEBENCH_VARIANT"
+#: The variants the reference is written for (RGB colours), in the order they are tried.
+VARIANTS = ("cuda_ad_rgb", "llvm_ad_rgb", "scalar_rgb")
 
 _chosen: str | None = None
+
+
+class VariantError(GroovebenchError, RuntimeError):
+    """No Mitsuba variant works here, or the one ``GROOVEBENCH_VARIANT`` forces does not."""
 
 
 def find_llvm19() -> str | None:
@@ -72,13 +80,16 @@ def select_variant() -> str:
             llvm_note = "no LLVM 19 library found (looked at " + ", ".join(LLVM19_CANDIDATES) + ")"
     forced = os.environ.get(FORCE_ENV)
     if forced:
+        if forced not in VARIANTS:
+            raise VariantError(f"{FORCE_ENV}={forced}: the reference runs on {', '.join(VARIANTS)} only")
         why = _works(forced)
         if why is not None:
-            raise RuntimeError(f"{FORCE_ENV}={forced} does not work here: {why}")
+            raise VariantError(f"{FORCE_ENV}={forced} does not work here: {why} "
+                               f"(unset it to let Groovebench choose; scalar_rgb needs neither LLVM nor a GPU)")
         _chosen = forced
         return forced
     failures = []
-    for variant in ("cuda_ad_rgb", "llvm_ad_rgb"):
+    for variant in VARIANTS[:-1]:
         why = _works(variant)
         if why is None:
             _chosen = variant
@@ -86,9 +97,10 @@ def select_variant() -> str:
         failures.append(why)
     why = _works("scalar_rgb")
     if why is not None:
-        raise RuntimeError(f"no Mitsuba variant works: {'; '.join(failures + [why])}")
+        raise VariantError(f"no Mitsuba variant works: {'; '.join(failures + [why])}")
     warnings.warn(
-        "Mitsuba falls back to scalar_rgb (about 7x slower): "
+        "Mitsuba falls back to scalar_rgb, which traces the reference ray by ray (2-7x slower; "
+        "the same images to float32 rounding in center mode, other random samples in area mode). Why: "
         + "; ".join(([llvm_note] if llvm_note else []) + failures)
         + ". Fix: apt-get install libllvm19, or set DRJIT_LIBLLVM_PATH to libLLVM.so.19.1 "
         "(LLVM 14/15 crash Mitsuba's llvm variant, so they are not used).",
