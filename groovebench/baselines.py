@@ -26,13 +26,14 @@ import platform
 import shlex
 from pathlib import Path
 
-from reports._atomic import atomic_open
+from reports._atomic import atomic_open, inside
 from scenes.model import Scene
 from scenes.errors import GroovebenchError
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_DIR = ROOT / "baselines"
 FORMAT = 1
+PROVENANCE_SUFFIX = ".provenance"
 
 #: The figures a baseline keeps, in report order.
 FIGURES = ("rel_rmse", "psnr", "ssim", "flip", "facet_agreement", "groove_agreement",
@@ -73,8 +74,14 @@ def scene_keys(scene: Scene, modes=MODES) -> list[str]:
 
 
 def paths(baseline_dir, scene_name: str) -> tuple[Path, Path]:
-    folder = Path(baseline_dir)
-    return folder / f"{scene_name}.json", folder / f"{scene_name}.provenance.json"
+    """The entries and provenance files of a scene, inside ``baseline_dir`` (``OutputPathError``
+    for a name that would leave it; ``BaselineError`` for one whose entries file would be another
+    scene's provenance file)."""
+    if scene_name.endswith(PROVENANCE_SUFFIX):
+        raise BaselineError(f"scene name {scene_name!r}: ends in '{PROVENANCE_SUFFIX}', so its baseline would be "
+                            f"the provenance file of scene {scene_name[:-len(PROVENANCE_SUFFIX)]!r}")
+    return (inside(baseline_dir, f"{scene_name}.json"),
+            inside(baseline_dir, f"{scene_name}{PROVENANCE_SUFFIX}.json"))
 
 
 def _display(path: Path) -> str:
@@ -409,19 +416,26 @@ def render_records(scene: Scene, technique, out_dir: Path, progress=None) -> lis
     return records
 
 
-def update_from_scene_files(scene_files, baseline_dir=DEFAULT_DIR, command: str = "", progress=None) -> list[Path]:
-    """Render every baseline case of each scene file and write its baselines (the CLI's update).
-    Every file is read and validated first; a scene is written only once all its cases ran."""
+def check_scenes(scenes: list[Scene], baseline_dir) -> None:
+    """Refuse (``BaselineError``, ``OutputPathError``) scenes whose baselines cannot be written
+    side by side: two of one name (one baseline file), or a name that would leave ``baseline_dir``."""
+    first: dict[str, Scene] = {}
+    for scene in scenes:
+        if scene.name in first:
+            raise BaselineError(f"{scene.source}: name: scene name {scene.name!r} is also the name of "
+                                f"{first[scene.name].source} (each scene names its own baseline file)")
+        first[scene.name] = scene
+        paths(baseline_dir, scene.name)
+
+
+def update_from_scenes(scenes: list[Scene], baseline_dir=DEFAULT_DIR, command: str = "", progress=None) -> list[Path]:
+    """Render every baseline case of each scene (loaded and validated by the caller) and write
+    its baselines (the CLI's update); a scene is written only once all its cases ran."""
     import tempfile
 
     from realtime.groove_shader import GrooveShader
-    from scenes.loader import load_scene
 
-    scenes = [load_scene(path) for path in scene_files]
-    names = [s.name for s in scenes]
-    duplicates = sorted({n for n in names if names.count(n) > 1})
-    if duplicates:
-        raise ValueError(f"scene names given twice: {', '.join(duplicates)} (each names one baseline file)")
+    check_scenes(scenes, baseline_dir)
     technique = GrooveShader()
     written = []
     with tempfile.TemporaryDirectory(prefix="groovebench-baselines-") as tmp:

@@ -6,95 +6,220 @@
                       [--warmup N] [--no-reference]
     groovebench costs [--out DIR] [--size WxH] [--max-total N] [--csg-budget S | --no-csg]
     groovebench baselines update [SCENE.toml ...] [--baseline-dir DIR]
+    groovebench reproduce [--out DIR] [--only GLOB] [--size WxH] [--fps-size WxH] [--frames N]
+                          [--warmup N] [--gpu-table table1.json]
+    groovebench sweep SCENE.toml [--out DIR] [--view NAME] [--size WxH] [--scales S,S,...]
 
-Every scene file is read and validated before anything is rendered or written, so a bad file
-stops the run with its file, field and problem, exit status 2, and no output.
+Every command checks all its options and reads and validates all its scene files before it
+writes anything. Exit status: 0 every comparison passed (or nothing was judged); 1 a comparison
+missed its scene's bounds (compare, reproduce); 2 bad input: a scene file (``groovebench: FILE:
+FIELD: PROBLEM``) or an option (``groovebench: option --x: PROBLEM``), found before anything is
+written, so nothing is created or deleted; 3 an internal error (a defect): one line names the
+scene file and the step, and the traceback goes to ``groovebench-error.log`` in the output folder.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
+import os
+import re
 import shlex
 import sys
 import time
+import traceback
 from pathlib import Path
 
+from scenes.errors import GroovebenchError
+from scenes.limits import image_size_problem
 from scenes.loader import SceneError, load_scene
+from scenes.model import Camera, Light, Scene
+
+EXIT_PASSED, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
+#: Where an internal error's traceback goes, in the command's output folder.
+ERROR_LOG = "groovebench-error.log"
+
+#: --spp at most: 64 x 64 stratified samples. Mitsuba traces every sample of an image in one
+#: wavefront: 4096 at the catalogue's 160 x 120 is 79 million samples, several GB.
+MAX_SPP = 4096
+#: --k at most: the shader draws the frame k x k times (1,024 passes at 32).
+MAX_K = 32
+
+#: Kernel interfaces mounted as file systems: nothing of ours belongs there (/proc, /sys, /dev).
+SPECIAL_FILESYSTEMS = frozenset({
+    "proc", "sysfs", "devtmpfs", "devpts", "cgroup", "cgroup2", "debugfs", "tracefs", "securityfs",
+    "pstore", "bpf", "configfs", "fusectl", "mqueue", "hugetlbfs", "efivarfs", "binfmt_misc", "nsfs",
+    "autofs", "rpc_pipefs", "selinuxfs",
+})
+
+
+class OptionError(GroovebenchError, ValueError):
+    """A command-line option that cannot be used. ``str()`` reads ``option --x: PROBLEM``."""
+
+    def __init__(self, option: str, problem: str):
+        self.option, self.problem = option, problem
+        super().__init__(f"option {option}: {problem}")
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, with its errors worded as ours: ``groovebench: option --x: PROBLEM`` (exit 2)."""
+
+    def error(self, message: str):
+        self.print_usage(sys.stderr)
+        message = message.replace("argument -", "option -")
+        self.exit(EXIT_BAD_INPUT, f"groovebench: {message}\n")
+
+
+# --------------------------------------------------------------------------- option values
+# ASCII digits only, no spaces: int() and float() would take ' 32 ', '٣٢', '3_2', 'nan' and 'inf'.
+
+_INTEGER = re.compile(r"-?[0-9]{1,9}")
+_SIZE = re.compile(r"([0-9]{1,6})[xX]([0-9]{1,6})")
+_NUMBER = re.compile(r"([0-9]+\.?[0-9]*|\.[0-9]+)([eE][-+]?[0-9]{1,3})?")
 
 
 def _size(text: str) -> tuple[int, int]:
+    match = _SIZE.fullmatch(text)
+    if not match:
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT in digits such as 320x240, got {text!r}")
+    width, height = int(match[1]), int(match[2])
+    problem = image_size_problem(width, height)
+    if problem:
+        raise argparse.ArgumentTypeError(f"{text}: {problem}")
+    return width, height
+
+
+def _count(minimum: int, maximum: int | None = None):
+    def parse(text: str) -> int:
+        if not _INTEGER.fullmatch(text):
+            raise argparse.ArgumentTypeError(f"expected an integer in digits, got {text!r}")
+        value = int(text)
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"must be at least {minimum}, got {value}")
+        if maximum is not None and value > maximum:
+            raise argparse.ArgumentTypeError(f"must be at most {maximum}, got {value}")
+        return value
+    return parse
+
+
+def _positive(text: str) -> float:
+    """A finite number above 0, in plain decimal notation."""
+    if not _NUMBER.fullmatch(text):
+        raise argparse.ArgumentTypeError(f"expected a number such as 300 or 0.25, got {text!r}")
+    value = float(text)
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number above 0, got {text!r}")
+    return value
+
+
+def _scales(text: str) -> tuple[float, ...]:
     try:
-        w, h = (int(x) for x in text.lower().split("x"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT such as 320x240, got {text!r}") from None
-    if w < 1 or h < 1:
-        raise argparse.ArgumentTypeError(f"width and height must be positive, got {text!r}")
-    return w, h
+        scales = tuple(_positive(x) for x in text.split(","))
+    except argparse.ArgumentTypeError as exc:
+        raise argparse.ArgumentTypeError(f"expected comma-separated positive numbers, got {text!r} ({exc})") from None
+    if len(set(scales)) < 2:
+        raise argparse.ArgumentTypeError(f"expected at least two distinct positive scales (a slope needs two), got {text!r}")
+    return scales
+
+
+def _square(text: str) -> int:
+    value = _count(1, MAX_SPP)(text)
+    if round(value ** 0.5) ** 2 != value:
+        raise argparse.ArgumentTypeError(f"must be a square number (stratified samples), got {value}")
+    return value
+
+
+def _filesystem(path: str) -> tuple[str, str] | None:
+    """(type, mount point) of the file system that holds ``path`` (absolute, symlinks resolved),
+    from ``/proc/self/mountinfo``; None where that cannot be read."""
+    try:
+        with open("/proc/self/mountinfo", encoding="utf-8", errors="replace") as fp:
+            lines = fp.read().splitlines()
+    except OSError:
+        return None
+    found = None
+    for line in lines:
+        left, _, right = line.partition(" - ")
+        fields = left.split()
+        if len(fields) < 5 or not right:
+            continue
+        point = re.sub(r"\\([0-7]{3})", lambda m: chr(int(m[1], 8)), fields[4])  # \040 is a space
+        within = path == point or path.startswith(point.rstrip("/") + "/")
+        # a later mount over the same point hides the earlier one: '>=' keeps the last
+        if within and (found is None or len(point) >= len(found[1])):
+            found = (right.split()[0], point)
+    return found
+
+
+def _out_folder(text: str) -> Path:
+    """An output folder: an existing writable folder, or one that can be created (its nearest
+    existing parent is a writable folder), on an ordinary file system. Nothing is created here."""
+    if text == "":
+        raise argparse.ArgumentTypeError("is empty: name a folder, e.g. out/compare (it is created if missing)")
+    if "\0" in text:
+        raise argparse.ArgumentTypeError(f"{text!r} contains a NUL character")
+    path = Path(text)
+    try:
+        if path.is_symlink() and not path.exists():
+            raise argparse.ArgumentTypeError(f"{text} is a symbolic link to nothing")
+        if path.exists() and not path.is_dir():
+            raise argparse.ArgumentTypeError(f"{text} exists and is not a folder")
+        existing = path.absolute()
+        while not existing.exists():
+            existing = existing.parent
+        if not existing.is_dir():
+            raise argparse.ArgumentTypeError(f"cannot create {text}: {existing} is not a folder")
+        fs = _filesystem(os.path.realpath(existing))
+        if fs is not None and fs[0] in SPECIAL_FILESYSTEMS:
+            raise argparse.ArgumentTypeError(f"{text} is on the {fs[0]} file system mounted at {fs[1]}, "
+                                             "a kernel interface that holds no files: choose an ordinary folder")
+        if not os.access(existing, os.W_OK | os.X_OK):
+            what = f"{text} is not writable" if existing == path.absolute() else \
+                f"cannot create {text}: {existing} is not writable"
+            raise argparse.ArgumentTypeError(what)
+    except OSError as exc:  # a name too long, a loop of links, a folder we may not look into
+        raise argparse.ArgumentTypeError(f"{text}: {exc.strerror or exc}") from None
+    return path
 
 
 def _command(argv) -> str:
     return "groovebench " + " ".join(shlex.quote(a) for a in argv)
 
 
-def _count(minimum: int):
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-        if value < minimum:
-            raise argparse.ArgumentTypeError(f"must be at least {minimum}, got {value}")
-        return value
-    return parse
-
-
-def _scales(text: str) -> tuple[float, ...]:
-    try:
-        scales = tuple(float(x) for x in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
-    if not all(s > 0 for s in scales) or len(set(scales)) < 2:
-        raise argparse.ArgumentTypeError(f"expected at least two distinct positive scales (a slope needs two), got {text!r}")
-    return scales
-
-
-def _square(text: str) -> int:
-    value = _count(1)(text)
-    if round(value ** 0.5) ** 2 != value:
-        raise argparse.ArgumentTypeError(f"must be a square number (stratified samples), got {value}")
-    return value
-
-
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="groovebench", description=__doc__.split("\n\n")[0])
+    parser = _Parser(prog="groovebench", description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
     compare = sub.add_parser("compare", help="render scenes on both sides, compare, write a report")
     compare.add_argument("scenes", nargs="+", type=Path, metavar="SCENE.toml")
     compare.add_argument("--mode", choices=("center", "area"), default="center")
     compare.add_argument("--size", type=_size, default=None, metavar="WxH", help="override the scenes' resolution")
-    compare.add_argument("--out", type=Path, default=Path("out/compare"), metavar="DIR")
-    compare.add_argument("--spp", type=_square, default=64, help="reference samples per pixel in area mode (a square)")
-    compare.add_argument("--k", type=_count(1), default=4, help="real-time k x k samples per pixel in area mode")
+    compare.add_argument("--out", type=_out_folder, default="out/compare", metavar="DIR")
+    compare.add_argument("--spp", type=_square, default=None,
+                         help=f"reference samples per pixel in area mode (a square, at most {MAX_SPP}; default 64)")
+    compare.add_argument("--k", type=_count(1, MAX_K), default=None,
+                         help="real-time k x k samples per pixel in area mode (default 4)")
     compare.add_argument("--frames", type=_count(1), default=30, help="timed frames per view (after 5 warm-up frames)")
     bench = sub.add_parser("bench", help="frame times (groove vs plain shader), reference and CSG times")
     bench.add_argument("scenes", nargs="+", type=Path, metavar="SCENE.toml")
     bench.add_argument("--size", type=_size, default=(1920, 1080), metavar="WxH")
-    bench.add_argument("--out", type=Path, default=Path("out/bench"), metavar="DIR")
-    bench.add_argument("--spp", type=_square, default=16, help="reference samples per pixel for the area-mode time")
+    bench.add_argument("--out", type=_out_folder, default="out/bench", metavar="DIR")
+    bench.add_argument("--spp", type=_square, default=None,
+                       help="reference samples per pixel for the area-mode time (a square; default 16)")
     bench.add_argument("--frames", type=_count(1), default=100, help="timed frames (median reported)")
     bench.add_argument("--warmup", type=_count(0), default=10, help="untimed frames first")
     bench.add_argument("--no-reference", action="store_true", help="time only the real-time side")
     costs = sub.add_parser("costs", help="cost curves: frame time, memory and CSG time against groove counts")
-    costs.add_argument("--out", type=Path, default=Path("out/costs"), metavar="DIR")
+    costs.add_argument("--out", type=_out_folder, default="out/costs", metavar="DIR")
     costs.add_argument("--size", type=_size, default=(512, 512), metavar="WxH")
     costs.add_argument("--frames", type=_count(1), default=30)
     costs.add_argument("--warmup", type=_count(0), default=5)
     costs.add_argument("--max-total", type=_count(10), default=10000, help="largest random scene (10, 100, ... up to this)")
-    costs.add_argument("--csg-budget", type=float, default=300.0, metavar="S",
-                       help="stop building CSG meshes once one takes over a tenth of this")
-    costs.add_argument("--no-csg", action="store_true", help="time only the real-time side")
+    csg = costs.add_mutually_exclusive_group()
+    csg.add_argument("--csg-budget", type=_positive, default=None, metavar="S",
+                     help="stop building CSG meshes once one takes over a tenth of this many seconds (default 300)")
+    csg.add_argument("--no-csg", action="store_true", help="time only the real-time side")
     reproduce = sub.add_parser("reproduce", help="the paper's Figures 8-11 and Table 1: montages, table1.md/json")
-    reproduce.add_argument("--out", type=Path, default=Path("out/paper"), metavar="DIR")
+    reproduce.add_argument("--out", type=_out_folder, default="out/paper", metavar="DIR")
     reproduce.add_argument("--only", default=None, metavar="GLOB", help="scenes of scenes/paper whose name matches, e.g. 'fig09*'")
     reproduce.add_argument("--size", type=_size, default=None, metavar="WxH", help="override the scenes' image size")
     reproduce.add_argument("--fps-size", type=_size, default=(1920, 1080), metavar="WxH", help="where frames are timed")
@@ -105,7 +230,7 @@ def build_parser() -> argparse.ArgumentParser:
                            help="a table1.json measured on a GPU: its FPS fill the GPU column")
     sweep = sub.add_parser("sweep", help="the method's error on a curved surface against groove depth / radius, plotted")
     sweep.add_argument("scene", type=Path, metavar="SCENE.toml")
-    sweep.add_argument("--out", type=Path, default=Path("out/sweep"), metavar="DIR")
+    sweep.add_argument("--out", type=_out_folder, default="out/sweep", metavar="DIR")
     sweep.add_argument("--view", default=None, help="the scene's view to sweep (default: its first)")
     sweep.add_argument("--size", type=_size, default=None, metavar="WxH", help="override the view's image size")
     sweep.add_argument("--scales", type=_scales, default=(1.0, 0.5, 0.25, 0.125),
@@ -115,120 +240,195 @@ def build_parser() -> argparse.ArgumentParser:
     update = base_sub.add_parser("update", help="render every view x light of the scenes and write their baselines")
     update.add_argument("scenes", nargs="*", type=Path, metavar="SCENE.toml",
                         help="default: every scene of scenes/catalogue")
-    update.add_argument("--baseline-dir", type=Path, default=None, metavar="DIR", help="default: baselines/ of the repository")
+    update.add_argument("--baseline-dir", type=_out_folder, default=None, metavar="DIR",
+                        help="default: baselines/ of the repository")
     return parser
 
 
+# --------------------------------------------------------------------------- the run
+
 def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
-    argv = argv if argv is not None else sys.argv[1:]
+    out = _output_folder(args)
+    try:
+        run = CHECKS[args.command](args, _command(argv))
+    except GroovebenchError as exc:
+        print(f"groovebench: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except Exception as exc:  # a defect in the checks themselves
+        return _internal_error(exc, out, argv, args.command)
+    try:
+        # Checked: from here on the run writes. A log of an earlier run's crash would mislead.
+        (out / ERROR_LOG).unlink(missing_ok=True)
+        return run()
+    except GroovebenchError as exc:  # e.g. a CSG that cannot be built, found while rendering
+        print(f"groovebench: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except Exception as exc:
+        return _internal_error(exc, out, argv, args.command)
+
+
+def _output_folder(args) -> Path:
     if args.command == "baselines":
-        return _baselines(args, argv)
-    if args.command == "costs":
-        from groovebench.costs import TOTALS, run_costs
+        from groovebench.baselines import DEFAULT_DIR
 
-        totals = tuple(n for n in TOTALS if n <= args.max_total)
-        page = run_costs(args.out, args.frames, args.warmup, args.size, None if args.no_csg else args.csg_budget,
-                         totals, command=_command(argv))
-        print(f"cost curves: {page}")
-        return 0
-    if args.command == "reproduce":
-        return _reproduce(args, argv)
-    if args.command == "sweep":
-        from groovebench.sweep import run_sweep
+        return args.baseline_dir or DEFAULT_DIR
+    return args.out
 
+
+def _load_scenes(paths) -> list[Scene]:
+    """Every scene file read and validated, and no two of one name (the name is the folder of a
+    scene's images and the file of its baselines)."""
+    scenes = [load_scene(path) for path in paths]
+    first: dict[str, Scene] = {}
+    for scene in scenes:
+        if scene.name in first:
+            other = first[scene.name].source
+            why = "the same file given twice" if Path(other).resolve() == Path(scene.source).resolve() else \
+                "their outputs would overwrite each other"
+            raise SceneError(scene.source, "name", f"{scene.name!r} is also the name of {other} ({why})")
+        first[scene.name] = scene
+    return scenes
+
+
+def _check_compare(args, command: str):
+    from groovebench.compare import Settings, case_folder
+    from realtime.groove_shader import GrooveShader
+    from reports._atomic import OutputPathError, inside
+
+    if args.mode == "center":
+        for option, value in (("--spp", args.spp), ("--k", args.k)):
+            if value is not None:
+                raise OptionError(option, "applies to --mode area only (center mode traces one ray through each "
+                                          "pixel centre on both sides)")
+    settings = Settings(mode=args.mode, size=args.size, spp=args.spp or 64, k=args.k or 4, timing_frames=args.frames)
+    scenes = _load_scenes(args.scenes)
+    for scene in scenes:
         try:
-            scene = load_scene(args.scene)
-            run_sweep(scene, args.out, args.scales, args.view, args.size, _command(argv),
-                      progress=lambda line: print(line, file=sys.stderr, flush=True))
-        except (SceneError, KeyError, ValueError) as exc:
-            print(f"groovebench: error: {exc}", file=sys.stderr)
-            return 2
-        print((args.out / "sweep.md").read_text())
-        return 0
-    try:
-        scenes = [load_scene(path) for path in args.scenes]
-    except SceneError as exc:
-        print(f"groovebench: error: {exc}", file=sys.stderr)
-        return 2
-    if args.command == "bench":
-        from groovebench.bench import run_bench
-        from realtime.packing import PackingError
+            inside(args.out, scene.name)
+        except OutputPathError as exc:
+            raise SceneError(scene.source, "name", str(exc)) from None
+        folders = {}
+        for view in scene.views:
+            for light in scene.lights:
+                try:
+                    folder = case_folder(args.out, scene, view, light, settings)
+                except OutputPathError as exc:
+                    raise SceneError(scene.source, "views/lights", f"view {view.name!r} under light {light.name!r}: "
+                                                                   f"{exc}") from None
+                if folder in folders:
+                    raise SceneError(scene.source, "views", f"view {view.name!r} under light {light.name!r} and "
+                                     f"{folders[folder]} would write to one folder, {folder}: rename one")
+                folders[folder] = f"view {view.name!r} under light {light.name!r}"
+    technique = GrooveShader()
+    prepared = [technique.prepare(scene) for scene in scenes]  # packing limits are input errors too
+    return lambda: _compare(args, scenes, prepared, settings, command)
 
-        try:
-            page = run_bench(scenes, args.size, args.spp, args.frames, args.warmup, args.out,
-                             _command(argv), not args.no_reference)
-        except PackingError as exc:
-            print(f"groovebench: error: {exc}", file=sys.stderr)
-            return 2
+
+def _check_bench(args, command: str):
+    from groovebench.bench import run_bench
+
+    if args.no_reference and args.spp is not None:
+        raise OptionError("--spp", "sets the reference's samples, which --no-reference does not render")
+    scenes = _load_scenes(args.scenes)
+
+    def run() -> int:
+        page = run_bench(scenes, args.size, args.spp or 16, args.frames, args.warmup, args.out, command,
+                         not args.no_reference)
         print(page.read_text())
-        return 0
-    return _compare(args, scenes, argv)
+        return EXIT_PASSED
+    return run
 
 
-def _reproduce(args, argv) -> int:
-    from groovebench.reproduce import ReproduceError, run_reproduce
-    from realtime.packing import PackingError
-    from reference.csg import CsgError
+def _check_costs(args, command: str):
+    from groovebench.costs import TOTALS, run_costs
 
-    try:
+    totals = tuple(n for n in TOTALS if n <= args.max_total)
+    budget = None if args.no_csg else (args.csg_budget or 300.0)
+
+    def run() -> int:
+        page = run_costs(args.out, args.frames, args.warmup, args.size, budget, totals, command=command)
+        print(f"cost curves: {page}")
+        return EXIT_PASSED
+    return run
+
+
+def _check_reproduce(args, command: str):
+    from groovebench.reproduce import _read_gpu_table, paper_scene_files, run_reproduce
+
+    _load_scenes(paper_scene_files(args.only))
+    if args.gpu_table is not None:
+        _read_gpu_table(args.gpu_table)
+
+    def run() -> int:
         result = run_reproduce(args.out, args.only, args.size, args.fps_size, args.frames, args.warmup,
-                               args.gpu_table, _command(argv),
-                               progress=lambda line: print(line, file=sys.stderr, flush=True))
-    except (SceneError, PackingError, ReproduceError, CsgError) as exc:
-        print(f"groovebench: error: {exc}", file=sys.stderr)
-        return 2
-    print((args.out / "table1.md").read_text())
-    return 0 if all(r["passed"] for r in result["records"]) else 1
+                               args.gpu_table, command, progress=_progress)
+        print((args.out / "table1.md").read_text())
+        return EXIT_PASSED if all(r["passed"] for r in result["records"]) else EXIT_FAILED
+    return run
 
 
-def _baselines(args, argv) -> int:
+def _check_sweep(args, command: str):
+    from groovebench.sweep import run_sweep
+
+    scene = load_scene(args.scene)
+    if not hasattr(scene.surface, "radius"):
+        raise SceneError(scene.source, "surface.type", f"a sweep of depth / radius needs a sphere or a cylinder, "
+                                                       f"got {scene.surface.kind!r}")
+    if args.view is not None and args.view not in [v.name for v in scene.views]:
+        raise OptionError("--view", f"scene {scene.name!r} ({scene.source}) has no view {args.view!r} "
+                                    f"(its views: {', '.join(v.name for v in scene.views)})")
+
+    def run() -> int:
+        run_sweep(scene, args.out, args.scales, args.view, args.size, command, progress=_progress)
+        print((args.out / "sweep.md").read_text())
+        return EXIT_PASSED
+    return run
+
+
+def _check_baselines(args, command: str):
     from groovebench import baselines
-    from realtime.packing import PackingError
 
     files = args.scenes or sorted((baselines.ROOT / "scenes" / "catalogue").glob("*.toml"))
-    folder = args.baseline_dir or baselines.DEFAULT_DIR
+    folder = _output_folder(args)
+    scenes = _load_scenes(files)
+    baselines.check_scenes(scenes, folder)
     start = time.perf_counter()
 
     def progress(record):
         print(f"{record['scene']} {baselines.entry_key(record)}: rel_rmse {record['rel_rmse']:.3g} "
               f"overhead {record['overhead_ratio']:.3g}x ({time.perf_counter() - start:.0f} s)", file=sys.stderr, flush=True)
 
-    try:
-        written = baselines.update_from_scene_files(files, folder, _command(argv),
-                                                    progress)
-    except (SceneError, PackingError, ValueError) as exc:
-        print(f"groovebench: error: {exc}", file=sys.stderr)
-        return 2
-    for path in written:
-        print(f"wrote {path} and {path.with_suffix('.provenance.json').name}")
-    return 0
+    def run() -> int:
+        for path in baselines.update_from_scenes(scenes, folder, command, progress):
+            print(f"wrote {path} and {path.with_suffix('.provenance.json').name}")
+        return EXIT_PASSED
+    return run
 
 
-def _compare(args, scenes, argv) -> int:
-    from groovebench.compare import Settings, check_record, compare_view
-    from realtime.groove_shader import GrooveShader
-    from realtime.packing import PackingError
+CHECKS = {"compare": _check_compare, "bench": _check_bench, "costs": _check_costs,
+          "reproduce": _check_reproduce, "sweep": _check_sweep, "baselines": _check_baselines}
+"""Per command: ``check(args, command)`` validates every option and scene file, writing nothing,
+and returns ``run()``, which does the work and returns the exit status."""
+
+
+def _progress(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
+
+
+def _compare(args, scenes, prepared, settings, command: str) -> int:
+    from groovebench.compare import check_record, compare_view
     from reports.html import write_html_report
     from reports.results import write_json
     from reports.table import format_table
 
-    settings = Settings(mode=args.mode, size=args.size, spp=args.spp, k=args.k, timing_frames=args.frames)
-    technique = GrooveShader()
-    try:
-        prepared = [technique.prepare(scene) for scene in scenes]
-    except PackingError as exc:
-        print(f"groovebench: error: {exc}", file=sys.stderr)
-        return 2
     total = sum(len(s.views) * len(s.lights) for s in scenes)
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
-    command = _command(argv)
-    # An earlier report in this folder would point at images this run overwrites: it goes first,
-    # and the report is rewritten (atomically) after every comparison, so an interrupted run
-    # leaves a consistent report of what it finished.
-    for stale in (out / "results.json", out / "index.html"):
-        stale.unlink(missing_ok=True)
+    # The report is rewritten (each file atomically) after every comparison, so an interrupted
+    # run leaves a consistent report of what it finished, and an earlier run's report stays
+    # whole until this run's first comparison replaces it.
     records, done, start = [], 0, time.perf_counter()
     for scene, ready in zip(scenes, prepared):
         for view in scene.views:
@@ -250,7 +450,81 @@ def _compare(args, scenes, argv) -> int:
     page = out / "index.html"
     print(format_table(records))
     print(f"{len(records)} comparisons in {time.perf_counter() - start:.0f} s; report: {page}; records: {out / 'results.json'}")
-    return 0 if all(r["passed"] for r in records) else 1
+    return EXIT_PASSED if all(r["passed"] for r in records) else EXIT_FAILED
+
+
+# --------------------------------------------------------------------------- internal errors
+
+#: The step an internal error happened in, by the module (name prefix) and function of the
+#: outermost frame below the pipeline (groovebench/) that matches; function None: any.
+STEPS = (
+    ("realtime.gl", None, "starting OpenGL"),
+    ("realtime.packing", None, "packing the grooves into textures"),
+    ("realtime.", "frame_times", "timing frames"),
+    ("realtime.", "prepare", "preparing the real-time shader"),
+    ("realtime.", "__init__", "preparing the real-time shader"),
+    ("realtime.", None, "rendering the real-time image"),
+    ("reference.csg", None, "building the reference's CSG mesh"),
+    ("reference.", None, "rendering the reference"),
+    ("metrics.", None, "measuring the images"),
+    ("reports.", None, "writing the outputs"),
+    ("scenes.loader", None, "reading the scene file"),
+    ("scenes.", None, "evaluating the scene's geometry"),
+)
+_PROJECT = ("groovebench", "realtime", "reference", "metrics", "reports", "scenes")
+
+
+def where(tb, command: str) -> str:
+    """Where a traceback went wrong, in words: the step (``STEPS``; else 'running COMMAND'), the
+    scene, view and light being worked on (the innermost ``scene``, ``view`` and ``light``
+    variables of the project's frames), the scene file (the scene's, or the one the loader was
+    reading), and the innermost line of the project."""
+    step = scene = view = light = last = reading = None
+    for frame, line in traceback.walk_tb(tb):
+        module = frame.f_globals.get("__name__", "")
+        if module.split(".")[0] not in _PROJECT:
+            continue
+        name, local = frame.f_code.co_name, frame.f_locals
+        last = (frame.f_code.co_filename, line, name)
+        if step is None:
+            step = next((text for prefix, function, text in STEPS
+                         if module.startswith(prefix) and function in (None, name)), None)
+        scene = local["scene"] if isinstance(local.get("scene"), Scene) else scene
+        view = local["view"] if isinstance(local.get("view"), Camera) else view
+        light = local["light"] if isinstance(local.get("light"), Light) else light
+        if module == "scenes.loader" and isinstance(local.get("source"), str):
+            reading = local["source"]
+    text = f"while {step or 'running ' + command}"
+    if scene is not None:
+        case = "/".join(x.name for x in (view, light) if x is not None)
+        text += f" of {scene.name}{' ' + case if case else ''} ({scene.source or 'a generated scene'})"
+    elif reading is not None:
+        text += f" {reading}"
+    if last is not None:
+        filename = last[0]
+        root = str(Path(__file__).resolve().parent.parent) + os.sep
+        text += f", at {filename[len(root):] if filename.startswith(root) else filename}:{last[1]} in {last[2]}"
+    return text
+
+
+def _internal_error(exc: BaseException, out: Path, argv, command: str) -> int:
+    """One line on stderr, the traceback in ``out/ERROR_LOG`` (on stderr if that cannot be written)."""
+    from reports._atomic import atomic_open
+
+    trace = "".join(traceback.format_exception(exc))
+    log = out / ERROR_LOG
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        with atomic_open(log) as fp:
+            fp.write(f"{_command(argv)}\n{time.strftime('%Y-%m-%d %H:%M:%S %z')}\n\n{trace}")
+        told = f"traceback in {log}"
+    except OSError as log_exc:
+        print(trace, file=sys.stderr, end="")
+        told = f"traceback above (could not write {log}: {log_exc})"
+    message = (str(exc).strip().splitlines() or [""])[0]
+    print(f"groovebench: internal error {where(exc.__traceback__, command)}: {type(exc).__name__}"
+          f"{': ' + message if message else ''}; {told}", file=sys.stderr)
+    return EXIT_INTERNAL
 
 
 if __name__ == "__main__":

@@ -20,6 +20,7 @@ from groovebench.refcache import cached_reference, scene_content_hash
 from metrics.maps import MISMATCH_COLOURS, diff_x16, error_map_rgb, magma_rgb, mismatch_classes_rgb, preview_srgb
 from realtime.technique import PreparedScene
 from reports.exr import write_exr
+from reports._atomic import inside
 from reports.images import write_png
 from scenes.camera import base_angles, base_points, interior_mask
 from scenes.frames import Frame
@@ -194,9 +195,9 @@ def _compare_view(scene, prepared, view, light, settings, out_dir, reference) ->
         "failures": [],
     }
 
-    sampling = "" if settings.mode == "center" else f"-n{settings.spp}-k{settings.k}"
-    folder = Path(scene.name) / f"{view.name}-{light.name}-{settings.mode}{sampling}"
-    (out_dir / folder).mkdir(parents=True, exist_ok=True)
+    target = case_folder(out_dir, scene, view, light, settings)
+    target.mkdir(parents=True, exist_ok=True)
+    folder = target.relative_to(out_dir)
     images = {
         "realtime_exr": _write_frame_exr(out_dir / folder / "realtime.exr", realtime),
         "reference_exr": _write_frame_exr(out_dir / folder / "reference.exr", reference),
@@ -225,6 +226,14 @@ def _compare_view(scene, prepared, view, light, settings, out_dir, reference) ->
         record["mismatch_legend"] = {kind: "#%02x%02x%02x" % MISMATCH_COLOURS[kind] for kind in agreements}
     record["images"] = {k: str(v) for k, v in images.items()}
     return record
+
+
+def case_folder(out_dir: Path, scene: Scene, view: Camera, light: Light, settings: Settings) -> Path:
+    """Where a comparison's images go: ``out_dir/SCENE/VIEW-LIGHT-MODE`` (plus the sampling in
+    area mode). ``OutputPathError`` (``reports._atomic.inside``) when a name is not one plain
+    folder name or the folder would lie outside ``out_dir``."""
+    sampling = "" if settings.mode == "center" else f"-n{settings.spp}-k{settings.k}"
+    return inside(out_dir, scene.name, f"{view.name}-{light.name}-{settings.mode}{sampling}")
 
 
 def silhouette_numbers(scene: Scene, base_hit: np.ndarray, view_deg: np.ndarray, realtime: Frame,
