@@ -14,8 +14,10 @@ Every command checks all its options and reads and validates all its scene files
 writes anything. Exit status: 0 every comparison passed (or nothing was judged); 1 a comparison
 missed its scene's bounds (compare, reproduce); 2 bad input: a scene file (``groovebench: FILE:
 FIELD: PROBLEM``) or an option (``groovebench: option --x: PROBLEM``), found before anything is
-written, so nothing is created or deleted; 3 an internal error (a defect): one line names the
-scene file and the step, and the traceback goes to ``groovebench-error.log`` in the output folder.
+written, so nothing is created or deleted (a project error found later, such as a CSG that cannot
+be built, exits 2 too, after what finished before it was written); 3 an internal error (a
+defect): one line names the scene file and the step, and the traceback goes to
+``groovebench-error.log`` in the output folder.
 """
 
 from __future__ import annotations

@@ -26,7 +26,7 @@ _GEOMETRY_CACHE: dict[str, tuple[GroovedMesh, list]] = {}
 #: In ``scalar_rgb`` (the fallback where neither LLVM 19 nor a GPU is found) Mitsuba's types hold
 #: one value: ``mi.Float`` is a Python float and a ray cast takes one ray. The batch functions of
 #: ``reference.render`` and ``reference.exact`` then run ray by ray (``each_ray``): the same code,
-#: the same float32 arithmetic, far slower (docs/geometry.md, "Mitsuba variants").
+#: the same float32 arithmetic, up to ~15x slower (README, set-up).
 SCALAR = mi.variant().startswith("scalar")
 
 

@@ -99,7 +99,7 @@ def select_variant() -> str:
     if why is not None:
         raise VariantError(f"no Mitsuba variant works: {'; '.join(failures + [why])}")
     warnings.warn(
-        "Mitsuba falls back to scalar_rgb, which traces the reference ray by ray (2-7x slower; "
+        "Mitsuba falls back to scalar_rgb, which traces the reference ray by ray (up to ~15x slower; "
         "the same images to float32 rounding in center mode, other random samples in area mode). Why: "
         + "; ".join(([llvm_note] if llvm_note else []) + failures)
         + ". Fix: apt-get install libllvm19, or set DRJIT_LIBLLVM_PATH to libLLVM.so.19.1 "
