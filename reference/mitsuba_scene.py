@@ -127,8 +127,10 @@ def shapes_from_mesh(scene: Scene, mesh: GroovedMesh) -> list:
     shapes = []
     curved = not scene.surface.piecewise_affine  # neither a plane nor a mesh of one normal per triangle
     for index, name in enumerate(mesh.material_names):
-        bsdf = mi.load_dict(bsdf_dict(scene.materials[name]))
         mine = mesh.material == index
+        if not mine.any():
+            continue  # a material no face kept (its grooves miss the surface): Mitsuba cannot trace an empty mesh
+        bsdf = mi.load_dict(bsdf_dict(scene.materials[name]))
         if curved:
             vertex_of, faces, normals = shading_mesh(scene.surface, mesh.vertices, mesh.groove_vertices,
                                                      mesh.faces[mine])
