@@ -17,7 +17,7 @@ import pytest
 
 from scenes.camera import base_points, camera_frame, pixel_rays
 from scenes.geometry import element_footprint, footprint_corners, groove_elements, height_field
-from scenes.loader import SceneError, load_scene
+from scenes.loader import SceneError, load_scene, scene_from_dict
 from scenes.model import Camera, Plane, classify_faces
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -571,3 +571,249 @@ def test_views_and_lights_are_found_by_name():
     assert scene.view("grazing") is scene.views[1] and scene.light("low_sun") is scene.lights[1]
     with pytest.raises(KeyError, match="no view 'top' \\(views: oblique, grazing\\)"):
         scene.view("top")
+
+
+# ---------------------------------------------------------------------------------------------
+# Hostile input (issue 11): every case below crashed the loader, hung it, or was accepted and
+# then crashed a renderer or exhausted memory. Each must now be a SceneError naming the field.
+
+def _ring(n: int) -> str:
+    pts = ", ".join(f"[{0.5 + 0.4 * math.cos(2 * math.pi * k / n)!r}, {0.5 + 0.4 * math.sin(2 * math.pi * k / n)!r}]"
+                    for k in range(n))
+    return f"path = [{pts}]\nclosed = true"
+
+
+HOSTILE_CASES = [
+    pytest.param('type = "plane"', 'type = ["plane"]', "surface.type", "unknown surface type ['plane']",
+                 id="surface-type-array"),
+    pytest.param('type = "plane"', 'type = {a = 1}', "surface.type", "unknown surface type {'a': 1}",
+                 id="surface-type-table"),
+    pytest.param("fov_deg = 30", "fov_deg = 1" + "0" * 400, "views[0].fov_deg",
+                 "must be finite, got an integer of 401 digits", id="integer-beyond-float"),
+    pytest.param("fov_deg = 30", "fov_deg = 1" + "0" * 4300, "<file>", "Exceeds the limit (4300 digits)",
+                 id="integer-of-4301-digits"),
+    pytest.param("resolution = [32, 32]", "resolution = [1000000, 1000000]", "grid.resolution[0]",
+                 "must be at most 4,096 (MAX_GRID_SIDE)", id="grid-1e6"),
+    pytest.param("resolution = [32, 32]", "resolution = [2048, 2048]", "grid.resolution",
+                 "2048 x 2048 = 4,194,304 cells (MAX_GRID_CELLS = 1,048,576)", id="grid-cells"),
+    pytest.param("height_scale = 1.0", "height_scale = 1.0\ntiles = [100000, 100000]", "surface.tiles[0]",
+                 "must be at most 1,024 (MAX_TILES)", id="tiles-1e5"),
+    pytest.param("height_scale = 1.0", "height_scale = 1.0\ntiles = [64, 64]", "surface.tiles",
+                 "64 x 64 = 4,096 tiles (MAX_TILES = 1,024)", id="tiles-product"),
+    pytest.param("resolution = [160, 120]", "resolution = [100000, 100000]", "render.resolution",
+                 "width 100000 is above MAX_IMAGE_SIDE = 8192 pixels", id="render-1e5"),
+    pytest.param("resolution = [160, 120]", "resolution = [1, 1]", "render.resolution",
+                 "width 1 is below MIN_IMAGE_SIDE = 8 pixels", id="render-1x1"),
+    pytest.param("resolution = [160, 120]", "resolution = [8000, 8000]", "render.resolution",
+                 "8000 x 8000 = 64,000,000 pixels is above MAX_IMAGE_PIXELS = 8,294,400", id="render-pixels"),
+    pytest.param(V_POINTS, "points = [[-0.004, 0.0], [0.0, 1e6], [0.004, 0.0]]", "profiles.v.points[1][1]",
+                 "must lie in [-0.25, 0.25] (MAX_RELIEF), got 1e+06", id="profile-height-1e6"),
+    pytest.param(V_POINTS, "points = [[-0.004, 0.0], [0.0, -0.06], [0.004, 0.0]]", "grooves[0].profile",
+                 "profile 'v' digs 0.06 deep, through the slab (surface.thickness = 0.05 groove units)",
+                 id="dig-through-slab"),
+    pytest.param(V_PATH, "path = [[-0.1, 0.5], [1e18, 0.5]]", "grooves[0].path[1][0]",
+                 "must lie in [-1, 2] (MAX_UV_OVERHANG), got 1e+18", id="path-1e18"),
+    pytest.param(V_PATH, "path = [[-1e308, 0.5], [1e308, 0.5]]", "grooves[0].path[0][0]",
+                 "must lie in [-1, 2] (MAX_UV_OVERHANG), got -1e+308", id="path-1e308"),
+    pytest.param(V_PATH, "path = [[1.5, 0.5], [1.9, 0.5]]", "grooves[0].path",
+                 "the groove lies entirely outside the surface (u from 1.5 to 1.9", id="groove-outside-plane"),
+    pytest.param(V_PATH, _ring(8000), "grooves[0].path", "has 8,000 points (MAX_PATH_POINTS = 2,048)",
+                 id="path-8000-points"),
+    pytest.param("intensity = [0.4, 0.38, 0.35]", "intensity = [1e300, 0.38, 0.35]", "lights[0].intensity[0]",
+                 "must lie in [0, 1e+06] (MAX_LIGHT), got 1e+300", id="light-1e300"),
+    pytest.param("position = [0.05, -0.12, 0.18]", "position = [1e30, -0.12, 0.18]", "views[0].position[0]",
+                 "must lie in [-10000, 10000] (MAX_WORLD_COORD), got 1e+30", id="camera-1e30"),
+    pytest.param("size = [1.0, 1.0]", "size = [1e-300, 1.0]", "surface.size[0]",
+                 "must lie in [0.0001, 10000] m (MIN_WORLD_LENGTH, MAX_WORLD_COORD), got 1e-300", id="plane-1e-300"),
+    pytest.param("direction = [0.3, 0.8, -0.5]", "direction = [1e-300, 0.0, 0.0]", "lights[1].direction",
+                 "is shorter than MIN_DIRECTION_NORM", id="light-direction-tiny"),
+    pytest.param('name = "oblique"', 'name = "a\\u0000b"', "views[0].name", "is not a safe name",
+                 id="view-name-nul"),
+    pytest.param('name = "key"', 'name = "../key"', "lights[0].name", "is not a safe name", id="light-name-slash"),
+    pytest.param('name = "v_groove"', 'name = "' + "x" * 300 + '"', "name",
+                 "is 300 characters long (MAX_NAME_CHARS = 64)", id="scene-name-300"),
+    pytest.param("[materials.groove]", '[materials."a/b"]', "materials.a/b", "is not a safe name",
+                 id="material-name-slash"),
+    pytest.param("[profiles.v]", '[profiles."..v"]', "profiles...v", "is not a safe name", id="profile-name-dots"),
+]
+
+
+@pytest.mark.parametrize("old, new, field, problem", HOSTILE_CASES)
+def test_hostile_scene_is_a_scene_error_naming_the_field(tmp_path, old, new, field, problem):
+    with pytest.raises(SceneError) as info:
+        load_scene(write(tmp_path, edited(old, new)))
+    assert info.value.field == field
+    assert problem in info.value.problem
+    assert len(str(info.value)) < 400  # a message is a line, whatever the file holds
+
+
+def test_non_utf8_file_is_a_scene_error(tmp_path):
+    path = tmp_path / "latin1.toml"
+    path.write_bytes(V_GROOVE_TEXT.replace("One V groove", "Une rainure \xe0 V").encode("latin-1"))
+    with pytest.raises(SceneError) as info:
+        load_scene(path)
+    assert (info.value.field, info.value.problem) == ("<file>", "not UTF-8 text (byte 45 is 0xe0)")
+
+
+def test_arrays_nested_1000_deep_are_a_scene_error(tmp_path):
+    text = V_GROOVE_TEXT.replace("[surface]", "x = " + "[" * 1000 + "]" * 1000 + "\n\n[surface]", 1)
+    with pytest.raises(SceneError) as info:
+        load_scene(write(tmp_path, text))
+    assert info.value.field == "<file>" and "nest too deep (MAX_NESTING = 32)" in info.value.problem
+
+
+def test_nesting_is_counted_without_recursion():
+    data = deep = []
+    for _ in range(100_000):  # far past Python's recursion limit
+        deep.append([])
+        deep = deep[0]
+    with pytest.raises(SceneError, match="nest too deep"):
+        scene_from_dict({"materials": data})
+
+
+@pytest.mark.parametrize("kind", ["directory", "fifo", "dev-zero", "name-too-long"])
+def test_scene_that_is_not_a_regular_file_is_refused_without_reading(tmp_path, kind):
+    import os
+
+    if kind == "directory":
+        path, problem = tmp_path, "is a directory, not a file"
+    elif kind == "fifo":
+        path = tmp_path / "pipe.toml"
+        os.mkfifo(path)  # opening it would block until a writer comes: forever
+        problem = "is not a regular file (a FIFO, a device or a socket)"
+    elif kind == "dev-zero":
+        path, problem = Path("/dev/zero"), "is not a regular file (a FIFO, a device or a socket)"
+    else:
+        path, problem = tmp_path / ("x" * 300 + ".toml"), "cannot be read (File name too long)"
+    with pytest.raises(SceneError) as info:
+        load_scene(path)
+    assert (info.value.field, info.value.problem) == ("<file>", problem)
+
+
+def test_scene_file_over_the_size_limit_is_refused(tmp_path):
+    from scenes.limits import MAX_SCENE_FILE_BYTES
+
+    path = write(tmp_path, V_GROOVE_TEXT + "#" * MAX_SCENE_FILE_BYTES)
+    with pytest.raises(SceneError, match="MAX_SCENE_FILE_BYTES"):
+        load_scene(path)
+
+
+def test_default_scene_name_from_an_unsafe_file_name_names_the_fix(tmp_path):
+    text = V_GROOVE_TEXT.replace('name = "v_groove"\n', "", 1)
+    with pytest.raises(SceneError) as info:
+        load_scene(write(tmp_path, text, "my scene.toml"))
+    assert info.value.field == "name (the file's name, when the scene sets none)"
+
+
+MESH_SCENE = V_GROOVE_TEXT.replace('type = "plane"\nsize = [1.0, 1.0]', 'type = "mesh"\nfile = "FILE"', 1)
+
+
+def _mesh_scene(tmp_path, file: str) -> Path:
+    assert "FILE" in MESH_SCENE
+    return write(tmp_path, MESH_SCENE.replace("FILE", file))
+
+
+@pytest.mark.parametrize("file, problem", [
+    pytest.param("/etc/passwd.obj", "must be a relative path inside the scene file's folder", id="absolute"),
+    pytest.param("../outside.obj", "must be a relative path inside the scene file's folder", id="dotdot"),
+    pytest.param("link.obj", "is a symlink leading outside the scene file's folder", id="symlink-out"),
+    pytest.param("walls.zip", "not one of the accepted formats (.obj, .ply, .gltf, .glb)", id="zip"),
+    pytest.param("x" * 300 + ".obj", "cannot be read (File name too long)", id="name-300-bytes"),
+    pytest.param("folder.obj", "is not a regular file (a directory, a FIFO or a device)", id="directory"),
+    pytest.param("missing.obj", "no such file", id="missing"),
+])
+def test_mesh_file_outside_the_folder_or_of_another_kind_is_refused(tmp_path, file, problem):
+    scene_dir = tmp_path / "scene"
+    scene_dir.mkdir()
+    (tmp_path / "outside.obj").write_text("v 0 0 0\n")
+    (scene_dir / "link.obj").symlink_to(tmp_path / "outside.obj")
+    (scene_dir / "folder.obj").mkdir()
+    (scene_dir / "walls.zip").write_bytes(b"PK\x03\x04")
+    with pytest.raises(SceneError) as info:
+        load_scene(_mesh_scene(scene_dir, file))
+    assert info.value.field == "surface.file"
+    assert problem in info.value.problem
+    # the same message whether or not the target exists: no probing of the file system
+    assert "/etc" not in info.value.problem or file.startswith("/etc")
+
+
+def test_gltf_buffer_outside_the_mesh_folder_is_refused(tmp_path):
+    (tmp_path / "walls.gltf").write_text('{"asset": {"version": "2.0"}, "buffers": [{"uri": "../secret.bin", '
+                                         '"byteLength": 4}]}')
+    with pytest.raises(SceneError) as info:
+        load_scene(_mesh_scene(tmp_path, "walls.gltf"))
+    assert "buffers[0].uri ../secret.bin lies outside the mesh's folder" in info.value.problem
+
+
+def test_mesh_file_over_the_size_limit_is_refused_before_reading(tmp_path, monkeypatch):
+    import scenes.mesh_surface as mesh_surface
+
+    (tmp_path / "big.obj").write_bytes(b"#" * 2000)
+    monkeypatch.setattr(mesh_surface, "MAX_MESH_FILE_BYTES", 1000)
+    with pytest.raises(SceneError) as info:
+        load_scene(_mesh_scene(tmp_path, "big.obj"))
+    assert "is 2,000 bytes (MAX_MESH_FILE_BYTES = 1,000)" in info.value.problem
+
+
+def test_two_scenes_with_one_name_are_refused(tmp_path):
+    from scenes.loader import check_unique_names
+
+    a = load_scene(write(tmp_path, V_GROOVE_TEXT, "a.toml"))
+    b = load_scene(write(tmp_path, V_GROOVE_TEXT, "b.toml"))
+    c = load_scene(write(tmp_path, edited('name = "v_groove"', 'name = "other"'), "c.toml"))
+    check_unique_names([a, c])
+    with pytest.raises(SceneError) as info:
+        check_unique_names([a, c, b])
+    assert str(info.value) == (f"{b.source}: name: 'v_groove' is also the name of {a.source}: outputs are "
+                               "named after it, so names must differ in one run")
+
+
+def test_self_crossing_check_agrees_with_every_pair_and_is_fast():
+    import time
+
+    from scenes.geometry import _crossing_pairs
+
+    def brute(pts, closed):
+        n = len(pts) if closed else len(pts) - 1
+
+        def side(a, b, c):
+            return np.sign((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]))
+        out = []
+        for i in range(n):
+            for j in range(i + 2, n):
+                if closed and i == 0 and j == n - 1:
+                    continue
+                p0, p1, q0, q1 = pts[i], pts[(i + 1) % len(pts)], pts[j], pts[(j + 1) % len(pts)]
+                boxes = all(min(p0[k], p1[k]) <= max(q0[k], q1[k]) and min(q0[k], q1[k]) <= max(p0[k], p1[k])
+                            for k in range(2))
+                if side(p0, p1, q0) * side(p0, p1, q1) <= 0 and side(q0, q1, p0) * side(q0, q1, p1) <= 0 and boxes:
+                    out.append((i, j))
+        return out
+
+    rng = np.random.default_rng(11)
+    for trial in range(200):
+        n, closed = int(rng.integers(3, 25)), bool(rng.integers(2))
+        # integer points: many touching and collinear cases; uniform ones: general position
+        pts = rng.integers(0, 5, size=(n, 2)).astype(float) if trial % 2 else rng.uniform(0, 1, size=(n, 2))
+        assert [tuple(p) for p in _crossing_pairs(pts, closed)] == brute(pts, closed), trial
+    a = np.linspace(0, 2 * math.pi, 8000, endpoint=False)
+    ring = np.column_stack([0.5 + 0.4 * np.cos(a), 0.5 + 0.4 * np.sin(a)])
+    start = time.perf_counter()
+    assert len(_crossing_pairs(ring, True)) == 0
+    assert time.perf_counter() - start < 5.0  # every pair: 58 s
+
+
+def test_collinear_segments_apart_do_not_cross(tmp_path):
+    """Straight on through four collinear points: segments 0 and 2 lie on one line but apart
+    (the every-pair test took them for a crossing)."""
+    scene = load_scene(write(tmp_path, edited(V_PATH, "path = [[-0.1, 0.5], [0.3, 0.5], [0.6, 0.5], [1.1, 0.5]]")))
+    assert len(groove_elements(scene)) == 3
+
+
+def test_docs_list_every_limit_with_its_value():
+    from scenes.limits import LIMITS
+
+    docs = (ROOT / "docs" / "scenes.md").read_text()
+    for name, limit in LIMITS.items():
+        value = f"{limit.value:,}" if float(limit.value).is_integer() and limit.value >= 1 else f"{limit.value:g}"
+        assert f"| `{name}` | {value} |" in docs, name
