@@ -28,9 +28,9 @@ class Limit:
 
 LIMITS: dict[str, Limit] = {
     # --- the scene file
-    "MAX_SCENE_FILE_BYTES": Limit(4 * 2**20, "bytes", "the largest catalogue scene is under 20 KB; the whole "
+    "MAX_SCENE_FILE_BYTES": Limit(4 * 2**20, "bytes", "the largest catalogue scene is 9 KB; the whole "
                                   "file is read before parsing, so its size is checked first"),
-    "MAX_NESTING": Limit(32, "levels", "arrays and tables nest at most 3 deep in a valid scene; the TOML parser "
+    "MAX_NESTING": Limit(32, "levels", "a valid scene nests 5 levels deep (file, profiles, a profile, points, a point); the TOML parser "
                          "recurses per level, and Python's stack would overflow near 1,000"),
     "MAX_STRING_CHARS": Limit(4096, "characters", "descriptions and reasons are prose; longer strings only "
                               "inflate records and messages"),
