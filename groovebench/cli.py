@@ -19,6 +19,7 @@ import sys
 import time
 from pathlib import Path
 
+from groovebench.fuzz import add_fuzz_parser
 from scenes.loader import SceneError, load_scene
 
 
@@ -116,12 +117,15 @@ def build_parser() -> argparse.ArgumentParser:
     update.add_argument("scenes", nargs="*", type=Path, metavar="SCENE.toml",
                         help="default: every scene of scenes/catalogue")
     update.add_argument("--baseline-dir", type=Path, default=None, metavar="DIR", help="default: baselines/ of the repository")
+    add_fuzz_parser(sub)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     argv = argv if argv is not None else sys.argv[1:]
+    if args.command == "fuzz":
+        return args.run(args, _command(argv))
     if args.command == "baselines":
         return _baselines(args, argv)
     if args.command == "costs":
