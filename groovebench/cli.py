@@ -20,7 +20,7 @@ import time
 from pathlib import Path
 
 from groovebench.fuzz import add_fuzz_parser
-from scenes.loader import SceneError, load_scene
+from scenes.loader import SceneError, check_unique_names, load_scene
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -152,6 +152,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     try:
         scenes = [load_scene(path) for path in args.scenes]
+        check_unique_names(scenes)  # outputs are named after the scenes
     except SceneError as exc:
         print(f"groovebench: error: {exc}", file=sys.stderr)
         return 2

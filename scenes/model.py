@@ -16,10 +16,16 @@ from typing import Literal, Union
 
 import numpy as np
 
+from scenes.errors import GroovebenchError
+
 Vec2 = tuple[float, float]
 Vec3 = tuple[float, float, float]
 FaceClass = Literal["internal", "external"]
 FaceMaterial = Literal["groove", "surface"]
+
+
+class ModelError(GroovebenchError, ValueError):
+    """A model object built in code with inconsistent parts (the loader reports a file's as ``SceneError``)."""
 
 
 @dataclass(frozen=True)
@@ -61,7 +67,7 @@ class Profile:
         if not self.face_materials:
             object.__setattr__(self, "face_materials", ("groove",) * self.face_count)
         elif len(self.face_materials) != self.face_count:
-            raise ValueError(f"profile '{self.name}': {len(self.face_materials)} face materials for "
+            raise ModelError(f"profile '{self.name}': {len(self.face_materials)} face materials for "
                              f"{self.face_count} faces")
 
     @property

@@ -768,6 +768,16 @@ def test_two_scenes_with_one_name_are_refused(tmp_path):
                                "named after it, so names must differ in one run")
 
 
+def test_cli_two_scenes_with_one_name_exit_2_and_render_nothing(tmp_path, capsys, no_render):
+    """Two files of one scene name overwrote each other's images in one run."""
+    from groovebench.cli import main
+
+    a, b = write(tmp_path, V_GROOVE_TEXT, "a.toml"), write(tmp_path, V_GROOVE_TEXT, "b.toml")
+    assert main(["compare", str(a), str(b), "--out", str(tmp_path / "out")]) == 2
+    assert f"{b}: name: 'v_groove' is also the name of {a}" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
 def test_self_crossing_check_agrees_with_every_pair_and_is_fast():
     import time
 
