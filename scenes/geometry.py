@@ -127,13 +127,21 @@ def _check_no_self_crossing(index: int, groove: str, pts: list[np.ndarray], clos
         )
 
 
+#: A segment whose bounding box covers more grid cells than this is tested against every other
+#: segment directly instead of being binned: a path of long zig-zags would otherwise fill every
+#: cell with every segment (a 2,000-point random walk: 40 s).
+_MAX_CELLS_PER_SEGMENT = 16
+
+
 def _crossing_pairs(pts: np.ndarray, closed: bool) -> np.ndarray:
     """(K, 2) index pairs ``i < j`` of non-neighbouring segments that cross or touch, sorted.
 
-    Segments are binned by their bounding boxes on a grid of about one cell per segment, and
-    only segments sharing a cell are tested: near-linear for a path that does not fold onto
-    itself (an 8,000-point circle: milliseconds, where testing every pair took a minute).
-    Touching counts as crossing; collinear segments cross only where they overlap.
+    Short segments are binned by their bounding boxes on a grid of about one cell per segment
+    and tested only against segments sharing a cell; long ones (``_MAX_CELLS_PER_SEGMENT``) are
+    tested against all. Near-linear for a path that does not fold onto itself (an 8,000-point
+    circle: 0.1-0.3 s, where testing every pair in Python took a minute), and at worst every
+    pair, vectorised (a 2,048-point random walk with half a million crossings: 1-2 s). Touching
+    counts as crossing; collinear segments cross only where they overlap.
     """
     n_seg = len(pts) if closed else len(pts) - 1
     if n_seg < 3:
@@ -142,43 +150,52 @@ def _crossing_pairs(pts: np.ndarray, closed: bool) -> np.ndarray:
     b = pts[(np.arange(n_seg) + 1) % len(pts)]
     lo, hi = np.minimum(a, b), np.maximum(a, b)
     origin = lo.min(axis=0)
-    extent = np.maximum(hi.max(axis=0) - origin, 1e-300)
     side = max(1, int(math.sqrt(n_seg)))
-    cell = extent / side
+    cell = np.maximum(hi.max(axis=0) - origin, 1e-300) / side
     c0 = np.clip(np.floor((lo - origin) / cell).astype(np.int64), 0, side - 1)
     c1 = np.clip(np.floor((hi - origin) / cell).astype(np.int64), 0, side - 1)
-    # every (cell, segment) of each segment's box
-    spans = (c1 - c0 + 1)
+    spans = c1 - c0 + 1
     counts = spans[:, 0] * spans[:, 1]
+    long = counts > _MAX_CELLS_PER_SEGMENT
+    counts = np.where(long, 0, counts)
+    # every (cell, segment) of each short segment's box, sorted by cell
     seg = np.repeat(np.arange(n_seg), counts)
     k = np.arange(len(seg)) - np.repeat(np.cumsum(counts) - counts, counts)
-    cx = c0[seg, 0] + k % spans[seg, 0]
-    cy = c0[seg, 1] + k // spans[seg, 0]
-    key = cy * side + cx
-    order = np.lexsort((seg, key))
+    key = (c0[seg, 1] + k // spans[seg, 0]) * side + c0[seg, 0] + k % spans[seg, 0]
+    order = np.argsort(key, kind="stable")
     key, seg = key[order], seg[order]
-    # all pairs within each cell's run
-    starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
-    run = np.diff(np.r_[starts, len(key)])
-    firsts, seconds = [], []
-    for offset in range(1, int(run.max()) if len(run) else 1):
-        i = np.flatnonzero(np.repeat(run, run) > offset + (np.arange(len(key)) - np.repeat(starts, run)))
-        firsts.append(seg[i])
-        seconds.append(seg[i + offset])
-    if not firsts:
-        return np.zeros((0, 2), dtype=np.int64)
-    pairs = np.unique(np.sort(np.column_stack([np.concatenate(firsts), np.concatenate(seconds)]), axis=1), axis=0)
-    i, j = pairs[:, 0], pairs[:, 1]
-    neighbours = (j - i < 2) | (closed & (i == 0) & (j == n_seg - 1))
-    i, j = i[~neighbours], j[~neighbours]
+    # every pair within each cell's run: entry e pairs with the entries after it up to its run's end
+    starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]]) if len(key) else np.zeros(0, dtype=np.int64)
+    ends = np.r_[starts[1:], len(key)]
+    run_end = np.repeat(ends, ends - starts)
+    after = run_end - np.arange(len(key)) - 1
+    first = np.repeat(np.arange(len(key)), after)
+    second = first + 1 + np.arange(len(first)) - np.repeat(np.cumsum(after) - after, after)
+    grid = np.unique(np.sort(np.column_stack([seg[first], seg[second]]), axis=1), axis=0)
+    found = [_crossing(a, b, lo, hi, grid[:, 0], grid[:, 1], closed)]
+    # a long segment against every segment that is short or after it (each pair once)
+    for chunk in np.array_split(np.flatnonzero(long), max(1, int(long.sum()) * n_seg // 500_000 + 1)):
+        i, j = np.repeat(chunk, n_seg), np.tile(np.arange(n_seg), len(chunk))
+        keep = ~long[j] | (j > i)
+        found.append(_crossing(a, b, lo, hi, np.minimum(i, j)[keep], np.maximum(i, j)[keep], closed))
+    pairs = np.concatenate(found)
+    return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
+
+
+def _crossing(a, b, lo, hi, i, j, closed) -> np.ndarray:
+    """The pairs ``(i, j)``, ``i < j``, of segments ``a -> b`` that cross or touch, neighbours
+    (which share a vertex) left out; ``lo``/``hi``: the segments' bounding boxes."""
+    n_seg = len(a)
+    keep = (j - i >= 2) & ~(closed & (i == 0) & (j == n_seg - 1))
+    keep &= np.all((lo[i] <= hi[j]) & (lo[j] <= hi[i]), axis=1)  # collinear ones only where they overlap
+    i, j = i[keep], j[keep]
 
     def orient(p, q, r):
         return np.sign((q[:, 0] - p[:, 0]) * (r[:, 1] - p[:, 1]) - (q[:, 1] - p[:, 1]) * (r[:, 0] - p[:, 0]))
 
-    boxes = np.all((lo[i] <= hi[j]) & (lo[j] <= hi[i]), axis=1)
     cross = ((orient(a[i], b[i], a[j]) * orient(a[i], b[i], b[j]) <= 0)
-             & (orient(a[j], b[j], a[i]) * orient(a[j], b[j], b[i]) <= 0) & boxes)
-    return np.column_stack([i[cross], j[cross]])
+             & (orient(a[j], b[j], a[i]) * orient(a[j], b[j], b[i]) <= 0))
+    return np.column_stack([i[cross], j[cross]]).astype(np.int64)
 
 
 def _miter(index: int, groove: str, vertex: int, t_in: np.ndarray, t_out: np.ndarray) -> np.ndarray:

@@ -65,8 +65,9 @@ LIMITS: dict[str, Limit] = {
                           "swept by the CSG and listed in the grid"),
     "MAX_PATH_POINTS": Limit(2048, "points per path", "the self-crossing check is a sweep, but the "
                              "CSG sweeps a path as one solid; the catalogue's longest path has 64"),
-    "MAX_PROFILE_POINTS": Limit(25, "points", "the realtime packing's face masks are exact float32 "
-                                "integers of 24 bits: at most 24 faces (realtime.packing.MAX_PROFILE_FACES)"),
+    "MAX_PROFILE_POINTS": Limit(64, "points", "the catalogue's richest profile has 10; the CSG sweeps "
+                                "every face along every element. (The realtime packing holds fewer, 24 faces, "
+                                "and says so itself: a reference-only study may use more.)"),
     "MAX_VIEWS": Limit(32, "views", "every view x light pair is a rendered comparison"),
     "MAX_LIGHTS": Limit(32, "lights", "every view x light pair is a rendered comparison"),
     # --- coordinates
@@ -85,6 +86,10 @@ LIMITS: dict[str, Limit] = {
     "MAX_RELIEF": Limit(0.25, "groove units", "a profile's |h|: the catalogue's deepest is 0.005; a height "
                         "of 1e6 grew the CSG to 14 GB. A dig must also stay above the slab's "
                         "underside (-h < thickness)"),
+    "MIN_FEATURE": Limit(1e-5, "groove units", "every non-zero profile height, every non-zero step in d "
+                         "and every path segment is at least this: ten times the shadow rays' offset "
+                         "(scenes.geometry.SHADOW_OFFSET); a lip 1.2e-33 high made a sweep of zero volume "
+                         "that the CSG refused (the catalogue's smallest feature is 4e-4)"),
     "MAX_THICKNESS": Limit(1.0, "groove units", "the reference slab's depth: as deep as a tile is wide"),
     "MAX_LIGHT": Limit(1e6, "W/sr or W/m^2", "a point light's intensity or a directional light's "
                        "irradiance: at 1e-4 m the radiance is 1e14, far inside float32's 3.4e38; 1e300 "
@@ -130,6 +135,7 @@ MIN_DIRECTION_NORM = LIMITS["MIN_DIRECTION_NORM"].value
 MAX_UV_OVERHANG = LIMITS["MAX_UV_OVERHANG"].value
 MAX_PROFILE_HALF_WIDTH = LIMITS["MAX_PROFILE_HALF_WIDTH"].value
 MAX_RELIEF = LIMITS["MAX_RELIEF"].value
+MIN_FEATURE = LIMITS["MIN_FEATURE"].value
 MAX_THICKNESS = LIMITS["MAX_THICKNESS"].value
 MAX_LIGHT = LIMITS["MAX_LIGHT"].value
 MAX_MESH_FILE_BYTES = int(LIMITS["MAX_MESH_FILE_BYTES"].value)

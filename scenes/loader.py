@@ -395,6 +395,14 @@ def _profile(r: _Reader, name: str, p: Any) -> Profile:
                   L.MAX_PROFILE_HALF_WIDTH, limit="MAX_PROFILE_HALF_WIDTH"),
          r.number(q[1], f"{f}.points[{i}][1]", -L.MAX_RELIEF, L.MAX_RELIEF, limit="MAX_RELIEF"))
         for i, q in enumerate(raw))
+    for i, (d, h) in enumerate(points):
+        if h != 0.0 and abs(h) < L.MIN_FEATURE:
+            r.fail(f"{f}.points[{i}][1]", f"h = {h:g} is not 0 and smaller than MIN_FEATURE = {L.MIN_FEATURE:g} "
+                                         "(too thin to build)")
+        step = d - points[i - 1][0] if i else 0.0
+        if 0.0 < step < L.MIN_FEATURE:
+            r.fail(f"{f}.points[{i}][0]", f"d steps by {step:g} from the previous point: neither 0 (a vertical "
+                                         f"wall) nor at least MIN_FEATURE = {L.MIN_FEATURE:g}")
     for i in range(1, len(points)):
         if points[i][0] < points[i - 1][0]:
             r.fail(f"{f}.points[{i}]", f"d decreases ({points[i][0]:g} after {points[i - 1][0]:g}): overhangs are not allowed")
@@ -534,6 +542,9 @@ def _groove(r: _Reader, i: int, g: Any, materials: dict, profiles: dict) -> Groo
     for k in range(1, len(points)):
         if points[k] == points[k - 1]:
             r.fail(f"{f}.path[{k}]", "repeats the previous point (a zero-length segment)")
+        elif math.dist(points[k], points[k - 1]) < L.MIN_FEATURE:
+            r.fail(f"{f}.path[{k}]", f"lies {math.dist(points[k], points[k - 1]):g} from the previous point "
+                                     f"(a segment shorter than MIN_FEATURE = {L.MIN_FEATURE:g})")
     closed = g.get("closed", False)
     if not isinstance(closed, bool):
         r.fail(f"{f}.closed", f"expected true or false, got {brief(closed)}")

@@ -619,6 +619,12 @@ HOSTILE_CASES = [
                  "the groove lies entirely outside the surface (u from 1.5 to 1.9", id="groove-outside-plane"),
     pytest.param(V_PATH, _ring(8000), "grooves[0].path", "has 8,000 points (MAX_PATH_POINTS = 2,048)",
                  id="path-8000-points"),
+    pytest.param(V_POINTS, "points = [[-0.004, 0.0], [0.0, -1.2e-33], [0.004, 0.0]]", "profiles.v.points[1][1]",
+                 "h = -1.2e-33 is not 0 and smaller than MIN_FEATURE = 1e-05", id="profile-height-1e-33"),
+    pytest.param(V_POINTS, "points = [[-0.004, 0.0], [-0.004, -0.003], [-0.0039999999, -0.003], [0.004, 0.0]]",
+                 "profiles.v.points[2][0]", "d steps by 1e-10 from the previous point", id="profile-d-step-1e-10"),
+    pytest.param(V_PATH, "path = [[-0.1, 0.5], [-0.1, 0.5000000001]]", "grooves[0].path[1]",
+                 "a segment shorter than MIN_FEATURE = 1e-05", id="path-segment-1e-10"),
     pytest.param("intensity = [0.4, 0.38, 0.35]", "intensity = [1e300, 0.38, 0.35]", "lights[0].intensity[0]",
                  "must lie in [0, 1e+06] (MAX_LIGHT), got 1e+300", id="light-1e300"),
     pytest.param("position = [0.05, -0.12, 0.18]", "position = [1e30, -0.12, 0.18]", "views[0].position[0]",
@@ -811,6 +817,21 @@ def test_self_crossing_check_agrees_with_every_pair_and_is_fast():
     start = time.perf_counter()
     assert len(_crossing_pairs(ring, True)) == 0
     assert time.perf_counter() - start < 5.0  # every pair: 58 s
+
+
+def test_a_random_walk_of_2048_points_is_refused_in_seconds(tmp_path):
+    """Found by groovebench fuzz: a path of long random zig-zags crosses itself half a million
+    times; binning put every segment in every cell (40 s), testing every pair in Python took minutes."""
+    import time
+
+    rng = np.random.default_rng(3)
+    walk = ", ".join(f"[{float(u)!r}, {float(v)!r}]" for u, v in rng.uniform(-0.2, 1.2, size=(2048, 2)))
+    path = write(tmp_path, edited(V_PATH, f"path = [{walk}]"))
+    start = time.perf_counter()
+    with pytest.raises(SceneError) as info:
+        load_scene(path)
+    assert time.perf_counter() - start < 20.0
+    assert info.value.field == "grooves[0].path" and "the path crosses itself (segments 0 and" in info.value.problem
 
 
 def test_collinear_segments_apart_do_not_cross(tmp_path):
