@@ -31,6 +31,7 @@ import sys
 import tempfile
 import time
 import tomllib
+import zipfile
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -237,7 +238,8 @@ def _special_cases(folder: Path) -> list[Case]:
     os.mkfifo(special / "fifo.toml")
     (special / "dev_zero.toml").symlink_to("/dev/zero")
     house = (SEED_FOLDERS[1] / "fig11_house.toml").read_text()
-    shutil.copy(SEED_FOLDERS[1] / "house_walls.obj", special / "walls.zip")
+    with zipfile.ZipFile(special / "walls.zip", "w") as archive:  # trimesh would unpack it
+        archive.write(SEED_FOLDERS[1] / "house_walls.obj", "house_walls.obj")
     (special / "mesh_zip.toml").write_text(house.replace('"house_walls.obj"', '"walls.zip"'))
     (special / "mesh_absolute.toml").write_text(house.replace('"house_walls.obj"', '"/etc/passwd"'))
     (special / "mesh_dotdot.toml").write_text(house.replace('"house_walls.obj"', '"../house_walls.obj"'))
@@ -465,10 +467,12 @@ def fuzz_page(result: FuzzResult, command: str, settings: dict) -> str:
     lines += ["The fields named most often (indices dropped):", "", "| field | rejections |", "|---|---:|"]
     lines += [f"| `{f}` | {n:,} |" for f, n in fields.most_common(15)]
     lines += ["", "Special files:", "", "| file | outcome | field |", "|---|---|---|"]
-    lines += [f"| `{c.seed}` | {a['outcome']} | `{a.get('field', a.get('error', ''))}` |" for c, a in special]
+    lines += [f"| `{c.seed}` | {a['outcome']} | `{a.get('field', a.get('error', ''))[:80]}` |" for c, a in special]
     bad = [(c, a) for c, a in zip(result.cases, result.answers) if a["outcome"] in ("crash", "hang")]
     if bad:
-        lines += ["", "Crashes and hangs:", ""]
+        kinds = Counter(a.get("error", "hang").split(":")[0] for _, a in bad)
+        lines += ["", "Crashes and hangs by exception: " + ", ".join(f"{k} {v:,}" for k, v in kinds.most_common()) + "."]
+        lines += ["", "Crashes and hangs (the first 50):", ""]
         lines += [f"- `{Path(c.path).name}` ({c.family}): {a['outcome']} {a.get('error', '')}" for c, a in bad[:50]]
     lines += ["", "## Render sample", "",
               f"{len(result.renders)} accepted files made from `scenes/catalogue/` (planes; the paper's scenes "
