@@ -215,3 +215,31 @@ def test_a_material_whose_only_groove_misses_the_surface_renders(groove_shader):
     frame = render_center(scene, scene.views[0], scene.lights[0])
     assert np.isfinite(frame.radiance).all()
     assert not (frame.groove >= 0).any()  # no groove seen: the plane alone
+
+
+# -- the harness of groovebench fuzz: it must see a hang and a death for what they are ---------
+
+def test_fuzz_worker_reports_a_hang_and_a_death_and_is_replaced():
+    from groovebench.fuzz import _Worker
+
+    sleeper = _Worker("import sys, time\nfor line in sys.stdin:\n    time.sleep(60)")
+    assert sleeper.ask("x", timeout=1.0)["outcome"] == "hang"
+    assert sleeper.proc.poll() is None  # a fresh worker took the killed one's place
+    sleeper.close()
+    dying = _Worker("import os, sys\nsys.stdin.readline()\nos._exit(9)")
+    answer = dying.ask("x", timeout=30.0)
+    assert answer["outcome"] == "crash" and "exit status 9" in answer["error"]
+    dying.proc.kill()
+    dying.proc.wait()
+
+
+def test_fuzz_run_of_a_few_files_counts_every_file_once():
+    from groovebench.fuzz import fuzz_page, run_fuzz
+
+    result = run_fuzz(30, seed=5, workers=1, timeout_s=20.0, memory_mb=2048, n_render=0)
+    assert len(result.answers) == len(result.cases) == 30 + 11
+    assert all(a["outcome"] in ("accepted", "rejected") for a in result.answers), \
+        [a for a in result.answers if a["outcome"] not in ("accepted", "rejected")]
+    assert all(a["outcome"] == "rejected" for c, a in zip(result.cases, result.answers) if c.family == "special")
+    page = fuzz_page(result, "test", {"seed": 5, "workers": 1, "timeout_s": 20.0, "memory_mb": 2048, "size": (32, 24)})
+    assert "| **crashes** (any other exception, or the worker died) | **0** |" in page
