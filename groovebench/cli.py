@@ -10,6 +10,7 @@
                           [--warmup N] [--gpu-table table1.json]
     groovebench sweep SCENE.toml [--out DIR] [--view NAME] [--size WxH] [--scales S,S,...]
     groovebench mutate [--only NAME ...] [--out DIR] [--full] [--list]
+    groovebench fuzz [--files N] [--seed S] [--workers 1|2] [--timeout S] [--memory-mb M] [--render N] [--out FILE.md]
 
 Every command checks all its options and reads and validates all its scene files before it
 writes anything. Exit status: 0 every comparison passed (or nothing was judged); 1 a comparison
@@ -33,9 +34,10 @@ import time
 import traceback
 from pathlib import Path
 
+from groovebench.fuzz import add_fuzz_parser
 from scenes.errors import GroovebenchError
 from scenes.limits import image_size_problem
-from scenes.loader import SceneError, load_scene
+from scenes.loader import SceneError, check_unique_names, load_scene
 from scenes.model import Camera, Light, Scene
 
 EXIT_PASSED, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
@@ -245,6 +247,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="default: every scene of scenes/catalogue")
     update.add_argument("--baseline-dir", type=_out_folder, default=None, metavar="DIR",
                         help="default: baselines/ of the repository")
+    add_fuzz_parser(sub)
     mutate = sub.add_parser("mutate", help="the mutation check: plausible bugs, each of which some test must catch")
     mutate.add_argument("--only", action="append", default=None, metavar="NAME", help="this mutation only (repeatable)")
     mutate.add_argument("--out", type=_out_folder, default="out/mutations", metavar="DIR")
@@ -278,6 +281,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _output_folder(args) -> Path:
+    if args.command == "fuzz":
+        return args.out.parent  # fuzz's --out is its report file
     if args.command == "baselines":
         from groovebench.baselines import DEFAULT_DIR
 
@@ -289,14 +294,7 @@ def _load_scenes(paths) -> list[Scene]:
     """Every scene file read and validated, and no two of one name (the name is the folder of a
     scene's images and the file of its baselines)."""
     scenes = [load_scene(path) for path in paths]
-    first: dict[str, Scene] = {}
-    for scene in scenes:
-        if scene.name in first:
-            other = first[scene.name].source
-            why = "the same file given twice" if Path(other).resolve() == Path(scene.source).resolve() else \
-                "their outputs would overwrite each other"
-            raise SceneError(scene.source, "name", f"{scene.name!r} is also the name of {other} ({why})")
-        first[scene.name] = scene
+    check_unique_names(scenes)
     return scenes
 
 
@@ -425,7 +423,7 @@ def _check_mutate(args, command: str):
 
 CHECKS = {"compare": _check_compare, "bench": _check_bench, "costs": _check_costs,
           "reproduce": _check_reproduce, "sweep": _check_sweep, "baselines": _check_baselines,
-          "mutate": _check_mutate}
+          "mutate": _check_mutate, "fuzz": lambda args, command: (lambda: args.run(args, command))}
 """Per command: ``check(args, command)`` validates every option and scene file, writing nothing,
 and returns ``run()``, which does the work and returns the exit status."""
 
