@@ -28,14 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from reference.mitsuba_scene import dr, mi
 from reference.normals import surface_jacobian, warped_normals
-
-#: The outer mesh lies this many largest sagittas outside the chord mesh.
-OUTER_MARGIN = 2.0
-
-#: How many crossings of the outer mesh, nearest first, propose candidates.
-OUTER_CROSSINGS = 3
 
 #: Newton steps with the Jacobian taken once at the face's centroid (a warped face is flat to
 #: its chord angle, ~1e-2: each step gains about two digits), then full steps.
@@ -45,27 +38,104 @@ CHORD_STEPS, FULL_STEPS = 4, 2
 #: rays through a shared edge find at least one face.
 BARY_TOL = 1e-9
 
+#: A candidate whose chord is within this cosine of parallel to the ray is solved by bracketing
+#: too (``solve_grazing``): ``GRAZING_SAMPLES`` samples across its box, ``BISECTIONS`` halvings.
+GRAZING_COS, GRAZING_SAMPLES, BISECTIONS = 0.1, 17, 60
 
-def max_sagitta(surface, refine: float) -> float:
-    """Upper bound (world) on how far a warped face strays from its chord, for edges of at most
-    ``refine`` groove units: ``chord^2 / (8 R)`` with the fastest direction's chord."""
+#: The band search's fine cells are this many times the median face's box (world); its coarse
+#: cells, which only skip empty space, ``COARSE`` fine cells.
+CELL_OF_FACE, COARSE = 0.6, 4
+
+#: Each face's deviation bound is taken this many times over, plus this much of the scene's
+#: size: the bound is analytic, the factor covers the float rounding of its inputs.
+BOUND_SAFETY, BOUND_FLOOR = 2.0, 1e-9
+
+
+def deviation_bound(surface, groove_tris: np.ndarray) -> np.ndarray:
+    """(F,) upper bound (world) on how far each warped face ``to_world(triangle)`` strays from
+    its chord, the flat triangle through its warped corners; ``groove_tris`` (F, 3, 3) in groove
+    space. Linear interpolation on a triangle is off by at most ``max |D^2 f [e, e]| / 2`` over
+    differences ``e`` of its points, bounded componentwise by its edges' ``(ex, ey, eh)``. For
+    ``f = P + k h N``: a sphere's ``(R + k h) n(phi, theta)`` has ``|D^2 n[e, e]| <= (a ex + b ey)^2``
+    (``a = 2 pi / n``, ``b = pi / m`` per groove unit) and ``|D n[e]| <= a ex + b ey``, so
+    ``|D^2 f| <= (R + k h) (a ex + b ey)^2 + 2 k eh (a ex + b ey)``; a cylinder is that with
+    ``b = 0``; a mesh surface's ``P`` is affine per triangle and its normals turn at most
+    ``c = world_per_unit / bend_radius`` per groove unit: ``k |h| (c |e|)^2 + 2 k eh c |e|``."""
+    edges = np.abs(groove_tris - np.roll(groove_tris, 1, axis=1)).max(axis=1)
+    ex, ey, eh = edges[:, 0], edges[:, 1], edges[:, 2]
+    k = surface.height_scale
+    h = np.abs(groove_tris[:, :, 2]).max(axis=1)
     if surface.kind == "mesh":
-        # P is flat on each triangle; the offset bends with the normals as a cylinder's of the
-        # radius over which they turn would (as reference.csg.refine_length reads it)
-        radius, world_per_unit = surface.bend_radius, surface.world_per_unit
+        turn = surface.world_per_unit / surface.bend_radius * np.hypot(ex, ey)
+        second = k * h * turn**2 + 2 * k * eh * turn
     else:
-        radius = surface.radius
-        world_per_unit = max(2 * np.pi * surface.radius / min(surface.tiles),
-                             getattr(surface, "length", 0.0) / surface.tiles[1])
-    chord = refine * world_per_unit
-    return chord**2 / (8 * radius)
+        n, m = surface.tiles
+        turn = 2 * np.pi / n * ex + (np.pi / m * ey if surface.kind == "sphere" else 0.0)
+        second = (surface.radius + k * h) * turn**2 + 2 * k * eh * turn
+    return 0.5 * second
+
+
+class _Grid:
+    """Face boxes (world, (F, 3) ``lo``, ``hi``) binned by the cubic cells of side ``cell`` that
+    they overlap: a point's cell lists every face whose box holds it."""
+
+    def __init__(self, lo: np.ndarray, hi: np.ndarray, cell: float):
+        self.cell = cell
+        i0, i1 = np.floor(lo / cell).astype(np.int64), np.floor(hi / cell).astype(np.int64)
+        self.base = i0.min(axis=0)
+        self.dims = i1.max(axis=0) - self.base + 1
+        size = i1 - i0 + 1
+        count = size.prod(axis=1)
+        face = np.repeat(np.arange(len(lo)), count)
+        local = np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count)
+        sx, sy = size[face, 0], size[face, 1]
+        cells = i0[face] + np.stack([local % sx, (local // sx) % sy, local // (sx * sy)], axis=1)
+        key = self._key(cells)
+        order = np.argsort(key, kind="stable")
+        self.keys, first = np.unique(key[order], return_index=True)
+        self.start = np.append(first, len(key))
+        self.faces = face[order]
+
+    def _key(self, cells: np.ndarray) -> np.ndarray:
+        c = cells - self.base
+        return (c[:, 2] * self.dims[1] + c[:, 1]) * self.dims[0] + c[:, 0]
+
+    def cell_of(self, points: np.ndarray) -> np.ndarray:
+        """Index into ``keys`` of each point's cell, -1 where no face's box holds it."""
+        cells = np.floor(points / self.cell).astype(np.int64)
+        inside = np.all((cells >= self.base) & (cells < self.base + self.dims), axis=1)
+        key = self._key(np.where(inside[:, None], cells, self.base))
+        at = np.minimum(np.searchsorted(self.keys, key), len(self.keys) - 1)
+        return np.where(inside & (self.keys[at] == key), at, -1)
+
+    def faces_at(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(point, face)`` pairs: the faces listed in each point's cell."""
+        at = self.cell_of(points)
+        row = np.flatnonzero(at >= 0)
+        lo, hi = self.start[at[row]], self.start[at[row] + 1]
+        count = hi - lo
+        within = np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count)
+        return np.repeat(row, count), self.faces[np.repeat(lo, count) + within]
+
+
+def _slab(o: np.ndarray, d: np.ndarray, lo: np.ndarray, hi: np.ndarray):
+    """``(t_in, t_out)`` of rays ``o + t d`` through boxes ``[lo, hi]`` (all (K, 3))."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        inv = 1.0 / d
+        a, b = (lo - o) * inv, (hi - o) * inv
+    # a ray parallel to a slab is inside it for every t or for none
+    para = d == 0
+    inside = (o >= lo) & (o <= hi)
+    near = np.where(para, np.where(inside, -np.inf, np.inf), np.minimum(a, b))
+    far = np.where(para, np.where(inside, np.inf, -np.inf), np.maximum(a, b))
+    return near.max(axis=1), far.min(axis=1)
 
 
 class ExactVisibility:
     """First hits of rays on the true grooved surface of ``mesh`` (a ``GroovedMesh`` of a curved
     surface refined to ``refine``)."""
 
-    def __init__(self, surface, mesh, refine: float):
+    def __init__(self, surface, mesh, refine: float | None = None):
         self.surface = surface
         self.mesh = mesh
         faces = mesh.faces
@@ -78,18 +148,23 @@ class ExactVisibility:
         order = np.argsort(faces.reshape(-1), kind="stable")
         self._vf_faces = order // 3
         self._vf_start = np.searchsorted(faces.reshape(-1)[order], np.arange(len(mesh.vertices) + 1))
-        uv = mesh.groove_vertices[:, :2] / np.asarray(surface.tiles, dtype=np.float64)
-        _, _, _, base_n = surface.frame(uv)
-        self.margin = OUTER_MARGIN * max_sagitta(surface, refine)
-        outer = mesh.vertices + self.margin * base_n
-        props = mi.Properties()
-        shape = mi.Mesh("outer", len(outer), len(faces), props=props, has_vertex_normals=False,
-                        has_vertex_texcoords=False)
-        params = mi.traverse(shape)
-        params["vertex_positions"] = mi.Float(outer.astype(np.float32).ravel())
-        params["faces"] = mi.UInt32(faces.reshape(-1).astype(np.uint32))
-        params.update()
-        self.outer_scene = mi.load_dict({"type": "scene", "outer": shape})
+        # Every point of a warped face lies within its deviation bound of its chord, so inside
+        # the chord's box grown by that bound: the band search's boxes.
+        chords = mesh.vertices[faces]
+        n_w = np.cross(chords[:, 1] - chords[:, 0], chords[:, 2] - chords[:, 0])
+        # a degenerate chord (a pole's) has no direction: 0, i.e. parallel to every ray
+        self.chord_normal = n_w / np.maximum(np.linalg.norm(n_w, axis=1, keepdims=True), 1e-300)
+        scale = float(np.abs(mesh.vertices).max())
+        grow = BOUND_SAFETY * deviation_bound(surface, mesh.groove_vertices[faces]) + BOUND_FLOOR * scale
+        self.box_lo = chords.min(axis=1) - grow[:, None]
+        self.box_hi = chords.max(axis=1) + grow[:, None]
+        self.bounds = (self.box_lo.min(axis=0), self.box_hi.max(axis=0))
+        cell = CELL_OF_FACE * float(np.median((self.box_hi - self.box_lo).max(axis=1)))
+        # A sample stands for the ray within half a cell of it: the fine cells list the boxes
+        # grown by half a fine cell, the coarse ones by half a coarse cell.
+        self.fine = _Grid(self.box_lo - cell / 2, self.box_hi + cell / 2, cell)
+        coarse = COARSE * cell
+        self.coarse = _Grid(self.box_lo - coarse / 2, self.box_hi + coarse / 2, coarse)
 
     # -- candidates -------------------------------------------------------------------------
 
@@ -102,31 +177,32 @@ class ExactVisibility:
         within = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
         return np.repeat(owner, counts), self._vf_faces[starts + within]
 
-    def outer_crossings(self, o: np.ndarray, d: np.ndarray, t_max: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(ray, face)`` of the first ``OUTER_CROSSINGS`` crossings of the outer mesh before ``t_max``."""
-        n = len(d)
-        rays, faces = [], []
-        t_from = np.zeros(n)
-        alive = np.ones(n, dtype=bool)
-        for _ in range(OUTER_CROSSINGS):
-            idx = np.flatnonzero(alive)
-            if len(idx) == 0:
-                break
-            start = o[idx] + t_from[idx, None] * d[idx]
-            ray = mi.Ray3f(_vec(start, mi.Point3f), _vec(d[idx]))
-            si = self.outer_scene.ray_intersect(ray)
-            valid = np.asarray(si.is_valid(), dtype=bool)
-            t = t_from[idx] + np.where(valid, np.asarray(si.t, dtype=np.float64), np.inf)
-            ok = valid & (t < t_max[idx])
-            prim = np.asarray(si.prim_index, dtype=np.int64)
-            rays.append(idx[ok])
-            faces.append(prim[ok])
-            # step past the crossing by a small fraction of the margin
-            t_from[idx] = t + 1e-3 * self.margin
-            alive[idx] = ok
-        if not rays:
+    def band(self, o: np.ndarray, d: np.ndarray, t_end: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(ray, face)``: every face whose warped face ray ``o + t d`` can meet for ``0 < t <
+        t_end``, i.e. whose grown box it passes through there (sound: each box holds its warped
+        face). The ray is sampled every coarse cell to skip empty space, then every fine cell
+        where a coarse cell is occupied; each sample stands for the ray within half a cell."""
+        t0, t1 = _slab(o, d, np.broadcast_to(self.bounds[0], o.shape), np.broadcast_to(self.bounds[1], o.shape))
+        t0, t1 = np.maximum(t0, 0.0), np.minimum(t1, t_end)
+        live = np.flatnonzero(t1 > t0)
+        if len(live) == 0:
             return np.zeros(0, np.int64), np.zeros(0, np.int64)
-        return np.concatenate(rays), np.concatenate(faces)
+        step = self.coarse.cell
+        count = np.ceil((t1[live] - t0[live]) / step).astype(np.int64)
+        ray = np.repeat(live, count)
+        j = np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count)
+        t = t0[ray] + (j + 0.5) * step
+        occupied = self.coarse.cell_of(o[ray] + t[:, None] * d[ray]) >= 0
+        ray, t = ray[occupied], t[occupied] - 0.5 * step
+        # COARSE fine samples per coarse interval, spacing step / COARSE = one fine cell
+        ray = np.repeat(ray, COARSE)
+        t = np.repeat(t, COARSE) + (np.tile(np.arange(COARSE), len(t)) + 0.5) * (step / COARSE)
+        row, face = self.fine.faces_at(o[ray] + t[:, None] * d[ray])
+        pairs = np.unique(ray[row] * len(self.mesh.faces) + face)
+        ray, face = pairs // len(self.mesh.faces), pairs % len(self.mesh.faces)
+        t_in, t_out = _slab(o[ray], d[ray], self.box_lo[face], self.box_hi[face])
+        keep = (t_out >= np.maximum(t_in, 0.0)) & (t_in <= t_end[ray])
+        return ray[keep], face[keep]
 
     # -- exact intersection -----------------------------------------------------------------
 
@@ -163,52 +239,106 @@ class ExactVisibility:
         ok &= np.all(np.isfinite(f), axis=1) & (np.linalg.norm(f, axis=1) <= 1e-11 * scale)
         return ab, t, ok
 
-    def first_hits(self, o: np.ndarray, d: np.ndarray, chord_face: np.ndarray, chord_t: np.ndarray,
-                   t_max: np.ndarray) -> dict[str, np.ndarray]:
-        """Nearest exact hit in ``(0, t_max)`` of each ray ``o + t d`` (arrays (N, 3)), given its
-        chord hit (``chord_face`` -1 where none). Returns ``face`` (-1: no hit), ``t``, ``point``
-        (world), ``xyh`` (groove space), ``normal`` (unit world normal of the warped face),
-        ``chord_only`` (the chord mesh was hit but no candidate: kept as the chord's face)."""
+    def solve_grazing(self, o: np.ndarray, d: np.ndarray, face: np.ndarray, t0: np.ndarray, t1: np.ndarray):
+        """``(a, b, t, ok)`` as ``solve``, for rays nearly parallel to their face, which may meet
+        its warped face twice within it (Newton from the centroid then takes either root, or
+        none): the first root in ``[t0, t1]`` of the ray's groove-space height over the face's
+        plane, ``phi(t) = n_g . (to_groove(o + t d) - X0)``, bracketed by ``GRAZING_SAMPLES``
+        samples and bisected. Every root found is returned as its own row (``ray`` index into
+        the inputs first): the caller keeps the nearest inside its face."""
+        surface = self.surface
+        k = len(face)
+        ts = t0[:, None] + (t1 - t0)[:, None] * np.linspace(0.0, 1.0, GRAZING_SAMPLES)[None]
+        x0, n_g = self.x0[face], self.n_groove[face]
+        centre = x0 + (self.e1[face] + self.e2[face]) / 3.0
+
+        def phi(row, t):
+            g = surface.to_groove(o[row] + t[:, None] * d[row])
+            if surface.wraps[0]:  # u meets itself: read the point on the face's side of the seam
+                n = surface.tiles[0]
+                g[:, 0] -= n * np.round((g[:, 0] - centre[row, 0]) / n)
+            return np.einsum("ki,ki->k", g - x0[row], n_g[row]), g
+
+        rows = np.repeat(np.arange(k), GRAZING_SAMPLES)
+        f, _ = phi(rows, ts.reshape(-1))
+        f = f.reshape(k, GRAZING_SAMPLES)
+        row, j = np.nonzero(np.sign(f[:, :-1]) * np.sign(f[:, 1:]) <= 0)
+        lo, hi, f_lo = ts[row, j], ts[row, j + 1], f[row, j]
+        for _ in range(BISECTIONS):
+            mid = 0.5 * (lo + hi)
+            f_mid, _ = phi(row, mid)
+            left = np.sign(f_mid) * np.sign(f_lo) <= 0
+            hi, lo, f_lo = np.where(left, mid, hi), np.where(left, lo, mid), np.where(left, f_lo, f_mid)
+        t = 0.5 * (lo + hi)
+        _, g = phi(row, t)
+        # barycentric coordinates of the groove-space point in the face's plane
+        e1, e2 = self.e1[face[row]], self.e2[face[row]]
+        q = g - x0[row]
+        g11, g12, g22 = (np.einsum("ki,ki->k", a, b) for a, b in ((e1, e1), (e1, e2), (e2, e2)))
+        q1, q2 = np.einsum("ki,ki->k", q, e1), np.einsum("ki,ki->k", q, e2)
+        det = g11 * g22 - g12 * g12
+        ok = np.abs(det) > 1e-300
+        safe = np.where(ok, det, 1.0)
+        ab = np.stack([(q1 * g22 - q2 * g12) / safe, (q2 * g11 - q1 * g12) / safe], axis=1)
+        return row, ab, t, ok
+
+    def first_hits(self, o: np.ndarray, d: np.ndarray, chord_face: np.ndarray, t_max: np.ndarray) -> dict[str, np.ndarray]:
+        """Nearest exact hit in ``(0, t_max)`` of each ray ``o + t d`` (arrays (N, 3)), given the
+        face its chord ray hits (``chord_face``, -1 where none). Returns ``face`` (-1: no hit),
+        ``t``, ``point`` (world), ``xyh`` (groove space), ``normal`` (unit world normal of the
+        warped face).
+
+        A hit is a Newton solution with ``0 < t < t_max`` inside its face, the nearest of those
+        found on the candidates: first the faces around the chord hit, where the hit nearly
+        always is; then every face the ray can meet before that (``band``), so that no face the
+        true surface's ray crosses is left out, grazing rays included."""
         n = len(d)
-        has = chord_face >= 0
-        r0, f0 = self.ring(np.flatnonzero(has), chord_face[has])
-        r1, f1 = self.outer_crossings(o, d, np.where(has, chord_t, t_max) * (1 + 1e-9) + self.margin)
-        r2, f2 = self.ring(r1, f1)
-        pairs = np.unique(np.concatenate([r0, r2]) * len(self.mesh.faces) + np.concatenate([f0, f2]))
-        ray, face = pairs // len(self.mesh.faces), pairs % len(self.mesh.faces)
-        ab, t, ok = self.solve(o[ray], d[ray], face)
-        inside = ok & (ab[:, 0] >= -BARY_TOL) & (ab[:, 1] >= -BARY_TOL) & (ab.sum(1) <= 1 + BARY_TOL)
-        inside &= (t > 0) & (t < t_max[ray])
         best_t = np.full(n, np.inf)
-        np.minimum.at(best_t, ray[inside], t[inside])
-        win = inside & (t == best_t[ray])
+        found, done = [], np.zeros(0, np.int64)
+        has = chord_face >= 0
+        for stage in range(2):
+            if stage == 0:
+                ray, face = self.ring(np.flatnonzero(has), chord_face[has])
+            else:
+                ray, face = self.band(o, d, np.minimum(best_t, t_max))
+            key = np.unique(ray * len(self.mesh.faces) + face)
+            key = key[~np.isin(key, done, assume_unique=True)]
+            done = np.union1d(done, key)
+            ray, face = key // len(self.mesh.faces), key % len(self.mesh.faces)
+            ab, t, ok = self.solve(o[ray], d[ray], face)
+            grazing = np.flatnonzero(np.abs(np.einsum("ki,ki->k", d[ray], self.chord_normal[face])) < GRAZING_COS)
+            if len(grazing):
+                t_in, t_out = _slab(o[ray[grazing]], d[ray[grazing]], self.box_lo[face[grazing]], self.box_hi[face[grazing]])
+                t_in = np.maximum(t_in, 0.0)
+                t_out = np.minimum(t_out, np.minimum(t_max[ray[grazing]], 1e300))
+                live = t_out > t_in
+                g = grazing[live]
+                row, ab_g, t_g, ok_g = self.solve_grazing(o[ray[g]], d[ray[g]], face[g], t_in[live], t_out[live])
+                key = np.concatenate([key, key[g][row]])
+                ray, face = key // len(self.mesh.faces), key % len(self.mesh.faces)
+                ab, t, ok = np.concatenate([ab, ab_g]), np.concatenate([t, t_g]), np.concatenate([ok, ok_g])
+            inside = ok & (ab[:, 0] >= -BARY_TOL) & (ab[:, 1] >= -BARY_TOL) & (ab.sum(1) <= 1 + BARY_TOL)
+            inside &= (t > 0) & (t < t_max[ray])
+            np.minimum.at(best_t, ray[inside], t[inside])
+            found.append((key[inside], ab[inside], t[inside]))
+        key, ab, t = (np.concatenate(x) for x in zip(*found))
+        order = np.argsort(key, kind="stable")
+        key, ab, t = key[order], ab[order], t[order]
+        ray, face = key // len(self.mesh.faces), key % len(self.mesh.faces)
+        win = t == best_t[ray]
         best_face = np.full(n, -1)
         best_ab = np.zeros((n, 2))
         # lowest face index among exact ties (a ray through a shared vertex): assign in reverse
-        order = np.flatnonzero(win)[::-1]
-        best_face[ray[order]] = face[order]
-        best_ab[ray[order]] = ab[order]
-        chord_only = has & (best_face < 0) & (chord_t < t_max)
-        if chord_only.any():
-            # no candidate took it: the chord's face, at its warped face's Newton point
-            idx = np.flatnonzero(chord_only)
-            ab_c, t_c, ok_c = self.solve(o[idx], d[idx], chord_face[idx])
-            best_ab[idx] = np.where(ok_c[:, None], ab_c, 1.0 / 3.0)
-            best_t[idx] = np.where(ok_c, t_c, chord_t[idx])
-            best_face[idx] = chord_face[idx]
+        pick = np.flatnonzero(win)[::-1]
+        best_face[ray[pick]] = face[pick]
+        best_ab[ray[pick]] = ab[pick]
         hit = best_face >= 0
         f = np.where(hit, best_face, 0)
         xyh = self.x0[f] + best_ab[:, :1] * self.e1[f] + best_ab[:, 1:] * self.e2[f]
         point = np.where(hit[:, None], self.surface.to_world(xyh), np.nan)
         normal = warped_normals(surface_jacobian(self.surface, xyh), self.n_groove[f])
         return {"face": best_face, "t": np.where(hit, best_t, np.inf), "point": point, "xyh": xyh,
-                "normal": np.where(hit[:, None], normal, 0.0), "chord_only": chord_only}
+                "normal": np.where(hit[:, None], normal, 0.0)}
 
 
-def _vec(a: np.ndarray, cls=None):
-    cls = cls or mi.Vector3f
-    a = np.asarray(a, dtype=np.float32).reshape(-1, 3)
-    return cls(mi.Float(a[:, 0]), mi.Float(a[:, 1]), mi.Float(a[:, 2]))
-
-
-__all__ = ["ExactVisibility", "max_sagitta", "dr"]
+__all__ = ["ExactVisibility", "deviation_bound"]

@@ -162,7 +162,7 @@ def exact_visibility(scene: Scene, refine: float | None = None):
     key = content_key(scene) if refine is None else (content_key(scene), float(refine))
     if key not in _EXACT_CACHE:
         mesh, _ = mitsuba_shapes(scene, refine)
-        _EXACT_CACHE[key] = ExactVisibility(scene.surface, mesh, refine or refine_length(scene))
+        _EXACT_CACHE[key] = ExactVisibility(scene.surface, mesh)
     return _EXACT_CACHE[key]
 
 

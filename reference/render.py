@@ -168,8 +168,8 @@ def trace_exact(mscene, exact, bsdfs, origins, directions, light: Light, height_
     n = len(directions)
     o = np.array(np.broadcast_to(np.asarray(origins, dtype=np.float64), (n, 3)))
     d = np.asarray(directions, dtype=np.float64)
-    face, t = _chord_hits(mscene, o, d)
-    seen = exact.first_hits(o, d, face, t, np.full(n, np.inf))
+    face, _ = _chord_hits(mscene, o, d)
+    seen = exact.first_hits(o, d, face, np.full(n, np.inf))
     hit = seen["face"] >= 0
     p, nrm = np.where(hit[:, None], seen["point"], 0.0), seen["normal"]
     if isinstance(light, PointLight):
@@ -192,8 +192,8 @@ def trace_exact(mscene, exact, bsdfs, origins, directions, light: Light, height_
     idx = np.flatnonzero(towards)
     blocked = np.zeros(n, dtype=bool)
     if len(idx):
-        s_face, s_t = _chord_hits(mscene, start[idx], wo[idx], s_max[idx])
-        shadow = exact.first_hits(start[idx], wo[idx], s_face, s_t, s_max[idx])
+        s_face, _ = _chord_hits(mscene, start[idx], wo[idx], s_max[idx])
+        shadow = exact.first_hits(start[idx], wo[idx], s_face, s_max[idx])
         blocked[idx] = shadow["face"] >= 0
     lit = towards & ~blocked
     f = np.where(hit, seen["face"], 0)
@@ -215,7 +215,7 @@ def trace_exact(mscene, exact, bsdfs, origins, directions, light: Light, height_
     groove = np.where(hit, exact.mesh.groove[f], -1).astype(np.int32)
     return {"radiance": radiance, "hit": hit, "position": np.where(hit[:, None], p, np.nan),
             "normal": np.where(hit[:, None], nrm, 0.0), "lit": lit, "groove": groove,
-            "t": np.where(hit, seen["t"], np.inf), "chord_only": seen["chord_only"]}
+            "t": np.where(hit, seen["t"], np.inf)}
 
 
 #: On a curved surface the reference's visibility is the true surface's (reference.exact): the

@@ -1,0 +1,149 @@
+"""Grazing rays on curved surfaces against an independent truth: the reference's exact
+visibility (``reference.exact``) on eye rays that graze a sphere's or a cylinder's silhouette and
+under a light that grazes lipped grooves near a sphere's pole.
+
+The truth marches the displaced surface itself: on a sphere or a cylinder ``N`` is radial, so a
+point ``x`` is inside the grooved solid where its radial distance is below ``R + k H(u(x), v(x))``
+(``scenes.geometry.height_field``, the exact height oracle): dense samples along the ray within
+the shell of the groove layer, then bisection on the first sign change. Nothing of
+``reference/`` is used.
+"""
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from scenes import load_scene
+from scenes.camera import pixel_rays
+from scenes.geometry import SHADOW_OFFSET, groove_elements, height_field, periodic_copies
+from scenes.model import Camera, PointLight
+from scenes.surfaces import Cylinder
+
+PAPER = Path(__file__).resolve().parent.parent / "scenes" / "paper"
+
+#: Truth's sampling step along a ray, metres: far below the smallest feature a grazing ray can
+#: clip (the Figure 10 lips are 0.3 mm tall, 1 mm wide) and the reference's tolerance below.
+STEP = 2e-6
+
+
+def _radial(surface, x: np.ndarray) -> np.ndarray:
+    if surface.kind == "sphere":
+        return np.linalg.norm(x - np.asarray(surface.center), axis=-1)
+    q = x - np.asarray(surface.base_center)
+    return np.hypot(q[..., 0], q[..., 1])
+
+
+def _shell(surface, o, d, radius):
+    """``(t0, t1)`` where rays ``o + t d`` are within ``radius`` of the centre (sphere) or axis
+    (cylinder); NaN where never."""
+    centre = np.asarray(surface.center if surface.kind == "sphere" else surface.base_center)
+    q = o - centre
+    if surface.kind == "cylinder":
+        q, d = q * [1, 1, 0], d * [1, 1, 0]
+    a = np.sum(d * d, -1)
+    b = np.sum(q * d, -1)
+    disc = b * b - a * (np.sum(q * q, -1) - radius**2)
+    root = np.sqrt(np.where(disc > 0, disc, np.nan))
+    return (-b - root) / a, (-b + root) / a
+
+
+class Truth:
+    """The displaced surface ``P + k H N`` of a sphere or cylinder scene, by ray marching."""
+
+    def __init__(self, scene):
+        self.scene, self.surface = scene, scene.surface
+        self.copies = periodic_copies(scene, groove_elements(scene))
+
+    def inside(self, x: np.ndarray) -> np.ndarray:
+        s = self.surface
+        xyh = s.to_groove(x)
+        h = height_field(self.scene, xyh[:, :2] - np.floor(xyh[:, :2]), self.copies)
+        r = _radial(s, x)
+        inside = (r < s.radius + s.height_scale * h) & (r > s.radius - s.thickness)
+        if s.kind == "cylinder":
+            inside &= (xyh[:, 1] >= 0) & (xyh[:, 1] <= s.tiles[1])
+        return inside
+
+    def first_hit(self, o: np.ndarray, d: np.ndarray, t_max: np.ndarray | None = None) -> np.ndarray:
+        """t of each ray's first entry into the solid in (0, t_max) (inf: none); rays (N, 3)."""
+        s, scene = self.surface, self.scene
+        o = np.broadcast_to(o, d.shape)
+        t_max = np.full(len(d), np.inf) if t_max is None else t_max
+        top = s.radius + s.height_scale * scene.h_max
+        t0, t1 = _shell(s, o, d, top * (1 + 1e-9))
+        out = np.full(len(d), np.inf)
+        for i in np.flatnonzero(np.isfinite(t0)):
+            lo, hi = max(t0[i], 0.0), min(t1[i], t_max[i])
+            if hi <= lo:
+                continue
+            t = np.arange(lo, hi + STEP, STEP)
+            t = t[t < hi]
+            if len(t) == 0:
+                continue
+            inside = self.inside(o[i] + t[:, None] * d[i])
+            first = np.flatnonzero(inside)
+            if len(first) == 0:
+                continue
+            k = first[0]
+            if k == 0:  # the ray starts inside (a shadow ray's start is off the surface: never)
+                out[i] = t[0]
+                continue
+            a, b = t[k - 1], t[k]
+            for _ in range(40):
+                m = 0.5 * (a + b)
+                if self.inside((o[i] + m * d[i])[None])[0]:
+                    b = m
+                else:
+                    a = m
+            out[i] = b
+        return out
+
+
+def fig10(name: str):
+    return load_scene(PAPER / f"{name}.toml")
+
+
+def _cylinder_scene():
+    """Figure 10's top grooves (rings around u, one lipped) on a cylinder of its radius."""
+    base = fig10("fig10_top")
+    s = base.surface
+    # height_scale = length: a groove unit of height is a groove unit across v, as on the sphere
+    cyl = Cylinder((0.0, 0.0, -0.1), s.radius, 0.2, 0.2, s.material, thickness=s.thickness)
+    views = (Camera("side", (0.3, -0.2, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 1.0), 40.0, (160, 120)),)
+    return replace(base, surface=cyl, views=views)
+
+
+def grazing_rays(scene, view: Camera, band: float = 2e-4):
+    """``(origin, directions (N, 3), pixel indices)`` of the view's pixel rays that pass within
+    ``band`` metres of the groove layer's shell from outside or below (the silhouette)."""
+    s = scene.surface
+    origin, dirs = pixel_rays(view)
+    d = dirs.reshape(-1, 3)
+    centre = np.asarray(s.center if s.kind == "sphere" else s.base_center)
+    q = np.asarray(origin) - centre
+    if s.kind == "cylinder":
+        q, dd = q * [1, 1, 0], d * [1, 1, 0]
+        dd_n = dd / np.linalg.norm(dd, axis=1, keepdims=True)
+    else:
+        dd_n = d
+    closest = np.linalg.norm(q[None] - np.sum(q * dd_n, -1)[:, None] * dd_n, axis=-1)
+    lo = s.radius + s.height_scale * scene.h_min - band
+    hi = s.radius + s.height_scale * scene.h_max + band
+    pick = np.flatnonzero((closest >= lo) & (closest <= hi))
+    return np.asarray(origin, dtype=np.float64), d[pick], pick
+
+
+def _pole_scene():
+    """Figure 10's sphere with lipped rings near the north pole (v = 0.85, 0.9: 27 and 18 degrees
+    from it) under a point light 10 degrees above the horizon, far away: its terminator crosses
+    the rings, so light rays graze lips and the surface beside them."""
+    base = fig10("fig10_top")
+    lipped = base.grooves[1]
+    grooves = tuple(replace(lipped, name=f"ring{i}", path=replace(lipped.path, points=((-0.1, v), (1.1, v)))) for i, v in enumerate((0.85, 0.9)))
+    elevation = np.radians(10.0)
+    light = PointLight("grazing", tuple(20.0 * np.array([np.cos(elevation), 0.0, np.sin(elevation)])),
+                       (2000.0, 2000.0, 2000.0))
+    view = Camera("pole", (0.16, -0.1, 0.26), (0.0, 0.0, 0.08), (0.0, 0.0, 1.0), 30.0, (160, 120))
+    return replace(base, name="pole_lips", grooves=grooves, lights=(light,), views=(view,))
