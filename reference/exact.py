@@ -44,7 +44,7 @@ GRAZING_COS, GRAZING_SAMPLES, BISECTIONS = 0.1, 17, 60
 
 #: The band search's fine cells are this many times the median face's box (world); its coarse
 #: cells, which only skip empty space, ``COARSE`` fine cells.
-CELL_OF_FACE, COARSE = 0.6, 4
+CELL_OF_FACE, COARSE = 1.0, 4
 
 #: Each face's deviation bound is taken this many times over, plus this much of the scene's
 #: size: the bound is analytic, the factor covers the float rounding of its inputs.
@@ -76,10 +76,11 @@ def deviation_bound(surface, groove_tris: np.ndarray) -> np.ndarray:
 
 
 class _Grid:
-    """Face boxes (world, (F, 3) ``lo``, ``hi``) binned by the cubic cells of side ``cell`` that
-    they overlap: a point's cell lists every face whose box holds it."""
+    """The cubic cells of side ``cell`` (world) that each face's region may reach: inside its
+    box ``[lo, hi]`` and within ``reach`` of its chord's plane (``normal``, through ``point``;
+    all (F, ...)). A point in no listed cell is farther than that from every face."""
 
-    def __init__(self, lo: np.ndarray, hi: np.ndarray, cell: float):
+    def __init__(self, lo, hi, normal, point, reach, cell: float):
         self.cell = cell
         i0, i1 = np.floor(lo / cell).astype(np.int64), np.floor(hi / cell).astype(np.int64)
         self.base = i0.min(axis=0)
@@ -90,7 +91,12 @@ class _Grid:
         local = np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count)
         sx, sy = size[face, 0], size[face, 1]
         cells = i0[face] + np.stack([local % sx, (local // sx) % sy, local // (sx * sy)], axis=1)
-        key = self._key(cells)
+        # the box of a tilted face is mostly air: keep the cells whose centre is within reach
+        # plus half the cell's diagonal of the plane
+        centre = (cells + 0.5) * cell
+        off = np.abs(np.einsum("ki,ki->k", centre - point[face], normal[face]))
+        keep = off <= reach[face] + 0.5 * np.sqrt(3.0) * cell
+        face, key = face[keep], self._key(cells[keep])
         order = np.argsort(key, kind="stable")
         self.keys, first = np.unique(key[order], return_index=True)
         self.start = np.append(first, len(key))
@@ -101,21 +107,19 @@ class _Grid:
         return (c[:, 2] * self.dims[1] + c[:, 1]) * self.dims[0] + c[:, 0]
 
     def cell_of(self, points: np.ndarray) -> np.ndarray:
-        """Index into ``keys`` of each point's cell, -1 where no face's box holds it."""
+        """Index into ``keys`` of each point's cell, -1 where none is listed."""
         cells = np.floor(points / self.cell).astype(np.int64)
         inside = np.all((cells >= self.base) & (cells < self.base + self.dims), axis=1)
         key = self._key(np.where(inside[:, None], cells, self.base))
         at = np.minimum(np.searchsorted(self.keys, key), len(self.keys) - 1)
         return np.where(inside & (self.keys[at] == key), at, -1)
 
-    def faces_at(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(point, face)`` pairs: the faces listed in each point's cell."""
-        at = self.cell_of(points)
-        row = np.flatnonzero(at >= 0)
-        lo, hi = self.start[at[row]], self.start[at[row] + 1]
+    def faces_in(self, at: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(row, face)`` pairs: the faces listed in cells ``at`` (indices from ``cell_of``)."""
+        lo, hi = self.start[at], self.start[at + 1]
         count = hi - lo
         within = np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count)
-        return np.repeat(row, count), self.faces[np.repeat(lo, count) + within]
+        return np.repeat(np.arange(len(at)), count), self.faces[np.repeat(lo, count) + within]
 
 
 def _slab(o: np.ndarray, d: np.ndarray, lo: np.ndarray, hi: np.ndarray):
@@ -160,11 +164,12 @@ class ExactVisibility:
         self.box_hi = chords.max(axis=1) + grow[:, None]
         self.bounds = (self.box_lo.min(axis=0), self.box_hi.max(axis=0))
         cell = CELL_OF_FACE * float(np.median((self.box_hi - self.box_lo).max(axis=1)))
-        # A sample stands for the ray within half a cell of it: the fine cells list the boxes
-        # grown by half a fine cell, the coarse ones by half a coarse cell.
-        self.fine = _Grid(self.box_lo - cell / 2, self.box_hi + cell / 2, cell)
-        coarse = COARSE * cell
-        self.coarse = _Grid(self.box_lo - coarse / 2, self.box_hi + coarse / 2, coarse)
+        # A sample stands for the ray within half a cell of it: the fine cells hold the faces'
+        # regions grown by half a fine cell, the coarse ones by half a coarse cell.
+        self.grow = grow
+        self.fine, self.coarse = (
+            _Grid(self.box_lo - c / 2, self.box_hi + c / 2, self.chord_normal, chords[:, 0], grow + c / 2, c)
+            for c in (cell, COARSE * cell))
 
     # -- candidates -------------------------------------------------------------------------
 
@@ -194,15 +199,29 @@ class ExactVisibility:
         t = t0[ray] + (j + 0.5) * step
         occupied = self.coarse.cell_of(o[ray] + t[:, None] * d[ray]) >= 0
         ray, t = ray[occupied], t[occupied] - 0.5 * step
-        # COARSE fine samples per coarse interval, spacing step / COARSE = one fine cell
+        # COARSE fine samples per coarse interval, one fine cell apart, up to t_end
         ray = np.repeat(ray, COARSE)
         t = np.repeat(t, COARSE) + (np.tile(np.arange(COARSE), len(t)) + 0.5) * (step / COARSE)
-        row, face = self.fine.faces_at(o[ray] + t[:, None] * d[ray])
-        pairs = np.unique(ray[row] * len(self.mesh.faces) + face)
-        ray, face = pairs // len(self.mesh.faces), pairs % len(self.mesh.faces)
+        near = t - 0.5 * self.fine.cell < t_end[ray]
+        ray, t = ray[near], t[near]
+        at = self.fine.cell_of(o[ray] + t[:, None] * d[ray])
+        ray, at = ray[at >= 0], at[at >= 0]
+        # consecutive samples often share a cell
+        visit = np.unique(ray * len(self.fine.keys) + at)
+        row, face = self.fine.faces_in(visit % len(self.fine.keys))
+        ray = visit[row] // len(self.fine.keys)
+        # the ray must cross the face's box, and its plane's slab of the grown half-width, in (0, t_end)
         t_in, t_out = _slab(o[ray], d[ray], self.box_lo[face], self.box_hi[face])
-        keep = (t_out >= np.maximum(t_in, 0.0)) & (t_in <= t_end[ray])
-        return ray[keep], face[keep]
+        t_in, t_out = np.maximum(t_in, 0.0), np.minimum(t_out, t_end[ray])
+        keep = t_out >= t_in
+        ray, face, t_in, t_out = ray[keep], face[keep], t_in[keep], t_out[keep]
+        n, p0 = self.chord_normal[face], self.mesh.vertices[self.mesh.faces[face, 0]]
+        side_in = np.einsum("ki,ki->k", o[ray] + np.minimum(t_in, 1e300)[:, None] * d[ray] - p0, n)
+        side_out = np.einsum("ki,ki->k", o[ray] + np.minimum(t_out, 1e300)[:, None] * d[ray] - p0, n)
+        g = self.grow[face]
+        keep = ~(((side_in > g) & (side_out > g)) | ((side_in < -g) & (side_out < -g)))
+        pairs = np.unique(ray[keep] * len(self.mesh.faces) + face[keep])
+        return pairs // len(self.mesh.faces), pairs % len(self.mesh.faces)
 
     # -- exact intersection -----------------------------------------------------------------
 

@@ -111,7 +111,7 @@ def _cylinder_scene():
     s = base.surface
     # height_scale = length: a groove unit of height is a groove unit across v, as on the sphere
     cyl = Cylinder((0.0, 0.0, -0.1), s.radius, 0.2, 0.2, s.material, thickness=s.thickness)
-    views = (Camera("side", (0.3, -0.2, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 1.0), 40.0, (160, 120)),)
+    views = (Camera("above", (0.25, -0.2, 0.12), (0.0, 0.0, 0.0), (0.0, 0.0, 1.0), 40.0, (160, 120)),)
     return replace(base, surface=cyl, views=views)
 
 
@@ -147,3 +147,103 @@ def _pole_scene():
                        (2000.0, 2000.0, 2000.0))
     view = Camera("pole", (0.16, -0.1, 0.26), (0.0, 0.0, 0.08), (0.0, 0.0, 1.0), 30.0, (160, 120))
     return replace(base, name="pole_lips", grooves=grooves, lights=(light,), views=(view,))
+
+
+def _reference_trace(scene, origin, dirs):
+    """The reference's ``trace`` (exact visibility) of rays under the scene's first light."""
+    from reference.mitsuba_scene import bsdf_dict, exact_visibility, mi, mitsuba_scene
+    from reference.render import trace
+
+    exact = exact_visibility(scene)
+    bsdfs = [mi.load_dict(bsdf_dict(scene.materials[name])) for name in exact.mesh.material_names]
+    return trace(mitsuba_scene(scene), origin, dirs, scene.lights[0], scene.surface.height_scale,
+                 surface=scene.surface, exact=exact, bsdfs=bsdfs)
+
+
+#: The reference's hit points agree with the truth to ~2e-9 m on these rays; a face left out of
+#: the search put them 0.5-2.3 mm off (or missed), so anything above this is that.
+POSITION_TOL = 1e-8
+
+GRAZING_CASES = [
+    pytest.param(lambda: fig10("fig10_top"), "front", (96, 72), id="fig10_top-front"),
+    pytest.param(lambda: fig10("fig10_top"), "top", (96, 72), id="fig10_top-top"),
+    pytest.param(lambda: fig10("fig10_top"), "closeup", (96, 72), id="fig10_top-closeup"),
+    pytest.param(lambda: fig10("fig10_bottom_left"), "panel", (160, 120), id="fig10_bottom_left-panel"),
+    pytest.param(lambda: fig10("fig10_bottom_right"), "middle", (96, 72), id="fig10_bottom_right-middle"),
+    pytest.param(lambda: fig10("fig10_bottom_right"), "closeup", (96, 72), id="fig10_bottom_right-closeup"),
+    pytest.param(_cylinder_scene, "above", (160, 120), id="cylinder-above"),
+]
+
+
+@pytest.mark.parametrize("make, view_name, resolution", GRAZING_CASES)
+def test_grazing_eye_rays_meet_the_true_surface(make, view_name, resolution):
+    """Pixel rays through the silhouette band (within 0.2 mm of the groove layer's shell): the
+    reference hits exactly where the marched truth does, or both miss. Before the band search
+    each of these views had one or two such pixels 0.9-2.3 mm off (the ray's exit, a face's
+    centroid) or missed: a true hit on a face the candidates left out."""
+    scene = make()
+    view = replace(scene.view(view_name), resolution=resolution)
+    origin, dirs, pixel = grazing_rays(scene, view)
+    assert len(dirs) > 50
+    out = _reference_trace(scene, origin, dirs)
+    t_true = Truth(scene).first_hit(origin, dirs)
+    hit = np.isfinite(t_true)
+    assert hit.any() and (~hit).any(), "the band should straddle the silhouette"
+    differ = pixel[out["hit"] != hit]
+    assert len(differ) == 0, f"hit or miss unlike the truth at pixels {differ.tolist()}"
+    p_true = origin + np.where(hit, t_true, 0.0)[:, None] * dirs
+    err = np.linalg.norm(out["position"][hit] - p_true[hit], axis=1)
+    assert err.max() < POSITION_TOL, f"{np.sum(err >= POSITION_TOL)} pixels off by up to {err.max():.3g} m"
+
+
+def test_grazing_light_shadows_as_the_true_surface():
+    """Lipped rings near the pole under a light 10 degrees above the horizon: every pixel whose
+    light ray the reference blocks (of those facing the light) is blocked on the marched truth
+    from the same start, and the other way round. Before, a light ray that met the chord of its
+    own face just behind its start (t = -5e-6) was kept as a blocker: 34 falsely shadowed
+    pixels of this view (94 at 160 x 120)."""
+    from reference.render import MIN_OFFSET_OF_COORDINATE
+
+    scene = _pole_scene()
+    view = replace(scene.views[0], resolution=(96, 72))
+    light = scene.lights[0]
+    origin, dirs = pixel_rays(view)
+    out = _reference_trace(scene, origin, dirs.reshape(-1, 3))
+    p, n = np.where(out["hit"][:, None], out["position"], 0.0), out["normal"]
+    to_light = np.asarray(light.position) - p
+    wo = to_light / np.linalg.norm(to_light, axis=1, keepdims=True)
+    towards = out["hit"] & (np.sum(n * wo, axis=1) > 0)
+    # the reference's own start point (reference.render.trace_exact), so that only the blocker
+    # search is compared
+    offset = np.maximum(SHADOW_OFFSET * scene.surface.height_scale, MIN_OFFSET_OF_COORDINATE * np.max(np.abs(p), axis=1))
+    start = (p + offset[:, None] * n)[towards]
+    s_max = np.linalg.norm(np.asarray(light.position) - start, axis=1) * (1.0 - 1e-6)
+    blocked_true = np.isfinite(Truth(scene).first_hit(start, wo[towards], s_max))
+    blocked_ref = ~out["lit"][towards]
+    assert towards.sum() > 2000 and blocked_true.sum() > 20, "the light should graze and cast shadows"
+    false_shadow, false_lit = np.sum(blocked_ref & ~blocked_true), np.sum(~blocked_ref & blocked_true)
+    assert false_shadow == 0 and false_lit == 0, (false_shadow, false_lit)
+
+
+@pytest.mark.parametrize("make", [pytest.param(lambda: fig10("fig10_top"), id="sphere"),
+                                  pytest.param(_cylinder_scene, id="cylinder")])
+def test_deviation_bound_holds_on_every_face(make):
+    """``reference.exact.deviation_bound``, which makes the band search sound: at 12 points of
+    every face the warped face lies within the bound of its chord's interpolation, and the
+    bound is not vacuous (its largest value is within 10x of the largest deviation seen)."""
+    from reference.csg import grooved_mesh
+    from reference.exact import deviation_bound
+
+    scene = make()
+    mesh = grooved_mesh(scene)
+    tris = mesh.groove_vertices[mesh.faces]
+    bound = deviation_bound(scene.surface, tris)
+    rng = np.random.default_rng(0)
+    worst = np.zeros(len(tris))
+    for _ in range(12):
+        w = rng.dirichlet((1.0, 1.0, 1.0), size=len(tris))
+        true = scene.surface.to_world(np.einsum("fk,fki->fi", w, tris))
+        chord = np.einsum("fk,fki->fi", w, mesh.vertices[mesh.faces])
+        worst = np.maximum(worst, np.linalg.norm(true - chord, axis=1))
+    assert np.all(worst <= bound * (1 + 1e-9) + 1e-15), np.max(worst - bound)
+    assert bound.max() < 10 * worst.max()
