@@ -1,5 +1,5 @@
-"""Exact visibility on a curved surface: which warped face a ray meets first (pure numpy plus
-Mitsuba ray casts; no shading here).
+"""Exact visibility on a curved surface: which warped face a ray meets first (pure numpy; the
+chord ray casts are the caller's, ``reference.render``; no shading here).
 
 The reference mesh of a curved surface is made of chords: each face is the chord of one flat
 groove-space face whose image under ``surface.to_world`` is the true surface there. Positions and
@@ -13,15 +13,26 @@ the method's own error (that fraction falls with the depth) on 0.2 % at s = 1 an
 s = 1/8; and the reference against itself at half its refine length moved by rel_rmse 0.020, all
 of it from three such pixels on specular lips.
 
-Here the chord mesh only proposes candidates: the face the chord ray hits, the faces where the
-ray crosses an *outer* copy of the mesh (vertices pushed out along the base normal by twice the
-largest sagitta, so that it encloses the true surface: rays that pass just above a chord lip apex
-but meet the true one), and every face sharing a vertex with those. Each candidate's warped face
-is intersected exactly (Newton on ``to_world(X0 + a e1 + b e2) = o + t d``, ``(a, b)`` its
-barycentric coordinates in groove space), and the nearest solution inside its face wins.
-What this does not see: a true hit more than one ring of faces away from both the chord hit and
-the first ``OUTER_CROSSINGS`` crossings of the outer mesh (a ray grazing several lip apexes in a
-row within a sagitta of each).
+Here the chord mesh only proposes candidates, and then only to find the hit sooner: the faces
+sharing a vertex with the face the chord ray hits. Each candidate's warped face is intersected
+exactly (Newton on ``to_world(X0 + a e1 + b e2) = o + t d``, ``(a, b)`` its barycentric
+coordinates in groove space), and a hit is a solution with ``0 < t < t_max`` inside its face.
+Then the band search makes that sound: every point of a warped face lies within
+``deviation_bound`` of its chord, so within the chord's box and plane slab grown by that much,
+and every face whose grown region the ray crosses before the nearest hit found so far is solved
+too (``ExactVisibility.band``, on a grid of cells). A ray nearly parallel to a face may meet
+its warped face twice, or Newton may not converge there: such pairs are also solved by
+bracketing the ray's groove-space height over the face's plane (``solve_grazing``), whose
+first root is the nearer meeting. No chord point stands in for a hit: a ray that meets no
+warped face misses, and a light ray is blocked only by a warped face it truly meets.
+
+Before the band search the candidates were the chord hit's ring and the first three crossings
+of an outer copy of the mesh: on rays that graze the silhouette the true hit lay on a face
+among neither (Newton found it on a neighbour, outside that face's range), and the fallback
+took the ray's exit 2.3 mm on, a face's centroid 0.5-0.9 mm off the ray, or a miss, one pixel a
+view on every Figure 10 view; a light ray that met the chord of its own face just behind its
+start (t = -5e-6) was kept as a blocker. tests/test_curved_grazing.py checks both against a ray
+marcher of the displaced surface.
 """
 
 from __future__ import annotations
@@ -137,9 +148,9 @@ def _slab(o: np.ndarray, d: np.ndarray, lo: np.ndarray, hi: np.ndarray):
 
 class ExactVisibility:
     """First hits of rays on the true grooved surface of ``mesh`` (a ``GroovedMesh`` of a curved
-    surface refined to ``refine``)."""
+    ``surface``)."""
 
-    def __init__(self, surface, mesh, refine: float | None = None):
+    def __init__(self, surface, mesh):
         self.surface = surface
         self.mesh = mesh
         faces = mesh.faces
@@ -184,25 +195,28 @@ class ExactVisibility:
 
     def band(self, o: np.ndarray, d: np.ndarray, t_end: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(ray, face)``: every face whose warped face ray ``o + t d`` can meet for ``0 < t <
-        t_end``, i.e. whose grown box it passes through there (sound: each box holds its warped
-        face). The ray is sampled every coarse cell to skip empty space, then every fine cell
-        where a coarse cell is occupied; each sample stands for the ray within half a cell."""
+        t_end``, i.e. whose grown region (box and plane slab) it crosses there: sound, since
+        each region holds its warped face. The ray is sampled every coarse cell to skip empty
+        space, then every fine cell within the occupied coarse ones; each sample stands for the
+        ray within half a cell, and each grid lists the regions grown by half its cell."""
         t0, t1 = _slab(o, d, np.broadcast_to(self.bounds[0], o.shape), np.broadcast_to(self.bounds[1], o.shape))
         t0, t1 = np.maximum(t0, 0.0), np.minimum(t1, t_end)
         live = np.flatnonzero(t1 > t0)
         if len(live) == 0:
             return np.zeros(0, np.int64), np.zeros(0, np.int64)
-        step = self.coarse.cell
-        count = np.ceil((t1[live] - t0[live]) / step).astype(np.int64)
+        # one coarse cell of length along the ray, in its t
+        step = self.coarse.cell / np.linalg.norm(d, axis=1)
+        count = np.ceil((t1[live] - t0[live]) / step[live]).astype(np.int64)
         ray = np.repeat(live, count)
         j = np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count)
-        t = t0[ray] + (j + 0.5) * step
+        t = t0[ray] + (j + 0.5) * step[ray]
         occupied = self.coarse.cell_of(o[ray] + t[:, None] * d[ray]) >= 0
-        ray, t = ray[occupied], t[occupied] - 0.5 * step
+        ray, t = ray[occupied], t[occupied] - 0.5 * step[ray[occupied]]
         # COARSE fine samples per coarse interval, one fine cell apart, up to t_end
         ray = np.repeat(ray, COARSE)
-        t = np.repeat(t, COARSE) + (np.tile(np.arange(COARSE), len(t)) + 0.5) * (step / COARSE)
-        near = t - 0.5 * self.fine.cell < t_end[ray]
+        fine = step[ray] / COARSE
+        t = np.repeat(t, COARSE) + (np.tile(np.arange(COARSE), len(ray) // COARSE) + 0.5) * fine
+        near = t - 0.5 * fine < t_end[ray]
         ray, t = ray[near], t[near]
         at = self.fine.cell_of(o[ray] + t[:, None] * d[ray])
         ray, at = ray[at >= 0], at[at >= 0]
@@ -325,7 +339,8 @@ class ExactVisibility:
             done = np.union1d(done, key)
             ray, face = key // len(self.mesh.faces), key % len(self.mesh.faces)
             ab, t, ok = self.solve(o[ray], d[ray], face)
-            grazing = np.flatnonzero(np.abs(np.einsum("ki,ki->k", d[ray], self.chord_normal[face])) < GRAZING_COS)
+            cos = np.abs(np.einsum("ki,ki->k", d[ray], self.chord_normal[face])) / np.linalg.norm(d[ray], axis=1)
+            grazing = np.flatnonzero(cos < GRAZING_COS)
             if len(grazing):
                 t_in, t_out = _slab(o[ray[grazing]], d[ray[grazing]], self.box_lo[face[grazing]], self.box_hi[face[grazing]])
                 t_in = np.maximum(t_in, 0.0)
