@@ -61,6 +61,9 @@ CELL_OF_FACE, COARSE = 1.0, 4
 #: size: the bound is analytic, the factor covers the float rounding of its inputs.
 BOUND_SAFETY, BOUND_FLOOR = 2.0, 1e-9
 
+#: Faces binned at a time when building the band search's grids.
+GRID_CHUNK = 20000
+
 
 def deviation_bound(surface, groove_tris: np.ndarray) -> np.ndarray:
     """(F,) upper bound (world) on how far each warped face ``to_world(triangle)`` strays from
@@ -89,25 +92,33 @@ def deviation_bound(surface, groove_tris: np.ndarray) -> np.ndarray:
 class _Grid:
     """The cubic cells of side ``cell`` (world) that each face's region may reach: inside its
     box ``[lo, hi]`` and within ``reach`` of its chord's plane (``normal``, through ``point``;
-    all (F, ...)). A point in no listed cell is farther than that from every face."""
+    all (F, ...)). A point in no listed cell is farther than that from every face; with
+    ``lists`` each cell also lists those faces."""
 
-    def __init__(self, lo, hi, normal, point, reach, cell: float):
+    def __init__(self, lo, hi, normal, point, reach, cell: float, lists: bool = True):
         self.cell = cell
         i0, i1 = np.floor(lo / cell).astype(np.int64), np.floor(hi / cell).astype(np.int64)
         self.base = i0.min(axis=0)
         self.dims = i1.max(axis=0) - self.base + 1
-        size = i1 - i0 + 1
-        count = size.prod(axis=1)
-        face = np.repeat(np.arange(len(lo)), count)
-        local = np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count)
-        sx, sy = size[face, 0], size[face, 1]
-        cells = i0[face] + np.stack([local % sx, (local // sx) % sy, local // (sx * sy)], axis=1)
-        # the box of a tilted face is mostly air: keep the cells whose centre is within reach
-        # plus half the cell's diagonal of the plane
-        centre = (cells + 0.5) * cell
-        off = np.abs(np.einsum("ki,ki->k", centre - point[face], normal[face]))
-        keep = off <= reach[face] + 0.5 * np.sqrt(3.0) * cell
-        face, key = face[keep], self._key(cells[keep])
+        faces, keys = [], []
+        for chunk in range(0, len(lo), GRID_CHUNK):  # bounded memory: a face spans ~30 cells
+            f0 = np.arange(chunk, min(chunk + GRID_CHUNK, len(lo)))
+            size = i1[f0] - i0[f0] + 1
+            count = size.prod(axis=1)
+            face = np.repeat(f0, count)
+            local = np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count)
+            sx, sy = size[face - chunk, 0], size[face - chunk, 1]
+            cells = i0[face] + np.stack([local % sx, (local // sx) % sy, local // (sx * sy)], axis=1)
+            # the box of a tilted face is mostly air: keep the cells whose centre is within
+            # reach plus half the cell's diagonal of the plane
+            off = np.abs(np.einsum("ki,ki->k", (cells + 0.5) * cell - point[face], normal[face]))
+            keep = off <= reach[face] + 0.5 * np.sqrt(3.0) * cell
+            faces.append(face[keep])
+            keys.append(self._key(cells[keep]))
+        face, key = np.concatenate(faces), np.concatenate(keys)
+        if not lists:  # occupancy only
+            self.keys = np.unique(key)
+            return
         order = np.argsort(key, kind="stable")
         self.keys, first = np.unique(key[order], return_index=True)
         self.start = np.append(first, len(key))
@@ -179,8 +190,8 @@ class ExactVisibility:
         # regions grown by half a fine cell, the coarse ones by half a coarse cell.
         self.grow = grow
         self.fine, self.coarse = (
-            _Grid(self.box_lo - c / 2, self.box_hi + c / 2, self.chord_normal, chords[:, 0], grow + c / 2, c)
-            for c in (cell, COARSE * cell))
+            _Grid(self.box_lo - c / 2, self.box_hi + c / 2, self.chord_normal, chords[:, 0], grow + c / 2, c, lists)
+            for c, lists in ((cell, True), (COARSE * cell, False)))
 
     # -- candidates -------------------------------------------------------------------------
 
