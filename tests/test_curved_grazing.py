@@ -225,16 +225,28 @@ def test_grazing_light_shadows_as_the_true_surface():
     assert false_shadow == 0 and false_lit == 0, (false_shadow, false_lit)
 
 
-@pytest.mark.parametrize("make", [pytest.param(lambda: fig10("fig10_top"), id="sphere"),
-                                  pytest.param(_cylinder_scene, id="cylinder")])
-def test_deviation_bound_holds_on_every_face(make):
+def _bent_mesh_scene(tmp_path):
+    from tests.conftest import catalogue_scene
+    from tests.test_mesh_surface import bent_mesh, mesh_scene
+
+    return mesh_scene(catalogue_scene("star4"), bent_mesh(tmp_path, columns=12))
+
+
+#: Largest bound over largest deviation seen, measured: 9.1 (sphere: the bound ignores that
+#: faces near the poles are shorter in world), 5.0 (cylinder), 12.7 (bent mesh: one turning rate,
+#: the fold's, for the whole mesh). The band search's cost grows with it, not its soundness.
+@pytest.mark.parametrize("make, slack", [pytest.param(lambda _: fig10("fig10_top"), 15, id="sphere"),
+                                         pytest.param(lambda _: _cylinder_scene(), 15, id="cylinder"),
+                                         pytest.param(_bent_mesh_scene, 20, id="bent-mesh")])
+def test_deviation_bound_holds_on_every_face(make, slack, tmp_path):
     """``reference.exact.deviation_bound``, which makes the band search sound: at 12 points of
     every face the warped face lies within the bound of its chord's interpolation, and the
-    bound is not vacuous (its largest value is within 10x of the largest deviation seen)."""
+    bound is not vacuous (its largest value is within ``slack`` of the largest deviation seen)."""
     from reference.csg import grooved_mesh
     from reference.exact import deviation_bound
 
-    scene = make()
+    scene = make(tmp_path)
+    assert not scene.surface.piecewise_affine
     mesh = grooved_mesh(scene)
     tris = mesh.groove_vertices[mesh.faces]
     bound = deviation_bound(scene.surface, tris)
@@ -246,4 +258,4 @@ def test_deviation_bound_holds_on_every_face(make):
         chord = np.einsum("fk,fki->fi", w, mesh.vertices[mesh.faces])
         worst = np.maximum(worst, np.linalg.norm(true - chord, axis=1))
     assert np.all(worst <= bound * (1 + 1e-9) + 1e-15), np.max(worst - bound)
-    assert bound.max() < 10 * worst.max()
+    assert bound.max() < slack * worst.max(), bound.max() / worst.max()
