@@ -156,7 +156,6 @@ _EXACT_CACHE: dict = {}
 
 def exact_visibility(scene: Scene, refine: float | None = None):
     """``reference.exact.ExactVisibility`` of the scene's mesh (curved surfaces), built once."""
-    from reference.csg import refine_length
     from reference.exact import ExactVisibility
 
     key = content_key(scene) if refine is None else (content_key(scene), float(refine))
