@@ -144,17 +144,21 @@ class _Grid:
         return np.repeat(np.arange(len(at)), count), self.faces[np.repeat(lo, count) + within]
 
 
+def _unique(a: np.ndarray) -> np.ndarray:
+    """Sorted distinct values of an integer array (numpy's hashing ``unique`` was 10x slower
+    on the band search's millions of pairs)."""
+    a = np.sort(a)
+    return a[np.concatenate([[True], a[1:] != a[:-1]])] if len(a) else a
+
+
 def _slab(o: np.ndarray, d: np.ndarray, lo: np.ndarray, hi: np.ndarray):
     """``(t_in, t_out)`` of rays ``o + t d`` through boxes ``[lo, hi]`` (all (K, 3))."""
-    with np.errstate(divide="ignore", invalid="ignore"):
-        inv = 1.0 / d
-        a, b = (lo - o) * inv, (hi - o) * inv
-    # a ray parallel to a slab is inside it for every t or for none
-    para = d == 0
-    inside = (o >= lo) & (o <= hi)
-    near = np.where(para, np.where(inside, -np.inf, np.inf), np.minimum(a, b))
-    far = np.where(para, np.where(inside, np.inf, -np.inf), np.maximum(a, b))
-    return near.max(axis=1), far.min(axis=1)
+    # a zero component becomes a tiny one: the slab's t is then +-huge, inside it for every t
+    # or for none, as a ray parallel to it
+    inv = 1.0 / np.where(d == 0, 1e-300, d)
+    a = (lo - o) * inv
+    b = (hi - o) * inv
+    return np.minimum(a, b).max(axis=1), np.maximum(a, b).min(axis=1)
 
 
 class ExactVisibility:
@@ -232,9 +236,10 @@ class ExactVisibility:
         at = self.fine.cell_of(o[ray] + t[:, None] * d[ray])
         ray, at = ray[at >= 0], at[at >= 0]
         # consecutive samples often share a cell
-        visit = np.unique(ray * len(self.fine.keys) + at)
+        visit = _unique(ray * len(self.fine.keys) + at)
         row, face = self.fine.faces_in(visit % len(self.fine.keys))
-        ray = visit[row] // len(self.fine.keys)
+        pairs = _unique(visit[row] // len(self.fine.keys) * len(self.mesh.faces) + face)
+        ray, face = pairs // len(self.mesh.faces), pairs % len(self.mesh.faces)
         # the ray must cross the face's box, and its plane's slab of the grown half-width, in (0, t_end)
         t_in, t_out = _slab(o[ray], d[ray], self.box_lo[face], self.box_hi[face])
         t_in, t_out = np.maximum(t_in, 0.0), np.minimum(t_out, t_end[ray])
@@ -245,8 +250,7 @@ class ExactVisibility:
         side_out = np.einsum("ki,ki->k", o[ray] + np.minimum(t_out, 1e300)[:, None] * d[ray] - p0, n)
         g = self.grow[face]
         keep = ~(((side_in > g) & (side_out > g)) | ((side_in < -g) & (side_out < -g)))
-        pairs = np.unique(ray[keep] * len(self.mesh.faces) + face[keep])
-        return pairs // len(self.mesh.faces), pairs % len(self.mesh.faces)
+        return ray[keep], face[keep]
 
     # -- exact intersection -----------------------------------------------------------------
 
@@ -345,9 +349,11 @@ class ExactVisibility:
                 ray, face = self.ring(np.flatnonzero(has), chord_face[has])
             else:
                 ray, face = self.band(o, d, np.minimum(best_t, t_max))
-            key = np.unique(ray * len(self.mesh.faces) + face)
-            key = key[~np.isin(key, done, assume_unique=True)]
-            done = np.union1d(done, key)
+            key = _unique(ray * len(self.mesh.faces) + face)
+            if len(done):  # pairs solved at an earlier stage
+                at = np.minimum(np.searchsorted(done, key), len(done) - 1)
+                key = key[done[at] != key]
+            done = _unique(np.concatenate([done, key]))
             ray, face = key // len(self.mesh.faces), key % len(self.mesh.faces)
             ab, t, ok = self.solve(o[ray], d[ray], face)
             cos = np.abs(np.einsum("ki,ki->k", d[ray], self.chord_normal[face])) / np.linalg.norm(d[ray], axis=1)
