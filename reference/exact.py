@@ -117,12 +117,12 @@ class _Grid:
             keys.append(self._key(cells[keep]))
         face, key = np.concatenate(faces), np.concatenate(keys)
         if not lists:  # occupancy only
-            self.keys = np.unique(key)
+            self.keys = _unique(key)
             return
-        order = np.argsort(key, kind="stable")
-        self.keys, first = np.unique(key[order], return_index=True)
-        self.start = np.append(first, len(key))
-        self.faces = face[order]
+        order = np.argsort(key)  # a cell's faces are a set: their order within it is free
+        key = key[order]
+        first = np.flatnonzero(np.concatenate([[True], key[1:] != key[:-1]]))
+        self.keys, self.start, self.faces = key[first], np.append(first, len(key)), face[order]
 
     def _key(self, cells: np.ndarray) -> np.ndarray:
         c = cells - self.base
