@@ -27,6 +27,9 @@ PAPER = Path(__file__).resolve().parent.parent / "scenes" / "paper"
 #: clip (the Figure 10 lips are 0.3 mm tall, 1 mm wide) and the reference's tolerance below.
 STEP = 2e-6
 
+#: Samples marched at a time.
+CHUNK = 4096
+
 
 def _radial(surface, x: np.ndarray) -> np.ndarray:
     if surface.kind == "sphere":
@@ -78,13 +81,15 @@ class Truth:
             lo, hi = max(t0[i], 0.0), min(t1[i], t_max[i])
             if hi <= lo:
                 continue
-            t = np.arange(lo, hi + STEP, STEP)
-            t = t[t < hi]
-            if len(t) == 0:
-                continue
-            inside = self.inside(o[i] + t[:, None] * d[i])
-            first = np.flatnonzero(inside)
-            if len(first) == 0:
+            t_all = np.arange(lo, hi + STEP, STEP)
+            t_all = t_all[t_all < hi]
+            # in chunks, front to back, up to the first sample inside
+            for c in range(0, len(t_all), CHUNK):
+                t = t_all[max(c - 1, 0):c + CHUNK]
+                first = np.flatnonzero(self.inside(o[i] + t[:, None] * d[i]))
+                if len(first):
+                    break
+            else:
                 continue
             k = first[0]
             if k == 0:  # the ray starts inside (a shadow ray's start is off the surface: never)
