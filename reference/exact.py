@@ -1,5 +1,5 @@
-"""Exact visibility on a curved surface: which warped face a ray meets first (pure numpy plus
-Mitsuba ray casts; no shading here).
+"""Exact visibility on a curved surface: which warped face a ray meets first (pure numpy; the
+chord ray casts are the caller's, ``reference.render``; no shading here).
 
 The reference mesh of a curved surface is made of chords: each face is the chord of one flat
 groove-space face whose image under ``surface.to_world`` is the true surface there. Positions and
@@ -13,29 +13,33 @@ the method's own error (that fraction falls with the depth) on 0.2 % at s = 1 an
 s = 1/8; and the reference against itself at half its refine length moved by rel_rmse 0.020, all
 of it from three such pixels on specular lips.
 
-Here the chord mesh only proposes candidates: the face the chord ray hits, the faces where the
-ray crosses an *outer* copy of the mesh (vertices pushed out along the base normal by twice the
-largest sagitta, so that it encloses the true surface: rays that pass just above a chord lip apex
-but meet the true one), and every face sharing a vertex with those. Each candidate's warped face
-is intersected exactly (Newton on ``to_world(X0 + a e1 + b e2) = o + t d``, ``(a, b)`` its
-barycentric coordinates in groove space), and the nearest solution inside its face wins.
-What this does not see: a true hit more than one ring of faces away from both the chord hit and
-the first ``OUTER_CROSSINGS`` crossings of the outer mesh (a ray grazing several lip apexes in a
-row within a sagitta of each).
+Here the chord mesh only proposes candidates, and then only to find the hit sooner: the faces
+sharing a vertex with the face the chord ray hits. Each candidate's warped face is intersected
+exactly (Newton on ``to_world(X0 + a e1 + b e2) = o + t d``, ``(a, b)`` its barycentric
+coordinates in groove space), and a hit is a solution with ``0 < t < t_max`` inside its face.
+Then the band search makes that sound: every point of a warped face lies within
+``deviation_bound`` of its chord, so within the chord's box and plane slab grown by that much,
+and every face whose grown region the ray crosses before the nearest hit found so far is solved
+too (``ExactVisibility.band``, on a grid of cells). A ray nearly parallel to a face may meet
+its warped face twice, or Newton may not converge there: such pairs are also solved by
+bracketing the ray's groove-space height over the face's plane (``solve_grazing``), whose
+first root is the nearer meeting. No chord point stands in for a hit: a ray that meets no
+warped face misses, and a light ray is blocked only by a warped face it truly meets.
+
+Before the band search the candidates were the chord hit's ring and the first three crossings
+of an outer copy of the mesh: on rays that graze the silhouette the true hit lay on a face
+among neither (Newton found it on a neighbour, outside that face's range), and the fallback
+took the ray's exit 2.3 mm on, a face's centroid 0.5-0.9 mm off the ray, or a miss, one pixel a
+view on every Figure 10 view; a light ray that met the chord of its own face just behind its
+start (t = -5e-6) was kept as a blocker. tests/test_curved_grazing.py checks both against a ray
+marcher of the displaced surface.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from reference.mitsuba_scene import dr, each_ray, float_buffer, mi, to_numpy, uint_buffer, vec
 from reference.normals import surface_jacobian, warped_normals
-
-#: The outer mesh lies this many largest sagittas outside the chord mesh.
-OUTER_MARGIN = 2.0
-
-#: How many crossings of the outer mesh, nearest first, propose candidates.
-OUTER_CROSSINGS = 3
 
 #: Newton steps with the Jacobian taken once at the face's centroid (a warped face is flat to
 #: its chord angle, ~1e-2: each step gains about two digits), then full steps.
@@ -45,27 +49,123 @@ CHORD_STEPS, FULL_STEPS = 4, 2
 #: rays through a shared edge find at least one face.
 BARY_TOL = 1e-9
 
+#: A candidate whose chord is within this cosine of parallel to the ray is solved by bracketing
+#: too (``solve_grazing``): ``GRAZING_SAMPLES`` samples across its box, ``BISECTIONS`` halvings.
+GRAZING_COS, GRAZING_SAMPLES, BISECTIONS = 0.1, 17, 60
 
-def max_sagitta(surface, refine: float) -> float:
-    """Upper bound (world) on how far a warped face strays from its chord, for edges of at most
-    ``refine`` groove units: ``chord^2 / (8 R)`` with the fastest direction's chord."""
+#: The band search's fine cells are this many times the median face's box (world); its coarse
+#: cells, which only skip empty space, ``COARSE`` fine cells.
+CELL_OF_FACE, COARSE = 1.0, 4
+
+#: Each face's deviation bound is taken this many times over, plus this much of the scene's
+#: size: the bound is analytic, the factor covers the float rounding of its inputs.
+BOUND_SAFETY, BOUND_FLOOR = 2.0, 1e-9
+
+#: Faces binned at a time when building the band search's grids.
+GRID_CHUNK = 20000
+
+
+def deviation_bound(surface, groove_tris: np.ndarray) -> np.ndarray:
+    """(F,) upper bound (world) on how far each warped face ``to_world(triangle)`` strays from
+    its chord, the flat triangle through its warped corners; ``groove_tris`` (F, 3, 3) in groove
+    space. Linear interpolation on a triangle is off by at most ``max |D^2 f [e, e]| / 2`` over
+    differences ``e`` of its points, bounded componentwise by its edges' ``(ex, ey, eh)``. For
+    ``f = P + k h N``: a sphere's ``(R + k h) n(phi, theta)`` has ``|D^2 n[e, e]| <= (a ex + b ey)^2``
+    (``a = 2 pi / n``, ``b = pi / m`` per groove unit) and ``|D n[e]| <= a ex + b ey``, so
+    ``|D^2 f| <= (R + k h) (a ex + b ey)^2 + 2 k eh (a ex + b ey)``; a cylinder is that with
+    ``b = 0``; a mesh surface's ``P`` is affine per triangle and its normals turn at most
+    ``c = world_per_unit / bend_radius`` per groove unit: ``k |h| (c |e|)^2 + 2 k eh c |e|``."""
+    edges = np.abs(groove_tris - np.roll(groove_tris, 1, axis=1)).max(axis=1)
+    ex, ey, eh = edges[:, 0], edges[:, 1], edges[:, 2]
+    k = surface.height_scale
+    h = np.abs(groove_tris[:, :, 2]).max(axis=1)
     if surface.kind == "mesh":
-        # P is flat on each triangle; the offset bends with the normals as a cylinder's of the
-        # radius over which they turn would (as reference.csg.refine_length reads it)
-        radius, world_per_unit = surface.bend_radius, surface.world_per_unit
+        turn = surface.world_per_unit / surface.bend_radius * np.hypot(ex, ey)
+        second = k * h * turn**2 + 2 * k * eh * turn
     else:
-        radius = surface.radius
-        world_per_unit = max(2 * np.pi * surface.radius / min(surface.tiles),
-                             getattr(surface, "length", 0.0) / surface.tiles[1])
-    chord = refine * world_per_unit
-    return chord**2 / (8 * radius)
+        n, m = surface.tiles
+        turn = 2 * np.pi / n * ex + (np.pi / m * ey if surface.kind == "sphere" else 0.0)
+        second = (surface.radius + k * h) * turn**2 + 2 * k * eh * turn
+    return 0.5 * second
+
+
+class _Grid:
+    """The cubic cells of side ``cell`` (world) that each face's region may reach: inside its
+    box ``[lo, hi]`` and within ``reach`` of its chord's plane (``normal``, through ``point``;
+    all (F, ...)). A point in no listed cell is farther than that from every face; with
+    ``lists`` each cell also lists those faces."""
+
+    def __init__(self, lo, hi, normal, point, reach, cell: float, lists: bool = True):
+        self.cell = cell
+        i0, i1 = np.floor(lo / cell).astype(np.int64), np.floor(hi / cell).astype(np.int64)
+        self.base = i0.min(axis=0)
+        self.dims = i1.max(axis=0) - self.base + 1
+        faces, keys = [], []
+        for chunk in range(0, len(lo), GRID_CHUNK):  # bounded memory: a face spans ~30 cells
+            f0 = np.arange(chunk, min(chunk + GRID_CHUNK, len(lo)))
+            size = i1[f0] - i0[f0] + 1
+            count = size.prod(axis=1)
+            face = np.repeat(f0, count)
+            local = np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count)
+            sx, sy = size[face - chunk, 0], size[face - chunk, 1]
+            cells = i0[face] + np.stack([local % sx, (local // sx) % sy, local // (sx * sy)], axis=1)
+            # the box of a tilted face is mostly air: keep the cells whose centre is within
+            # reach plus half the cell's diagonal of the plane
+            off = np.abs(np.einsum("ki,ki->k", (cells + 0.5) * cell - point[face], normal[face]))
+            keep = off <= reach[face] + 0.5 * np.sqrt(3.0) * cell
+            faces.append(face[keep])
+            keys.append(self._key(cells[keep]))
+        face, key = np.concatenate(faces), np.concatenate(keys)
+        if not lists:  # occupancy only
+            self.keys = _unique(key)
+            return
+        order = np.argsort(key)  # a cell's faces are a set: their order within it is free
+        key = key[order]
+        first = np.flatnonzero(np.concatenate([[True], key[1:] != key[:-1]]))
+        self.keys, self.start, self.faces = key[first], np.append(first, len(key)), face[order]
+
+    def _key(self, cells: np.ndarray) -> np.ndarray:
+        c = cells - self.base
+        return (c[:, 2] * self.dims[1] + c[:, 1]) * self.dims[0] + c[:, 0]
+
+    def cell_of(self, points: np.ndarray) -> np.ndarray:
+        """Index into ``keys`` of each point's cell, -1 where none is listed."""
+        cells = np.floor(points / self.cell).astype(np.int64)
+        inside = np.all((cells >= self.base) & (cells < self.base + self.dims), axis=1)
+        key = self._key(np.where(inside[:, None], cells, self.base))
+        at = np.minimum(np.searchsorted(self.keys, key), len(self.keys) - 1)
+        return np.where(inside & (self.keys[at] == key), at, -1)
+
+    def faces_in(self, at: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(row, face)`` pairs: the faces listed in cells ``at`` (indices from ``cell_of``)."""
+        lo, hi = self.start[at], self.start[at + 1]
+        count = hi - lo
+        within = np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count)
+        return np.repeat(np.arange(len(at)), count), self.faces[np.repeat(lo, count) + within]
+
+
+def _unique(a: np.ndarray) -> np.ndarray:
+    """Sorted distinct values of an integer array (numpy's hashing ``unique`` was 10x slower
+    on the band search's millions of pairs)."""
+    a = np.sort(a)
+    return a[np.concatenate([[True], a[1:] != a[:-1]])] if len(a) else a
+
+
+def _slab(o: np.ndarray, d: np.ndarray, lo: np.ndarray, hi: np.ndarray):
+    """``(t_in, t_out)`` of rays ``o + t d`` through boxes ``[lo, hi]`` (all (K, 3))."""
+    # a zero component becomes a tiny one: the slab's t is then +-huge, inside it for every t
+    # or for none, as a ray parallel to it
+    inv = 1.0 / np.where(d == 0, 1e-300, d)
+    a = (lo - o) * inv
+    b = (hi - o) * inv
+    return np.minimum(a, b).max(axis=1), np.maximum(a, b).min(axis=1)
 
 
 class ExactVisibility:
     """First hits of rays on the true grooved surface of ``mesh`` (a ``GroovedMesh`` of a curved
-    surface refined to ``refine``)."""
+    ``surface``)."""
 
-    def __init__(self, surface, mesh, refine: float):
+    def __init__(self, surface, mesh):
         self.surface = surface
         self.mesh = mesh
         faces = mesh.faces
@@ -78,18 +178,24 @@ class ExactVisibility:
         order = np.argsort(faces.reshape(-1), kind="stable")
         self._vf_faces = order // 3
         self._vf_start = np.searchsorted(faces.reshape(-1)[order], np.arange(len(mesh.vertices) + 1))
-        uv = mesh.groove_vertices[:, :2] / np.asarray(surface.tiles, dtype=np.float64)
-        _, _, _, base_n = surface.frame(uv)
-        self.margin = OUTER_MARGIN * max_sagitta(surface, refine)
-        outer = mesh.vertices + self.margin * base_n
-        props = mi.Properties()
-        shape = mi.Mesh("outer", len(outer), len(faces), props=props, has_vertex_normals=False,
-                        has_vertex_texcoords=False)
-        params = mi.traverse(shape)
-        params["vertex_positions"] = float_buffer(outer)
-        params["faces"] = uint_buffer(faces)
-        params.update()
-        self.outer_scene = mi.load_dict({"type": "scene", "outer": shape})
+        # Every point of a warped face lies within its deviation bound of its chord, so inside
+        # the chord's box grown by that bound: the band search's boxes.
+        chords = mesh.vertices[faces]
+        n_w = np.cross(chords[:, 1] - chords[:, 0], chords[:, 2] - chords[:, 0])
+        # a degenerate chord (a pole's) has no direction: 0, i.e. parallel to every ray
+        self.chord_normal = n_w / np.maximum(np.linalg.norm(n_w, axis=1, keepdims=True), 1e-300)
+        scale = float(np.abs(mesh.vertices).max())
+        grow = BOUND_SAFETY * deviation_bound(surface, mesh.groove_vertices[faces]) + BOUND_FLOOR * scale
+        self.box_lo = chords.min(axis=1) - grow[:, None]
+        self.box_hi = chords.max(axis=1) + grow[:, None]
+        self.bounds = (self.box_lo.min(axis=0), self.box_hi.max(axis=0))
+        cell = CELL_OF_FACE * float(np.median((self.box_hi - self.box_lo).max(axis=1)))
+        # A sample stands for the ray within half a cell of it: the fine cells hold the faces'
+        # regions grown by half a fine cell, the coarse ones by half a coarse cell.
+        self.grow = grow
+        self.fine, self.coarse = (
+            _Grid(self.box_lo - c / 2, self.box_hi + c / 2, self.chord_normal, chords[:, 0], grow + c / 2, c, lists)
+            for c, lists in ((cell, True), (COARSE * cell, False)))
 
     # -- candidates -------------------------------------------------------------------------
 
@@ -102,34 +208,49 @@ class ExactVisibility:
         within = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
         return np.repeat(owner, counts), self._vf_faces[starts + within]
 
-    def outer_crossings(self, o: np.ndarray, d: np.ndarray, t_max: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """``(ray, face)`` of the first ``OUTER_CROSSINGS`` crossings of the outer mesh before ``t_max``."""
-        n = len(d)
-        rays, faces = [], []
-        t_from = np.zeros(n)
-        alive = np.ones(n, dtype=bool)
-        for _ in range(OUTER_CROSSINGS):
-            idx = np.flatnonzero(alive)
-            if len(idx) == 0:
-                break
-            start = o[idx] + t_from[idx, None] * d[idx]
-            cast = each_ray(self._outer_hit, start, d[idx])
-            valid = cast["hit"]
-            t = t_from[idx] + np.where(valid, cast["t"], np.inf)
-            ok = valid & (t < t_max[idx])
-            prim = cast["prim"]
-            rays.append(idx[ok])
-            faces.append(prim[ok])
-            # step past the crossing by a small fraction of the margin
-            t_from[idx] = t + 1e-3 * self.margin
-            alive[idx] = ok
-        if not rays:
+    def band(self, o: np.ndarray, d: np.ndarray, t_end: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(ray, face)``: every face whose warped face ray ``o + t d`` can meet for ``0 < t <
+        t_end``, i.e. whose grown region (box and plane slab) it crosses there: sound, since
+        each region holds its warped face. The ray is sampled every coarse cell to skip empty
+        space, then every fine cell within the occupied coarse ones; each sample stands for the
+        ray within half a cell, and each grid lists the regions grown by half its cell."""
+        t0, t1 = _slab(o, d, np.broadcast_to(self.bounds[0], o.shape), np.broadcast_to(self.bounds[1], o.shape))
+        t0, t1 = np.maximum(t0, 0.0), np.minimum(t1, t_end)
+        live = np.flatnonzero(t1 > t0)
+        if len(live) == 0:
             return np.zeros(0, np.int64), np.zeros(0, np.int64)
-        return np.concatenate(rays), np.concatenate(faces)
-
-    def _outer_hit(self, o: np.ndarray, d: np.ndarray) -> dict[str, np.ndarray]:
-        si = self.outer_scene.ray_intersect(mi.Ray3f(vec(o, mi.Point3f), vec(d)))
-        return {"hit": to_numpy(si.is_valid(), bool), "t": to_numpy(si.t), "prim": to_numpy(si.prim_index, np.int64)}
+        # one coarse cell of length along the ray, in its t
+        step = self.coarse.cell / np.linalg.norm(d, axis=1)
+        count = np.ceil((t1[live] - t0[live]) / step[live]).astype(np.int64)
+        ray = np.repeat(live, count)
+        j = np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count)
+        t = t0[ray] + (j + 0.5) * step[ray]
+        occupied = self.coarse.cell_of(o[ray] + t[:, None] * d[ray]) >= 0
+        ray, t = ray[occupied], t[occupied] - 0.5 * step[ray[occupied]]
+        # COARSE fine samples per coarse interval, one fine cell apart, up to t_end
+        ray = np.repeat(ray, COARSE)
+        fine = step[ray] / COARSE
+        t = np.repeat(t, COARSE) + (np.tile(np.arange(COARSE), len(ray) // COARSE) + 0.5) * fine
+        near = t - 0.5 * fine < t_end[ray]
+        ray, t = ray[near], t[near]
+        at = self.fine.cell_of(o[ray] + t[:, None] * d[ray])
+        ray, at = ray[at >= 0], at[at >= 0]
+        # consecutive samples often share a cell
+        visit = _unique(ray * len(self.fine.keys) + at)
+        row, face = self.fine.faces_in(visit % len(self.fine.keys))
+        pairs = _unique(visit[row] // len(self.fine.keys) * len(self.mesh.faces) + face)
+        ray, face = pairs // len(self.mesh.faces), pairs % len(self.mesh.faces)
+        # the ray must cross the face's box, and its plane's slab of the grown half-width, in (0, t_end)
+        t_in, t_out = _slab(o[ray], d[ray], self.box_lo[face], self.box_hi[face])
+        t_in, t_out = np.maximum(t_in, 0.0), np.minimum(t_out, t_end[ray])
+        keep = t_out >= t_in
+        ray, face, t_in, t_out = ray[keep], face[keep], t_in[keep], t_out[keep]
+        n, p0 = self.chord_normal[face], self.mesh.vertices[self.mesh.faces[face, 0]]
+        side_in = np.einsum("ki,ki->k", o[ray] + np.minimum(t_in, 1e300)[:, None] * d[ray] - p0, n)
+        side_out = np.einsum("ki,ki->k", o[ray] + np.minimum(t_out, 1e300)[:, None] * d[ray] - p0, n)
+        g = self.grow[face]
+        keep = ~(((side_in > g) & (side_out > g)) | ((side_in < -g) & (side_out < -g)))
+        return ray[keep], face[keep]
 
     # -- exact intersection -----------------------------------------------------------------
 
@@ -166,46 +287,109 @@ class ExactVisibility:
         ok &= np.all(np.isfinite(f), axis=1) & (np.linalg.norm(f, axis=1) <= 1e-11 * scale)
         return ab, t, ok
 
-    def first_hits(self, o: np.ndarray, d: np.ndarray, chord_face: np.ndarray, chord_t: np.ndarray,
-                   t_max: np.ndarray) -> dict[str, np.ndarray]:
-        """Nearest exact hit in ``(0, t_max)`` of each ray ``o + t d`` (arrays (N, 3)), given its
-        chord hit (``chord_face`` -1 where none). Returns ``face`` (-1: no hit), ``t``, ``point``
-        (world), ``xyh`` (groove space), ``normal`` (unit world normal of the warped face),
-        ``chord_only`` (the chord mesh was hit but no candidate: kept as the chord's face)."""
+    def solve_grazing(self, o: np.ndarray, d: np.ndarray, face: np.ndarray, t0: np.ndarray, t1: np.ndarray):
+        """``(a, b, t, ok)`` as ``solve``, for rays nearly parallel to their face, which may meet
+        its warped face twice within it (Newton from the centroid then takes either root, or
+        none): the first root in ``[t0, t1]`` of the ray's groove-space height over the face's
+        plane, ``phi(t) = n_g . (to_groove(o + t d) - X0)``, bracketed by ``GRAZING_SAMPLES``
+        samples and bisected. Every root found is returned as its own row (``ray`` index into
+        the inputs first): the caller keeps the nearest inside its face."""
+        surface = self.surface
+        k = len(face)
+        ts = t0[:, None] + (t1 - t0)[:, None] * np.linspace(0.0, 1.0, GRAZING_SAMPLES)[None]
+        x0, n_g = self.x0[face], self.n_groove[face]
+        centre = x0 + (self.e1[face] + self.e2[face]) / 3.0
+
+        def phi(row, t):
+            g = surface.to_groove(o[row] + t[:, None] * d[row])
+            if surface.wraps[0]:  # u meets itself: read the point on the face's side of the seam
+                n = surface.tiles[0]
+                g[:, 0] -= n * np.round((g[:, 0] - centre[row, 0]) / n)
+            return np.einsum("ki,ki->k", g - x0[row], n_g[row]), g
+
+        rows = np.repeat(np.arange(k), GRAZING_SAMPLES)
+        f, _ = phi(rows, ts.reshape(-1))
+        f = f.reshape(k, GRAZING_SAMPLES)
+        row, j = np.nonzero(np.sign(f[:, :-1]) * np.sign(f[:, 1:]) <= 0)
+        lo, hi, f_lo = ts[row, j], ts[row, j + 1], f[row, j]
+        for _ in range(BISECTIONS):
+            mid = 0.5 * (lo + hi)
+            f_mid, _ = phi(row, mid)
+            left = np.sign(f_mid) * np.sign(f_lo) <= 0
+            hi, lo, f_lo = np.where(left, mid, hi), np.where(left, lo, mid), np.where(left, f_lo, f_mid)
+        t = 0.5 * (lo + hi)
+        _, g = phi(row, t)
+        # barycentric coordinates of the groove-space point in the face's plane
+        e1, e2 = self.e1[face[row]], self.e2[face[row]]
+        q = g - x0[row]
+        g11, g12, g22 = (np.einsum("ki,ki->k", a, b) for a, b in ((e1, e1), (e1, e2), (e2, e2)))
+        q1, q2 = np.einsum("ki,ki->k", q, e1), np.einsum("ki,ki->k", q, e2)
+        det = g11 * g22 - g12 * g12
+        ok = np.abs(det) > 1e-300
+        safe = np.where(ok, det, 1.0)
+        ab = np.stack([(q1 * g22 - q2 * g12) / safe, (q2 * g11 - q1 * g12) / safe], axis=1)
+        return row, ab, t, ok
+
+    def first_hits(self, o: np.ndarray, d: np.ndarray, chord_face: np.ndarray, t_max: np.ndarray) -> dict[str, np.ndarray]:
+        """Nearest exact hit in ``(0, t_max)`` of each ray ``o + t d`` (arrays (N, 3)), given the
+        face its chord ray hits (``chord_face``, -1 where none). Returns ``face`` (-1: no hit),
+        ``t``, ``point`` (world), ``xyh`` (groove space), ``normal`` (unit world normal of the
+        warped face).
+
+        A hit is a Newton solution with ``0 < t < t_max`` inside its face, the nearest of those
+        found on the candidates: first the faces around the chord hit, where the hit nearly
+        always is; then every face the ray can meet before that (``band``), so that no face the
+        true surface's ray crosses is left out, grazing rays included."""
         n = len(d)
-        has = chord_face >= 0
-        r0, f0 = self.ring(np.flatnonzero(has), chord_face[has])
-        r1, f1 = self.outer_crossings(o, d, np.where(has, chord_t, t_max) * (1 + 1e-9) + self.margin)
-        r2, f2 = self.ring(r1, f1)
-        pairs = np.unique(np.concatenate([r0, r2]) * len(self.mesh.faces) + np.concatenate([f0, f2]))
-        ray, face = pairs // len(self.mesh.faces), pairs % len(self.mesh.faces)
-        ab, t, ok = self.solve(o[ray], d[ray], face)
-        inside = ok & (ab[:, 0] >= -BARY_TOL) & (ab[:, 1] >= -BARY_TOL) & (ab.sum(1) <= 1 + BARY_TOL)
-        inside &= (t > 0) & (t < t_max[ray])
         best_t = np.full(n, np.inf)
-        np.minimum.at(best_t, ray[inside], t[inside])
-        win = inside & (t == best_t[ray])
+        found, done = [], np.zeros(0, np.int64)
+        has = chord_face >= 0
+        for stage in range(2):
+            if stage == 0:
+                ray, face = self.ring(np.flatnonzero(has), chord_face[has])
+            else:
+                ray, face = self.band(o, d, np.minimum(best_t, t_max))
+            key = _unique(ray * len(self.mesh.faces) + face)
+            if len(done):  # pairs solved at an earlier stage
+                at = np.minimum(np.searchsorted(done, key), len(done) - 1)
+                key = key[done[at] != key]
+            done = _unique(np.concatenate([done, key]))
+            ray, face = key // len(self.mesh.faces), key % len(self.mesh.faces)
+            ab, t, ok = self.solve(o[ray], d[ray], face)
+            cos = np.abs(np.einsum("ki,ki->k", d[ray], self.chord_normal[face])) / np.linalg.norm(d[ray], axis=1)
+            grazing = np.flatnonzero(cos < GRAZING_COS)
+            if len(grazing):
+                t_in, t_out = _slab(o[ray[grazing]], d[ray[grazing]], self.box_lo[face[grazing]], self.box_hi[face[grazing]])
+                t_in = np.maximum(t_in, 0.0)
+                t_out = np.minimum(t_out, np.minimum(t_max[ray[grazing]], 1e300))
+                live = t_out > t_in
+                g = grazing[live]
+                row, ab_g, t_g, ok_g = self.solve_grazing(o[ray[g]], d[ray[g]], face[g], t_in[live], t_out[live])
+                key = np.concatenate([key, key[g][row]])
+                ray, face = key // len(self.mesh.faces), key % len(self.mesh.faces)
+                ab, t, ok = np.concatenate([ab, ab_g]), np.concatenate([t, t_g]), np.concatenate([ok, ok_g])
+            inside = ok & (ab[:, 0] >= -BARY_TOL) & (ab[:, 1] >= -BARY_TOL) & (ab.sum(1) <= 1 + BARY_TOL)
+            inside &= (t > 0) & (t < t_max[ray])
+            np.minimum.at(best_t, ray[inside], t[inside])
+            found.append((key[inside], ab[inside], t[inside]))
+        key, ab, t = (np.concatenate(x) for x in zip(*found))
+        order = np.argsort(key, kind="stable")
+        key, ab, t = key[order], ab[order], t[order]
+        ray, face = key // len(self.mesh.faces), key % len(self.mesh.faces)
+        win = t == best_t[ray]
         best_face = np.full(n, -1)
         best_ab = np.zeros((n, 2))
         # lowest face index among exact ties (a ray through a shared vertex): assign in reverse
-        order = np.flatnonzero(win)[::-1]
-        best_face[ray[order]] = face[order]
-        best_ab[ray[order]] = ab[order]
-        chord_only = has & (best_face < 0) & (chord_t < t_max)
-        if chord_only.any():
-            # no candidate took it: the chord's face, at its warped face's Newton point
-            idx = np.flatnonzero(chord_only)
-            ab_c, t_c, ok_c = self.solve(o[idx], d[idx], chord_face[idx])
-            best_ab[idx] = np.where(ok_c[:, None], ab_c, 1.0 / 3.0)
-            best_t[idx] = np.where(ok_c, t_c, chord_t[idx])
-            best_face[idx] = chord_face[idx]
+        pick = np.flatnonzero(win)[::-1]
+        best_face[ray[pick]] = face[pick]
+        best_ab[ray[pick]] = ab[pick]
         hit = best_face >= 0
         f = np.where(hit, best_face, 0)
         xyh = self.x0[f] + best_ab[:, :1] * self.e1[f] + best_ab[:, 1:] * self.e2[f]
         point = np.where(hit[:, None], self.surface.to_world(xyh), np.nan)
         normal = warped_normals(surface_jacobian(self.surface, xyh), self.n_groove[f])
         return {"face": best_face, "t": np.where(hit, best_t, np.inf), "point": point, "xyh": xyh,
-                "normal": np.where(hit[:, None], normal, 0.0), "chord_only": chord_only}
+                "normal": np.where(hit[:, None], normal, 0.0)}
 
 
-__all__ = ["ExactVisibility", "max_sagitta", "dr"]
+__all__ = ["ExactVisibility", "deviation_bound"]

@@ -231,13 +231,12 @@ _EXACT_CACHE: dict = {}
 
 def exact_visibility(scene: Scene, refine: float | None = None):
     """``reference.exact.ExactVisibility`` of the scene's mesh (curved surfaces), built once."""
-    from reference.csg import refine_length
     from reference.exact import ExactVisibility
 
     key = content_key(scene) if refine is None else (content_key(scene), float(refine))
     if key not in _EXACT_CACHE:
         mesh, _ = mitsuba_shapes(scene, refine)
-        _EXACT_CACHE[key] = ExactVisibility(scene.surface, mesh, refine or refine_length(scene))
+        _EXACT_CACHE[key] = ExactVisibility(scene.surface, mesh)
     return _EXACT_CACHE[key]
 
 
