@@ -1,10 +1,12 @@
 """Baselines: the accuracy and speed figures a shader change is judged against.
 
-Per scene, ``baselines/<scene>.json`` holds one entry per view-light-mode with the figures of
+Per scene, ``baselines/<scene>.json`` holds one entry per technique and view-light-mode (key
+``TECHNIQUE/VIEW-LIGHT-MODE``, e.g. ``grooves/oblique-key-center``) with the figures of
 ``FIGURES`` (sorted keys, six significant digits, so a change reads as a small diff), and
 ``baselines/<scene>.provenance.json`` says how they were made: Mitsuba and drjit versions and
 variant, GL renderer, samples, seed, the scene's content hash, date, command, and the SHA-256 of
-the entries file it describes.
+the entries file it describes. A file of format 1 (keys without the technique, from before
+techniques were named) is read as the paper's shader's, ``grooves``.
 
 Only ``update_scene`` writes them (called by ``pytest --update-baselines`` and by
 ``groovebench baselines update``); both files are prepared in full before either replaces its
@@ -32,7 +34,9 @@ from scenes.errors import GroovebenchError
 
 ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_DIR = ROOT / "baselines"
-FORMAT = 1
+FORMAT = 2
+#: Format 1's keys name no technique: they were all the paper's shader's.
+_FORMAT_1_TECHNIQUE = "grooves"
 PROVENANCE_SUFFIX = ".provenance"
 
 #: The figures a baseline keeps, in report order.
@@ -58,19 +62,21 @@ def baseline_settings():
 
 
 def entry_key(record: dict) -> str:
-    key = f"{record['view']}-{record['light']}-{record['mode']}"
+    """``TECHNIQUE/VIEW-LIGHT-MODE`` (plus the sampling in area mode); a record that names no
+    technique is the paper's shader's."""
+    key = f"{record.get('technique') or _FORMAT_1_TECHNIQUE}/{record['view']}-{record['light']}-{record['mode']}"
     if record["mode"] == "area":
         key += f"-n{record['samples_reference']}-k{int(round(math.sqrt(record['samples_realtime'])))}"
     return key
 
 
-def scene_keys(scene: Scene, modes=MODES) -> list[str]:
-    """The entry keys a complete baseline of ``scene`` has (area keys name the sampling of
-    ``baseline_settings``)."""
+def scene_keys(scene: Scene, modes=MODES, techniques=(_FORMAT_1_TECHNIQUE,)) -> list[str]:
+    """The entry keys a complete baseline of ``scene`` has for ``techniques`` (area keys name the
+    sampling of ``baseline_settings``)."""
     settings = baseline_settings()
-    return sorted(entry_key({"view": v.name, "light": lt.name, "mode": m, "samples_reference": settings.spp,
-                             "samples_realtime": settings.k ** 2})
-                  for v in scene.views for lt in scene.lights for m in modes)
+    return sorted(entry_key({"technique": t, "view": v.name, "light": lt.name, "mode": m,
+                             "samples_reference": settings.spp, "samples_realtime": settings.k ** 2})
+                  for t in techniques for v in scene.views for lt in scene.lights for m in modes)
 
 
 def paths(baseline_dir, scene_name: str) -> tuple[Path, Path]:
@@ -91,14 +97,18 @@ def _display(path: Path) -> str:
         return str(path)
 
 
-def accept_commands(scene_file: str, nodeid: str | None = None, baseline_dir=None) -> list[str]:
-    """The exact command lines that make this run's figures the new baseline."""
+def accept_commands(scene_file: str, nodeid: str | None = None, baseline_dir=None,
+                    technique: str | None = None) -> list[str]:
+    """The exact command lines that make this run's figures the new baseline (of ``technique``'s
+    entries; None: the paper's shader's, the command's default)."""
     # The '=' form: pytest's own option parsing takes it whatever follows.
     extra = "" if baseline_dir is None or Path(baseline_dir).resolve() == DEFAULT_DIR else \
         " --baseline-dir=" + shlex.quote(_display(baseline_dir))
     cmds = []
     if nodeid:
         cmds.append(f"pytest {shlex.quote(nodeid)} --update-baselines{extra}")
+    if technique not in (None, _FORMAT_1_TECHNIQUE):
+        extra += f" --technique {shlex.quote(technique)}"
     cmds.append(f"groovebench baselines update {shlex.quote(_display(Path(scene_file)))}{extra}")
     return cmds
 
@@ -124,6 +134,10 @@ def load(baseline_dir, scene_name: str) -> dict | None:
         raise BaselineError(f"{entries_path}: expected an object with an 'entries' object")
     if data.get("scene") != scene_name:
         raise BaselineError(f"{entries_path}: field 'scene' is {data.get('scene')!r}, expected {scene_name!r}")
+    if data.get("format", 1) == 1:
+        data["entries"] = {f"{_FORMAT_1_TECHNIQUE}/{key}": entry for key, entry in data["entries"].items()}
+    elif data.get("format") != FORMAT:
+        raise BaselineError(f"{entries_path}: field 'format' is {data.get('format')!r}, expected 1 or {FORMAT}")
     for key, entry in data["entries"].items():
         where = f"{entries_path}: entries.{key}"
         if not isinstance(entry, dict) or not isinstance(entry.get("figures"), dict):
@@ -245,7 +259,7 @@ def _regressed(record: dict, figure: str) -> bool:
 def _judge(scene: Scene, record: dict, baseline_dir, nodeid) -> list[str]:
     key = entry_key(record)
     entries_path, _ = paths(baseline_dir, scene.name)
-    accept = accept_commands(record.get("scene_file") or scene.source, nodeid, baseline_dir)
+    accept = accept_commands(record.get("scene_file") or scene.source, nodeid, baseline_dir, record.get("technique"))
     info = {"key": key, "file": _display(entries_path), "accept": accept, "figures": {}, "notes": []}
     record["baseline"] = info
     messages = []
@@ -369,7 +383,9 @@ def update_scene(baseline_dir, scene: Scene, records: list[dict], command: str) 
     folder.mkdir(parents=True, exist_ok=True)
     entries_path, prov_path = paths(folder, scene.name)
     provenance = _provenance(scene, records, command)
-    valid = set(scene_keys(scene))
+    from realtime.registry import known
+
+    valid = set(scene_keys(scene, techniques=known()))
     entries = {}
     try:
         old = load(folder, scene.name)
@@ -393,7 +409,8 @@ def update_scene(baseline_dir, scene: Scene, records: list[dict], command: str) 
 
 
 def render_records(scene: Scene, technique, out_dir: Path, progress=None) -> list[dict]:
-    """Every baseline case of ``scene`` (each view under each light, in each of ``MODES``)."""
+    """Every baseline case of ``scene`` (each view under each light, in each of ``MODES``) for
+    ``technique`` (a ``realtime.technique.Technique``)."""
     from dataclasses import replace
 
     from groovebench.compare import compare_view
@@ -428,18 +445,20 @@ def check_scenes(scenes: list[Scene], baseline_dir) -> None:
         paths(baseline_dir, scene.name)
 
 
-def update_from_scenes(scenes: list[Scene], baseline_dir=DEFAULT_DIR, command: str = "", progress=None) -> list[Path]:
-    """Render every baseline case of each scene (loaded and validated by the caller) and write
-    its baselines (the CLI's update); a scene is written only once all its cases ran."""
+def update_from_scenes(scenes: list[Scene], baseline_dir=DEFAULT_DIR, command: str = "", progress=None,
+                       techniques=(_FORMAT_1_TECHNIQUE,)) -> list[Path]:
+    """Render every baseline case of each scene (loaded and validated by the caller) for each of
+    ``techniques`` (registered names) and write its baselines (the CLI's update); a scene is
+    written only once all its cases ran. Entries of techniques not named are kept (``update_scene``)."""
     import tempfile
 
-    from realtime.groove_shader import GrooveShader
+    from groovebench.techniques_pipeline import techniques as create_techniques
 
     check_scenes(scenes, baseline_dir)
-    technique = GrooveShader()
+    built = create_techniques(techniques)
     written = []
     with tempfile.TemporaryDirectory(prefix="groovebench-baselines-") as tmp:
         for scene in scenes:
-            records = render_records(scene, technique, Path(tmp), progress)
+            records = [r for technique in built.values() for r in render_records(scene, technique, Path(tmp), progress)]
             written.append(update_scene(baseline_dir, scene, records, command))
     return written

@@ -13,6 +13,7 @@ import sys
 import time
 from pathlib import Path
 
+from groovebench.techniques_pipeline import DEFAULT_TECHNIQUES, record_fields
 from realtime.technique import PreparedScene
 from scenes.model import Scene
 
@@ -47,10 +48,7 @@ def bench_scene(scene: Scene, prepared: PreparedScene, size: tuple[int, int], sp
             "timing_method": times["technique"].method,
             "frames": frames, "warmup": warmup,
             "gl_renderer": prepared.facts["gl_renderer"],
-            "grid_res": "x".join(map(str, prepared.facts["grid_res"])),
-            "data_res": "x".join(map(str, prepared.facts["data_res"])),
-            "memory_kb": prepared.facts["memory_kb"],
-            "max_cell_elements": prepared.facts["max_cell_elements"],
+            **record_fields(prepared.technique_facts),
             "csg_build_s": build_s,
         }
         if with_reference:
@@ -82,30 +80,32 @@ def bench_markdown(records: list[dict], command: str) -> str:
         f"- frame timing: {first['timing_method']}, median of {first['frames']} frames after {first['warmup']} warm-up",
         f"- Mitsuba variant: {first.get('mitsuba_variant', 'not run')}",
         "",
-        "| scene | view | size | frame ms | plain ms | overhead | grid | data | KB | max/cell | CSG s | ref center s | ref area s (spp) |",
-        "|---|---|---|---:|---:|---:|---|---|---:|---:|---:|---:|---:|",
+        "| scene | technique | view | size | frame ms | plain ms | overhead | grid | data | KB | max/cell | CSG s | ref center s | ref area s (spp) |",
+        "|---|---|---|---|---:|---:|---:|---|---|---:|---:|---:|---:|---:|",
     ]
     for r in records:
-        def num(key, fmt):
+        def num(key, fmt=""):
             return "-" if r.get(key) is None else format(r[key], fmt)
         lines.append(
-            f"| {r['scene']} | {r['view']} | {r['width']}x{r['height']} | {r['frame_ms']:.3f} | "
-            f"{r['plain_frame_ms']:.3f} | {r['overhead_ratio']:.2f} | {r['grid_res']} | {r['data_res']} | "
-            f"{r['memory_kb']:.1f} | {r['max_cell_elements']} | {num('csg_build_s', '.4f')} | "
+            f"| {r['scene']} | {r.get('technique', '-')} | {r['view']} | {r['width']}x{r['height']} | {r['frame_ms']:.3f} | "
+            f"{r['plain_frame_ms']:.3f} | {r['overhead_ratio']:.2f} | {num('grid_res')} | {num('data_res')} | "
+            f"{r['memory_kb']:.1f} | {num('max_cell_elements')} | {num('csg_build_s', '.4f')} | "
             f"{num('reference_center_s', '.3f')} | {num('reference_area_s', '.3f')} ({r.get('reference_spp', '-')}) |")
     return "\n".join(lines) + "\n"
 
 
-def run_bench(scenes: list[Scene], size, spp, frames, warmup, out: Path, command: str, with_reference=True) -> Path:
-    from realtime.groove_shader import GrooveShader
+def run_bench(scenes: list[Scene], size, spp, frames, warmup, out: Path, command: str, with_reference=True,
+              techniques=DEFAULT_TECHNIQUES) -> Path:
+    from groovebench.techniques_pipeline import techniques as create_techniques
     from reports.results import write_json
     from reports._atomic import atomic_open
 
-    technique = GrooveShader()
+    built = create_techniques(techniques)
     records = []
     for i, scene in enumerate(scenes, 1):
         start = time.perf_counter()
-        records += bench_scene(scene, technique.prepare(scene), size, spp, frames, warmup, with_reference)
+        for technique in built.values():
+            records += bench_scene(scene, technique.prepare(scene), size, spp, frames, warmup, with_reference)
         print(f"[{i}/{len(scenes)}] {scene.name}: {time.perf_counter() - start:.1f} s", file=sys.stderr, flush=True)
     out.mkdir(parents=True, exist_ok=True)
     for r in records:

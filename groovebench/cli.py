@@ -1,13 +1,14 @@
 """``groovebench`` command line.
 
     groovebench compare SCENE.toml [SCENE.toml ...] [--mode center|area] [--size WxH] [--out DIR]
-                        [--spp N] [--k K] [--frames N]
+                        [--spp N] [--k K] [--frames N] [--technique NAME[,NAME...]]
     groovebench bench SCENE.toml [SCENE.toml ...] [--size WxH] [--out DIR] [--spp N] [--frames N]
-                      [--warmup N] [--no-reference]
+                      [--warmup N] [--no-reference] [--technique NAME[,NAME...]]
     groovebench costs [--out DIR] [--size WxH] [--max-total N] [--csg-budget S | --no-csg]
-    groovebench baselines update [SCENE.toml ...] [--baseline-dir DIR]
+                      [--technique NAME[,NAME...]]
+    groovebench baselines update [SCENE.toml ...] [--baseline-dir DIR] [--technique NAME[,NAME...]]
     groovebench reproduce [--out DIR] [--only GLOB] [--size WxH] [--fps-size WxH] [--frames N]
-                          [--warmup N] [--gpu-table table1.json]
+                          [--warmup N] [--gpu-table table1.json] [--technique NAME[,NAME...]]
     groovebench sweep SCENE.toml [--out DIR] [--view NAME] [--size WxH] [--scales S,S,...]
     groovebench mutate [--only NAME ...] [--out DIR] [--full] [--list]
 
@@ -132,6 +133,26 @@ def _square(text: str) -> int:
     return value
 
 
+def _techniques(text: str) -> tuple[str, ...]:
+    """``grooves,normal_map`` -> registered technique names (``realtime.registry.parse_names``),
+    each once, in the order given."""
+    from realtime.registry import UnknownTechniqueError, parse_names
+
+    try:
+        names = parse_names(text)
+    except UnknownTechniqueError as exc:
+        raise argparse.ArgumentTypeError(str(exc).removeprefix("technique: ")) from None
+    return tuple(dict.fromkeys(names))
+
+
+def _add_technique(parser) -> None:
+    from groovebench.techniques_pipeline import DEFAULT_TECHNIQUES
+
+    parser.add_argument("--technique", type=_techniques, default=DEFAULT_TECHNIQUES, metavar="NAME[,NAME...]",
+                        help=f"real-time techniques of the registry, comma-separated (default: "
+                             f"{','.join(DEFAULT_TECHNIQUES)}, the paper's shader)")
+
+
 def _filesystem(path: str) -> tuple[str, str] | None:
     """(type, mount point) of the file system that holds ``path`` (absolute, symlinks resolved),
     from ``/proc/self/mountinfo``; None where that cannot be read."""
@@ -202,6 +223,7 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("--k", type=_count(1, MAX_K), default=None,
                          help="real-time k x k samples per pixel in area mode (default 4)")
     compare.add_argument("--frames", type=_count(1), default=30, help="timed frames per view (after 5 warm-up frames)")
+    _add_technique(compare)
     bench = sub.add_parser("bench", help="frame times (groove vs plain shader), reference and CSG times")
     bench.add_argument("scenes", nargs="+", type=Path, metavar="SCENE.toml")
     bench.add_argument("--size", type=_size, default=(1920, 1080), metavar="WxH")
@@ -211,6 +233,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--frames", type=_count(1), default=100, help="timed frames (median reported)")
     bench.add_argument("--warmup", type=_count(0), default=10, help="untimed frames first")
     bench.add_argument("--no-reference", action="store_true", help="time only the real-time side")
+    _add_technique(bench)
     costs = sub.add_parser("costs", help="cost curves: frame time, memory and CSG time against groove counts")
     costs.add_argument("--out", type=_out_folder, default="out/costs", metavar="DIR")
     costs.add_argument("--size", type=_size, default=(512, 512), metavar="WxH")
@@ -221,6 +244,7 @@ def build_parser() -> argparse.ArgumentParser:
     csg.add_argument("--csg-budget", type=_positive, default=None, metavar="S",
                      help="stop building CSG meshes once one takes over a tenth of this many seconds (default 300)")
     csg.add_argument("--no-csg", action="store_true", help="time only the real-time side")
+    _add_technique(costs)
     reproduce = sub.add_parser("reproduce", help="the paper's Figures 8-11 and Table 1: montages, table1.md/json")
     reproduce.add_argument("--out", type=_out_folder, default="out/paper", metavar="DIR")
     reproduce.add_argument("--only", default=None, metavar="GLOB", help="scenes of scenes/paper whose name matches, e.g. 'fig09*'")
@@ -231,6 +255,7 @@ def build_parser() -> argparse.ArgumentParser:
     reproduce.add_argument("--warmup", type=_count(0), default=5)
     reproduce.add_argument("--gpu-table", type=Path, default=None, metavar="table1.json",
                            help="a table1.json measured on a GPU: its FPS fill the GPU column")
+    _add_technique(reproduce)
     sweep = sub.add_parser("sweep", help="the method's error on a curved surface against groove depth / radius, plotted")
     sweep.add_argument("scene", type=Path, metavar="SCENE.toml")
     sweep.add_argument("--out", type=_out_folder, default="out/sweep", metavar="DIR")
@@ -245,6 +270,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="default: every scene of scenes/catalogue")
     update.add_argument("--baseline-dir", type=_out_folder, default=None, metavar="DIR",
                         help="default: baselines/ of the repository")
+    _add_technique(update)
     mutate = sub.add_parser("mutate", help="the mutation check: plausible bugs, each of which some test must catch")
     mutate.add_argument("--only", action="append", default=None, metavar="NAME", help="this mutation only (repeatable)")
     mutate.add_argument("--out", type=_out_folder, default="out/mutations", metavar="DIR")
@@ -302,7 +328,7 @@ def _load_scenes(paths) -> list[Scene]:
 
 def _check_compare(args, command: str):
     from groovebench.compare import Settings, case_folder
-    from realtime.groove_shader import GrooveShader
+    from groovebench.techniques_pipeline import techniques
     from reports._atomic import OutputPathError, inside
 
     if args.mode == "center":
@@ -321,7 +347,7 @@ def _check_compare(args, command: str):
         for view in scene.views:
             for light in scene.lights:
                 try:
-                    folder = case_folder(args.out, scene, view, light, settings)
+                    folder = case_folder(args.out, scene, view, light, settings, args.technique[0])
                 except OutputPathError as exc:
                     raise SceneError(scene.source, "views/lights", f"view {view.name!r} under light {light.name!r}: "
                                                                    f"{exc}") from None
@@ -329,8 +355,9 @@ def _check_compare(args, command: str):
                     raise SceneError(scene.source, "views", f"view {view.name!r} under light {light.name!r} and "
                                      f"{folders[folder]} would write to one folder, {folder}: rename one")
                 folders[folder] = f"view {view.name!r} under light {light.name!r}"
-    technique = GrooveShader()
-    prepared = [technique.prepare(scene) for scene in scenes]  # packing limits are input errors too
+    built = techniques(args.technique)
+    # packing limits are input errors too
+    prepared = [{name: technique.prepare(scene) for name, technique in built.items()} for scene in scenes]
     return lambda: _compare(args, scenes, prepared, settings, command)
 
 
@@ -343,7 +370,7 @@ def _check_bench(args, command: str):
 
     def run() -> int:
         page = run_bench(scenes, args.size, args.spp or 16, args.frames, args.warmup, args.out, command,
-                         not args.no_reference)
+                         not args.no_reference, args.technique)
         print(page.read_text())
         return EXIT_PASSED
     return run
@@ -356,24 +383,26 @@ def _check_costs(args, command: str):
     budget = None if args.no_csg else (args.csg_budget or 300.0)
 
     def run() -> int:
-        page = run_costs(args.out, args.frames, args.warmup, args.size, budget, totals, command=command)
+        page = run_costs(args.out, args.frames, args.warmup, args.size, budget, totals, command=command,
+                         techniques=args.technique)
         print(f"cost curves: {page}")
         return EXIT_PASSED
     return run
 
 
 def _check_reproduce(args, command: str):
-    from groovebench.reproduce import _read_gpu_table, paper_scene_files, run_reproduce
+    from groovebench.reproduce import _read_gpu_table, check_techniques, paper_scene_files, run_reproduce
 
+    check_techniques(args.technique)
     _load_scenes(paper_scene_files(args.only))
     if args.gpu_table is not None:
         _read_gpu_table(args.gpu_table)
 
     def run() -> int:
         result = run_reproduce(args.out, args.only, args.size, args.fps_size, args.frames, args.warmup,
-                               args.gpu_table, command, progress=_progress)
+                               args.gpu_table, command, progress=_progress, techniques=args.technique)
         print((args.out / "table1.md").read_text())
-        return EXIT_PASSED if all(r["passed"] for r in result["records"]) else EXIT_FAILED
+        return EXIT_PASSED if all(r["passed"] is not False for r in result["records"]) else EXIT_FAILED
     return run
 
 
@@ -409,7 +438,7 @@ def _check_baselines(args, command: str):
               f"overhead {record['overhead_ratio']:.3g}x ({time.perf_counter() - start:.0f} s)", file=sys.stderr, flush=True)
 
     def run() -> int:
-        for path in baselines.update_from_scenes(scenes, folder, command, progress):
+        for path in baselines.update_from_scenes(scenes, folder, command, progress, args.technique):
             print(f"wrote {path} and {path.with_suffix('.provenance.json').name}")
         return EXIT_PASSED
     return run
@@ -435,12 +464,12 @@ def _progress(line: str) -> None:
 
 
 def _compare(args, scenes, prepared, settings, command: str) -> int:
-    from groovebench.compare import check_record, compare_view
+    from groovebench.techniques_pipeline import compare_techniques
     from reports.html import write_html_report
     from reports.results import write_json
     from reports.table import format_table
 
-    total = sum(len(s.views) * len(s.lights) for s in scenes)
+    total = sum(len(s.views) * len(s.lights) for s in scenes) * len(args.technique)
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
     # The report is rewritten (each file atomically) after every comparison, so an interrupted
@@ -451,23 +480,25 @@ def _compare(args, scenes, prepared, settings, command: str) -> int:
         for view in scene.views:
             for light in scene.lights:
                 t0 = time.perf_counter()
-                record = compare_view(scene, ready, view, light, settings, out)
-                record["failures"] = check_record(scene, record)
-                record["passed"] = not record["failures"]
-                records.append(record)
+                # every technique of this case against one reference, judged on the same pixels
+                case = compare_techniques(scene, ready, view, light, settings, out)
+                records += case
                 write_json(out / "results.json", records)
                 write_html_report(records, out, title="Groovebench comparison", command=command)
-                done += 1
-                agreement = "" if record["facet_agreement"] is None else \
-                    f" facets {100 * record['facet_agreement']:.2f}% shadows {100 * record['shadow_agreement']:.2f}%"
-                print(f"[{done}/{total}] {scene.name} {view.name} {light.name} {settings.mode}: "
-                      f"rel_rmse {record['rel_rmse']:.2e}{agreement} "
-                      f"frame {record['frame_ms']:.2f} ms ({time.perf_counter() - t0:.1f} s)",
-                      file=sys.stderr, flush=True)
+                for record in case:
+                    done += 1
+                    agreement = "" if record["facet_agreement"] is None else \
+                        f" facets {100 * record['facet_agreement']:.2f}% shadows {100 * record['shadow_agreement']:.2f}%"
+                    print(f"[{done}/{total}] {scene.name} {view.name} {light.name} {settings.mode} "
+                          f"{record['technique']}: rel_rmse {record['rel_rmse']:.2e}{agreement} "
+                          f"frame {record['frame_ms']:.2f} ms memory {record['memory_kb']:.1f} KB"
+                          f"{'' if record['passed'] is not None else ' (not judged)'}",
+                          file=sys.stderr, flush=True)
+                print(f"  ({time.perf_counter() - t0:.1f} s)", file=sys.stderr, flush=True)
     page = out / "index.html"
     print(format_table(records))
     print(f"{len(records)} comparisons in {time.perf_counter() - start:.0f} s; report: {page}; records: {out / 'results.json'}")
-    return EXIT_PASSED if all(r["passed"] for r in records) else EXIT_FAILED
+    return EXIT_PASSED if all(r["passed"] is not False for r in records) else EXIT_FAILED
 
 
 # --------------------------------------------------------------------------- internal errors

@@ -17,6 +17,7 @@ import numpy as np
 import metrics
 from groovebench import cpu_lock
 from groovebench.refcache import cached_reference, scene_content_hash
+from groovebench.techniques_pipeline import record_fields
 from metrics.maps import MISMATCH_COLOURS, diff_x16, error_map_rgb, magma_rgb, mismatch_classes_rgb, preview_srgb
 from realtime.technique import PreparedScene
 from reports.exr import write_exr
@@ -24,6 +25,7 @@ from reports._atomic import inside
 from reports.images import write_png
 from scenes.camera import base_angles, base_points, interior_mask
 from scenes.frames import Frame
+from scenes.geometry import reach_radius
 from scenes.model import Camera, Light, Scene
 
 
@@ -56,10 +58,11 @@ class Settings:
             raise ValueError(f"spp must be a square number (stratified samples), got {self.spp}")
 
 
-def edge_margin(scene: Scene, prepared: PreparedScene) -> float:
+def edge_margin(scene: Scene) -> float:
     """Pixels whose base point is this close (uv) to the plane's edge are left out: within a
-    groove's reach of the edge the finite plane and the slab's side walls change the image."""
-    return max(0.01, float(prepared.facts.get("reach", 0.0)))
+    groove's reach of the edge the finite plane and the slab's side walls change the image. The
+    scene's reach, never a technique's fact: every technique is judged on the same pixels."""
+    return max(0.01, float(reach_radius(scene)))
 
 
 def reference_frame(scene: Scene, view: Camera, light: Light, settings: Settings) -> Frame:
@@ -132,7 +135,7 @@ def _compare_view(scene, prepared, view, light, settings, out_dir, reference) ->
     times = measure_frame_times(prepared, view, light, settings, timing_size(scene, view, light, settings.mode))
 
     base = base_points(scene.surface, view)
-    mask = interior_mask(scene.surface, view, edge_margin(scene, prepared), base)
+    mask = interior_mask(scene.surface, view, edge_margin(scene), base)
     view_deg, light_deg = base_angles(scene.surface, view, light, base)
     max_angle = scene.grid.max_angle_deg
     within_validity = bool(np.all(view_deg[mask] <= max_angle) and np.all(light_deg[mask] <= max_angle))
@@ -174,18 +177,12 @@ def _compare_view(scene, prepared, view, light, settings, out_dir, reference) ->
         "speed_case": is_speed_case(scene, view, light, settings.mode),
         "timing_size": "x".join(map(str, timing_size(scene, view, light, settings.mode))),
         "gl_renderer": prepared.facts["gl_renderer"],
-        "technique": realtime.info.get("technique", ""),
         "mitsuba_variant": reference.info.get("mitsuba_variant", ""),
         "mitsuba_version": reference.info.get("mitsuba_version", ""),
         "drjit_version": reference.info.get("drjit_version", ""),
         "seed": settings.seed,
         "reference_cached": reference.info.get("cached") == "true",
-        "grid_res": "x".join(map(str, prepared.facts["grid_res"])),
-        "data_res": "x".join(map(str, prepared.facts["data_res"])),
-        "memory_kb": prepared.facts["memory_kb"],
-        "max_cell_elements": prepared.facts["max_cell_elements"],
-        "texels_used": prepared.facts.get("texels_used"),
-        "cell_entries": prepared.facts.get("cell_entries"),
+        **record_fields(prepared.technique_facts),
         "reference_render_s": reference.timings.get("render_s"),
         "csg_build_s": reference.timings.get("build_s"),
         "realtime_render_s": realtime.timings.get("render_s"),
@@ -195,12 +192,12 @@ def _compare_view(scene, prepared, view, light, settings, out_dir, reference) ->
         "failures": [],
     }
 
-    target = case_folder(out_dir, scene, view, light, settings)
+    target = case_folder(out_dir, scene, view, light, settings, record["technique"])
     target.mkdir(parents=True, exist_ok=True)
     folder = target.relative_to(out_dir)
     images = {
-        "realtime_exr": _write_frame_exr(out_dir / folder / "realtime.exr", realtime),
-        "reference_exr": _write_frame_exr(out_dir / folder / "reference.exr", reference),
+        "realtime_exr": _write_frame_exr(out_dir, folder / "realtime.exr", realtime),
+        "reference_exr": _write_frame_exr(out_dir, folder / "reference.exr", reference),
     }
     exposure = 1.0 / max(record["reference_peak"], 1e-12)
     write_png(out_dir / folder / "realtime.png", preview_srgb(test, exposure))
@@ -228,12 +225,13 @@ def _compare_view(scene, prepared, view, light, settings, out_dir, reference) ->
     return record
 
 
-def case_folder(out_dir: Path, scene: Scene, view: Camera, light: Light, settings: Settings) -> Path:
-    """Where a comparison's images go: ``out_dir/SCENE/VIEW-LIGHT-MODE`` (plus the sampling in
-    area mode). ``OutputPathError`` (``reports._atomic.inside``) when a name is not one plain
+def case_folder(out_dir: Path, scene: Scene, view: Camera, light: Light, settings: Settings,
+                technique: str) -> Path:
+    """Where a comparison's images go: ``out_dir/SCENE/TECHNIQUE/VIEW-LIGHT-MODE`` (plus the
+    sampling in area mode). ``OutputPathError`` (``reports._atomic.inside``) when a name is not one plain
     folder name or the folder would lie outside ``out_dir``."""
     sampling = "" if settings.mode == "center" else f"-n{settings.spp}-k{settings.k}"
-    return inside(out_dir, scene.name, f"{view.name}-{light.name}-{settings.mode}{sampling}")
+    return inside(out_dir, scene.name, technique, f"{view.name}-{light.name}-{settings.mode}{sampling}")
 
 
 def silhouette_numbers(scene: Scene, base_hit: np.ndarray, view_deg: np.ndarray, realtime: Frame,
@@ -271,7 +269,8 @@ def geometric_agreement(scene: Scene, realtime: Frame, reference: Frame, mask: n
     }
 
 
-def _write_frame_exr(path: Path, frame: Frame) -> str:
+def _write_frame_exr(out_dir: Path, relative: Path, frame: Frame) -> str:
+    """Write ``frame`` to ``out_dir/relative``; returns ``relative`` (the record's image path)."""
     channels = {"radiance": frame.radiance.astype(np.float32)}
     if frame.has_aovs:
         channels["normal"] = frame.normal.astype(np.float32)
@@ -279,8 +278,8 @@ def _write_frame_exr(path: Path, frame: Frame) -> str:
         channels["hit"] = frame.hit.astype(np.float32)
         channels["lit"] = frame.lit.astype(np.float32)
         channels["groove"] = frame.groove.astype(np.float32)
-    write_exr(path, channels)
-    return str(Path(path.parent.parent.name) / path.parent.name / path.name)
+    write_exr(out_dir / relative, channels)
+    return str(relative)
 
 
 def check_record(scene: Scene, record: dict) -> list[str]:

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from groovebench.techniques_pipeline import DEFAULT_TECHNIQUES, record_fields
 from reports.plots import svg_plot
 from scenes.model import Camera, Grid, Groove, Material, Path as GroovePath, Plane, PointLight, Profile, Scene, classify_faces
 
@@ -83,9 +84,7 @@ def measure(scene: Scene, technique, frames: int, warmup: int, csg_budget_s: flo
         "frame_ms": times["technique"].median_ms, "plain_frame_ms": times["plain"].median_ms,
         "overhead_ratio": times["technique"].median_ms / times["plain"].median_ms,
         "timing_method": times["technique"].method, "gl_renderer": prepared.facts["gl_renderer"],
-        "grid_res": "x".join(map(str, prepared.facts["grid_res"])),
-        "data_res": "x".join(map(str, prepared.facts["data_res"])),
-        "memory_kb": prepared.facts["memory_kb"], "max_cell_elements": prepared.facts["max_cell_elements"],
+        **record_fields(prepared.technique_facts),
         "pack_and_compile_s": prepare_s, "csg_build_s": None, "csg_note": "",
     }
     if csg_budget_s is None:
@@ -100,24 +99,35 @@ def measure(scene: Scene, technique, frames: int, warmup: int, csg_budget_s: flo
 
 
 def run_costs(out: Path, frames: int, warmup: int, size, csg_budget_s: float | None, totals=TOTALS,
-              per_cell=PER_CELL, command: str = "") -> Path:
-    from realtime.groove_shader import GrooveShader
+              per_cell=PER_CELL, command: str = "", techniques=DEFAULT_TECHNIQUES) -> Path:
+    """Each scene measured for each of ``techniques`` (registered names); the CSG mesh, which
+    does not depend on the technique, is built once per scene (with the first)."""
+    from groovebench.techniques_pipeline import techniques as create_techniques
     from reports.results import write_json
     from reports._atomic import atomic_open
 
-    technique = GrooveShader()
+    built = create_techniques(techniques)
     series = {"per_cell": [], "total": []}
     jobs = [("per_cell", star_scene(n, size)) for n in per_cell] + [("total", random_scene(n, 0, size)) for n in totals]
     budget = csg_budget_s
     for i, (kind, scene) in enumerate(jobs, 1):
-        t0 = time.perf_counter()
-        record = measure(scene, technique, frames, warmup, budget)
-        if budget is not None and record["csg_build_s"] is not None and record["csg_build_s"] > budget / 10:
-            budget = 0.0  # the next size is ~10x larger: it would not fit the budget
-        series[kind].append(record)
-        print(f"[{i}/{len(jobs)}] {scene.name}: frame {record['frame_ms']:.2f} ms, "
-              f"{record['memory_kb']:.0f} KB, CSG {record['csg_build_s'] if record['csg_build_s'] is not None else '-'} s "
-              f"({time.perf_counter() - t0:.1f} s)", file=sys.stderr, flush=True)
+        first = None
+        for technique in built.values():
+            t0 = time.perf_counter()
+            record = measure(scene, technique, frames, warmup, budget if first is None else None)
+            if first is None:
+                first = record
+                if budget is not None and record["csg_build_s"] is not None and record["csg_build_s"] > budget / 10:
+                    budget = 0.0  # the next size is ~10x larger: it would not fit the budget
+            else:
+                record["csg_build_s"], record["csg_note"] = first["csg_build_s"], first["csg_note"]
+            # the x of the per-cell curve: the cell limit the paper's packing found for this scene
+            record["cell_elements"] = record["max_cell_elements"] if record["max_cell_elements"] is not None \
+                else first["max_cell_elements"] if first["max_cell_elements"] is not None else record["grooves"]
+            series[kind].append(record)
+            print(f"[{i}/{len(jobs)}] {scene.name} {record['technique']}: frame {record['frame_ms']:.2f} ms, "
+                  f"{record['memory_kb']:.0f} KB, CSG {record['csg_build_s'] if record['csg_build_s'] is not None else '-'} s "
+                  f"({time.perf_counter() - t0:.1f} s)", file=sys.stderr, flush=True)
     out.mkdir(parents=True, exist_ok=True)
     write_json(out / "costs.json", series)
     with atomic_open(out / "costs.md") as f:
@@ -134,26 +144,40 @@ def costs_markdown(series: dict, command: str) -> str:
              f"- image {first['width']}x{first['height']}", ""]
     for kind, title in (("per_cell", "grooves per cell (stars through one point)"), ("total", "total grooves (random scratches)")):
         lines += [f"## Against {title}", "",
-                  "| scene | grooves | max/cell | frame ms | plain ms | overhead | grid | data | KB | CSG s |",
-                  "|---|---:|---:|---:|---:|---:|---|---|---:|---:|"]
+                  "| scene | technique | grooves | max/cell | frame ms | plain ms | overhead | grid | data | KB | CSG s |",
+                  "|---|---|---:|---:|---:|---:|---:|---|---|---:|---:|"]
         for r in series[kind]:
             csg = f"{r['csg_build_s']:.3f}" if r["csg_build_s"] is not None else r["csg_note"]
-            lines.append(f"| {r['scene']} | {r['grooves']} | {r['max_cell_elements']} | {r['frame_ms']:.3f} | "
-                         f"{r['plain_frame_ms']:.3f} | {r['overhead_ratio']:.2f} | {r['grid_res']} | {r['data_res']} | "
-                         f"{r['memory_kb']:.1f} | {csg} |")
+            lines.append(f"| {r['scene']} | {r['technique']} | {r['grooves']} | {_or_dash(r['max_cell_elements'])} | "
+                         f"{r['frame_ms']:.3f} | {r['plain_frame_ms']:.3f} | {r['overhead_ratio']:.2f} | "
+                         f"{_or_dash(r['grid_res'])} | {_or_dash(r['data_res'])} | {r['memory_kb']:.1f} | {csg} |")
         lines.append("")
     return "\n".join(lines)
+
+
+def _or_dash(value) -> str:
+    return "-" if value is None else str(value)
+
+
+def _first_of_scene(rows: list[dict], row: dict) -> dict:
+    return next(r for r in rows if r["scene"] == row["scene"])
 
 
 def costs_html(series: dict, command: str) -> str:
     first = (series["per_cell"] or series["total"])[0]
     blocks = []
-    for kind, x_key, title in (("per_cell", "max_cell_elements", "elements per cell"), ("total", "grooves", "total grooves")):
+    for kind, x_key, title in (("per_cell", "cell_elements", "elements per cell"), ("total", "grooves", "total grooves")):
         rows = series[kind]
-        plots = [svg_plot([(r[x_key], r["frame_ms"]) for r in rows], title, "frame ms"),
-                 svg_plot([(r[x_key], r["overhead_ratio"]) for r in rows], title, "frame / plain frame"),
-                 svg_plot([(r[x_key], r["memory_kb"]) for r in rows], title, "texture KB"),
-                 svg_plot([(r[x_key], r["csg_build_s"]) for r in rows], title, "CSG build s")]
+
+        def curves(y_key):  # one line per technique
+            names = list(dict.fromkeys(r["technique"] for r in rows))
+            return {n: [(r[x_key], r[y_key]) for r in rows if r["technique"] == n] for n in names}
+
+        plots = [svg_plot(curves("frame_ms"), title, "frame ms"),
+                 svg_plot(curves("overhead_ratio"), title, "frame / plain frame"),
+                 svg_plot(curves("memory_kb"), title, "texture KB"),
+                 svg_plot([(r[x_key], r["csg_build_s"]) for r in rows if r is _first_of_scene(rows, r)], title,
+                          "CSG build s")]
         blocks.append(f"<h2>Against {html.escape(title)}</h2><div class='plots'>{''.join(plots)}</div>")
     return f"""<!doctype html><html><head><meta charset="utf-8"><title>Groovebench cost curves</title>
 <style>body{{font-family:system-ui,sans-serif;margin:1.5em;color:#222}} .plots{{display:flex;flex-wrap:wrap;gap:1em}}

@@ -105,14 +105,14 @@ def sweep_depth(scene: Scene, scales=(1.0, 0.5, 0.25, 0.125), view: Camera | Non
                 tessellation: tuple[int, int] | None = SWEEP_TESSELLATION) -> list[dict]:
     """Shader against reference on the scene with its profiles scaled by each ``s`` (same view),
     over the interior in-groove pixels (``interior_groove_mask``). One dict per scale: ``s`` plus
-    ``frame_errors``. ``shader``: a ``GrooveShader`` to reuse (one GL context); ``tessellation``:
+    ``frame_errors``. ``shader``: a technique (default: the registry's ``grooves``) to reuse (one GL context); ``tessellation``:
     the shader's base mesh (None: the surface's default)."""
-    from realtime.groove_shader import GrooveShader
+    from realtime.registry import create
     from reference.render import render_center
 
     view = view or scene.views[0]
     light = light or scene.lights[0]
-    shader = shader or GrooveShader()
+    shader = shader or create("grooves")  # the depth / radius error is the paper's method's
     rows = []
     for s in scales:
         scaled = scale_profiles(scene, s)
@@ -140,13 +140,13 @@ def reference_convergence(scene: Scene, view: Camera | None = None, light: Light
     ``refine_length(scene)`` against itself at half that (``reference``), and the shader against
     the default reference (``method``), both as ``frame_errors`` over the interior pixels where
     all three hit (plus the facet/height agreement of ``groovebench.compare``'s tolerances)."""
-    from realtime.groove_shader import GrooveShader
+    from realtime.registry import create
     from reference.csg import refine_length
     from reference.render import render_center
 
     view = view or scene.views[0]
     light = light or scene.lights[0]
-    shader = shader or GrooveShader()
+    shader = shader or create("grooves")
     coarse = render_center(scene, view, light)
     fine = render_center(scene, view, light, refine=refine_length(scene) / 2)
     realtime = shader.prepare(scene).render(view, light)

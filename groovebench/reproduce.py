@@ -5,7 +5,10 @@ pixel by pixel), judged against the same absolute bounds as the catalogue (``che
 and timed at ``fps_size``. Outputs in ``out``: a montage per figure (``figNN.png``: real-time,
 reference, error map, mismatch classes per panel), ``table1.md`` / ``table1.json`` (each Table 1
 row beside ours), and the usual comparison report (``index.html``, ``results.json``) the
-montages' images come from.
+montages' images come from. With ``--technique grooves,normal_map,...`` every panel is rendered by
+each technique against one reference: the report and the montages (one row per panel and
+technique) show them side by side, judged as ``groovebench.techniques_pipeline.verdict`` says;
+Table 1 is the paper's shader's (``grooves``, which must be among them).
 """
 
 from __future__ import annotations
@@ -19,7 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from groovebench.compare import Settings, check_record, compare_view, measure_frame_times
+from groovebench.compare import Settings, measure_frame_times
+from groovebench.techniques_pipeline import DEFAULT_TECHNIQUES, METHOD_UNDER_TEST, compare_techniques
 from groovebench.paper import TABLE1, paper_arithmetic
 from reports.images import write_png
 from reports.results import write_json
@@ -55,12 +59,15 @@ def figure_of(scene_name: str) -> str:
 
 def run_reproduce(out: Path, only: str | None = None, size: tuple[int, int] | None = None,
                   fps_size: tuple[int, int] = (1920, 1080), frames: int = 30, warmup: int = 5,
-                  gpu_table: Path | None = None, command: str = "", progress=print) -> dict:
-    """Render, judge and time every paper scene; write montages, Table 1 and the report.
+                  gpu_table: Path | None = None, command: str = "", progress=print,
+                  techniques=DEFAULT_TECHNIQUES) -> dict:
+    """Render, judge and time every paper scene by each of ``techniques`` (registered names,
+    ``grooves`` among them); write montages, Table 1 (of ``grooves``) and the report.
     Returns ``{"records": [...], "table1": {...}}``."""
-    from realtime.groove_shader import GrooveShader
+    from groovebench.techniques_pipeline import techniques as create_techniques
     from reports.html import write_html_report
 
+    check_techniques(techniques)
     files = paper_scene_files(only)
     scenes = [load_scene(f) for f in files]
     gpu_rows = _read_gpu_table(gpu_table) if gpu_table else {}
@@ -70,28 +77,27 @@ def run_reproduce(out: Path, only: str | None = None, size: tuple[int, int] | No
     settings = Settings(mode="center", size=size, timing_frames=1, timing_rounds=1, timing_warmup=1,
                         timing_budget_ms=0.0)
     timing = Settings(timing_frames=frames, timing_warmup=warmup)
-    technique = GrooveShader()
-    total = sum(len(s.views) for s in scenes)
+    built = create_techniques(techniques)
+    total = sum(len(s.views) for s in scenes) * len(built)
     records, start = [], time.perf_counter()
     for scene in scenes:
         t0 = time.perf_counter()
-        prepared = technique.prepare(scene)
+        prepared = {name: technique.prepare(scene) for name, technique in built.items()}
         light = scene.lights[0]
         for view in scene.views:
-            record = compare_view(scene, prepared, view, light, settings, compare_dir)
-            record["failures"] = check_record(scene, record)
-            record["passed"] = not record["failures"]
-            times = measure_frame_times(prepared, view, light, timing, fps_size)
-            record.update({f"fps_{k}": v for k, v in times.items()})
-            record["fps_size"] = "x".join(map(str, fps_size))
-            record["fps"] = 1000.0 / times["frame_ms"]
-            record["figure"] = figure_of(scene.name)
-            records.append(record)
-            progress(f"[{len(records)}/{total}] {scene.name} {view.name}: facets "
-                     f"{_percent(record['facet_agreement'])} shadows {_percent(record['shadow_agreement'])} "
-                     f"rel_rmse {record['rel_rmse']:.2e}, {record['fps']:.1f} FPS at {record['fps_size']} "
-                     f"({time.perf_counter() - t0:.1f} s){'' if record['passed'] else ' FAILED'}")
-            t0 = time.perf_counter()
+            for record in compare_techniques(scene, prepared, view, light, settings, compare_dir):
+                times = measure_frame_times(prepared[record["technique"]], view, light, timing, fps_size)
+                record.update({f"fps_{k}": v for k, v in times.items()})
+                record["fps_size"] = "x".join(map(str, fps_size))
+                record["fps"] = 1000.0 / times["frame_ms"]
+                record["figure"] = figure_of(scene.name)
+                records.append(record)
+                verdict = {True: "", False: " FAILED", None: " (not judged)"}[record["passed"]]
+                progress(f"[{len(records)}/{total}] {scene.name} {view.name} {record['technique']}: facets "
+                         f"{_percent(record['facet_agreement'])} shadows {_percent(record['shadow_agreement'])} "
+                         f"rel_rmse {record['rel_rmse']:.2e}, {record['fps']:.1f} FPS at {record['fps_size']} "
+                         f"({time.perf_counter() - t0:.1f} s){verdict}")
+                t0 = time.perf_counter()
     write_json(compare_dir / "results.json", records)
     write_html_report(records, compare_dir, title="Groovebench: the paper's figures", command=command)
 
@@ -100,7 +106,7 @@ def run_reproduce(out: Path, only: str | None = None, size: tuple[int, int] | No
         path = out / f"{figure}.png"
         write_montage(path, [r for r in records if r["figure"] == figure], compare_dir)
         montages[figure] = path.name
-    table = table1(records, gpu_rows, complete=only is None)
+    table = table1([r for r in records if r["technique"] == METHOD_UNDER_TEST], gpu_rows, complete=only is None)
     table.update({"command": command, "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
                   "host": platform.node(), "montages": montages, "report": "compare/index.html",
                   "elapsed_s": time.perf_counter() - start})
@@ -109,6 +115,13 @@ def run_reproduce(out: Path, only: str | None = None, size: tuple[int, int] | No
     with atomic_open(out / "table1.md", "w") as fp:
         fp.write(markdown)
     return {"records": records, "table1": table}
+
+
+def check_techniques(techniques) -> None:
+    """Table 1 is the paper's shader's: ``ReproduceError`` unless ``grooves`` is among ``techniques``."""
+    if METHOD_UNDER_TEST not in techniques:
+        raise ReproduceError(f"--technique {','.join(techniques)}: Table 1 is the paper's shader's, so the "
+                             f"techniques must include '{METHOD_UNDER_TEST}'")
 
 
 def _percent(v) -> str:
@@ -287,7 +300,8 @@ def write_montage(path: Path, records: list[dict], image_root: Path) -> Path:
         draw.text((label_w + j * (w + pad) + 2, 3), caption, fill=(0, 0, 0))
     for i, (record, row) in enumerate(zip(records, tiles)):
         y = caption_h + i * (h + pad)
-        label = [record["scene"], record["view"], f"facets {_percent(record['facet_agreement'])}",
+        label = [record["scene"], f"{record['view']} / {record.get('technique', METHOD_UNDER_TEST)}",
+                 f"facets {_percent(record['facet_agreement'])}",
                  f"rel_rmse {record['rel_rmse']:.1e}", f"error: yellow = {record['error_scale']:.1e}",
                  f"{record['fps']:.1f} FPS @ {record['fps_size']}"]
         draw.multiline_text((4, y + 2), "\n".join(label), fill=(0, 0, 0), spacing=2)

@@ -1,0 +1,101 @@
+"""The registry's techniques in the pipeline: which ones a command runs, what of a technique's facts
+goes into a record, how each technique's records are judged, and one case compared for several
+techniques against one reference.
+
+Judging. The absolute bounds of ``scenes/tolerances.py`` (``groovebench.compare.check_record``)
+state what the paper's method must achieve: they are judged for ``METHOD_UNDER_TEST`` only. The
+other techniques are peers being measured beside it, and each of them cannot represent some of
+what the bounds ask by design (``NOT_REPRESENTED``): a bound for them would be a number chosen to
+match their output today, which tests nothing. Their records are reported with every figure, on
+the same judged pixels as the method's, with ``passed`` null ("not judged") and the reason in
+``verdict_note``, so they never fail a run; a change in their figures is caught by their
+baselines (``groovebench baselines update --technique NAME``), which judge each technique
+against its own earlier figures.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from realtime.registry import create
+from realtime.technique import PreparedScene, TechniqueFacts
+from scenes.model import Camera, Light, Scene
+
+#: The technique commands run unless told otherwise, and the one the scenes' bounds judge: the
+#: paper's groove shader.
+METHOD_UNDER_TEST = "grooves"
+DEFAULT_TECHNIQUES = (METHOD_UNDER_TEST,)
+
+#: Per peer technique, what it cannot represent by design (why the method's bounds do not apply).
+NOT_REPRESENTED = {
+    "normal_map": "not represented by design: a normal map shades the base point, so it has no parallax, "
+                  "occlusion, silhouettes or cast shadows of the grooves (a peer technique: reported, not judged "
+                  "against the paper's bounds)",
+    "plain": "not represented by design: the plain shader draws no grooves at all, it is the denominator of the "
+             "overhead ratio (a peer technique: reported, not judged against the paper's bounds)",
+}
+#: The note of a registered peer not listed in ``NOT_REPRESENTED``.
+PEER_NOTE = "a peer technique: reported, not judged against the paper's bounds (they state what the paper's " \
+            "method must achieve)"
+
+
+def techniques(names) -> dict[str, object]:
+    """``{name: Technique}`` for registered ``names`` (``realtime.registry.create``), in order."""
+    return {name: create(name) for name in names}
+
+
+def _res(value) -> str | None:
+    return None if value is None else "x".join(map(str, value))
+
+
+def record_fields(facts: TechniqueFacts) -> dict:
+    """The technique's part of a record: its name, memory and the rule it is counted by, timing
+    method, and its own facts where it has them (``None`` where not: the grid and data resolution
+    and cell limits of the paper's shader, the normal map's resolution and mip levels). Memory in
+    KB (1024 B)."""
+    extras = facts.extras
+    return {
+        "technique": facts.name,
+        "memory_kb": facts.memory_kb,
+        "memory_bytes": facts.memory_bytes,
+        "memory_rule": facts.memory_rule,
+        "grid_res": _res(extras.get("grid_res")),
+        "data_res": _res(extras.get("data_res")),
+        "max_cell_elements": extras.get("max_cell_elements"),
+        "texels_used": extras.get("texels_used"),
+        "cell_entries": extras.get("cell_entries"),
+        "map_res": _res(extras.get("resolution")),
+        "mip_levels": extras.get("mip_levels"),
+    }
+
+
+def verdict(scene: Scene, record: dict) -> None:
+    """Fill ``failures``, ``passed`` and ``verdict_note`` of ``record``: the scene's bounds for the
+    method under test (passed True/False), not judged for a peer (passed None, note says why)."""
+    from groovebench.compare import check_record
+
+    if record.get("technique", METHOD_UNDER_TEST) == METHOD_UNDER_TEST:
+        record["failures"] = check_record(scene, record)
+        record["passed"] = not record["failures"]
+        record["verdict_note"] = None
+    else:
+        record["failures"] = []
+        record["passed"] = None
+        record["verdict_note"] = NOT_REPRESENTED.get(record["technique"], PEER_NOTE)
+
+
+def compare_techniques(scene: Scene, prepared: dict[str, PreparedScene], view: Camera, light: Light,
+                       settings, out_dir: Path) -> list[dict]:
+    """One case (view, light, mode) for every prepared technique (``{name: PreparedScene}``), each
+    judged (``verdict``): the reference is rendered once and shared, and every technique is judged
+    on the same pixels (the judged mask is the scene's, ``groovebench.compare``)."""
+    from groovebench.compare import compare_view, reference_frame
+
+    sized = scene if settings.size is None else scene.with_resolution(*settings.size)
+    reference = reference_frame(sized, sized.view(view.name), sized.light(light.name), settings)
+    records = []
+    for ready in prepared.values():
+        record = compare_view(scene, ready, view, light, settings, out_dir, reference=reference)
+        verdict(scene, record)
+        records.append(record)
+    return records
