@@ -492,9 +492,8 @@ def _compare(args, scenes, prepared, settings, command: str) -> int:
                     print(f"[{done}/{total}] {scene.name} {view.name} {light.name} {settings.mode} "
                           f"{record['technique']}: rel_rmse {record['rel_rmse']:.2e}{agreement} "
                           f"frame {record['frame_ms']:.2f} ms memory {record['memory_kb']:.1f} KB"
-                          f"{'' if record['passed'] is not None else ' (not judged)'}",
+                          f"{'' if record['passed'] is not None else ' (not judged)'} ({time.perf_counter() - t0:.1f} s)",
                           file=sys.stderr, flush=True)
-                print(f"  ({time.perf_counter() - t0:.1f} s)", file=sys.stderr, flush=True)
     page = out / "index.html"
     print(format_table(records))
     print(f"{len(records)} comparisons in {time.perf_counter() - start:.0f} s; report: {page}; records: {out / 'results.json'}")

@@ -1,5 +1,10 @@
 """Self-contained HTML report of result records (inline CSS and JS, no external assets).
 
+At the top, an overview table: one row per record (scene, case, technique, the headline figures,
+verdict), sortable by clicking a header, each row linking to its card. Below, the cards, grouped
+by case (scene, view, light, mode and sampling): the techniques of one case side by side, on the
+same view, with failing cases first.
+
 Images are referenced by the records' relative paths (``record["images"]``), so the page is
 meant to sit in the folder the paths are relative to.
 """
@@ -56,6 +61,18 @@ table.base tr.regressed td{background:#fdecea;color:#b71c1c;font-weight:600}
 .accept{margin:.4em 0}.accept code{background:#fff8e1}
 .notes{color:#8d6e00}
 .muted{color:#777}
+.case{display:grid;grid-template-columns:repeat(auto-fit,minmax(440px,1fr));gap:0 1em;margin:1em 0}
+.case.multi figure img,.case.multi figure .missing{width:136px}
+.case.multi .rec{margin:0}
+.tech{display:inline-block;font-size:.8em;padding:.05em .45em;border-radius:3px;background:#e8eaf6;color:#283593;margin-left:.4em;vertical-align:middle}
+.verdict-note{color:#555;font-size:.9em;margin:.2em 0 .5em}
+table.overview{border-collapse:collapse;margin:.8em 0;font-size:.9em}
+table.overview th,table.overview td{border:1px solid #e0e0e0;padding:.15em .6em;text-align:right}
+table.overview th{background:#f3f3f3;cursor:pointer;user-select:none;white-space:nowrap}
+table.overview th.text,table.overview td.text{text-align:left}
+table.overview th[aria-sort=ascending]::after{content:" \\25B2"}
+table.overview th[aria-sort=descending]::after{content:" \\25BC"}
+table.overview tr.fail td{background:#fdecea}
 """
 
 _JS = """
@@ -83,7 +100,40 @@ _JS = """
   }
   box.addEventListener('input',apply); only.addEventListener('change',apply); apply();
 })();
+(function(){
+  // The overview sorts by the clicked header: numbers by data-v (empty last), text as text.
+  var table=document.getElementById('overview'); if(!table) return;
+  var body=table.tBodies[0];
+  table.querySelectorAll('th').forEach(function(th,col){
+    th.addEventListener('click',function(){
+      var dir=th.getAttribute('aria-sort')==='ascending'?-1:1, numeric=!th.classList.contains('text');
+      table.querySelectorAll('th').forEach(function(h){h.removeAttribute('aria-sort');});
+      th.setAttribute('aria-sort',dir>0?'ascending':'descending');
+      var rows=Array.prototype.slice.call(body.rows);
+      rows.sort(function(a,b){
+        var x=a.cells[col].getAttribute('data-v'), y=b.cells[col].getAttribute('data-v');
+        if(numeric){
+          if(x===''||x===null) return (y===''||y===null)?0:1;
+          if(y===''||y===null) return -1;
+          return dir*(parseFloat(x)-parseFloat(y));
+        }
+        return dir*String(x).localeCompare(String(y));
+      });
+      rows.forEach(function(r){body.appendChild(r);});
+    });
+  });
+})();
 """
+
+#: The overview's columns: (header, record key or None for computed, format, scale, unit).
+_OVERVIEW = (
+    ("rel_rmse", "rel_rmse", ".3g", 1.0, ""),
+    ("facet", "facet_agreement", ".2f", 100.0, " %"),
+    ("shadow", "shadow_agreement", ".2f", 100.0, " %"),
+    ("FLIP", "flip", ".4f", 1.0, ""),
+    ("frame ms", "frame_ms", ".3f", 1.0, ""),
+    ("memory KB", "memory_kb", ".1f", 1.0, ""),
+)
 
 
 def _e(v) -> str:
@@ -103,9 +153,22 @@ def _status(rec: dict) -> str:
     return "fail" if p is False else ("pass" if p is True else "unjudged")
 
 
-def _order(records: list[dict]) -> list[dict]:
+def _case(rec: dict) -> str:
+    """What one case is: scene / view / light / mode, plus the sampling (the cards of one case
+    differ only in their technique)."""
+    sampling = "" if rec.get("mode") != "area" else f" n{rec.get('samples_reference')} k*k{rec.get('samples_realtime')}"
+    return " / ".join(str(rec.get(k, "?")) for k in ("scene", "view", "light", "mode")) + sampling
+
+
+def _groups(records: list[dict]) -> list[list[tuple[int, dict]]]:
+    """(card index, record) per case, in run order inside a case; the cases ordered by their
+    worst record: failed, then not judged, then passed."""
     rank = {"fail": 0, "unjudged": 1, "pass": 2}
-    return sorted(records, key=lambda r: rank[_status(r)])  # stable: keeps the run order inside
+    cases: dict[str, list[tuple[int, dict]]] = {}
+    for i, r in enumerate(records):
+        cases.setdefault(_case(r), []).append((i, r))
+    # stable: keeps the run order between cases of one rank
+    return sorted(cases.values(), key=lambda members: min(rank[_status(r)] for _, r in members))
 
 
 def _figure(path, caption: str) -> str:
@@ -134,8 +197,10 @@ def _numbers(rec: dict) -> str:
         ("plain_ms", _fmt(rec.get("plain_frame_ms"), ".3f")),
         ("overhead", _fmt(rec.get("overhead_ratio"), ".2f", unit=" x")),
         ("memory", _fmt(rec.get("memory_kb"), ".1f", unit=" KB")),
-        ("grid res", _fmt(rec.get("grid_res"))),
-        ("data res", _fmt(rec.get("data_res"))),
+        # the technique's own facts, where it has them
+        *[(label, _fmt(rec.get(key))) for label, key in (("grid res", "grid_res"), ("data res", "data_res"),
+                                                          ("map res", "map_res"), ("mip levels", "mip_levels"))
+          if rec.get(key) is not None],
     ]
     head = "".join(f"<th>{_e(h)}</th>" for h, _ in cells)
     row = "".join(f"<td>{_e(v)}</td>" for _, v in cells)
@@ -182,10 +247,15 @@ def _record(rec: dict, idx: int) -> str:
     st = _status(rec)
     name = " / ".join(_e(rec.get(k, "?")) for k in ("scene", "view", "light"))
     key = " ".join(str(rec.get(k, "")) for k in ("scene", "view", "light", "mode")).lower()
+    if rec.get("technique"):
+        key += f" {rec['technique']}".lower()
     badge = {"fail": "FAILED", "pass": "passed", "unjudged": "not judged"}[st]
-    parts = [f'<section class="rec {st}" id="rec-{idx}" data-key="{_e(key)}">',
-             f'<h2>{name} <span class="muted">&middot; {_e(rec.get("mode", ""))}</span>'
+    technique = f'<span class="tech">{_e(rec["technique"])}</span>' if rec.get("technique") else ""
+    parts = [f'<section class="rec {st}" id="rec-{idx}" data-key="{_e(key)}" data-technique="{_e(rec.get("technique", ""))}">',
+             f'<h2>{name} <span class="muted">&middot; {_e(rec.get("mode", ""))}</span>{technique}'
              f'<span class="badge">{badge}</span></h2>']
+    if rec.get("verdict_note"):
+        parts.append(f'<div class="verdict-note">{_e(rec["verdict_note"])}</div>')
     failures = rec.get("failures") or []
     if failures:
         parts.append('<ul class="failures">' + "".join(f"<li>{_e(f)}</li>" for f in failures) + "</ul>")
@@ -229,6 +299,33 @@ def _distinct(records, key) -> list[str]:
     return seen
 
 
+def _overview(members: list[tuple[int, dict]]) -> str:
+    """The table at the top: one row per record (in the cards' order), each linking to its card;
+    ``data-v`` holds the raw value the sort compares."""
+    if not members:
+        return ""
+    heads = ['<th class="text">scene</th>', '<th class="text">case</th>', '<th class="text">technique</th>']
+    heads += [f"<th>{_e(h)}</th>" for h, *_ in _OVERVIEW] + ['<th class="text">verdict</th>']
+    rows = []
+    for i, r in members:
+        case = "-".join(str(r.get(k, "?")) for k in ("view", "light", "mode"))
+        if r.get("mode") == "area":
+            case += f"-n{r.get('samples_reference')}"
+        cells = [f'<td class="text" data-v="{_e(r.get("scene"))}"><a href="#rec-{i}">{_e(r.get("scene"))}</a></td>',
+                 f'<td class="text" data-v="{_e(case)}"><a href="#rec-{i}">{_e(case)}</a></td>',
+                 f'<td class="text" data-v="{_e(r.get("technique", ""))}">{_e(r.get("technique", "-"))}</td>']
+        for _, key, fmt, scale, unit in _OVERVIEW:
+            value = r.get(key)
+            raw = "" if value is None or isinstance(value, bool) else _e(value)
+            cells.append(f'<td data-v="{raw}">{_e(_fmt(value, fmt, scale, unit))}</td>')
+        st = _status(r)
+        word = {"fail": "FAILED", "pass": "passed", "unjudged": "not judged"}[st]
+        cells.append(f'<td class="text" data-v="{word}" title="{_e(r.get("verdict_note") or "")}">{word}</td>')
+        rows.append(f'<tr class="{st}">' + "".join(cells) + "</tr>")
+    return (f'<table class="overview" id="overview"><thead><tr>{"".join(heads)}</tr></thead>'
+            f'<tbody>{"".join(rows)}</tbody></table>')
+
+
 def write_html_report(records: list[dict], out_dir, title, command=None, tests: dict | None = None) -> Path:
     """Write ``out_dir/index.html`` (atomically; ``out_dir`` is created) and return its path.
     ``tests``: the run's test outcome counts (e.g. {"passed": 70, "failed": 2}), if known."""
@@ -258,7 +355,10 @@ def write_html_report(records: list[dict], out_dir, title, command=None, tests: 
     if command:
         summary.insert(0, ("command", f"<code>{_e(command)}</code>"))
     rows = "".join(f"<tr><th>{_e(k)}</th><td>{v}</td></tr>" for k, v in summary)
-    body = "\n".join(_record(r, i) for i, r in enumerate(_order(list(records))))
+    groups = _groups(list(records))
+    body = "\n".join(f'<div class="case{" multi" if len(members) > 1 else ""}">'
+                     + "\n".join(_record(r, i) for i, r in members) + "</div>" for members in groups)
+    overview = _overview([m for members in groups for m in members])
     if not records:
         body = '<p class="muted">No records.</p>'
     page = f"""<!DOCTYPE html>
@@ -274,6 +374,7 @@ def write_html_report(records: list[dict], out_dir, title, command=None, tests: 
 <h1>{_e(title)}</h1>
 <table class="summary">{rows}</table>
 </header>
+{overview}
 <div class="controls">
 <input type="search" id="filter" placeholder="filter by scene / view / light" aria-label="filter">
 <label><input type="checkbox" id="failedonly"> failed only</label>

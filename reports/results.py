@@ -13,6 +13,7 @@ scene                  scene name (str)
 view                   view name (str)
 light                  light name (str)
 mode                   ``"center"`` or ``"area"``
+technique              the registered name of the real-time technique (str; ``realtime.registry``)
 width, height          image size in pixels (int)
 samples_reference      samples per pixel of the Mitsuba reference (int)
 samples_realtime       shader samples per pixel, k*k (int)
@@ -30,12 +31,16 @@ plain_frame_ms         median frame time of the plain (groove-less) shader, ms (
 overhead_ratio         frame_ms / plain_frame_ms (float)
 gl_renderer            GL_RENDERER string (str)
 mitsuba_variant        Mitsuba variant, e.g. ``"llvm_ad_rgb"`` (str)
-grid_res               grid texture resolution, e.g. ``[64, 64]`` (list of int)
-data_res               data texture resolution (list of int)
-memory_kb              cells x 4 B + data texels x 16 B, in KB (float)
+memory_kb              GPU memory of the technique's scene data, KB of 1024 B (float), counted by
+                       ``memory_rule`` (str): the paper's shader's is cells x 4 B + data texels x 16 B
+grid_res               the paper's grid texture resolution, e.g. ``"64x64"`` (str; null for a
+                       technique without one: the normal map's own are ``map_res``, ``mip_levels``)
+data_res               the paper's data texture resolution, e.g. ``"256x4"`` (str or null)
+verdict_note           why a record is not judged (a peer technique, not the method under test;
+                       ``groovebench.techniques_pipeline``), else null
 reference_render_s     Mitsuba render time, s (float)
 csg_build_s            CSG build time, s (float)
-passed                 all checks passed (bool), or null when not judged
+passed                 all checks passed (bool), or null when not judged (see verdict_note)
 failures               messages of the failed checks (list of str)
 images                 paths relative to the report folder (dict): realtime_png, reference_png,
                        error_png, flip_png, mismatch_png, realtime_exr, reference_exr
@@ -56,10 +61,11 @@ import numpy as np
 from ._atomic import atomic_open
 
 RECORD_KEYS = (
-    "scene", "view", "light", "mode", "width", "height", "samples_reference", "samples_realtime",
+    "scene", "view", "light", "mode", "technique", "width", "height", "samples_reference", "samples_realtime",
     "rmse", "rel_rmse", "psnr", "ssim", "flip", "flip_parameters", "facet_agreement",
     "shadow_agreement", "masked_fraction", "within_validity", "frame_ms", "plain_frame_ms",
     "overhead_ratio", "gl_renderer", "mitsuba_variant", "grid_res", "data_res", "memory_kb",
+    "memory_rule", "verdict_note",
     "reference_render_s", "csg_build_s", "passed", "failures", "images",
 )
 IMAGE_KEYS = ("realtime_png", "reference_png", "error_png", "flip_png", "mismatch_png",

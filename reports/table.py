@@ -34,6 +34,7 @@ COLUMNS = (
     ("view", "view", _text),
     ("light", "light", _text),
     ("mode", "mode", _text),
+    ("technique", "technique", _text),
     ("spp", "samples_reference", _num("d")),
     ("k*k", "samples_realtime", _num("d")),
     ("rel_rmse", "rel_rmse", _num(".2e")),
@@ -43,8 +44,9 @@ COLUMNS = (
     ("shadow%", "shadow_agreement", _num(".2f", 100.0)),
     ("frame_ms", "frame_ms", _num(".3f")),
     ("overhead", "overhead_ratio", _num(".2f")),
+    ("memory_kb", "memory_kb", _num(".1f")),
 )
-_NUMERIC = {"spp", "k*k", "rel_rmse", "psnr", "flip", "facet%", "shadow%", "frame_ms", "overhead"}
+_NUMERIC = {"spp", "k*k", "rel_rmse", "psnr", "flip", "facet%", "shadow%", "frame_ms", "overhead", "memory_kb"}
 
 
 def _rows(records) -> list[list[str]]:
@@ -120,7 +122,8 @@ def markdown_summary(records, title: str = "Groovebench", command: str | None = 
     if failed:
         out += ["", "## Failures", ""]
     for r in failed:
-        out += [f"### {r.get('scene')} · {r.get('view')} · {r.get('light')} · {r.get('mode')}", ""]
+        out += [f"### {r.get('scene')} · {r.get('view')} · {r.get('light')} · {r.get('mode')}"
+                + (f" · {r['technique']}" if r.get("technique") else ""), ""]
         if r.get("test"):
             out += [f"test: {_code(r['test'])}", ""]
         out += [f"- {m}" for m in r.get("failures") or []]

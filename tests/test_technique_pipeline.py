@@ -1,0 +1,174 @@
+"""The registry's techniques through the pipeline: ``--technique`` on the command line, the
+technique in every record, output path and baseline key, every technique judged on the same
+pixels against one shared reference, peers reported and not judged, one report of them all."""
+
+import html
+import json
+import re
+from dataclasses import replace
+
+import pytest
+
+from groovebench import baselines as B
+from groovebench.compare import Settings, compare_view, edge_margin
+from groovebench.techniques_pipeline import METHOD_UNDER_TEST, NOT_REPRESENTED, compare_techniques, record_fields
+from realtime.registry import known
+from scenes.camera import base_points, interior_mask
+from scenes.geometry import reach_radius
+from tests.conftest import ROOT, catalogue_scene
+from tests.test_cli import assert_refused, groovebench, snapshot
+from tests.test_regression import _record
+
+FAST = Settings(timing_frames=1, timing_warmup=0, timing_rounds=1, timing_budget_ms=0.0)
+ALL = ("grooves", "normal_map", "plain")
+
+
+def _wide_v_groove(size=(48, 36)):
+    """v_groove seen from far above, the whole plane and its edges in the picture: the edge
+    margin decides which pixels are judged."""
+    scene = catalogue_scene("v_groove")
+    wide = replace(scene.views[0], position=(0.0, -0.4, 1.6), target=(0.0, 0.0, 0.0), fov_deg=45.0)
+    return replace(scene, views=(wide,)).with_resolution(*size)
+
+
+def test_every_technique_is_judged_on_the_scenes_pixels(tmp_path, prepare_technique):
+    """The judged mask comes from the scene (its reach) and the reference, never from a
+    technique's facts: the three techniques are scored on the same pixels, and the plane's edge
+    band of the scene's reach is left out for all of them."""
+    scene = _wide_v_groove()
+    view, light = scene.views[0], scene.lights[0]
+    assert reach_radius(scene) > 0.01  # else the margin would not depend on where it comes from
+    expected = interior_mask(scene.surface, view, edge_margin(scene), base_points(scene.surface, view))
+    assert 0 < expected.sum() < expected.size  # the edge is in the picture
+    prepared = {name: prepare_technique(name, scene) for name in ALL}
+    records = compare_techniques(scene, prepared, view, light, FAST, tmp_path)
+    assert [r["technique"] for r in records] == list(ALL)
+    assert {r["agreement_pixels"] for r in records} <= {int(expected.sum())}
+    assert len({r["masked_fraction"] for r in records}) == 1
+    # one reference for all: the reference images of the three folders are the same bytes
+    refs = {(tmp_path / r["images"]["reference_exr"]).read_bytes() for r in records}
+    assert len(refs) == 1
+
+
+def test_the_method_is_judged_and_the_peers_are_reported_with_why(tmp_path, prepare_technique):
+    scene = catalogue_scene("v_groove").with_resolution(48, 36)
+    view, light = scene.views[0], scene.lights[0]
+    prepared = {name: prepare_technique(name, scene) for name in ALL}
+    by_name = {r["technique"]: r for r in compare_techniques(scene, prepared, view, light, FAST, tmp_path)}
+    assert by_name[METHOD_UNDER_TEST]["passed"] is True and by_name[METHOD_UNDER_TEST]["verdict_note"] is None
+    for name in ("normal_map", "plain"):
+        rec = by_name[name]
+        assert rec["passed"] is None and rec["failures"] == []
+        assert rec["verdict_note"] == NOT_REPRESENTED[name]
+        # measured all the same: the normal map misses the V groove's facets, plain sees none of them
+        assert rec["facet_agreement"] < 0.99 and rec["rel_rmse"] > 1e-2
+    assert by_name["normal_map"]["map_res"] and by_name["normal_map"]["grid_res"] is None
+    assert by_name["grooves"]["grid_res"] == "x".join(map(str, prepared["grooves"].facts["grid_res"]))
+    for name, rec in by_name.items():
+        assert rec["images"]["realtime_png"].startswith(f"v_groove/{name}/")
+        assert rec["memory_kb"] == prepared[name].technique_facts.memory_kb
+
+
+def test_record_fields_read_typed_facts_for_any_technique():
+    from realtime.technique import TechniqueFacts
+
+    facts = TechniqueFacts("other", "llvmpipe", 2048, "2 KB of something", "wall-clock-finish", extras={})
+    fields = record_fields(facts)
+    assert fields["technique"] == "other" and fields["memory_kb"] == 2.0 and fields["memory_rule"] == "2 KB of something"
+    assert fields["grid_res"] is None and fields["max_cell_elements"] is None
+
+
+# --------------------------------------------------------------------------- baseline keys
+
+def test_baseline_keys_name_the_technique(tmp_path):
+    scene = catalogue_scene("v_groove")
+    assert B.entry_key(_record(scene, technique="normal_map")) == "normal_map/oblique-key-center"
+    assert B.entry_key(_record(scene)) == "grooves/oblique-key-center"  # a record that names none
+    keys = B.scene_keys(scene, modes=("center",), techniques=("grooves", "plain"))
+    assert len(keys) == 2 * len(scene.views) * len(scene.lights) and "plain/grazing-low_sun-center" in keys
+    # two techniques' entries side by side in one file; an update of one keeps the other's
+    B.update_scene(tmp_path, scene, [_record(scene, technique="grooves"), _record(scene, technique="plain")], "t")
+    B.update_scene(tmp_path, scene, [_record(scene, technique="plain", rel_rmse=0.5)], "t")
+    entries = B.load(tmp_path, scene.name)["entries"]
+    assert entries["grooves/oblique-key-center"]["figures"]["rel_rmse"] == 1e-6
+    assert entries["plain/oblique-key-center"]["figures"]["rel_rmse"] == 0.5
+    rec = _record(scene, technique="plain", rel_rmse=0.9)
+    messages = B.judge(scene, rec, tmp_path)
+    assert any(m.startswith("rel_rmse regressed") for m in messages)
+    assert rec["baseline"]["accept"][-1].endswith("--technique plain")
+
+
+def test_a_format_1_baseline_file_is_read_as_the_grooves_technique(tmp_path):
+    scene = catalogue_scene("v_groove")
+    B.update_scene(tmp_path, scene, [_record(scene)], "t")
+    path = tmp_path / "v_groove.json"
+    data = json.loads(path.read_text())
+    old = {"format": 1, "scene": "v_groove",
+           "entries": {key.removeprefix("grooves/"): entry for key, entry in data["entries"].items()}}
+    path.write_text(json.dumps(old))
+    assert list(B.load(tmp_path, "v_groove")["entries"]) == ["grooves/oblique-key-center"]
+    rec = _record(scene)
+    assert B.judge(scene, rec, tmp_path) == [] and rec["baseline"]["status"] == "compared"
+    path.write_text(json.dumps({**old, "format": 7}))
+    with pytest.raises(B.BaselineError, match="format"):
+        B.load(tmp_path, "v_groove")
+
+
+# --------------------------------------------------------------------------- the command line
+
+@pytest.mark.cpu_lock_free
+@pytest.mark.parametrize("command", [
+    ["compare", "{scene}"], ["bench", "{scene}"], ["costs"], ["reproduce"], ["baselines", "update", "{scene}"]])
+def test_an_unknown_technique_exits_2_naming_the_known_ones(tmp_path, command):
+    scene = ROOT / "scenes" / "catalogue" / "v_groove.toml"
+    args = [a.format(scene=scene) for a in command]
+    out = ["--baseline-dir", tmp_path / "b"] if command[0] == "baselines" else ["--out", tmp_path / "out"]
+    before = snapshot(tmp_path)
+    proc = groovebench(*args, *out, "--technique", "grooves,parallax")
+    assert_refused(proc, "option --technique: unknown name 'parallax'; known: " + ", ".join(known()))
+    assert snapshot(tmp_path) == before
+
+
+@pytest.mark.cpu_lock_free
+def test_reproduce_needs_the_papers_shader_for_table_1(tmp_path):
+    proc = groovebench("reproduce", "--out", tmp_path / "out", "--technique", "normal_map")
+    assert_refused(proc, "Table 1 is the paper's shader's", "'grooves'")
+
+
+@pytest.fixture(scope="module")
+def three(tmp_path_factory):
+    out = tmp_path_factory.mktemp("three") / "out"
+    proc = groovebench("compare", ROOT / "scenes" / "catalogue" / "v_groove.toml", "--technique",
+                       ",".join(ALL), "--size", "64x48", "--frames", "1", "--out", out)
+    return out, proc
+
+
+@pytest.mark.cpu_lock_free
+def test_compare_of_three_techniques_gives_one_report_of_all_three(three):
+    out, proc = three
+    assert proc.returncode == 0, proc.stderr[-3000:]  # the method passes; the peers are not judged
+    records = json.loads((out / "results.json").read_text())
+    scene = catalogue_scene("v_groove")
+    cases = {(v.name, lt.name) for v in scene.views for lt in scene.lights}
+    assert len(records) == 3 * len(cases)
+    for case in cases:
+        same = [r for r in records if (r["view"], r["light"]) == case]
+        assert sorted(r["technique"] for r in same) == sorted(ALL)
+        assert len({r["agreement_pixels"] for r in same}) == 1, same  # judged on the same pixels
+    assert sorted(p.name for p in (out / "v_groove").iterdir()) == sorted(ALL)
+    for r in records:
+        for image in r["images"].values():
+            assert (out / image).is_file() and image.startswith(f"v_groove/{r['technique']}/"), image
+    page = (out / "index.html").read_text()
+    overview = re.search(r'<table class="overview" id="overview">(.*?)</table>', page, re.S).group(1)
+    rows = re.findall(r"<tr class=\"[a-z]+\">(.*?)</tr>", overview)
+    assert len(rows) == len(records)
+    for row in rows:  # each row links to a card that exists
+        anchor = re.search(r'href="#(rec-\d+)"', row).group(1)
+        assert f'id="{anchor}"' in page
+    # the cards of one case sit side by side, in one group, one per technique
+    groups = re.findall(r'<div class="case multi">(.*?)</div>\s*(?=<div class="case|</main>)', page, re.S)
+    assert len(groups) == len(cases)
+    for group in groups:
+        assert sorted(re.findall(r'data-technique="([^"]+)"', group)) == sorted(ALL)
+    assert html.escape(NOT_REPRESENTED["normal_map"]) in page
