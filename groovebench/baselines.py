@@ -134,9 +134,7 @@ def load(baseline_dir, scene_name: str) -> dict | None:
         raise BaselineError(f"{entries_path}: expected an object with an 'entries' object")
     if data.get("scene") != scene_name:
         raise BaselineError(f"{entries_path}: field 'scene' is {data.get('scene')!r}, expected {scene_name!r}")
-    if data.get("format", 1) == 1:
-        data["entries"] = {f"{_FORMAT_1_TECHNIQUE}/{key}": entry for key, entry in data["entries"].items()}
-    elif data.get("format") != FORMAT:
+    if data.get("format", 1) not in (1, FORMAT):
         raise BaselineError(f"{entries_path}: field 'format' is {data.get('format')!r}, expected 1 or {FORMAT}")
     for key, entry in data["entries"].items():
         where = f"{entries_path}: entries.{key}"
@@ -151,6 +149,8 @@ def load(baseline_dir, scene_name: str) -> dict | None:
         for name in SETTINGS_KEYS:
             if not isinstance(entry.get(name), int):
                 raise BaselineError(f"{where}.{name}: expected an integer, got {entry.get(name)!r}")
+    if data.get("format", 1) == 1:
+        data["entries"] = {f"{_FORMAT_1_TECHNIQUE}/{key}": entry for key, entry in data["entries"].items()}
     notes, provenance = [], {}
     if not prov_path.is_file():
         notes.append(f"{_display(prov_path)} is missing: how these baselines were made is unknown")

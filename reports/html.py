@@ -63,7 +63,8 @@ table.base tr.regressed td{background:#fdecea;color:#b71c1c;font-weight:600}
 .muted{color:#777}
 .case{display:grid;grid-template-columns:repeat(auto-fit,minmax(440px,1fr));gap:0 1em;margin:1em 0}
 .case.multi figure img,.case.multi figure .missing{width:136px}
-.case.multi .rec{margin:0}
+.case.multi .rec{margin:0;min-width:0}
+.case.multi table.nums{display:block;overflow-x:auto;max-width:100%}
 .tech{display:inline-block;font-size:.8em;padding:.05em .45em;border-radius:3px;background:#e8eaf6;color:#283593;margin-left:.4em;vertical-align:middle}
 .verdict-note{color:#555;font-size:.9em;margin:.2em 0 .5em}
 table.overview{border-collapse:collapse;margin:.8em 0;font-size:.9em}

@@ -112,14 +112,14 @@ def test_a_missing_baseline_fails_with_the_command_that_creates_it(tmp_path, sto
     folder = tmp_path / "empty" if case == "no-file" else stored
     if case == "no-entry":
         data = json.loads((stored / "v_groove.json").read_text())
-        del data["entries"]["oblique-key-center"]
+        del data["entries"]["grooves/oblique-key-center"]
         (stored / "v_groove.json").write_text(json.dumps(data))
     rec = _record(v_groove)
     nodeid = "tests/test_accuracy.py::test_center_mode_accuracy[v_groove-oblique-key]"
     messages = B.judge(v_groove, rec, folder, nodeid)
     assert len(messages) == 1 and rec["baseline"]["status"] == "missing"
-    assert messages[0].startswith("no baseline for v_groove oblique-key-center: ")
-    assert ("does not exist" if case == "no-file" else "has no entry 'oblique-key-center'") in messages[0]
+    assert messages[0].startswith("no baseline for v_groove grooves/oblique-key-center: ")
+    assert ("does not exist" if case == "no-file" else "has no entry 'grooves/oblique-key-center'") in messages[0]
     assert f"create it with: groovebench baselines update {B._display(Path(v_groove.source))} " \
            f"--baseline-dir={B._display(folder)}" in messages[0]
     assert f"(or: pytest '{nodeid}' --update-baselines --baseline-dir=" in messages[0]
@@ -178,12 +178,12 @@ def test_a_partial_update_merges_and_stale_entries_go(stored, v_groove):
     B.update_scene(stored, v_groove, [_record(v_groove, rel_rmse=5e-6)], "partial")
     entries = json.loads((stored / "v_groove.json").read_text())["entries"]
     assert list(entries) == B.scene_keys(v_groove, modes=("center",))  # the other three kept
-    assert entries["oblique-key-center"]["figures"]["rel_rmse"] == 5e-6
+    assert entries["grooves/oblique-key-center"]["figures"]["rel_rmse"] == 5e-6
     # made from another scene content: the entries not remade are dropped, so their tests ask for an update
     B.update_scene(stored, v_groove, [_record(v_groove, scene_hash="h1")], "changed scene")
-    assert list(json.loads((stored / "v_groove.json").read_text())["entries"]) == ["oblique-key-center"]
+    assert list(json.loads((stored / "v_groove.json").read_text())["entries"]) == ["grooves/oblique-key-center"]
     rec = _record(v_groove, view="grazing", scene_hash="h1")
-    assert B.judge(v_groove, rec, stored)[0].startswith("no baseline for v_groove grazing-key-center")
+    assert B.judge(v_groove, rec, stored)[0].startswith("no baseline for v_groove grooves/grazing-key-center")
 
 
 def _snapshot(folder: Path) -> dict[str, bytes]:

@@ -258,7 +258,8 @@ def test_html_report_replaces_atomically_and_validates(tmp_path):
 # --------------------------------------------------------------------------- tables
 
 TABLE_RECS = [
-    {"scene": "flat_v", "view": "top", "light": "key", "mode": "center", "rel_rmse": 0.012345, "psnr": math.inf,
+    {"scene": "flat_v", "view": "top", "light": "key", "mode": "center", "technique": "grooves", "memory_kb": 13.375,
+     "rel_rmse": 0.012345, "psnr": math.inf,
      "samples_reference": 1, "samples_realtime": 1, "flip": 0.00456, "facet_agreement": 0.995, "shadow_agreement": 1.0, "frame_ms": 1.23456, "overhead_ratio": 2.5},
     {"scene": "long_scene_name", "view": "grazing", "light": "rim", "mode": "area", "rel_rmse": 0.5, "psnr": 12.3456, "samples_reference": 64, "samples_realtime": 16,
      "flip": None, "facet_agreement": None, "shadow_agreement": None, "frame_ms": 10.0, "overhead_ratio": None},
@@ -267,17 +268,18 @@ TABLE_RECS = [
 
 def test_format_table_exact():
     expected = "\n".join([
-        "scene            view     light  mode    spp  k*k  rel_rmse   psnr    flip  facet%  shadow%  frame_ms  overhead",
-        "---------------  -------  -----  ------  ---  ---  --------  -----  ------  ------  -------  --------  --------",
-        "flat_v           top      key    center    1    1  1.23e-02    inf  0.0046   99.50   100.00     1.235      2.50",
-        "long_scene_name  grazing  rim    area     64   16  5.00e-01  12.35       -       -        -    10.000         -",
+        "scene            view     light  mode    technique  spp  k*k  rel_rmse   psnr    flip  facet%  shadow%  frame_ms  overhead  memory_kb",
+        "---------------  -------  -----  ------  ---------  ---  ---  --------  -----  ------  ------  -------  --------  --------  ---------",
+        "flat_v           top      key    center  grooves      1    1  1.23e-02    inf  0.0046   99.50   100.00     1.235      2.50       13.4",
+        "long_scene_name  grazing  rim    area    -           64   16  5.00e-01  12.35       -       -        -    10.000         -          -",
     ])
     assert R.format_table(TABLE_RECS) == expected
 
 
 def test_format_table_empty_and_bad():
-    assert R.format_table([]).splitlines()[0].split() == ["scene", "view", "light", "mode", "spp", "k*k", "rel_rmse", "psnr",
-                                                          "flip", "facet%", "shadow%", "frame_ms", "overhead"]
+    assert R.format_table([]).splitlines()[0].split() == ["scene", "view", "light", "mode", "technique", "spp", "k*k",
+                                                          "rel_rmse", "psnr", "flip", "facet%", "shadow%", "frame_ms",
+                                                          "overhead", "memory_kb"]
     with pytest.raises(ValueError, match=r"records\[0\]"):
         R.format_table([3])
 
@@ -286,9 +288,10 @@ def test_markdown_table():
     recs = TABLE_RECS + [{"scene": "a|b"}]
     lines = R.markdown_table(recs).splitlines()
     assert len(lines) == 2 + len(recs)
-    assert lines[0] == "| scene | view | light | mode | spp | k*k | rel_rmse | psnr | flip | facet% | shadow% | frame_ms | overhead |"
-    assert lines[1] == "|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
-    assert lines[2] == "| flat_v | top | key | center | 1 | 1 | 1.23e-02 | inf | 0.0046 | 99.50 | 100.00 | 1.235 | 2.50 |"
+    assert lines[0] == ("| scene | view | light | mode | technique | spp | k*k | rel_rmse | psnr | flip | facet% | shadow% "
+                        "| frame_ms | overhead | memory_kb |")
+    assert lines[1] == "|---|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"
+    assert lines[2] == "| flat_v | top | key | center | grooves | 1 | 1 | 1.23e-02 | inf | 0.0046 | 99.50 | 100.00 | 1.235 | 2.50 | 13.4 |"
     assert lines[4].startswith("| a\\|b | - |")
 
 

@@ -172,3 +172,63 @@ def test_compare_of_three_techniques_gives_one_report_of_all_three(three):
     for group in groups:
         assert sorted(re.findall(r'data-technique="([^"]+)"', group)) == sorted(ALL)
     assert html.escape(NOT_REPRESENTED["normal_map"]) in page
+
+
+@pytest.mark.cpu_lock_free
+def test_the_overview_sorts_by_the_clicked_header_in_a_browser(three):
+    """Headless Chromium: a probe in a copy of the page clicks the rel_rmse header once
+    (ascending) and twice (descending) and writes the column's values into the DOM."""
+    from tests.test_report_browser import _run
+
+    out, proc = three
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    probe = ("<script>window.addEventListener('load',function(){var t=document.getElementById('overview');"
+             "var th=Array.prototype.filter.call(t.tHead.rows[0].cells,function(c){return c.textContent==='rel_rmse';})[0];"
+             "var col=th.cellIndex;function values(){return Array.prototype.map.call(t.tBodies[0].rows,"
+             "function(r){return r.cells[col].getAttribute('data-v');}).join(' ');}"
+             "th.click();document.body.setAttribute('data-up',values());th.click();"
+             "document.body.setAttribute('data-down',values());});</script>")
+    page = (out / "index.html").read_text()
+    (out / "probe.html").write_text(page.replace("</body>", probe + "</body>"))
+    dom = _run(["--dump-dom", (out / "probe.html").as_uri()]).stdout
+    up = [float(v) for v in re.search(r'data-up="([^"]*)"', dom).group(1).split()]
+    down = [float(v) for v in re.search(r'data-down="([^"]*)"', dom).group(1).split()]
+    records = json.loads((out / "results.json").read_text())
+    assert up == sorted(r["rel_rmse"] for r in records) and down == up[::-1]
+
+
+@pytest.mark.cpu_lock_free
+def test_baselines_update_writes_the_entries_of_each_named_technique(tmp_path):
+    from tests.test_cli import tiny
+
+    scene_file = tiny(tmp_path)
+    folder = tmp_path / "baselines"
+    proc = groovebench("baselines", "update", scene_file, "--baseline-dir", folder, "--technique", "grooves,plain")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    from scenes.loader import load_scene
+
+    scene = load_scene(scene_file)
+    stored = B.load(folder, "tiny")
+    assert sorted(stored["entries"]) == B.scene_keys(scene, techniques=("grooves", "plain"))
+    assert json.loads((folder / "tiny.json").read_text())["format"] == B.FORMAT
+
+
+def test_costs_and_bench_measure_every_named_technique(gl, tmp_path):
+    from groovebench.bench import run_bench
+    from groovebench.costs import run_costs
+
+    run_costs(tmp_path, frames=1, warmup=0, size=(32, 32), csg_budget_s=None, totals=(10,), per_cell=(2,),
+              techniques=("grooves", "normal_map"))
+    series = json.loads((tmp_path / "costs.json").read_text())
+    assert [r["technique"] for r in series["per_cell"] + series["total"]] == ["grooves", "normal_map"] * 2
+    # the normal map has no cells: its per-cell x is the cell limit the paper's packing found there
+    assert series["per_cell"][1]["max_cell_elements"] is None
+    assert series["per_cell"][1]["cell_elements"] == series["per_cell"][0]["max_cell_elements"]
+    page = (tmp_path / "costs.html").read_text()
+    # a legend in each of the three technique plots (frame, overhead, memory) of both curves
+    assert page.count(">grooves</text>") == 6 and page.count(">normal_map</text>") == 6
+    scene = catalogue_scene("v_groove")
+    run_bench([scene], (32, 24), 1, 1, 0, tmp_path / "bench", "t", with_reference=False, techniques=("plain", "grooves"))
+    records = json.loads((tmp_path / "bench" / "bench.json").read_text())
+    assert [r["technique"] for r in records] == ["plain"] * len(scene.views) + ["grooves"] * len(scene.views)
+    assert "| v_groove | plain |" in (tmp_path / "bench" / "bench.md").read_text()
