@@ -13,8 +13,9 @@
     groovebench mutate [--only NAME ...] [--out DIR] [--full] [--list]
 
 Every command checks all its options and reads and validates all its scene files before it
-writes anything. Exit status: 0 every comparison passed (or nothing was judged); 1 a comparison
-missed its scene's bounds (compare, reproduce); 2 bad input: a scene file (``groovebench: FILE:
+writes anything. Exit status: 0 every judged comparison passed (or nothing was judged: only the
+paper's shader, ``grooves``, is judged; other techniques are reported, see
+``groovebench.techniques_pipeline``); 1 a comparison missed its scene's bounds (compare, reproduce); 2 bad input: a scene file (``groovebench: FILE:
 FIELD: PROBLEM``) or an option (``groovebench: option --x: PROBLEM``), found before anything is
 written, so nothing is created or deleted (a project error found later, such as a CSG that cannot
 be built, exits 2 too, after what finished before it was written); 3 an internal error (a
