@@ -10,7 +10,7 @@ from dataclasses import replace
 import pytest
 
 from groovebench import baselines as B
-from groovebench.compare import Settings, compare_view, edge_margin
+from groovebench.compare import Settings, edge_margin
 from groovebench.techniques_pipeline import METHOD_UNDER_TEST, NOT_REPRESENTED, compare_techniques, record_fields
 from realtime.registry import known
 from scenes.camera import base_points, interior_mask
