@@ -269,9 +269,9 @@ def build_parser() -> argparse.ArgumentParser:
     update = base_sub.add_parser("update", help="render every view x light of the scenes and write their baselines")
     update.add_argument("scenes", nargs="*", type=Path, metavar="SCENE.toml",
                         help="default: every scene of scenes/catalogue")
+    _add_technique(update)
     update.add_argument("--baseline-dir", type=_out_folder, default=None, metavar="DIR",
                         help="default: baselines/ of the repository")
-    _add_technique(update)
     mutate = sub.add_parser("mutate", help="the mutation check: plausible bugs, each of which some test must catch")
     mutate.add_argument("--only", action="append", default=None, metavar="NAME", help="this mutation only (repeatable)")
     mutate.add_argument("--out", type=_out_folder, default="out/mutations", metavar="DIR")
