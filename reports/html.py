@@ -377,7 +377,7 @@ def write_html_report(records: list[dict], out_dir, title, command=None, tests: 
 </header>
 {overview}
 <div class="controls">
-<input type="search" id="filter" placeholder="filter by scene / view / light" aria-label="filter">
+<input type="search" id="filter" placeholder="filter by scene / view / light / technique" aria-label="filter">
 <label><input type="checkbox" id="failedonly"> failed only</label>
 <span class="muted"><span id="shown">{len(records)}</span> of {len(records)} shown</span>
 </div>
