@@ -194,9 +194,10 @@ def _fmt(value) -> str:
 
 
 #: Frame timing is repeated up to this many times when the overhead ratio looks regressed (and
-#: always this many times when a baseline is made); the lowest ratio counts. Load from elsewhere
-#: only ever raises the ratio, so a spike does not repeat three times, and a slower shader does.
-TIMING_ATTEMPTS = 3
+#: always 3 times when a baseline is made); the lowest ratio counts. Load from elsewhere only
+#: ever raises the ratio, so a spike does not repeat five times, and a slower shader does.
+TIMING_ATTEMPTS = 5
+BASELINE_TIMING_ATTEMPTS = 3
 _TIMING_KEYS = ("frame_ms", "plain_frame_ms", "overhead_ratio", "timing_method", "timed_frames")
 
 
@@ -206,7 +207,7 @@ def _keep_fastest(record: dict, times: dict) -> None:
         record.update({k: times[k] for k in _TIMING_KEYS if k in times})
 
 
-def settle_timing(record: dict, remeasure, attempts: int = TIMING_ATTEMPTS) -> None:
+def settle_timing(record: dict, remeasure, attempts: int = BASELINE_TIMING_ATTEMPTS) -> None:
     """Time ``attempts`` times in all (``remeasure()`` -> timing fields) and keep the fastest."""
     for _ in range(attempts - 1):
         _keep_fastest(record, remeasure())
@@ -228,6 +229,14 @@ def judge(scene: Scene, record: dict, baseline_dir=DEFAULT_DIR, nodeid: str | No
     if tries and len(tries) > 1:
         record["baseline"]["notes"].append(
             f"overhead_ratio timed {len(tries)} times ({', '.join(f'{t:.3g}' for t in tries)}); the lowest counts")
+    row = ((record.get("baseline") or {}).get("figures") or {}).get("overhead_ratio")
+    if row and row["limit"] is not None and not row["regressed"]:
+        note = _tol(scene, "regression_overhead_note_factor")
+        if row["value"] > note * row["baseline"]:
+            record["baseline"]["notes"].append(
+                f"overhead_ratio {row['value']:.3g} is {row['value'] / row['baseline']:.2f}x its baseline "
+                f"{row['baseline']:.3g}: over {note:g}x, recorded; it fails past {row['tolerance']} (load alone "
+                "reaches about 1.6x)")
     return messages
 
 

@@ -161,6 +161,7 @@ def _compare_view(scene, prepared, view, light, settings, out_dir, reference) ->
         "ssim": metrics.ssim(test, ref, mask),
         "flip": flip.mean,
         "flip_parameters": flip.parameters,
+        **robust_figures(scene, test, ref, mask, flip.error_map, settings.mode),
         "facet_agreement": None,
         "shadow_agreement": None,
         "groove_agreement": None,
@@ -274,28 +275,82 @@ def _write_frame_exr(path: Path, frame: Frame) -> str:
     return str(Path(path.parent.parent.name) / path.parent.name / path.name)
 
 
+def robust_figures(scene: Scene, test: np.ndarray, ref: np.ndarray, mask: np.ndarray, flip_map: np.ndarray,
+                   mode: str) -> dict:
+    """The statistics a few pixels cannot carry, over the judged pixels (``mask``): how many
+    pixels' relative error (``metrics.pixel_rel_error``, against the scene's
+    ``pixel_error_floor_of_peak``) is over the mode's per-pixel threshold, and FLIP's median,
+    95th and 99th percentiles. ``check_record`` bounds the first; rel_rmse is reported beside."""
+    prefix = "" if mode == "center" else "area_"
+    threshold = scene.tolerance(f"{prefix}pixel_error_threshold").value
+    errors = metrics.pixel_rel_error(test, ref, mask, scene.tolerance("pixel_error_floor_of_peak").value)
+    over = metrics.pixels_over(errors, threshold, mask)
+    flip = metrics.masked_percentiles(flip_map, mask, (50.0, 95.0, 99.0))
+    return {"judged_pixels": over.n_pixels, "pixel_error_threshold": float(threshold),
+            "pixels_over_threshold": over.n_over, "fraction_over_threshold": over.fraction,
+            "flip_p50": flip[50.0], "flip_p95": flip[95.0], "flip_p99": flip[99.0]}
+
+
+def _count_bound(scene: Scene, name: str, n_bad: int, n_pixels: int, tolerance_key: str, agreement: bool) -> str | None:
+    """One count bound: ``n_bad`` of ``n_pixels`` may be wrong up to ``metrics.allowed_pixels``
+    of the tolerance's fraction (for an agreement bound, 1 - its value) and the scene's
+    ``bound_min_pixels``. Returns the failure message, or None when it holds."""
+    tol, floor = scene.tolerance(tolerance_key), scene.tolerance("bound_min_pixels")
+    fraction = 1.0 - tol.value if agreement else tol.value
+    allowed = metrics.allowed_pixels(n_pixels, max(0.0, fraction), int(floor.value))
+    if n_bad <= allowed:
+        return None
+    bound = f">= {tol.value:g}" if agreement else f"<= {tol.value:g}"
+    return (f"{name}: {n_bad} of {n_pixels} pixels wrong ({n_bad / n_pixels:.4g}), at most {allowed} allowed "
+            f"(fraction {bound}, or {int(floor.value)} pixels on a small image: {tol.reason})")
+
+
+def _wrong(fraction: float, n_pixels: int) -> int:
+    """Pixels that disagree, from an agreement fraction (n - k) / n of n pixels."""
+    return int(round((1.0 - fraction) * n_pixels))
+
+
 def check_record(scene: Scene, record: dict) -> list[str]:
-    """The absolute accuracy bounds a center-mode record must meet, as messages for those it
-    misses. Area-mode records are not judged here: their gap depends on the sample counts, and
-    tests/test_accuracy.py checks that it shrinks as they grow."""
-    if record["mode"] != "center":
-        return []
+    """The absolute accuracy bounds a record must meet, as messages for those it misses.
+
+    Every bound is a count of judged pixels that may be wrong (``_count_bound``), so that no
+    handful of edge pixels decides a verdict at any image size: pixels whose relative error is
+    over the per-pixel threshold (center and area mode, each with its own threshold and
+    fraction), pixels seeing another facet, groove, height or shadow state (center mode), and, on
+    a curved surface, silhouette-band pixels where one side sees the surface and the other not.
+    rel_rmse, FLIP and the rest are reported, and regressions of them judged against baselines
+    (``groovebench.baselines``); a groove-free surface must in addition match to float precision
+    (``parity_rel_rmse``, ``parity_max_abs_of_peak``): it has no edges for pixels to flip on."""
     failures = []
     is_flat = not scene.grooves
-    bounds = [("rel_rmse", "parity_rel_rmse" if is_flat else "center_rel_rmse", "<=")]
-    bounds += [(f"{kind}_agreement", f"{kind}_agreement", ">=") for kind in ("facet", "groove", "height", "shadow")]
-    for key, tolerance_key, op in bounds:
-        value, tol = record.get(key), scene.tolerance(tolerance_key)
-        if value is None:
-            failures.append(f"{key} was not measured (no AOVs from one of the renderers)")
-            continue
-        ok = value <= tol.value if op == "<=" else value >= tol.value
-        if not ok:
-            failures.append(f"{key} = {value:.6g}, must be {op} {tol.value:g} ({tol.reason})")
-    if is_flat:
+    n_px = record.get("judged_pixels")
+    if not n_px:
+        return ["no judged pixels: the error statistics were not measured"]
+    key = "error_pixel_fraction" if record["mode"] == "center" else "area_error_pixel_fraction"
+    threshold = record["pixel_error_threshold"]
+    failures.append(_count_bound(scene, f"pixels over {threshold:g} relative error", record["pixels_over_threshold"],
+                                 n_px, key, agreement=False))
+    if record["mode"] == "center":
+        for kind in ("facet", "groove", "height", "shadow"):
+            value = record.get(f"{kind}_agreement")
+            if value is None:
+                failures.append(f"{kind}_agreement was not measured (no AOVs from one of the renderers)")
+                continue
+            failures.append(_count_bound(scene, f"{kind}_agreement = {value:.6g}",
+                                         _wrong(value, record["agreement_pixels"]), record["agreement_pixels"],
+                                         f"{kind}_agreement", agreement=True))
+    band = record.get("silhouette_pixels")
+    if band and record.get("silhouette_coverage_agreement") is not None:
+        value = record["silhouette_coverage_agreement"]
+        failures.append(_count_bound(scene, f"silhouette_coverage_agreement = {value:.6g}", _wrong(value, band), band,
+                                     "silhouette_coverage_agreement", agreement=True))
+    if is_flat and record["mode"] == "center":
+        tol = scene.tolerance("parity_rel_rmse")
+        if record["rel_rmse"] > tol.value:
+            failures.append(f"rel_rmse = {record['rel_rmse']:.6g}, must be <= {tol.value:g} ({tol.reason})")
         tol = scene.tolerance("parity_max_abs_of_peak")
         limit = tol.value * record["reference_peak"]
         if record["max_abs_error"] > limit:
             failures.append(f"max_abs_error = {record['max_abs_error']:.6g}, must be <= {limit:.6g} "
                             f"({tol.value:g} of the reference peak: {tol.reason})")
-    return failures
+    return [f for f in failures if f]

@@ -5,16 +5,16 @@ No GL, no Mitsuba, nothing from ``realtime`` or ``reference``.
 
 from .geometry import (Agreement, height_agreement, label_agreement, normal_agreement, normal_angle_deg,
                        shadow_agreement)
-from .image import (LUMA_709, FlipResult, flip_exposures, flip_hdr, luminance, max_abs_error, psnr,
-                    rel_rmse, rmse, ssim)
+from .image import (LUMA_709, Exceedance, FlipResult, allowed_pixels, flip_exposures, flip_hdr, luminance,
+                    masked_percentiles, max_abs_error, pixel_rel_error, pixels_over, psnr, rel_rmse, rmse, ssim)
 from .silhouette import outline, silhouette_band
 from .maps import MAGMA, VIRIDIS, diff_x16, error_map_rgb, magma_rgb, mismatch_rgb, preview_srgb
 
 __all__ = [
     "Agreement", "height_agreement", "label_agreement", "normal_agreement", "normal_angle_deg",
     "shadow_agreement",
-    "LUMA_709", "FlipResult", "flip_exposures", "flip_hdr", "luminance", "max_abs_error", "psnr",
-    "rel_rmse", "rmse", "ssim",
+    "LUMA_709", "Exceedance", "FlipResult", "allowed_pixels", "flip_exposures", "flip_hdr", "luminance",
+    "masked_percentiles", "max_abs_error", "pixel_rel_error", "pixels_over", "psnr", "rel_rmse", "rmse", "ssim",
     "outline", "silhouette_band",
     "MAGMA", "VIRIDIS", "diff_x16", "error_map_rgb", "magma_rgb", "mismatch_rgb", "preview_srgb",
 ]

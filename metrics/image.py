@@ -1,4 +1,5 @@
-"""Per-image error figures: RMSE, relative RMSE, max error, PSNR, SSIM, HDR-FLIP.
+"""Per-image error figures: RMSE, relative RMSE, max error, PSNR, SSIM, HDR-FLIP, and the robust
+statistics (per-pixel relative error, pixels over a threshold, allowed pixel counts, percentiles).
 
 All functions take ``test`` and ``ref`` as (H, W) or (H, W, C) arrays of equal shape (linear
 radiance) and an optional ``mask`` (H, W) bool that selects the pixels to score (True = scored).
@@ -13,7 +14,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._validate import check_finite, check_mask, check_pair
+from ._validate import as_float_image, check_finite, check_mask, check_pair
 
 #: Rec.709 / sRGB luminance weights (also FLIP's Y for linear sRGB input).
 LUMA_709 = (0.2126, 0.7152, 0.0722)
@@ -213,3 +214,86 @@ def flip_hdr(test, ref) -> FlipResult:
     if note:
         out["note"] = note
     return FlipResult(float(mean), np.ascontiguousarray(emap), out)
+
+
+# --------------------------------------------------------------------------- robust statistics
+# A figure such as rel_rmse is an energy: a handful of edge pixels that see the other side of a
+# facet edge (float32 ray parameters decide) carry it, and how many such pixels an image has
+# changes with its size. The statistics below count pixels instead, as the fail threshold and
+# fail percent of Blender's and OSL's image tests do, so a bound on them is a bound on how many
+# pixels may be wrong, which a few pixels cannot flip.
+
+
+def pixel_rel_error(test, ref, mask=None, floor_of_peak=0.01) -> np.ndarray:
+    """Per-pixel relative error (H, W): the largest channel difference |test - ref| over
+    max(the reference pixel's largest channel, ``floor_of_peak`` x the reference peak), the peak
+    being the largest reference value over the selected pixels. The floor keeps dark pixels
+    (shadows, black materials) from turning float32 noise into large ratios: there an error is
+    measured against a fraction of the brightest pixel. 0 outside ``mask``. Unitless."""
+    t, r = check_pair(test, ref)
+    m = check_mask(mask, t.shape[:2])
+    if t.ndim == 2:
+        t, r = t[..., None], r[..., None]
+    check_finite("test", t[m])
+    check_finite("ref", r[m])
+    floor = float(floor_of_peak)
+    if not (math.isfinite(floor) and floor > 0.0):
+        raise ValueError(f"floor_of_peak: must be a positive finite number, got {floor_of_peak!r}")
+    peak = float(np.max(r[m]))
+    # a black reference (peak 0): the absolute difference
+    denominator = np.maximum(np.max(r, axis=2), floor * peak) if peak > 0 else np.ones(m.shape)
+    with np.errstate(invalid="ignore"):  # non-finite values outside the mask are not scored
+        return np.where(m, np.max(np.abs(t - r), axis=2) / denominator, 0.0)
+
+
+@dataclass(frozen=True)
+class Exceedance:
+    """Pixels whose per-pixel error is over a threshold: ``n_over`` of ``n_pixels`` selected,
+    ``fraction`` = n_over / n_pixels, ``over_map`` (H, W) bool (False outside the mask)."""
+
+    fraction: float
+    n_over: int
+    n_pixels: int
+    over_map: np.ndarray
+
+
+def pixels_over(error_map, threshold, mask=None) -> Exceedance:
+    """The selected pixels of ``error_map`` (H, W) whose error is strictly over ``threshold``."""
+    e = as_float_image("error_map", error_map, channels_ok=(2,))
+    m = check_mask(mask, e.shape)
+    check_finite("error_map", e[m])
+    limit = float(threshold)
+    if not (math.isfinite(limit) and limit >= 0.0):
+        raise ValueError(f"threshold: must be a non-negative finite number, got {threshold!r}")
+    over = (e > limit) & m
+    n, k = int(m.sum()), int(over.sum())
+    return Exceedance(fraction=k / n, n_over=k, n_pixels=n, over_map=over)
+
+
+def allowed_pixels(n_pixels: int, fraction: float, min_pixels: int) -> int:
+    """How many of ``n_pixels`` judged pixels a bound lets be wrong: ``fraction`` of them, but
+    never fewer than ``min_pixels``. Why both: pixels that float32 rounding flips on an exact edge
+    grow with the edges' length in pixels (the image's linear size), so their share falls as the
+    image grows and a fraction measured at a small size holds at every larger one; at a small
+    size a fraction of 1e-3 is less than one pixel, and ``min_pixels`` keeps one or two flipped
+    pixels from failing it. Pixels the method itself moves (a curved surface's linearisation
+    shifts an edge by a fixed distance on the surface) grow with the area, a constant share, which
+    the fraction bounds at every size."""
+    if n_pixels < 0 or min_pixels < 0:
+        raise ValueError(f"n_pixels and min_pixels must be non-negative, got {n_pixels} and {min_pixels}")
+    if not (math.isfinite(fraction) and 0.0 <= fraction <= 1.0):
+        raise ValueError(f"fraction: must be in [0, 1], got {fraction!r}")
+    return max(int(min_pixels), int(math.floor(fraction * n_pixels + 1e-9)))
+
+
+def masked_percentiles(values, mask=None, percentiles=(50.0, 95.0, 99.0)) -> dict[float, float]:
+    """Percentiles (linear interpolation, numpy's default) of an (H, W) map over the selected
+    pixels, e.g. of FLIP's error map: {percentile: value}."""
+    v = as_float_image("values", values, channels_ok=(2,))
+    m = check_mask(mask, v.shape)
+    sel = v[m]
+    check_finite("values", sel)
+    ps = [float(p) for p in percentiles]
+    if not all(0.0 <= p <= 100.0 for p in ps):
+        raise ValueError(f"percentiles: each must be in [0, 100], got {percentiles!r}")
+    return {p: float(x) for p, x in zip(ps, np.percentile(sel, ps))}

@@ -17,10 +17,33 @@ DEFAULTS: dict[str, Tolerance] = {
         "no single pixel of the groove-free surface may differ by more than 0.1 % of the peak: a "
         "convention slip (a half-pixel shift, a missing 1/pi) shows up at once at this level",
     ),
-    "center_rel_rmse": Tolerance(
+    "pixel_error_threshold": Tolerance(
+        0.01,
+        "TBD",
+    ),
+    "pixel_error_floor_of_peak": Tolerance(
+        0.01,
+        "TBD",
+    ),
+    "error_pixel_fraction": Tolerance(
+        1e-3,
+        "TBD",
+    ),
+    "area_pixel_error_threshold": Tolerance(
+        0.1,
+        "TBD",
+    ),
+    "area_error_pixel_fraction": Tolerance(
         1e-2,
-        "center mode traces the same exact geometry at the same pixel centres; the rest is pixels "
-        "whose sample lies within float32 rounding of a facet edge",
+        "TBD",
+    ),
+    "bound_min_pixels": Tolerance(
+        4,
+        "TBD",
+    ),
+    "silhouette_coverage_agreement": Tolerance(
+        0.99,
+        "TBD",
     ),
     "facet_agreement": Tolerance(
         0.999,
@@ -95,9 +118,17 @@ DEFAULTS.update({
         "on another GL driver, while a shader change that misplaces a face moves tens to hundreds",
     ),
     "regression_overhead_factor": Tolerance(
-        1.5,
-        "the groove shader's frame time over the plain shader's (both timed in the same run, so a "
-        "slower machine scales both) may grow to 1.5x its baseline: on llvmpipe the ratio varies by "
-        "about 20 % between runs, and a shader twice as slow fails",
+        1.9,
+        "the groove shader's fastest frame over the plain shader's (interleaved rounds in one run, so a "
+        "slower machine scales both; re-timed up to 5 times while over, the lowest counting) may grow "
+        "to 1.9x its baseline: a shader twice as slow fails, while a loaded machine raised the ratio of "
+        "an unmodified shader to 1.56x (circle oblique key: 68.5 against 44) and a 1.5x limit failed it. "
+        "Past regression_overhead_note_factor the ratio is noted in the record, not failed",
+    ),
+    "regression_overhead_note_factor": Tolerance(
+        1.25,
+        "an overhead ratio over 1.25x its baseline but within the failing factor is written into the "
+        "record's baseline notes (and the report): on llvmpipe the ratio varies by about 20 % between "
+        "runs, so more than that is worth a look, but load alone reaches 1.56x",
     ),
 })

@@ -255,6 +255,86 @@ def test_image_metrics_validate_arguments(fn, case):
         fn(test, ref, mask)
 
 
+# --------------------------------------------------------------------------- robust statistics
+
+def test_pixel_rel_error_divides_by_the_pixel_or_the_floor_of_the_peak():
+    ref = const(0.5)
+    ref[0, 0] = 2.0  # the peak: the floor is 0.01 x 2 = 0.02
+    ref[1, 1] = 0.0  # a black pixel is measured against the floor
+    test = ref + np.array([0.01, 0.0, -0.005])  # the largest channel difference counts
+    e = M.pixel_rel_error(test, ref, floor_of_peak=0.01)
+    assert e[2, 2] == pytest.approx(0.01 / 0.5, rel=1e-12)
+    assert e[0, 0] == pytest.approx(0.01 / 2.0, rel=1e-12)
+    assert e[1, 1] == pytest.approx(0.01 / 0.02, rel=1e-12)
+
+
+def test_pixel_rel_error_is_zero_outside_the_mask_and_peak_is_the_masked_one():
+    ref, test = const(0.5), const(0.5)
+    ref[0, 0], test[0, 0] = 100.0, float("nan")  # left out: neither its peak nor its NaN count
+    ref[1, 1] = 0.0
+    test[1, 1] = 0.001
+    mask = np.ones((H, W), bool)
+    mask[0, 0] = False
+    e = M.pixel_rel_error(test, ref, mask, floor_of_peak=0.1)
+    assert e[0, 0] == 0.0
+    assert e[1, 1] == pytest.approx(0.001 / (0.1 * 0.5), rel=1e-12)
+    assert np.count_nonzero(e) == 1
+
+
+def test_pixel_rel_error_of_a_black_reference_is_absolute_and_floor_is_checked():
+    e = M.pixel_rel_error(const(0.25, (H, W)), const(0.0, (H, W)))
+    assert np.allclose(e, 0.25)
+    with pytest.raises(ValueError, match="floor_of_peak"):
+        M.pixel_rel_error(const(0.5), const(0.5), floor_of_peak=0.0)
+
+
+def test_pixels_over_counts_strictly_above_the_threshold_in_the_mask():
+    e = np.zeros((H, W))
+    e[0, :4] = [0.01, 0.0100001, 0.5, 1.0]
+    mask = np.ones((H, W), bool)
+    mask[0, 3] = False
+    over = M.pixels_over(e, 0.01, mask)
+    assert (over.n_over, over.n_pixels) == (2, H * W - 1)
+    assert over.fraction == pytest.approx(2 / (H * W - 1), rel=1e-12)
+    assert over.over_map[0, 1] and over.over_map[0, 2] and not over.over_map[0, 0] and not over.over_map[0, 3]
+    with pytest.raises(ValueError, match="threshold"):
+        M.pixels_over(e, -1.0)
+
+
+@pytest.mark.parametrize("n, fraction, floor, expected", [(3072, 1e-3, 4, 4), (16384, 1e-3, 4, 16),
+                                                          (307200, 1e-3, 4, 307), (1000, 0.0, 2, 2),
+                                                          (1000, 3e-3, 0, 3)],
+                         ids=["64x48-floor", "128x128", "640x480", "zero-fraction", "exact"])
+def test_allowed_pixels_is_a_fraction_but_never_below_the_floor(n, fraction, floor, expected):
+    assert M.allowed_pixels(n, fraction, floor) == expected
+
+
+def test_masked_percentiles_over_the_selected_pixels():
+    v = np.arange(100, dtype=float).reshape(10, 10)
+    assert M.masked_percentiles(v, None, (0, 50, 100)) == {0.0: 0.0, 50.0: 49.5, 100.0: 99.0}
+    mask = v < 10
+    assert M.masked_percentiles(v, mask, (50,)) == {50.0: 4.5}
+    with pytest.raises(ValueError, match="percentiles"):
+        M.masked_percentiles(v, None, (101,))
+
+
+@pytest.mark.parametrize("side", [48, 128, 480])
+def test_a_few_edge_pixels_carry_rel_rmse_but_not_the_pixel_count(side):
+    """The defect of issue 10 item 5 on analytic images: two pixels on a facet edge see the
+    other facet (radiance 1 against 0.1) in an otherwise exact image. rel_rmse then depends on
+    the image size (3.7e-2 at 48 x 48 fails a 1e-2 bound, 3.7e-3 at 480 x 480 passes); the count
+    of pixels over the threshold is 2 at every size, within the allowed count at every size."""
+    ref = const(0.1, (side, side, 3))
+    ref[:, : side // 2] = 1.0
+    test = ref.copy()
+    test[side // 3, side // 2 - 1] = 0.1  # the edge column, two rows: the other facet
+    test[2 * side // 3, side // 2] = 1.0
+    over = M.pixels_over(M.pixel_rel_error(test, ref), 0.01)
+    assert over.n_over == 2 and over.n_over <= M.allowed_pixels(over.n_pixels, 1e-3, 4)
+    expected = math.sqrt(2 * 0.81 / side ** 2) / math.sqrt((1.0 + 0.01) / 2)
+    assert M.rel_rmse(test, ref) == pytest.approx(expected, rel=1e-9)
+
+
 # --------------------------------------------------------------------------- geometry
 
 def _rotated_normals(angle_deg, shape=(4, 4)):

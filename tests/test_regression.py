@@ -94,6 +94,28 @@ def test_an_improvement_is_not_a_regression(stored, v_groove):
     assert B.judge(v_groove, better, stored) == []
 
 
+def test_load_alone_cannot_fail_the_speed_judgement_but_a_twice_slower_shader_does(stored, v_groove):
+    """Issue 10 item 7: an unmodified shader on a loaded machine measured 1.56x its baseline ratio
+    (circle oblique key, 68.5 against 44) and failed the old 1.5x limit. That is recorded as a
+    note now; a shader twice as slow still fails, also when re-timing keeps finding it slow."""
+    loaded = _record(v_groove, overhead_ratio=6.0 * 1.56)
+    assert B.judge(v_groove, loaded, stored) == []
+    assert any("1.56x its baseline" in n and "recorded" in n for n in loaded["baseline"]["notes"])
+    quiet = _record(v_groove, overhead_ratio=6.0 * 1.1)
+    assert B.judge(v_groove, quiet, stored) == [] and not any("its baseline" in n for n in quiet["baseline"]["notes"])
+    slow = _record(v_groove, overhead_ratio=12.0)
+    retimed = []
+
+    def remeasure():
+        retimed.append(1)
+        return {"frame_ms": 2.0, "plain_frame_ms": 1.0, "overhead_ratio": 12.0 + 0.1 * len(retimed),
+                "timing_method": "wall-clock-finish", "timed_frames": 12}
+
+    messages = B.judge(v_groove, slow, stored, remeasure=remeasure)
+    assert messages and messages[0].startswith("overhead_ratio regressed: 12 against baseline 6")
+    assert len(retimed) == B.TIMING_ATTEMPTS - 1
+
+
 def test_a_scene_file_override_changes_the_verdict(tmp_path, stored, v_groove):
     text = (CATALOGUE / "v_groove.toml").read_text()
     text += '\n[tolerances.regression_overhead_factor]\nvalue = 3.0\nreason = "test: a noisy machine"\n'

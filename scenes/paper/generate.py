@@ -222,13 +222,8 @@ _SPHERE_COMMON = {
                                "plus the linearisation's own error inside grooves"),
 }
 SPHERE_TOLERANCES: dict[str, dict] = {
-    "fig10_bottom_left": {**_SPHERE_COMMON, "center_rel_rmse": (
-        0.02, "measured 1.0e-2 / 1.05e-2 (160 x 120 / 96 x 72): edge pixels the linearisation moves")},
-    "fig10_bottom_right": {**_SPHERE_COMMON, "center_rel_rmse": (
-        0.1, "measured 6.6e-2 / 8.9e-3 (views middle / closeup, 160 x 120) and 8.7e-3 / 7.4e-3 at 96 x 72: "
-             "in the middle view at 160 x 120 one pixel on a shadow edge inside the chevron's specular "
-             "highlight (radiance 2.7 of a peak of 4.0) carries 99 % of it; the rest is as in the other panels")},
-}
+    "fig10_bottom_left": {**_SPHERE_COMMON},
+    "fig10_bottom_right": {**_SPHERE_COMMON},
 
 
 def rings_and_meridians(profile: str, material: str):
@@ -316,11 +311,6 @@ HOUSE_MAX_ANGLE_NOTE = ("Chosen: grid.max_angle_deg = 80: the views see the judg
                         "so the data texture.")
 #: Measured with `groovebench compare scenes/paper/fig11_house.toml` (llvmpipe, Mitsuba llvm_ad_rgb).
 HOUSE_TOLERANCES: dict = {
-    "center_rel_rmse": (0.04, "measured 1.5e-2 / 2.5e-2 / 1.2e-2 (views top_left / top_middle / bottom_right at 320 x "
-                              "240; at most 5e-5 at 96 x 72): a handful of the 23,000-72,000 judged pixels, on shadow "
-                              "edges and where a brick face meets the mortar, see the other side of the edge (float32 "
-                              "ray parameters decide) and carry all of it; a mortar-or-brick pixel differs by most of "
-                              "its value, and this scene has thousands of such edges where the catalogue has a few"),
 }
 
 
