@@ -310,13 +310,20 @@ def _wrong(fraction: float, n_pixels: int) -> int:
     return int(round((1.0 - fraction) * n_pixels))
 
 
+#: The sampling the area-mode bounds were measured at (reference samples per pixel, real-time
+#: samples per pixel): the CI's and the baselines'. With fewer samples on either side the gap is
+#: sampling noise the bound does not know, and is not judged (tests/test_accuracy.py checks that
+#: it shrinks as the samples grow); with more it only shrinks.
+AREA_BOUND_SAMPLES = (64, 16)
+
+
 def check_record(scene: Scene, record: dict) -> list[str]:
     """The absolute accuracy bounds a record must meet, as messages for those it misses.
 
     Every bound is a count of judged pixels that may be wrong (``_count_bound``), so that no
     handful of edge pixels decides a verdict at any image size: pixels whose relative error is
-    over the per-pixel threshold (center and area mode, each with its own threshold and
-    fraction), pixels seeing another facet, groove, height or shadow state (center mode), and, on
+    over the per-pixel threshold (center mode, and area mode at ``AREA_BOUND_SAMPLES`` or more,
+    each with its own threshold and fraction), pixels seeing another facet, groove, height or shadow state (center mode), and, on
     a curved surface, silhouette-band pixels where one side sees the surface and the other not.
     rel_rmse, FLIP and the rest are reported, and regressions of them judged against baselines
     (``groovebench.baselines``); a groove-free surface must in addition match to float precision
@@ -328,8 +335,10 @@ def check_record(scene: Scene, record: dict) -> list[str]:
         return ["no judged pixels: the error statistics were not measured"]
     key = "error_pixel_fraction" if record["mode"] == "center" else "area_error_pixel_fraction"
     threshold = record["pixel_error_threshold"]
-    failures.append(_count_bound(scene, f"pixels over {threshold:g} relative error", record["pixels_over_threshold"],
-                                 n_px, key, agreement=False))
+    if record["mode"] == "center" or (record["samples_reference"] >= AREA_BOUND_SAMPLES[0]
+                                      and record["samples_realtime"] >= AREA_BOUND_SAMPLES[1]):
+        failures.append(_count_bound(scene, f"pixels over {threshold:g} relative error",
+                                     record["pixels_over_threshold"], n_px, key, agreement=False))
     if record["mode"] == "center":
         for kind in ("facet", "groove", "height", "shadow"):
             value = record.get(f"{kind}_agreement")

@@ -12,7 +12,7 @@ import pytest
 
 from groovebench.baselines import FIGURES, baseline_settings
 from groovebench.compare import Settings, check_record, compare_view, measure_frame_times, timing_size
-from tests.conftest import catalogue_paths, catalogue_scene
+from tests.conftest import ROOT, catalogue_paths, catalogue_scene
 from scenes import load_scene
 
 CASES = [
@@ -89,8 +89,10 @@ def test_center_mode_accuracy(gl, prepare, report_dir, record_result, baselines,
 @pytest.mark.parametrize("name, view, light", PARITY + GROOVED)
 def test_area_mode_against_its_baseline(gl, prepare, report_dir, record_result, baselines, request, record_property,
                                         name, view, light):
-    """Pixel-area averages (Mitsuba's stratified samples against the shader's k x k grid): their
-    gap depends on the sample counts, so only its regression against the baseline is judged."""
+    """Pixel-area averages (Mitsuba's stratified samples against the shader's k x k grid): an
+    absolute bound measured at these sample counts (``area_error_pixel_fraction`` of pixels over
+    ``area_pixel_error_threshold``), so ``--update-baselines`` cannot accept just any area
+    result, and no regression against the baseline."""
     from dataclasses import replace
 
     settings = replace(baseline_settings(), mode="area")
@@ -119,3 +121,121 @@ def test_area_mode_gap_shrinks_as_sampling_grows(gl, prepare, report_dir, record
         gaps.append(record["rel_rmse"])
     assert gaps[0] > gaps[1] > gaps[2], f"rel_rmse per level {AREA_LEVELS}: {gaps}"
     assert gaps[2] < 0.5 * gaps[0], f"the gap fell only from {gaps[0]:.3g} to {gaps[2]:.3g}"
+
+
+# --------------------------------------------------------------------------- verdicts across sizes
+
+#: The sizes the verdict must not depend on: the CI's own 64 x 48 to 160 x 120 (issue 10 item 5's
+#: 128 x 128 among them, where the old rel_rmse bounds failed) and the shapes 4:3 and 1:1. The
+#: bounds are measured from 64 x 48 to 640 x 480 (docs/accuracy.md); the larger sizes are left
+#: to that measurement since a 640 x 480 reference of the sphere takes minutes on a CI machine.
+VERDICT_SIZES = [(64, 48), (96, 72), (128, 128), (160, 120)]
+#: The records whose verdict flipped with the size under rel_rmse bounds (issue 10 item 5), a
+#: groove-free plane, and a curved one whose silhouette band is judged.
+VERDICT_CASES = [
+    pytest.param("catalogue/dense_cell", "oblique", "key", id="dense_cell-oblique-key"),
+    pytest.param("catalogue/dense_cell", "oblique", "low_sun", id="dense_cell-oblique-low_sun"),
+    pytest.param("catalogue/fig7_intersection", "grazing", "key", id="fig7_intersection-grazing-key"),
+    pytest.param("catalogue/flat", "oblique", "key", id="flat-oblique-key"),
+    pytest.param("paper/fig10_bottom_left", "panel", "key", id="fig10_bottom_left-panel-key"),
+]
+
+
+class _Scaled:
+    """A prepared scene whose radiance comes out ``factor`` times the shader's: a shading defect
+    (a lost factor in the BRDF) that every pixel carries."""
+
+    def __init__(self, prepared, factor):
+        self.prepared, self.factor, self.facts = prepared, factor, prepared.facts
+
+    def render(self, *args, **kwargs):
+        from dataclasses import replace
+
+        frame = self.prepared.render(*args, **kwargs)
+        return replace(frame, radiance=frame.radiance * self.factor)
+
+    def frame_times(self, *args, **kwargs):
+        return self.prepared.frame_times(*args, **kwargs)
+
+
+def _verdicts(prepare, report_dir, record_result, path, view, light, factor=None):
+    from tests.conftest import ROOT
+
+    scene = load_scene(ROOT / "scenes" / f"{path}.toml")
+    prepared = prepare(scene)
+    if factor is not None:
+        prepared = _Scaled(prepared, factor)
+    out = {}
+    for size in VERDICT_SIZES:
+        settings = Settings(size=size, timing_frames=1, timing_warmup=0, timing_rounds=1, timing_budget_ms=0.0)
+        record = compare_view(scene, prepared, scene.view(view), scene.light(light), settings, report_dir)
+        record["failures"] = check_record(scene, record)
+        record["passed"] = not record["failures"]
+        record_result(record)
+        out["x".join(map(str, size))] = record
+    return out
+
+
+@pytest.mark.parametrize("path, view, light", VERDICT_CASES)
+def test_the_verdict_does_not_depend_on_the_image_size(gl, prepare, report_dir, record_result, path, view, light):
+    """Issue 10 item 5: a bound must hold at any size a user picks. These records pass at every
+    size (before, dense_cell oblique failed at 128 x 128 with rel_rmse 2.2e-2 from two edge
+    pixels of 16,384, while its facets agreed to 99.988 %)."""
+    records = _verdicts(prepare, report_dir, record_result, path, view, light)
+    failing = {size: r["failures"] for size, r in records.items() if r["failures"]}
+    assert not failing, failing
+
+
+@pytest.mark.parametrize("path, view, light", [VERDICT_CASES[0], VERDICT_CASES[4]])
+def test_a_shading_defect_fails_at_every_size(gl, prepare, report_dir, record_result, path, view, light):
+    """The size-robust bounds still see a real defect: radiance 3 % off everywhere (a lost factor)
+    fails at each size, on the count of pixels over the per-pixel threshold."""
+    records = _verdicts(prepare, report_dir, record_result, path, view, light, factor=1.03)
+    for size, record in records.items():
+        assert any(f.startswith("pixels over") for f in record["failures"]), (size, record["failures"])
+
+
+def _judged(scene, n_pixels, over, mode="center", **extra):
+    """A record with just what ``check_record`` reads: ``over`` of ``n_pixels`` pixels past the
+    threshold, every AOV agreeing unless ``extra`` says otherwise."""
+    record = {"mode": mode, "judged_pixels": n_pixels, "samples_reference": 64, "samples_realtime": 16, "pixels_over_threshold": over,
+              "pixel_error_threshold": 0.01, "agreement_pixels": n_pixels, "rel_rmse": 0.0, "max_abs_error": 0.0,
+              "reference_peak": 1.0, **{f"{k}_agreement": 1.0 for k in ("facet", "groove", "height", "shadow")}}
+    record.update(extra)
+    return record
+
+
+def test_check_record_allows_a_fraction_of_the_pixels_but_at_least_the_floor():
+    """At 64 x 48 (3,072 pixels) a 1e-3 fraction is 3 pixels, below bound_min_pixels; at
+    640 x 480 the fraction decides. One pixel more than allowed fails and says so."""
+    from groovebench.compare import check_record
+    from metrics import allowed_pixels
+
+    scene = catalogue_scene("dense_cell")
+    fraction, floor = scene.tolerance("error_pixel_fraction").value, int(scene.tolerance("bound_min_pixels").value)
+    for n in (3072, 16384, 307200):
+        allowed = allowed_pixels(n, fraction, floor)
+        assert allowed >= floor and allowed >= int(fraction * n)
+        assert check_record(scene, _judged(scene, n, allowed)) == []
+        failures = check_record(scene, _judged(scene, n, allowed + 1))
+        assert len(failures) == 1 and failures[0].startswith(f"pixels over 0.01 relative error: {allowed + 1} of {n}")
+    wrong_facets = 1.0 - (floor + 1) / 3072
+    assert check_record(scene, _judged(scene, 3072, 0, facet_agreement=wrong_facets))[0].startswith("facet_agreement")
+
+
+def test_check_record_judges_the_silhouette_band_and_area_mode():
+    from groovebench.compare import check_record
+
+    scene = load_scene(ROOT / "scenes" / "paper" / "fig10_top.toml")
+    band = 200
+    floor = int(scene.tolerance("bound_min_pixels").value)
+    allowed = max(floor, int((1 - scene.tolerance("silhouette_coverage_agreement").value) * band + 1e-9))
+    ok = _judged(scene, 3072, 0, silhouette_pixels=band, silhouette_coverage_agreement=1 - allowed / band)
+    assert check_record(scene, ok) == []
+    bad = _judged(scene, 3072, 0, silhouette_pixels=band, silhouette_coverage_agreement=1 - (allowed + 1) / band)
+    assert check_record(scene, bad)[0].startswith("silhouette_coverage_agreement")
+    flat = catalogue_scene("v_groove")
+    n = 19200
+    area_allowed = max(floor, int(flat.tolerance("area_error_pixel_fraction").value * n + 1e-9))
+    assert check_record(flat, _judged(flat, n, area_allowed, mode="area")) == []
+    assert check_record(flat, _judged(flat, n, area_allowed + 1, mode="area"))[0].startswith("pixels over")

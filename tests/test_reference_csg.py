@@ -15,6 +15,11 @@ from scenes.loader import load_scene
 
 CATALOGUE = sorted((Path(__file__).resolve().parents[1] / "scenes" / "catalogue").glob("*.toml"))
 SCENE_NAMES = [p.stem for p in CATALOGUE]
+#: Groove units. Measured at most 2.4e-16 (star4; 1.6e-16 on the mitered paths): the solid's
+#: vertices are the profiles' own float64 coordinates, and the height above a uv point is exact
+#: double arithmetic on them. 1e-13 leaves 400x for another manifold3d or BLAS build's rounding,
+#: while a vertex off by a millionth of the smallest feature (1e-3) fails.
+HEIGHT_TOL = 1e-13
 
 
 @functools.lru_cache(maxsize=None)
@@ -67,7 +72,7 @@ def test_vertical_heights_match_H(name):
     scene, mesh = scene_and_mesh(name)
     uv = np.random.default_rng(1).uniform(0.01, 0.99, size=(2000, 2))
     err = np.abs(vertical_heights(mesh, uv) - height_field(scene, uv))
-    assert err.max() <= 1e-5, f"max height error {err.max():.3g}"
+    assert err.max() <= HEIGHT_TOL, f"max height error {err.max():.3g}"
 
 
 @pytest.mark.parametrize("name", SCENE_NAMES)
@@ -274,4 +279,4 @@ def test_mitered_closed_and_crossing_paths():
     assert tm.is_watertight and tm.is_winding_consistent and len(tm.split(only_watertight=False)) == 1
     uv = np.random.default_rng(4).uniform(0.01, 0.99, size=(5000, 2))
     err = np.abs(vertical_heights(mesh, uv) - height_field(scene, uv))
-    assert err.max() <= 1e-5, f"max height error {err.max():.3g}"
+    assert err.max() <= HEIGHT_TOL, f"max height error {err.max():.3g}"

@@ -68,12 +68,22 @@ def test_intersect_meets_the_surface(surface):
     assert cross.max() < 1e-9
 
 
-def test_tessellation_interpolates_the_frame():
-    s = Sphere((0.0, 0.0, 0.0), 0.1, 0.3, "base")
+def test_tessellation_vertices_lie_on_the_analytic_surface():
+    """Each vertex of the tessellation, from the grid of (u, v) = (i / 64, j / 32), is the point of
+    the sphere written out here by hand (longitude 2 pi u from +x towards +y, v from the south
+    pole): an independent formula, not the ``frame`` that made it. Also at radius R and with
+    outward unit normals, and the triangles cover the grid's cells once each."""
+    c, r = np.array([0.02, -0.01, 0.03]), 0.1
+    s = Sphere(tuple(c), r, 0.3, "base")
     mesh = s.tessellate((64, 32))
-    p, du, dv, n = s.frame(mesh["uv"])
-    np.testing.assert_allclose(mesh["position"], p)
-    assert mesh["triangles"].max() < len(mesh["uv"])
+    j, i = np.divmod(np.arange(65 * 33), 65)
+    np.testing.assert_allclose(mesh["uv"], np.stack([i / 64, j / 32], axis=-1), rtol=0, atol=1e-15)
+    lon, colat = 2 * np.pi * i / 64, np.pi * j / 32
+    expected = c + r * np.stack([np.sin(colat) * np.cos(lon), np.sin(colat) * np.sin(lon), -np.cos(colat)], axis=-1)
+    np.testing.assert_allclose(mesh["position"], expected, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(np.linalg.norm(mesh["position"] - c, axis=-1), r, rtol=1e-14)
+    np.testing.assert_allclose(mesh["normal"], (expected - c) / r, rtol=0, atol=1e-14)
+    assert mesh["triangles"].shape == (2 * 64 * 32, 3) and mesh["triangles"].max() == 65 * 33 - 1
 
 
 def test_shader_on_a_tiled_plane_sees_the_tiled_true_surface(gl, prepare):

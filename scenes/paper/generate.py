@@ -224,6 +224,7 @@ _SPHERE_COMMON = {
 SPHERE_TOLERANCES: dict[str, dict] = {
     "fig10_bottom_left": {**_SPHERE_COMMON},
     "fig10_bottom_right": {**_SPHERE_COMMON},
+}
 
 
 def rings_and_meridians(profile: str, material: str):
