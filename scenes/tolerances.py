@@ -19,49 +19,81 @@ DEFAULTS: dict[str, Tolerance] = {
     ),
     "pixel_error_threshold": Tolerance(
         0.01,
-        "TBD",
+        "a pixel is wrong when it differs by more than 1 % of its reference value (or of the floor "
+        "below): center mode traces the same exact geometry, so a right pixel differs by float32 "
+        "arithmetic, below 1e-4 of its value, and a pixel seeing the other side of an edge by most of it",
     ),
     "pixel_error_floor_of_peak": Tolerance(
         0.01,
-        "TBD",
+        "dark pixels (shadows, black materials) are measured against 1 % of the view's reference peak "
+        "instead of their own value, so float32 noise on a near-black pixel is no large ratio",
     ),
     "error_pixel_fraction": Tolerance(
-        1e-3,
-        "TBD",
+        3e-4,
+        "at most 3 in 10,000 judged pixels (never fewer than bound_min_pixels) may be over the threshold: "
+        "those sit on facet and shadow edges where float32 ray parameters decide. measured over every "
+        "catalogue and paper scene, every view and light, at 64 x 48, 128 x 128, 320 x 240 and (the "
+        "house, the spheres, a catalogue subset) 640 x 480 (docs/accuracy.md): at most 1.8e-4 (the house, "
+        "21 of 118,602 at 640 x 480), 1.2e-4 on the catalogue (dense_cell oblique, 2 of 16,384 at 128 x "
+        "128); 1.7x headroom",
     ),
     "area_pixel_error_threshold": Tolerance(
-        0.1,
-        "TBD",
+        0.3,
+        "in area mode a pixel is wrong when it differs by more than 30 %: 64 stratified samples against a "
+        "4 x 4 grid estimate an edge pixel's coverage differently by up to about 1/8 of it, and by more "
+        "where an edge crosses a highlight, so a lower threshold counts sampling noise",
     ),
     "area_error_pixel_fraction": Tolerance(
-        1e-2,
-        "TBD",
+        0.035,
+        "at most 3.5 % of the judged pixels may be over the area threshold, at 64 reference samples per "
+        "pixel against the shader's 4 x 4 (compare.AREA_BOUND_SAMPLES; fewer are not judged): measured on "
+        "every catalogue scene, view and light at 64 x 48 (at most 2.7 %, star8 close low_sun, 84 of "
+        "3,072) and at the CI's 160 x 120 (2.4 %, star4 close low_sun); the share falls as the image "
+        "grows (edge pixels scale with its linear size); 1.3x headroom",
     ),
     "bound_min_pixels": Tolerance(
         4,
-        "TBD",
+        "every count bound allows at least 4 wrong pixels, whatever its fraction: at 64 x 48 (3,072 "
+        "pixels) a fraction of 3e-4 is less than one pixel, and the exact-geometry records flip up to "
+        "2 pixels at 64 x 48 and 128 x 128 (dense_cell oblique at 128 x 128: 2 of 16,384), 4 at 320 x 240; a fraction-only "
+        "bound failed them at some sizes and not at others (issue 10 item 5)",
     ),
     "silhouette_coverage_agreement": Tolerance(
         0.99,
-        "TBD",
+        "on a curved surface, at most 1 % of the silhouette band's pixels (never fewer than "
+        "bound_min_pixels) may differ in whether they see the surface at all; the curved paper scenes "
+        "measure their own bounds (scenes/paper)",
     ),
     "facet_agreement": Tolerance(
-        0.999,
-        "at most 1 pixel in 1000 may see a different facet: those sit on facet edges where float32 "
-        "ray parameters decide",
+        0.9997,
+        "at most 3 pixels in 10,000 (never fewer than bound_min_pixels) may see a different facet: those "
+        "sit on facet edges where float32 ray parameters decide. measured over every catalogue and paper "
+        "scene, every view and light, at 64 x 48, 128 x 128, 320 x 240 and (the house, the spheres, a "
+        "catalogue subset) 640 x 480 (docs/accuracy.md): at most 1.9e-4 (the house, 22 of 118,602 at 640 "
+        "x 480), 1.2e-4 on the catalogue; 1.6x headroom",
     ),
     "shadow_agreement": Tolerance(
-        0.999,
-        "at most 1 pixel in 1000 may differ in shadow state: shadow boundaries are edges too",
+        0.9997,
+        "at most 3 pixels in 10,000 (never fewer than bound_min_pixels) may differ in shadow state: "
+        "shadow boundaries are edges too. measured over every catalogue and paper scene, every view and "
+        "light, at 64 x 48, 128 x 128, 320 x 240 and (the house, the spheres, a catalogue subset) 640 x "
+        "480 (docs/accuracy.md): at most 1.7e-4 (the house at 640 x 480), 1.2e-4 on the catalogue",
     ),
     "groove_agreement": Tolerance(
         0.999,
-        "at most 1 pixel in 1000 may see a different groove: where two grooves' faces meet, float32 "
-        "ray parameters decide which of two coincident surfaces is first",
+        "at most 1 pixel in 1000 (never fewer than bound_min_pixels) may see a different groove: where "
+        "two grooves' faces meet, float32 ray parameters decide which of two coincident surfaces is "
+        "first, along the whole length of such faces. measured over every catalogue and paper scene, "
+        "every view and light, at 64 x 48, 128 x 128, 320 x 240 and (the house, the spheres, a catalogue "
+        "subset) 640 x 480 (docs/accuracy.md): at most 5.6e-4 (fig09_bottom_left, 39 of 69,252 at 320 x "
+        "240); 1.8x headroom",
     ),
     "height_agreement": Tolerance(
-        0.999,
-        "at most 1 pixel in 1000 may see a point at another height than the reference",
+        0.9997,
+        "at most 3 pixels in 10,000 (never fewer than bound_min_pixels) may see a point at another height "
+        "than the reference. measured over every catalogue and paper scene, every view and light, at 64 x "
+        "48, 128 x 128, 320 x 240 and (the house, the spheres, a catalogue subset) 640 x 480 "
+        "(docs/accuracy.md): at most 9.3e-5 (the house at 640 x 480), 6.1e-5 on the catalogue",
     ),
     "height_agreement_tol": Tolerance(
         1e-5,

@@ -208,22 +208,37 @@ def scenes() -> list[SceneFile]:
     return out
 
 
-#: Measured per-scene bounds of the sphere panels (see each reason).
-#: Measured with `GROOVEBENCH_CACHE=off groovebench compare scenes/paper/fig10_bottom_*.toml` at the
-#: files' 160 x 120 and at the CI test's 96 x 72 (llvmpipe, Mitsuba llvm_ad_rgb, exact visibility).
-_SPHERE_COMMON = {
-    "facet_agreement": (0.993, "measured 0.9957-0.9997 over both panels and sizes: facet edges on a curved "
-                               "surface move with the shader's linearisation (the method's error, "
-                               "docs/geometry.md)"),
-    "shadow_agreement": (0.998, "measured 0.9991-0.9996: shadow edges move with the linearisation as facet "
-                                "edges do"),
-    "height_agreement": (0.78, "measured 0.809-0.848 at the 1e-5 height tolerance: the rasterised base point of "
-                               "the 512 x 256 base mesh lies up to 6e-6 groove units inside the sphere (a chord), "
-                               "plus the linearisation's own error inside grooves"),
-}
+#: Measured per-scene bounds of the sphere panels (see each reason): each allows 1.25x the largest
+#: share of wrong pixels measured, over the panel's views at 64 x 48, 128 x 128, 320 x 240 and
+#: 640 x 480 (`groovebench compare ... --size WxH`; llvmpipe, Mitsuba llvm_ad_rgb, exact visibility;
+#: docs/accuracy.md), and never fewer than bound_min_pixels. On a curved surface the shader's
+#: linearisation moves facet and shadow edges by a fixed distance on the surface (the method's
+#: error, docs/geometry.md): the wrong pixels are a roughly constant share of the image at every
+#: size, which a fraction bounds.
+_MEASURED = "measured at 64 x 48, 128 x 128, 320 x 240 and 640 x 480"
+_LINEARISED = "edges that the shader's linearisation moves (the method's error); at least 1.25x headroom"
+_HEIGHTS = ("at the 1e-5 height tolerance: the rasterised base point of the 512 x 256 base mesh lies up to 6e-6 "
+            "groove units inside the sphere (a chord), plus the linearisation's own error inside grooves; "
+            "at least 1.25x headroom on the share that disagrees")
 SPHERE_TOLERANCES: dict[str, dict] = {
-    "fig10_bottom_left": {**_SPHERE_COMMON},
-    "fig10_bottom_right": {**_SPHERE_COMMON},
+    "fig10_bottom_left": {
+        "error_pixel_fraction": (0.024, f"{_MEASURED}: at most 1.9e-2 of the judged pixels over the 1 % "
+                                        f"threshold (19 of 1,012 at 64 x 48; 1.6e-2 at 128 x 128): {_LINEARISED}"),
+        "facet_agreement": (0.994, f"{_MEASURED}: at least 0.9959 (31 of 7,580 at 128 x 128): {_LINEARISED}"),
+        "shadow_agreement": (0.999, f"{_MEASURED}: at least 0.99934 (5 of 7,580 at 128 x 128): {_LINEARISED}"),
+        "height_agreement": (0.81, f"{_MEASURED}: at least 0.848 (128 x 128) {_HEIGHTS}"),
+    },
+    "fig10_bottom_right": {
+        "error_pixel_fraction": (0.026, f"{_MEASURED}: at most 2.0e-2 of the judged pixels over the 1 % "
+                                        f"threshold (closeup, 322 of 15,763 at 128 x 128): {_LINEARISED}"),
+        "facet_agreement": (0.9985, f"{_MEASURED}: at least 0.99885 (middle, 31 of 26,968 at 320 x 240): "
+                                    f"{_LINEARISED}"),
+        "shadow_agreement": (0.999, f"{_MEASURED}: at least 0.99921 (middle, 6 of 7,628 at 128 x 128): {_LINEARISED}"),
+        "height_agreement": (0.75, f"{_MEASURED}: at least 0.806 (closeup, 128 x 128) {_HEIGHTS}"),
+        "silhouette_coverage_agreement": (0.98, f"{_MEASURED}: at least 0.9848 of the silhouette band (middle, 22 "
+                                                f"of 1,444 at 320 x 240): the band's outline moves with the "
+                                                f"linearisation; 1.3x headroom"),
+    },
 }
 
 
@@ -310,9 +325,10 @@ def house_walls_obj() -> str:
 HOUSE_MAX_ANGLE_NOTE = ("Chosen: grid.max_angle_deg = 80: the views see the judged wall pixels at up to 76.9 deg "
                         "from the normal (bottom_right's far wall), the sun at up to 63.2; it sets each cell's reach, "
                         "so the data texture.")
-#: Measured with `groovebench compare scenes/paper/fig11_house.toml` (llvmpipe, Mitsuba llvm_ad_rgb).
-HOUSE_TOLERANCES: dict = {
-}
+#: None of its own: the house's geometry is exact (a flat mesh), and the default bounds were
+#: measured with it among the scenes (scenes/tolerances.py; at most 21 of 118,602 judged pixels
+#: wrong, at 640 x 480). Its old rel_rmse bound of 0.04 stood 800x over its 5e-5 at 96 x 72.
+HOUSE_TOLERANCES: dict = {}
 
 
 def house_scene() -> SceneFile:
