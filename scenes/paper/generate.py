@@ -227,6 +227,11 @@ SPHERE_TOLERANCES: dict[str, dict] = {
         "facet_agreement": (0.994, f"{_MEASURED}: at least 0.9959 (31 of 7,580 at 128 x 128): {_LINEARISED}"),
         "shadow_agreement": (0.999, f"{_MEASURED}: at least 0.99934 (5 of 7,580 at 128 x 128): {_LINEARISED}"),
         "height_agreement": (0.81, f"{_MEASURED}: at least 0.848 (128 x 128) {_HEIGHTS}"),
+        "silhouette_coverage_agreement": (0.975, f"{_MEASURED} and 160 x 120: at least 0.9831 of the silhouette "
+                                                 f"band (9 of 532 pixels differ in coverage at 160 x 120, the "
+                                                 f"verdict test's size; 0.9929 at 128 x 128): the band's outline "
+                                                 f"moves with the linearisation; 1.5x headroom, the band being "
+                                                 f"a few hundred pixels"),
     },
     "fig10_bottom_right": {
         "error_pixel_fraction": (0.026, f"{_MEASURED}: at most 2.0e-2 of the judged pixels over the 1 % "
