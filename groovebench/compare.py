@@ -337,7 +337,7 @@ def check_record(scene: Scene, record: dict) -> list[str]:
     threshold = record["pixel_error_threshold"]
     if record["mode"] == "center" or (record["samples_reference"] >= AREA_BOUND_SAMPLES[0]
                                       and record["samples_realtime"] >= AREA_BOUND_SAMPLES[1]):
-        failures.append(_count_bound(scene, f"pixels over {threshold:g} relative error",
+        failures.append(_count_bound(scene, f"pixels_over_threshold (relative error over {threshold:g})",
                                      record["pixels_over_threshold"], n_px, key, agreement=False))
     if record["mode"] == "center":
         for kind in ("facet", "groove", "height", "shadow"):

@@ -159,8 +159,6 @@ class _Scaled:
 
 
 def _verdicts(prepare, report_dir, record_result, path, view, light, factor=None):
-    from tests.conftest import ROOT
-
     scene = load_scene(ROOT / "scenes" / f"{path}.toml")
     prepared = prepare(scene)
     if factor is not None:
@@ -192,13 +190,14 @@ def test_a_shading_defect_fails_at_every_size(gl, prepare, report_dir, record_re
     fails at each size, on the count of pixels over the per-pixel threshold."""
     records = _verdicts(prepare, report_dir, record_result, path, view, light, factor=1.03)
     for size, record in records.items():
-        assert any(f.startswith("pixels over") for f in record["failures"]), (size, record["failures"])
+        assert any(f.startswith("pixels_over_threshold") for f in record["failures"]), (size, record["failures"])
 
 
 def _judged(scene, n_pixels, over, mode="center", **extra):
     """A record with just what ``check_record`` reads: ``over`` of ``n_pixels`` pixels past the
     threshold, every AOV agreeing unless ``extra`` says otherwise."""
-    record = {"mode": mode, "judged_pixels": n_pixels, "samples_reference": 64, "samples_realtime": 16, "pixels_over_threshold": over,
+    record = {"mode": mode, "judged_pixels": n_pixels, "samples_reference": 64, "samples_realtime": 16,
+              "pixels_over_threshold": over,
               "pixel_error_threshold": 0.01, "agreement_pixels": n_pixels, "rel_rmse": 0.0, "max_abs_error": 0.0,
               "reference_peak": 1.0, **{f"{k}_agreement": 1.0 for k in ("facet", "groove", "height", "shadow")}}
     record.update(extra)
@@ -218,7 +217,7 @@ def test_check_record_allows_a_fraction_of_the_pixels_but_at_least_the_floor():
         assert allowed >= floor and allowed >= int(fraction * n)
         assert check_record(scene, _judged(scene, n, allowed)) == []
         failures = check_record(scene, _judged(scene, n, allowed + 1))
-        assert len(failures) == 1 and failures[0].startswith(f"pixels over 0.01 relative error: {allowed + 1} of {n}")
+        assert len(failures) == 1 and failures[0].startswith(f"pixels_over_threshold (relative error over 0.01): {allowed + 1} of {n}")
     wrong_facets = 1.0 - (floor + 1) / 3072
     assert check_record(scene, _judged(scene, 3072, 0, facet_agreement=wrong_facets))[0].startswith("facet_agreement")
 
@@ -238,4 +237,6 @@ def test_check_record_judges_the_silhouette_band_and_area_mode():
     n = 19200
     area_allowed = max(floor, int(flat.tolerance("area_error_pixel_fraction").value * n + 1e-9))
     assert check_record(flat, _judged(flat, n, area_allowed, mode="area")) == []
-    assert check_record(flat, _judged(flat, n, area_allowed + 1, mode="area"))[0].startswith("pixels over")
+    assert check_record(flat, _judged(flat, n, area_allowed + 1, mode="area"))[0].startswith("pixels_over_threshold")
+    # fewer samples than the bound was measured at: sampling noise it does not know, not judged
+    assert check_record(flat, _judged(flat, n, n, mode="area", samples_reference=16)) == []
