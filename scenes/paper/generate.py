@@ -248,9 +248,9 @@ SPHERE_TOLERANCES: dict[str, dict] = {
                                      f"{_LINEARISED}; 1.34x headroom"),
         "height_agreement": (0.75, f"{_MEASURED}: at least 0.806 (closeup, 128 x 128) {_HEIGHTS}; 1.29x headroom "
                                    f"on the share that disagrees"),
-        "silhouette_coverage_agreement": (0.98, f"{_MEASURED}: at least 0.9848 of the silhouette band (middle, 22 "
-                                                f"of 1,444 at 320 x 240): the band's outline moves with the "
-                                                f"linearisation; 1.31x headroom"),
+        "silhouette_coverage_agreement": (0.97, f"{_MEASURED}: at least 0.9771 of the silhouette band (middle, "
+                                                f"108 of 4,724 at 640 x 480; 0.9848 at 320 x 240): the band's "
+                                                f"outline moves with the linearisation; 1.31x headroom"),
     },
 }
 
