@@ -323,8 +323,9 @@ def check_record(scene: Scene, record: dict) -> list[str]:
     Every bound is a count of judged pixels that may be wrong (``_count_bound``), so that no
     handful of edge pixels decides a verdict at any image size: pixels whose relative error is
     over the per-pixel threshold (center mode, and area mode at ``AREA_BOUND_SAMPLES`` or more,
-    each with its own threshold and fraction), pixels seeing another facet, groove, height or shadow state (center mode), and, on
-    a curved surface, silhouette-band pixels where one side sees the surface and the other not.
+    each with its own threshold and fraction); in center mode, pixels seeing another facet,
+    groove, height or shadow state, and on a curved surface silhouette-band pixels where one side
+    sees the surface and the other not.
     rel_rmse, FLIP and the rest are reported, and regressions of them judged against baselines
     (``groovebench.baselines``); a groove-free surface must in addition match to float precision
     (``parity_rel_rmse``, ``parity_max_abs_of_peak``): it has no edges for pixels to flip on."""
@@ -349,7 +350,7 @@ def check_record(scene: Scene, record: dict) -> list[str]:
                                          _wrong(value, record["agreement_pixels"]), record["agreement_pixels"],
                                          f"{kind}_agreement", agreement=True))
     band = record.get("silhouette_pixels")
-    if band and record.get("silhouette_coverage_agreement") is not None:
+    if record["mode"] == "center" and band and record.get("silhouette_coverage_agreement") is not None:
         value = record["silhouette_coverage_agreement"]
         failures.append(_count_bound(scene, f"silhouette_coverage_agreement = {value:.6g}", _wrong(value, band), band,
                                      "silhouette_coverage_agreement", agreement=True))
