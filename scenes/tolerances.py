@@ -29,13 +29,13 @@ DEFAULTS: dict[str, Tolerance] = {
         "instead of their own value, so float32 noise on a near-black pixel is no large ratio",
     ),
     "error_pixel_fraction": Tolerance(
-        3e-4,
-        "at most 3 in 10,000 judged pixels (never fewer than bound_min_pixels) may be over the threshold: "
-        "those sit on facet and shadow edges where float32 ray parameters decide. measured over every "
-        "catalogue and paper scene, every view and light, at 64 x 48, 128 x 128, 320 x 240 and (the "
-        "house, the spheres, a catalogue subset) 640 x 480 (docs/accuracy.md): at most 1.8e-4 (the house, "
-        "21 of 118,602 at 640 x 480), 1.2e-4 on the catalogue (dense_cell oblique, 2 of 16,384 at 128 x "
-        "128); 1.7x headroom",
+        1.5e-4,
+        "at most 1.5 in 10,000 judged pixels (never fewer than bound_min_pixels) may be over the "
+        "threshold: those sit on facet and shadow edges where float32 ray parameters decide. measured "
+        "over every catalogue and paper scene, every view and light, at 64 x 48, 128 x 128, 320 x 240 and "
+        "640 x 480 (docs/accuracy.md): where more than bound_min_pixels are wrong, at most 5.2e-5 "
+        "(dense_cell oblique, 4 of 76,800 at 320 x 240; 9 of 307,200 at 640 x 480); 2.9x headroom. The "
+        "house has thousands of edges and its own bound",
     ),
     "area_pixel_error_threshold": Tolerance(
         0.3,
@@ -65,35 +65,35 @@ DEFAULTS: dict[str, Tolerance] = {
         "measure their own bounds (scenes/paper)",
     ),
     "facet_agreement": Tolerance(
-        0.9997,
-        "at most 3 pixels in 10,000 (never fewer than bound_min_pixels) may see a different facet: those "
-        "sit on facet edges where float32 ray parameters decide. measured over every catalogue and paper "
-        "scene, every view and light, at 64 x 48, 128 x 128, 320 x 240 and (the house, the spheres, a "
-        "catalogue subset) 640 x 480 (docs/accuracy.md): at most 1.9e-4 (the house, 22 of 118,602 at 640 "
-        "x 480), 1.2e-4 on the catalogue; 1.6x headroom",
+        0.99985,
+        "at most 1.5 pixels in 10,000 (never fewer than bound_min_pixels) may see a different facet: "
+        "those sit on facet edges where float32 ray parameters decide. measured over every catalogue and "
+        "paper scene, every view and light, at 64 x 48, 128 x 128, 320 x 240 and 640 x 480 "
+        "(docs/accuracy.md): where more than bound_min_pixels disagree, at most 5.2e-5 (dense_cell "
+        "oblique, 4 of 76,800 at 320 x 240); 2.9x headroom",
     ),
     "shadow_agreement": Tolerance(
-        0.9997,
-        "at most 3 pixels in 10,000 (never fewer than bound_min_pixels) may differ in shadow state: "
+        0.99985,
+        "at most 1.5 pixels in 10,000 (never fewer than bound_min_pixels) may differ in shadow state: "
         "shadow boundaries are edges too. measured over every catalogue and paper scene, every view and "
-        "light, at 64 x 48, 128 x 128, 320 x 240 and (the house, the spheres, a catalogue subset) 640 x "
-        "480 (docs/accuracy.md): at most 1.7e-4 (the house at 640 x 480), 1.2e-4 on the catalogue",
+        "light, at 64 x 48, 128 x 128, 320 x 240 and 640 x 480 (docs/accuracy.md): where more than "
+        "bound_min_pixels disagree, at most 1.6e-5 (dense_cell oblique, 5 of 307,200 at 640 x 480)",
     ),
     "groove_agreement": Tolerance(
-        0.999,
-        "at most 1 pixel in 1000 (never fewer than bound_min_pixels) may see a different groove: where "
+        0.9985,
+        "at most 1.5 pixels in 1000 (never fewer than bound_min_pixels) may see a different groove: where "
         "two grooves' faces meet, float32 ray parameters decide which of two coincident surfaces is "
         "first, along the whole length of such faces. measured over every catalogue and paper scene, "
-        "every view and light, at 64 x 48, 128 x 128, 320 x 240 and (the house, the spheres, a catalogue "
-        "subset) 640 x 480 (docs/accuracy.md): at most 5.6e-4 (fig09_bottom_left, 39 of 69,252 at 320 x "
-        "240); 1.8x headroom",
+        "every view and light, at 64 x 48, 128 x 128, 320 x 240 and 640 x 480 (docs/accuracy.md) (and 96 "
+        "x 72): at most 8.0e-4 (fig09_bottom_left, 5 of 6,234 at 96 x 72; 39 of 69,252 at 320 x 240); "
+        "1.9x headroom",
     ),
     "height_agreement": Tolerance(
-        0.9997,
-        "at most 3 pixels in 10,000 (never fewer than bound_min_pixels) may see a point at another height "
-        "than the reference. measured over every catalogue and paper scene, every view and light, at 64 x "
-        "48, 128 x 128, 320 x 240 and (the house, the spheres, a catalogue subset) 640 x 480 "
-        "(docs/accuracy.md): at most 9.3e-5 (the house at 640 x 480), 6.1e-5 on the catalogue",
+        0.99985,
+        "at most 1.5 pixels in 10,000 (never fewer than bound_min_pixels) may see a point at another "
+        "height than the reference. measured over every catalogue and paper scene, every view and light, "
+        "at 64 x 48, 128 x 128, 320 x 240 and 640 x 480 (docs/accuracy.md): where more than "
+        "bound_min_pixels disagree, at most 1.6e-5 (dense_cell grazing, 5 of 307,200 at 640 x 480)",
     ),
     "height_agreement_tol": Tolerance(
         1e-5,

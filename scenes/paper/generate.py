@@ -338,10 +338,19 @@ def house_walls_obj() -> str:
 HOUSE_MAX_ANGLE_NOTE = ("Chosen: grid.max_angle_deg = 80: the views see the judged wall pixels at up to 76.9 deg "
                         "from the normal (bottom_right's far wall), the sun at up to 63.2; it sets each cell's reach, "
                         "so the data texture.")
-#: None of its own: the house's geometry is exact (a flat mesh), and the default bounds were
-#: measured with it among the scenes (scenes/tolerances.py; at most 21 of 118,602 judged pixels
-#: wrong, at 640 x 480). Its old rel_rmse bound of 0.04 stood 800x over its 5e-5 at 96 x 72.
-HOUSE_TOLERANCES: dict = {}
+#: Measured over the three views at 64 x 48, 96 x 72, 128 x 128, 160 x 120, 320 x 240 and 640 x 480
+#: (`groovebench compare scenes/paper/fig11_house.toml --size WxH`; llvmpipe, Mitsuba llvm_ad_rgb).
+#: The geometry is exact (a flat mesh); what is wrong is edge pixels, and this scene has thousands
+#: of brick edges where the catalogue has a few. Its old rel_rmse bound of 0.04 stood 800x over
+#: its 5e-5 at 96 x 72.
+_HOUSE = ("measured at 64 x 48, 96 x 72, 128 x 128, 160 x 120, 320 x 240 and 640 x 480: on shadow edges and where a "
+          "brick face meets the mortar, float32 ray parameters decide which side a pixel sees")
+HOUSE_TOLERANCES: dict = {
+    "error_pixel_fraction": (4e-4, f"{_HOUSE}; at most 2.4e-4 of the judged pixels over the threshold (top_middle, "
+                                   f"7 of 29,652 at 320 x 240; 21 of 118,602 at 640 x 480); 1.7x headroom"),
+    "facet_agreement": (0.9996, f"{_HOUSE}; at least 0.99973 (top_middle, 8 of 29,652 at 320 x 240); 1.5x headroom"),
+    "shadow_agreement": (0.9996, f"{_HOUSE}; at least 0.99976 (top_middle, 7 of 29,652 at 320 x 240); 1.7x headroom"),
+}
 
 
 def house_scene() -> SceneFile:
