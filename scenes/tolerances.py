@@ -54,7 +54,7 @@ DEFAULTS: dict[str, Tolerance] = {
     "bound_min_pixels": Tolerance(
         4,
         "every count bound allows at least 4 wrong pixels, whatever its fraction: at 64 x 48 (3,072 "
-        "pixels) a fraction of 3e-4 is less than one pixel, and the exact-geometry records flip up to "
+        "pixels) a fraction of 1.5e-4 is less than one pixel, and the exact-geometry records flip up to "
         "2 pixels at 64 x 48 and 128 x 128 (dense_cell oblique at 128 x 128: 2 of 16,384), 4 at 320 x 240; a fraction-only "
         "bound failed them at some sizes and not at others (issue 10 item 5)",
     ),
