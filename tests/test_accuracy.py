@@ -205,7 +205,7 @@ def _judged(scene, n_pixels, over, mode="center", **extra):
 
 
 def test_check_record_allows_a_fraction_of_the_pixels_but_at_least_the_floor():
-    """At 64 x 48 (3,072 pixels) a 1e-3 fraction is 3 pixels, below bound_min_pixels; at
+    """At 64 x 48 (3,072 pixels) the default fraction is under one pixel, below bound_min_pixels; at
     640 x 480 the fraction decides. One pixel more than allowed fails and says so."""
     from groovebench.compare import check_record
     from metrics import allowed_pixels
