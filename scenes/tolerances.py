@@ -17,28 +17,83 @@ DEFAULTS: dict[str, Tolerance] = {
         "no single pixel of the groove-free surface may differ by more than 0.1 % of the peak: a "
         "convention slip (a half-pixel shift, a missing 1/pi) shows up at once at this level",
     ),
-    "center_rel_rmse": Tolerance(
-        1e-2,
-        "center mode traces the same exact geometry at the same pixel centres; the rest is pixels "
-        "whose sample lies within float32 rounding of a facet edge",
+    "pixel_error_threshold": Tolerance(
+        0.01,
+        "a pixel is wrong when it differs by more than 1 % of its reference value (or of the floor "
+        "below): center mode traces the same exact geometry, so a right pixel differs by float32 "
+        "arithmetic, below 1e-4 of its value, and a pixel seeing the other side of an edge by most of it",
+    ),
+    "pixel_error_floor_of_peak": Tolerance(
+        0.01,
+        "dark pixels (shadows, black materials) are measured against 1 % of the view's reference peak "
+        "instead of their own value, so float32 noise on a near-black pixel is no large ratio",
+    ),
+    "error_pixel_fraction": Tolerance(
+        1.5e-4,
+        "at most 1.5 in 10,000 judged pixels (never fewer than bound_min_pixels) may be over the "
+        "threshold: those sit on facet and shadow edges where float32 ray parameters decide. measured "
+        "over every catalogue and paper scene, every view and light, at 64 x 48, 128 x 128, 320 x 240 and "
+        "640 x 480 (docs/accuracy.md): where more than bound_min_pixels are wrong, at most 5.2e-5 "
+        "(dense_cell oblique, 4 of 76,800 at 320 x 240; 9 of 307,200 at 640 x 480); 2.9x headroom. The "
+        "house has thousands of edges and its own bound",
+    ),
+    "area_pixel_error_threshold": Tolerance(
+        0.3,
+        "in area mode a pixel is wrong when it differs by more than 30 %: 64 stratified samples against a "
+        "4 x 4 grid estimate an edge pixel's coverage differently by up to about 1/8 of it, and by more "
+        "where an edge crosses a highlight, so a lower threshold counts sampling noise",
+    ),
+    "area_error_pixel_fraction": Tolerance(
+        0.035,
+        "at most 3.5 % of the judged pixels may be over the area threshold, at 64 reference samples per "
+        "pixel against the shader's 4 x 4 (compare.AREA_BOUND_SAMPLES; fewer are not judged): measured on "
+        "every catalogue scene, view and light at 64 x 48 (at most 2.7 %, star8 close low_sun, 84 of "
+        "3,072) and at the CI's 160 x 120 (2.4 %, star4 close low_sun); the share falls as the image "
+        "grows (edge pixels scale with its linear size); 1.3x headroom",
+    ),
+    "bound_min_pixels": Tolerance(
+        4,
+        "every count bound allows at least 4 wrong pixels, whatever its fraction: at 64 x 48 (3,072 "
+        "pixels) a fraction of 1.5e-4 is less than one pixel, and the exact-geometry records flip up to "
+        "2 pixels at 64 x 48 and 128 x 128 (dense_cell oblique at 128 x 128: 2 of 16,384), 4 at 320 x 240; a fraction-only "
+        "bound failed them at some sizes and not at others (issue 10 item 5)",
+    ),
+    "silhouette_coverage_agreement": Tolerance(
+        0.99,
+        "on a curved surface, at most 1 % of the silhouette band's pixels (never fewer than "
+        "bound_min_pixels) may differ in whether they see the surface at all; the curved paper scenes "
+        "measure their own bounds (scenes/paper)",
     ),
     "facet_agreement": Tolerance(
-        0.999,
-        "at most 1 pixel in 1000 may see a different facet: those sit on facet edges where float32 "
-        "ray parameters decide",
+        0.99985,
+        "at most 1.5 pixels in 10,000 (never fewer than bound_min_pixels) may see a different facet: "
+        "those sit on facet edges where float32 ray parameters decide. measured over every catalogue and "
+        "paper scene, every view and light, at 64 x 48, 128 x 128, 320 x 240 and 640 x 480 "
+        "(docs/accuracy.md): where more than bound_min_pixels disagree, at most 5.2e-5 (dense_cell "
+        "oblique, 4 of 76,800 at 320 x 240); 2.9x headroom",
     ),
     "shadow_agreement": Tolerance(
-        0.999,
-        "at most 1 pixel in 1000 may differ in shadow state: shadow boundaries are edges too",
+        0.99985,
+        "at most 1.5 pixels in 10,000 (never fewer than bound_min_pixels) may differ in shadow state: "
+        "shadow boundaries are edges too. measured over every catalogue and paper scene, every view and "
+        "light, at 64 x 48, 128 x 128, 320 x 240 and 640 x 480 (docs/accuracy.md): where more than "
+        "bound_min_pixels disagree, at most 1.6e-5 (dense_cell oblique, 5 of 307,200 at 640 x 480)",
     ),
     "groove_agreement": Tolerance(
-        0.999,
-        "at most 1 pixel in 1000 may see a different groove: where two grooves' faces meet, float32 "
-        "ray parameters decide which of two coincident surfaces is first",
+        0.9985,
+        "at most 1.5 pixels in 1000 (never fewer than bound_min_pixels) may see a different groove: where "
+        "two grooves' faces meet, float32 ray parameters decide which of two coincident surfaces is "
+        "first, along the whole length of such faces. measured over every catalogue and paper scene, "
+        "every view and light, at 64 x 48, 128 x 128, 320 x 240 and 640 x 480 (docs/accuracy.md) (and 96 "
+        "x 72): at most 8.0e-4 (fig09_bottom_left, 5 of 6,234 at 96 x 72; 39 of 69,252 at 320 x 240); "
+        "1.9x headroom",
     ),
     "height_agreement": Tolerance(
-        0.999,
-        "at most 1 pixel in 1000 may see a point at another height than the reference",
+        0.99985,
+        "at most 1.5 pixels in 10,000 (never fewer than bound_min_pixels) may see a point at another "
+        "height than the reference. measured over every catalogue and paper scene, every view and light, "
+        "at 64 x 48, 128 x 128, 320 x 240 and 640 x 480 (docs/accuracy.md): where more than "
+        "bound_min_pixels disagree, at most 1.6e-5 (dense_cell grazing, 5 of 307,200 at 640 x 480)",
     ),
     "height_agreement_tol": Tolerance(
         1e-5,
@@ -95,9 +150,17 @@ DEFAULTS.update({
         "on another GL driver, while a shader change that misplaces a face moves tens to hundreds",
     ),
     "regression_overhead_factor": Tolerance(
-        1.5,
-        "the groove shader's frame time over the plain shader's (both timed in the same run, so a "
-        "slower machine scales both) may grow to 1.5x its baseline: on llvmpipe the ratio varies by "
-        "about 20 % between runs, and a shader twice as slow fails",
+        1.9,
+        "the groove shader's fastest frame over the plain shader's (interleaved rounds in one run, so a "
+        "slower machine scales both; re-timed up to 5 times while over, the lowest counting) may grow "
+        "to 1.9x its baseline: a shader twice as slow fails, while a loaded machine raised the ratio of "
+        "an unmodified shader to 1.56x (circle oblique key: 68.5 against 44) and a 1.5x limit failed it. "
+        "Past regression_overhead_note_factor the ratio is noted in the record, not failed",
+    ),
+    "regression_overhead_note_factor": Tolerance(
+        1.25,
+        "an overhead ratio over 1.25x its baseline but within the failing factor is written into the "
+        "record's baseline notes (and the report): on llvmpipe the ratio varies by about 20 % between "
+        "runs, so more than that is worth a look, but load alone reaches 1.56x",
     ),
 })

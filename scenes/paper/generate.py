@@ -208,26 +208,50 @@ def scenes() -> list[SceneFile]:
     return out
 
 
-#: Measured per-scene bounds of the sphere panels (see each reason).
-#: Measured with `GROOVEBENCH_CACHE=off groovebench compare scenes/paper/fig10_bottom_*.toml` at the
-#: files' 160 x 120 and at the CI test's 96 x 72 (llvmpipe, Mitsuba llvm_ad_rgb, exact visibility).
-_SPHERE_COMMON = {
-    "facet_agreement": (0.993, "measured 0.9957-0.9997 over both panels and sizes: facet edges on a curved "
-                               "surface move with the shader's linearisation (the method's error, "
-                               "docs/geometry.md)"),
-    "shadow_agreement": (0.998, "measured 0.9991-0.9996: shadow edges move with the linearisation as facet "
-                                "edges do"),
-    "height_agreement": (0.78, "measured 0.809-0.848 at the 1e-5 height tolerance: the rasterised base point of "
-                               "the 512 x 256 base mesh lies up to 6e-6 groove units inside the sphere (a chord), "
-                               "plus the linearisation's own error inside grooves"),
-}
+#: Measured per-scene bounds of the sphere panels (see each reason): each allows at least 1.25x the
+#: largest share of wrong pixels measured, over the panel's views at 64 x 48, 96 x 72, 128 x 128,
+#: 160 x 120, 320 x 240 and 640 x 480 (`groovebench compare ... --size WxH`; llvmpipe, Mitsuba llvm_ad_rgb, exact visibility;
+#: docs/accuracy.md), and never fewer than bound_min_pixels. On a curved surface the shader's
+#: linearisation moves facet and shadow edges by a fixed distance on the surface (the method's
+#: error, docs/geometry.md): the wrong pixels are a roughly constant share of the image at every
+#: size, which a fraction bounds.
+_MEASURED = "measured at 64 x 48, 96 x 72, 128 x 128, 160 x 120, 320 x 240 and 640 x 480"
+_LINEARISED = "edges that the shader's linearisation moves (the method's error)"
+_HEIGHTS = ("at the 1e-5 height tolerance: the rasterised base point of the 512 x 256 base mesh lies up to 6e-6 "
+            "groove units inside the sphere (a chord), plus the linearisation's own error inside grooves")
+_FLOOR = (8, "a sphere panel's count bounds allow at least 8 wrong pixels: its wrong pixels come a few at a time "
+             "along edges, and a count of a few varies by its square root from one size to the next (fig10_bottom_"
+             "right middle: 6 wrong facets of 2,348 at 96 x 72, 4 of 7,628 at 128 x 128)")
 SPHERE_TOLERANCES: dict[str, dict] = {
-    "fig10_bottom_left": {**_SPHERE_COMMON, "center_rel_rmse": (
-        0.02, "measured 1.0e-2 / 1.05e-2 (160 x 120 / 96 x 72): edge pixels the linearisation moves")},
-    "fig10_bottom_right": {**_SPHERE_COMMON, "center_rel_rmse": (
-        0.1, "measured 6.6e-2 / 8.9e-3 (views middle / closeup, 160 x 120) and 8.7e-3 / 7.4e-3 at 96 x 72: "
-             "in the middle view at 160 x 120 one pixel on a shadow edge inside the chevron's specular "
-             "highlight (radiance 2.7 of a peak of 4.0) carries 99 % of it; the rest is as in the other panels")},
+    "fig10_bottom_left": {
+        "bound_min_pixels": _FLOOR,
+        "error_pixel_fraction": (0.024, f"{_MEASURED}: at most 1.88e-2 of the judged pixels over the 1 % "
+                                        f"threshold (19 of 1,012 at 64 x 48; 1.6e-2 at 128 x 128, 1.7e-2 at "
+                                        f"160 x 120): {_LINEARISED}; 1.28x headroom"),
+        "facet_agreement": (0.994, f"{_MEASURED}: at least 0.9957 (10 of 2,324 at 96 x 72): {_LINEARISED}; 1.39x headroom"),
+        "shadow_agreement": (0.999, f"{_MEASURED}: at least 0.99934 (5 of 7,580 at 128 x 128): {_LINEARISED}; "
+                                    f"1.5x headroom"),
+        "height_agreement": (0.79, f"{_MEASURED}: at least 0.8395 (96 x 72) {_HEIGHTS}; 1.31x headroom on the share "
+                                   f"that disagrees"),
+        "silhouette_coverage_agreement": (0.975, f"{_MEASURED}: at least 0.9831 of the silhouette band (9 of 532 "
+                                                 f"pixels differ in coverage at 160 x 120; 0.9929 at 128 x 128): "
+                                                 f"the band's outline moves with the linearisation; 1.48x headroom"),
+    },
+    "fig10_bottom_right": {
+        "bound_min_pixels": _FLOOR,
+        "error_pixel_fraction": (0.026, f"{_MEASURED}: at most 2.04e-2 of the judged pixels over the 1 % "
+                                        f"threshold (closeup, 322 of 15,763 at 128 x 128): {_LINEARISED}; "
+                                        f"1.27x headroom"),
+        "facet_agreement": (0.9965, f"{_MEASURED}: at least 0.99745 (middle, 6 of 2,348 at 96 x 72; 0.99885 at "
+                                    f"320 x 240): {_LINEARISED}; 1.37x headroom"),
+        "shadow_agreement": (0.9988, f"{_MEASURED}: at least 0.99910 (middle, 6 of 6,692 at 160 x 120): "
+                                     f"{_LINEARISED}; 1.34x headroom"),
+        "height_agreement": (0.75, f"{_MEASURED}: at least 0.806 (closeup, 128 x 128) {_HEIGHTS}; 1.29x headroom "
+                                   f"on the share that disagrees"),
+        "silhouette_coverage_agreement": (0.97, f"{_MEASURED}: at least 0.9771 of the silhouette band (middle, "
+                                                f"108 of 4,724 at 640 x 480; 0.9848 at 320 x 240): the band's "
+                                                f"outline moves with the linearisation; 1.31x headroom"),
+    },
 }
 
 
@@ -314,13 +338,18 @@ def house_walls_obj() -> str:
 HOUSE_MAX_ANGLE_NOTE = ("Chosen: grid.max_angle_deg = 80: the views see the judged wall pixels at up to 76.9 deg "
                         "from the normal (bottom_right's far wall), the sun at up to 63.2; it sets each cell's reach, "
                         "so the data texture.")
-#: Measured with `groovebench compare scenes/paper/fig11_house.toml` (llvmpipe, Mitsuba llvm_ad_rgb).
+#: Measured over the three views at 64 x 48, 96 x 72, 128 x 128, 160 x 120, 320 x 240 and 640 x 480
+#: (`groovebench compare scenes/paper/fig11_house.toml --size WxH`; llvmpipe, Mitsuba llvm_ad_rgb).
+#: The geometry is exact (a flat mesh); what is wrong is edge pixels, and this scene has thousands
+#: of brick edges where the catalogue has a few. Its old rel_rmse bound of 0.04 stood 800x over
+#: its 5e-5 at 96 x 72.
+_HOUSE = ("measured at 64 x 48, 96 x 72, 128 x 128, 160 x 120, 320 x 240 and 640 x 480: on shadow edges and where a "
+          "brick face meets the mortar, float32 ray parameters decide which side a pixel sees")
 HOUSE_TOLERANCES: dict = {
-    "center_rel_rmse": (0.04, "measured 1.5e-2 / 2.5e-2 / 1.2e-2 (views top_left / top_middle / bottom_right at 320 x "
-                              "240; at most 5e-5 at 96 x 72): a handful of the 23,000-72,000 judged pixels, on shadow "
-                              "edges and where a brick face meets the mortar, see the other side of the edge (float32 "
-                              "ray parameters decide) and carry all of it; a mortar-or-brick pixel differs by most of "
-                              "its value, and this scene has thousands of such edges where the catalogue has a few"),
+    "error_pixel_fraction": (4e-4, f"{_HOUSE}; at most 2.4e-4 of the judged pixels over the threshold (top_middle, "
+                                   f"7 of 29,652 at 320 x 240; 21 of 118,602 at 640 x 480); 1.7x headroom"),
+    "facet_agreement": (0.9996, f"{_HOUSE}; at least 0.99973 (top_middle, 8 of 29,652 at 320 x 240); 1.5x headroom"),
+    "shadow_agreement": (0.9996, f"{_HOUSE}; at least 0.99976 (top_middle, 7 of 29,652 at 320 x 240); 1.7x headroom"),
 }
 
 
