@@ -466,7 +466,7 @@ def _compare(args, scenes, prepared, settings, command: str) -> int:
     from groovebench.techniques_pipeline import compare_techniques
     from reports.html import write_html_report
     from reports.results import write_json
-    from reports.table import format_table
+    from reports.table import format_number, format_table
 
     total = sum(len(s.views) * len(s.lights) for s in scenes) * len(args.technique)
     out = args.out
@@ -489,10 +489,12 @@ def _compare(args, scenes, prepared, settings, command: str) -> int:
                     agreement = "" if record["facet_agreement"] is None else \
                         f" facets {100 * record['facet_agreement']:.2f}% shadows {100 * record['shadow_agreement']:.2f}%"
                     print(f"[{done}/{total}] {scene.name} {view.name} {light.name} {settings.mode} "
-                          f"{record['technique']}: rel_rmse {record['rel_rmse']:.2e}{agreement} "
+                          f"{record['technique']}: rel_rmse {format_number(record['rel_rmse'], '.2e')}{agreement} "
                           f"frame {record['frame_ms']:.2f} ms memory {record['memory_kb']:.1f} KB"
                           f"{'' if record['passed'] is not None else ' (not judged)'} ({time.perf_counter() - t0:.1f} s)",
                           file=sys.stderr, flush=True)
+                    for failure in record["failures"] if record["judged_pixels"] == 0 else []:
+                        print(f"  {failure}", file=sys.stderr, flush=True)
     page = out / "index.html"
     print(format_table(records))
     print(f"{len(records)} comparisons in {time.perf_counter() - start:.0f} s; report: {page}; records: {out / 'results.json'}")

@@ -16,6 +16,7 @@ import numpy as np
 
 import metrics
 from groovebench import cpu_lock
+from groovebench.judge_mask import judge_pixels
 from groovebench.refcache import cached_reference, scene_content_hash
 from groovebench.techniques_pipeline import record_fields
 from metrics.maps import MISMATCH_COLOURS, diff_x16, error_map_rgb, magma_rgb, mismatch_classes_rgb, preview_srgb
@@ -23,9 +24,8 @@ from realtime.technique import PreparedScene
 from reports.exr import write_exr
 from reports._atomic import inside
 from reports.images import write_png
-from scenes.camera import base_angles, base_points, interior_mask
+from scenes.camera import base_angles, base_points
 from scenes.frames import Frame
-from scenes.geometry import reach_radius
 from scenes.model import Camera, Light, Scene
 
 
@@ -56,13 +56,6 @@ class Settings:
         root = int(round(self.spp ** 0.5))
         if root * root != self.spp:
             raise ValueError(f"spp must be a square number (stratified samples), got {self.spp}")
-
-
-def edge_margin(scene: Scene) -> float:
-    """Pixels whose base point is this close (uv) to the plane's edge are left out: within a
-    groove's reach of the edge the finite plane and the slab's side walls change the image. The
-    scene's reach, never a technique's fact: every technique is judged on the same pixels."""
-    return max(0.01, float(reach_radius(scene)))
 
 
 def reference_frame(scene: Scene, view: Camera, light: Light, settings: Settings) -> Frame:
@@ -135,16 +128,20 @@ def _compare_view(scene, prepared, view, light, settings, out_dir, reference) ->
     times = measure_frame_times(prepared, view, light, settings, timing_size(scene, view, light, settings.mode))
 
     base = base_points(scene.surface, view)
-    mask = interior_mask(scene.surface, view, edge_margin(scene), base)
-    view_deg, light_deg = base_angles(scene.surface, view, light, base)
+    # judged: pixels whose rays stay clear of the slab's sides; valid: within their cell's reach
+    judged = judge_pixels(scene, view, light, base, prepared.facts.get("cell_reach"))
+    mask = judged.mask
+    view_deg, _ = base_angles(scene.surface, view, light, base)
     max_angle = scene.grid.max_angle_deg
-    within_validity = bool(np.all(view_deg[mask] <= max_angle) and np.all(light_deg[mask] <= max_angle))
     silhouette = silhouette_numbers(scene, base[1], view_deg, realtime, reference)
     if silhouette:
         mask = mask & ~silhouette.pop("band")
+    empty = judged.reason or (None if mask.any() else "every pixel clear of the surface's edges lies in "
+                                                      "the silhouette band")
     test, ref = realtime.radiance, reference.radiance
-    flip = metrics.flip_hdr(np.where(mask[..., None], test, 0).astype(np.float32),
-                            np.where(mask[..., None], ref, 0).astype(np.float32))
+    flip = None if empty else metrics.flip_hdr(np.where(mask[..., None], test, 0).astype(np.float32),
+                                               np.where(mask[..., None], ref, 0).astype(np.float32))
+    measured = (lambda f: None) if empty else (lambda f: f(test, ref, mask))
 
     record = {
         "scene": scene.name,
@@ -157,22 +154,23 @@ def _compare_view(scene, prepared, view, light, settings, out_dir, reference) ->
         "height": height,
         "samples_reference": reference.samples,
         "samples_realtime": realtime.samples,
-        "rmse": metrics.rmse(test, ref, mask),
-        "rel_rmse": metrics.rel_rmse(test, ref, mask),
-        "max_abs_error": metrics.max_abs_error(test, ref, mask),
+        "rmse": measured(metrics.rmse),
+        "rel_rmse": measured(metrics.rel_rmse),
+        "max_abs_error": measured(metrics.max_abs_error),
         "reference_peak": float(ref[mask].max()) if mask.any() else 0.0,
-        "psnr": metrics.psnr(test, ref, mask),
-        "ssim": metrics.ssim(test, ref, mask),
-        "flip": flip.mean,
-        "flip_parameters": flip.parameters,
-        **robust_figures(scene, test, ref, mask, flip.error_map, settings.mode),
+        "psnr": measured(metrics.psnr),
+        "ssim": measured(metrics.ssim),
+        "flip": None if flip is None else flip.mean,
+        "flip_parameters": None if flip is None else flip.parameters,
+        **(empty_figures() if empty else robust_figures(scene, test, ref, mask, flip.error_map, settings.mode)),
         "facet_agreement": None,
         "shadow_agreement": None,
         "groove_agreement": None,
         "height_agreement": None,
         "masked_fraction": float(1.0 - mask.mean()),
         **silhouette,
-        "within_validity": within_validity,
+        "within_validity": None if empty or judged.valid is None else bool(judged.valid[mask].all()),
+        "validity_fraction": None if empty or judged.valid is None else float(judged.valid[mask].mean()),
         "max_angle_deg": max_angle,
         **times,
         "speed_case": is_speed_case(scene, view, light, settings.mode),
@@ -190,7 +188,8 @@ def _compare_view(scene, prepared, view, light, settings, out_dir, reference) ->
         "host": platform.node(),
         "time": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         "passed": None,
-        "failures": [],
+        # a comparison with nothing to judge fails, saying why (the callers keep these failures)
+        "failures": [f"no judged pixels: {empty}"] if empty else [],
     }
 
     target = case_folder(out_dir, scene, view, light, settings, record["technique"])
@@ -200,19 +199,20 @@ def _compare_view(scene, prepared, view, light, settings, out_dir, reference) ->
         "realtime_exr": _write_frame_exr(out_dir, folder / "realtime.exr", realtime),
         "reference_exr": _write_frame_exr(out_dir, folder / "reference.exr", reference),
     }
-    exposure = 1.0 / max(record["reference_peak"], 1e-12)
+    # with no judged pixel the previews are exposed for the whole image
+    exposure = 1.0 / max(record["reference_peak"] if mask.any() else float(ref.max(initial=0.0)), 1e-12)
     write_png(out_dir / folder / "realtime.png", preview_srgb(test, exposure))
     write_png(out_dir / folder / "reference.png", preview_srgb(ref, exposure))
     error_rgb, error_scale = error_map_rgb(np.where(mask[..., None], test, 0), np.where(mask[..., None], ref, 0))
     write_png(out_dir / folder / "error.png", error_rgb)
-    write_png(out_dir / folder / "flip.png", magma_rgb(flip.error_map))
+    write_png(out_dir / folder / "flip.png", magma_rgb(flip.error_map if flip else np.zeros((height, width))))
     write_png(out_dir / folder / "diff.png", diff_x16(np.where(mask[..., None], test, 0) * exposure,
                                                      np.where(mask[..., None], ref, 0) * exposure))
     record["error_scale"] = error_scale
     for key in ("realtime_png", "reference_png", "error_png", "diff_png", "flip_png"):
         images[key] = str(folder / f"{key.split('_')[0]}.png")
 
-    if realtime.has_aovs and reference.has_aovs:
+    if realtime.has_aovs and reference.has_aovs and not empty:
         agreements = geometric_agreement(scene, realtime, reference, mask)
         for kind, agreement in agreements.items():
             record[f"{kind}_agreement"] = agreement.fraction
@@ -240,8 +240,8 @@ def silhouette_numbers(scene: Scene, base_hit: np.ndarray, view_deg: np.ndarray,
     """On a curved surface, the silhouette band (``metrics.silhouette_band``) is judged apart from
     the interior: its coverage agreement (does each side see the surface at all) and its radiance
     error, and the interior metrics leave it out. On a piecewise-flat surface (a plane, a flat
-    mesh) the outline is the surface's edge, which the edge margin of ``interior_mask`` already
-    leaves out, and the grooves cannot move it. Returns {} when there is nothing to judge (a
+    mesh) the outline is the surface's edge, which the judged mask (``groovebench.judge_mask``)
+    already leaves out, and the grooves cannot move it. Returns {} when there is nothing to judge (a
     piecewise-flat surface, or no coverage AOVs); else the numbers and ``band``."""
     if scene.surface.piecewise_affine or realtime.hit is None or reference.hit is None:
         return {}
@@ -297,6 +297,12 @@ def robust_figures(scene: Scene, test: np.ndarray, ref: np.ndarray, mask: np.nda
     return {"judged_pixels": over.n_pixels, "pixel_error_threshold": float(threshold),
             "pixels_over_threshold": over.n_over, "fraction_over_threshold": over.fraction,
             "flip_p50": flip[50.0], "flip_p95": flip[95.0], "flip_p99": flip[99.0]}
+
+
+def empty_figures() -> dict:
+    """``robust_figures``' keys for a comparison with no judged pixel: 0 judged, the rest null."""
+    return {"judged_pixels": 0, "pixel_error_threshold": None, "pixels_over_threshold": None,
+            "fraction_over_threshold": None, "flip_p50": None, "flip_p95": None, "flip_p99": None}
 
 
 def _count_bound(scene: Scene, name: str, n_bad: int, n_pixels: int, tolerance_key: str, agreement: bool) -> str | None:

@@ -95,7 +95,7 @@ def run_reproduce(out: Path, only: str | None = None, size: tuple[int, int] | No
                 verdict = {True: "", False: " FAILED", None: " (not judged)"}[record["passed"]]
                 progress(f"[{len(records)}/{total}] {scene.name} {view.name} {record['technique']}: facets "
                          f"{_percent(record['facet_agreement'])} shadows {_percent(record['shadow_agreement'])} "
-                         f"rel_rmse {record['rel_rmse']:.2e}, {record['fps']:.1f} FPS at {record['fps_size']} "
+                         f"rel_rmse {format_number(record['rel_rmse'], '.2e')}, {record['fps']:.1f} FPS at {record['fps_size']} "
                          f"({time.perf_counter() - t0:.1f} s){verdict}")
                 t0 = time.perf_counter()
     write_json(compare_dir / "results.json", records)
@@ -267,7 +267,7 @@ def table1_markdown(table: dict) -> str:
             f"{r['paper_grid']} / {r['paper_data']}", formula, f"{r['grid']} / {r['data']}",
             format_number(r["memory_kb"], ".1f"), format_number(r["memory_kb_one_texel_blocks"], ".1f"),
             f"{r['fps_here']:.1f} ({r['fps_size']})", gpu,
-            _percent(r["facet_agreement"]), _percent(r["shadow_agreement"]), f"{r['rel_rmse']:.2e}",
+            _percent(r["facet_agreement"]), _percent(r["shadow_agreement"]), format_number(r['rel_rmse'], '.2e'),
             "pass" if r["passed"] else "FAIL: " + "; ".join(r["failures"]),
         ]) + " |")
     gpus = sorted({f"{r['gpu_renderer']} ({r['gpu_date']})" for r in table["rows"] if r["gpu_renderer"]})

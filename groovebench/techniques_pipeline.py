@@ -74,7 +74,11 @@ def verdict(scene: Scene, record: dict) -> None:
     method under test (passed True/False), not judged for a peer (passed None, note says why)."""
     from groovebench.compare import check_record
 
-    if record.get("technique", METHOD_UNDER_TEST) == METHOD_UNDER_TEST:
+    if record.get("judged_pixels") == 0:
+        # nothing was measured: compare_view's failure says why, for every technique alike
+        record["passed"] = False
+        record["verdict_note"] = None
+    elif record.get("technique", METHOD_UNDER_TEST) == METHOD_UNDER_TEST:
         record["failures"] = check_record(scene, record)
         record["passed"] = not record["failures"]
         record["verdict_note"] = None

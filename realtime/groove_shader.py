@@ -73,6 +73,8 @@ class PreparedGrooves(SurfacePass):
                 "cell_entries": int(self.packed.cell_counts.sum()),
                 "max_cell_elements": self.packed.max_cell_elements,
                 "reach": self.packed.reach,
+                # (nv, nu, 3) groove units: what each cell's list covers, for each pixel's validity
+                "cell_reach": self.packed.cell_reach,
                 "pack_s": pack_s,
             })
 

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scenes.geometry import Element, footprint_corners, groove_elements, periodic_copies, reach_radius
+from scenes.geometry import Element, cell_reach, footprint_corners, groove_elements, periodic_copies
 from scenes.model import Profile, Scene
 from scenes.errors import GroovebenchError
 
@@ -60,7 +60,9 @@ class PackedScene:
     ``grid``: (nv, nu) uint32; ``data``: (height, width, 4) float32; ``material_base``: texel index
     of the first material; ``material_index``: name -> index; ``max_cell_elements`` and
     ``max_profile_points``: sizes the shader's arrays are compiled with; ``cell_counts``: (nv, nu)
-    elements listed per cell; ``texels_used``: texels holding data (the rest is padding).
+    elements listed per cell; ``texels_used``: texels holding data (the rest is padding);
+    ``cell_reach``: (nv, nu, 3) the reach (groove units: distance, extent along x, along y) each
+    cell's list was built with (``scenes.geometry.cell_reach``), ``reach`` the largest distance.
     """
 
     grid: np.ndarray
@@ -72,6 +74,7 @@ class PackedScene:
     cell_counts: np.ndarray
     texels_used: int
     reach: float
+    cell_reach: np.ndarray
 
     @property
     def grid_res(self) -> tuple[int, int]:
@@ -91,20 +94,26 @@ class PackedScene:
         return self.memory_bytes / 1024.0
 
 
-def cell_lists(scene: Scene, elements: list[Element], reach: float) -> list[list[list[int]]]:
-    """Per cell ``[iv][iu]``, the indices of every element whose footprint lies within ``reach``.
+def cell_lists(scene: Scene, elements: list[Element], reach: float | np.ndarray) -> list[list[list[int]]]:
+    """Per cell ``[iv][iu]``, the indices of every element whose footprint lies within ``reach``
+    (groove units) of the cell: one number, or per cell (nv, nu), or per cell a distance and the
+    extents along u and v (nv, nu, 3), as ``scenes.geometry.cell_reach`` gives.
 
-    Conservative: a cell lists an element when no separating axis (u, v, and the footprint quad's
-    edge normals) separates the cell from the footprint by more than ``reach``.
+    Conservative: a cell lists an element when no separating axis separates the cell from the
+    footprint by more than the reach: u by more than the extent along u, v along v, the
+    footprint quad's edge normals by more than the distance.
     """
     nu, nv = scene.grid.resolution
     lists = [[[] for _ in range(nu)] for _ in range(nv)]
     iu_all = np.arange(nu)
     iv_all = np.arange(nv)
+    per_cell = np.asarray(reach, dtype=np.float64)
+    per_cell = np.broadcast_to(per_cell if per_cell.ndim == 3 else per_cell[..., None], (nv, nu, 3))
+    widest = per_cell[..., 1:].max(axis=(0, 1), initial=0.0)  # along u, along v
     for index, e in enumerate(elements):
         quad = footprint_corners(e)
-        lo = np.floor((quad.min(axis=0) - reach) * (nu, nv)).astype(int)
-        hi = np.floor((quad.max(axis=0) + reach) * (nu, nv)).astype(int)
+        lo = np.floor((quad.min(axis=0) - widest) * (nu, nv)).astype(int)
+        hi = np.floor((quad.max(axis=0) + widest) * (nu, nv)).astype(int)
         iu = iu_all[max(lo[0], 0): min(hi[0], nu - 1) + 1]
         iv = iv_all[max(lo[1], 0): min(hi[1], nv - 1) + 1]
         if iu.size == 0 or iv.size == 0:
@@ -120,11 +129,12 @@ def cell_lists(scene: Scene, elements: list[Element], reach: float) -> list[list
         axes = [np.array([1.0, 0.0]), np.array([0.0, 1.0])]
         axes += [np.array([-y, x]) / math.hypot(x, y) for x, y in edges]
         near = np.ones(gu.shape, dtype=bool)
-        for axis in axes:
+        reach_here = per_cell[np.ix_(iv, iu)]  # (rows, cols, 3)
+        for k, axis in enumerate(axes):
             q = quad @ axis
             c = cell_corners @ axis
             gap = np.maximum(c.min(axis=-1) - q.max(), q.min() - c.max(axis=-1))
-            near &= gap <= reach
+            near &= gap <= reach_here[..., 1 + k if k < 2 else 0]
         for r, cidx in zip(*np.nonzero(near)):
             lists[iv[r]][iu[cidx]].append(index)
     return lists
@@ -139,8 +149,9 @@ def cell_local(equation: tuple[float, float, float], origin: tuple[float, float]
 def pack_scene(scene: Scene) -> PackedScene:
     """Lay the scene out in the grid and data textures."""
     elements = periodic_copies(scene, groove_elements(scene))
-    reach = reach_radius(scene)
-    lists = cell_lists(scene, elements, reach)
+    reaches = cell_reach(scene)
+    reach = float(reaches[..., 0].max(initial=0.0))
+    lists = cell_lists(scene, elements, reaches)
     nu, nv = scene.grid.resolution
 
     used_profiles = sorted({e.profile.name for e in elements})
@@ -160,7 +171,7 @@ def pack_scene(scene: Scene) -> PackedScene:
                     f"{scene.source}: grid: cell ({iu}, {iv}) lists {len(cell)} elements within reach, the "
                     f"shader is built for at most {MAX_CELL_ELEMENTS}; raise grid.resolution (now "
                     f"{nu}x{nv}) or lower grid.max_angle_deg (now {scene.grid.max_angle_deg:g}, reach "
-                    f"{reach:.4g} uv)"
+                    f"{reaches[iv, iu, 0]:.4g} groove units there)"
                 )
     n_blocks = sum(len(cell) for row in lists for cell in row)
     profile_offsets = {}
@@ -226,6 +237,7 @@ def pack_scene(scene: Scene) -> PackedScene:
         cell_counts=counts,
         texels_used=texels_used,
         reach=reach,
+        cell_reach=reaches,
     )
 
 

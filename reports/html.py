@@ -277,7 +277,9 @@ def _record(rec: dict, idx: int) -> str:
     if rec.get("samples_reference") is not None or rec.get("samples_realtime") is not None:
         meta.append(f"spp reference {_e(rec.get('samples_reference'))}, real-time {_e(rec.get('samples_realtime'))}")
     if rec.get("within_validity") is False:
-        meta.append("outside the stated validity angle")
+        share = rec.get("validity_fraction")
+        meta.append("outside validity: " + ("some" if share is None else _fmt(1 - share, ".2f", 100.0, " %"))
+                    + " of the judged pixels' rays travel beyond their cell's reach")
     for k, label in (("realtime_exr", "real-time EXR"), ("reference_exr", "reference EXR")):
         if images.get(k):
             meta.append(f'<a href="{_e(quote(str(images[k]).replace(chr(92), "/"), safe="/._-~"))}">{label}</a>')

@@ -24,8 +24,12 @@ flip                   ``metrics.flip_hdr(...).mean`` (float)
 flip_parameters        ``FlipResult.parameters``: startExposure, stopExposure, numExposures, ... (dict)
 facet_agreement        ``metrics.normal_agreement(...).fraction`` (float in [0, 1]; null in area mode)
 shadow_agreement       ``metrics.shadow_agreement(...).fraction`` (float; null in area mode)
-masked_fraction        share of pixels excluded from the figures by the mask (float in [0, 1])
-within_validity        view and light inside the stated maximum angle (bool)
+masked_fraction        share of pixels excluded from the figures by the mask (float in [0, 1]);
+                       ``judged_pixels`` counts those judged (0: the figures are null and
+                       ``failures`` says why)
+within_validity        every judged pixel's eye and light rays stay, through the height band,
+                       within the reach its grid cell lists (bool; null when nothing is judged);
+                       ``validity_fraction``: the share of judged pixels that do
 frame_ms               median real-time frame time, ms (float)
 plain_frame_ms         median frame time of the plain (groove-less) shader, ms (float)
 overhead_ratio         frame_ms / plain_frame_ms (float)

@@ -89,3 +89,95 @@ def base_angles(surface, cam: Camera, light: Light, base=None) -> tuple[np.ndarr
     else:
         to_light = np.broadcast_to(-np.asarray(light.direction, dtype=np.float64), points.shape)
     return angle_between(to_eye, n), angle_between(to_light, n)
+
+
+def groove_rays(surface, cam: Camera, light: Light, base=None) -> tuple[np.ndarray, np.ndarray]:
+    """``(eye_xy, light_xy)`` (H, W, 2): how far the eye ray and the light ray of each pixel move in
+    groove-space ``(x, y)`` per unit of groove height, in the shader's linearisation at the pixel's
+    base point (``scenes.geometry.shader_jacobian``; the shader's ``e.xy`` and ``e_l.xy``). The
+    light's direction is taken at the base point (the shader takes it at the visible point, a
+    reach away: for a point light a difference of reach / distance in angle). ``light_xy`` is 0
+    where the light is below the base surface (the shader traces no light ray there); both are NaN
+    where the eye sees the base surface's back or the linearisation is singular (a sphere's pole).
+    """
+    from scenes.geometry import shader_jacobian
+
+    uv, hit = base if base is not None else base_points(surface, cam)
+    uv = np.where(hit[..., None], uv, 0.5)  # misses get some point of the surface, then NaN
+    points = surface.frame(uv)[0]
+    jacobian = shader_jacobian(surface, uv)
+    # a degenerate linearisation (a base point on a sphere's pole) has no inverse: NaN there
+    singular = ~(np.abs(np.linalg.det(jacobian)) > 0)[..., None, None]
+    with np.errstate(all="ignore"):
+        to_groove = np.where(singular, np.nan, np.linalg.inv(np.where(singular, np.eye(3), jacobian)))
+        eye = np.einsum("...ij,...j->...i", to_groove, np.asarray(cam.position) - points)
+        if isinstance(light, PointLight):
+            to_light = np.asarray(light.position) - points
+        else:
+            to_light = np.broadcast_to(-np.asarray(light.direction, dtype=np.float64), points.shape)
+        lit = np.einsum("...ij,...j->...i", to_groove, to_light)
+        eye_xy = np.where((hit & (eye[..., 2] > 0))[..., None], eye[..., :2] / eye[..., 2:], np.nan)
+        light_xy = np.where((lit[..., 2] > 0)[..., None], lit[..., :2] / lit[..., 2:], 0.0)
+    light_xy = np.where(np.isnan(eye_xy), np.nan, light_xy)
+    return eye_xy, light_xy
+
+
+def ray_hull(base_xy: np.ndarray, eye_xy: np.ndarray, light_xy: np.ndarray, h_min: float,
+             h_max: float) -> np.ndarray:
+    """(..., 3, 2): the triangle (groove-space x, y) that holds every point where a pixel's eye and
+    light rays cross the height band ``[h_min, h_max]``. The eye ray is at ``b + h e`` at height
+    ``h``; from its hit at any ``h0`` in the band the light ray rises to ``h_max`` through
+    ``b + h0 e + s l`` (``0 <= s <= h_max - h0``): the affine image of a triangle in ``(h0, s)``,
+    so the triangle with corners ``b + h_min e``, ``b + h_max e`` and
+    ``b + h_min e + (h_max - h_min) l``."""
+    return np.stack([base_xy + h_min * eye_xy, base_xy + h_max * eye_xy,
+                     base_xy + h_min * eye_xy + (h_max - h_min) * light_xy], axis=-2)
+
+
+def pixel_footprint(surface, base) -> np.ndarray:
+    """(H, W): one pixel's extent on the base surface, groove units: the largest distance from a
+    pixel's base point to its four neighbours' (those that hit the surface; across a wrapping
+    axis the short way round). inf for a pixel none of whose neighbours hit. A pixel's samples
+    (pixel-area mode) lie within half of it."""
+    uv, hit = base
+    tiles = np.asarray(surface.tiles, dtype=np.float64)
+    xy = uv * tiles
+    footprint = np.full(hit.shape, -np.inf)
+    padded = np.pad(xy, ((1, 1), (1, 1), (0, 0)), mode="edge")
+    padded_hit = np.pad(hit, 1, constant_values=False)
+    height, width = hit.shape
+    for di, dj in ((-1, 0), (1, 0), (0, -1), (0, 1)):
+        other = padded[1 + di:1 + di + height, 1 + dj:1 + dj + width]
+        other_hit = padded_hit[1 + di:1 + di + height, 1 + dj:1 + dj + width]
+        delta = other - xy
+        for axis in (0, 1):
+            if surface.wraps[axis]:
+                period = tiles[axis]
+                delta[..., axis] = (delta[..., axis] + period / 2) % period - period / 2
+        footprint = np.where(other_hit, np.maximum(footprint, np.linalg.norm(delta, axis=-1)), footprint)
+    return np.where(np.isfinite(footprint), footprint, np.inf)
+
+
+def clear_of_sides(surface, base, hull: np.ndarray, clearance: np.ndarray) -> np.ndarray:
+    """(H, W): pixels whose ray hull (``ray_hull``, groove units) stays ``clearance`` (per pixel,
+    groove units) inside the surface's edges, where the reference slab's side walls stand (a
+    plane's four edges, a sphere's poles and a cylinder's open ends at v = 0 and 1, a mesh chart's
+    boundary): the pixels on which neither method sees anything the other lacks.
+
+    The hull is convex: on a plane its corners inside the (tiles') rectangle suffice; on a mesh,
+    whose chart need not be convex, the disc around the base point that holds the hull must be."""
+    uv, hit = base
+    tiles = np.asarray(surface.tiles, dtype=np.float64)
+    c = clearance[..., None]
+    finite = np.isfinite(hull).all(axis=(-1, -2)) & np.isfinite(clearance)
+    hull = np.where(finite[..., None, None], hull, 0.0)
+    if surface.kind == "mesh":
+        radius = np.linalg.norm(hull - (uv * tiles)[..., None, :], axis=-1).max(axis=-1)
+        inside = surface.boundary_distance(uv) >= radius + clearance
+    else:
+        lo = (hull >= c[..., None, :]).all(axis=-2)
+        hi = (hull <= tiles - c[..., None, :]).all(axis=-2)
+        inside = (lo & hi)[..., 1]
+        if surface.kind == "plane":
+            inside &= (lo & hi)[..., 0]
+    return hit & finite & inside

@@ -302,15 +302,144 @@ def surface_groove(scene: Scene, uv: np.ndarray, elements: list[Element] | None 
     return np.where(sub >= 0, sub, np.where(np.abs(h) <= tol, -1, add))
 
 
-def reach_radius(scene: Scene) -> float:
-    """How far (groove units) beyond its footprint an element can change a pixel's result.
+#: The longest reach a cell may have, groove units: one pattern period, as far as the periodic
+#: copies (``periodic_copies``) go. Cells where the surface's parametrisation degenerates (a
+#: sphere's poles, where ``dP/du`` vanishes) would need an unbounded reach; they get this one, and
+#: pixels whose rays travel further count as beyond validity (``groovebench.judge_mask``).
+MAX_REACH = 1.0
+
+
+def reach_depth(scene: Scene) -> tuple[float, float]:
+    """``(eye, light)``: the heights (groove units) over which an eye ray and a light ray cross the
+    scene's height band, measured from the base point: the eye ray meets the surface within
+    ``max(h_max, -h_min)`` of ``h = 0``, and the light ray from there rises up to ``h_max``, at
+    most ``h_max - h_min``."""
+    return max(scene.h_max, -scene.h_min), scene.h_max - scene.h_min
+
+
+def shader_jacobian(surface, uv) -> np.ndarray:
+    """(..., 3, 3): the linearisation ``[dP/dx, dP/dy, k N]`` the shader works in at surface
+    coordinates ``uv`` (groove-space x, y: per tile). On a mesh that is the barycentric
+    interpolation of the rasterised vertices' ``dP/du``, ``dP/dv`` (averaged over the triangles
+    around each vertex, ``MeshSurface.tessellate``) and normals, not the triangle's own map; on a
+    parametric surface the vertices carry the exact frame, so the exact one (to the tessellation's
+    interpolation error)."""
+    if surface.kind != "mesh":
+        return np.asarray(surface.jacobian_at(uv), dtype=np.float64)
+    mesh = surface.tessellate()
+    tri, w = surface.locate(uv)
+    corners = mesh["triangles"][tri]
+    du = np.einsum("...k,...ki->...i", w, mesh["dpdu"][corners])
+    dv = np.einsum("...k,...ki->...i", w, mesh["dpdv"][corners])
+    n = np.einsum("...k,...ki->...i", w, mesh["normal"][corners])
+    n = n / np.linalg.norm(n, axis=-1, keepdims=True)
+    return np.stack([du / surface.tiles[0], dv / surface.tiles[1], surface.height_scale * n], axis=-1)
+
+
+def travel_per_height(surface, uv, tan_angle: float) -> np.ndarray:
+    """(..., 3): the largest groove-space distance a ray travels per unit of groove height, over
+    every direction within ``atan(tan_angle)`` of the base normal, in the local linearisation
+    ``J = [dP/dx, dP/dy, k N]`` at surface coordinates ``uv`` (the shader's frame): ``[..., 0]``
+    its length in ``(x, y)``, ``[..., 1]`` and ``[..., 2]`` its extent along x and along y alone.
+    inf where it is unbounded (a degenerate ``J``, or directions parallel to the base in groove
+    space).
+
+    With ``A = [dP/dx dP/dy]`` and ``A_t`` its projection onto the plane normal to ``N``, a world
+    direction ``d = A x + k N z`` at angle ``theta`` has ``x = A_t^+ d``: ``|x| <= sin(theta) / s``
+    (``s``: the smaller singular value of ``A_t``) and ``|x_i| <= sin(theta) |row i of A_t^+|``;
+    ``k z = cos(theta) - (N . A) x``, so each bound ``B sin(theta)`` becomes
+    ``k B tan(theta) / (1 - c T)`` with ``T = tan(theta) / s`` and ``c = |A^T N|`` (0 where ``A``
+    is tangent, as on planes, spheres and cylinders). The axis bounds matter where ``J`` is
+    anisotropic: towards a sphere's poles a ray runs far along x (around), not along y.
+    """
+    j = shader_jacobian(surface, uv)
+    a = j[..., :, :2]
+    n = j[..., :, 2] / surface.height_scale
+    n_a = np.einsum("...i,...ij->...j", n, a)
+    c = np.linalg.norm(n_a, axis=-1)
+    a_t = a - n[..., :, None] * n_a[..., None, :]
+    s = np.linalg.svd(a_t, compute_uv=False)[..., -1]
+    gram = np.einsum("...ki,...kj->...ij", a_t, a_t)
+    det = gram[..., 0, 0] * gram[..., 1, 1] - gram[..., 0, 1] ** 2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        # rows of A_t^+ = G^-1 A_t^T: |row i|^2 = (G^-1)_ii, G = A_t^T A_t
+        rows = np.sqrt(np.stack([gram[..., 1, 1], gram[..., 0, 0]], axis=-1) / det[..., None])
+        bounds = np.concatenate([1.0 / s[..., None], rows], axis=-1)
+        t = np.where(s > 0, tan_angle / s, np.inf)
+        denominator = 1.0 - c * t
+        scale = np.where(denominator > 0, surface.height_scale * tan_angle / denominator, np.inf)
+        return np.where((s > 0)[..., None], scale[..., None] * bounds, np.inf)
+
+
+def reach_radius(scene: Scene, travel: float | np.ndarray = 1.0) -> float | np.ndarray:
+    """How far (groove units) beyond its footprint an element can change a pixel's result, for a
+    surface on which a ray travels ``travel`` groove units in ``(x, y)`` per unit of height and unit
+    of ``tan(angle)`` (``travel_per_height(surface, uv, 1)``; 1 where ``k`` equals the groove
+    unit's world length, as on the catalogue's planes).
 
     Within ``max_angle`` of the normal, the eye ray meets the surface within
-    ``max(h_max, -h_min) tan`` of the base point, and the shadow ray from there can meet any
-    geometry below ``h_max`` within a further ``(h_max - h_min) tan``.
+    ``max(h_max, -h_min) tan travel`` of the base point, and the shadow ray from there can meet any
+    geometry below ``h_max`` within a further ``(h_max - h_min) tan travel``.
     """
     t = math.tan(math.radians(scene.grid.max_angle_deg))
-    return t * (max(scene.h_max, -scene.h_min) + scene.h_max - scene.h_min)
+    eye, light = reach_depth(scene)
+    return t * (eye + light) * travel
+
+
+#: Points per cell side at which a parametric surface's travel is sampled (its corners included):
+#: on a sphere the travel grows monotonically towards each pole, so a cell's corners bound it.
+_CELL_SAMPLES = 3
+
+
+def cell_reach(scene: Scene) -> np.ndarray:
+    """(nv, nu, 3): each grid cell's reach (groove units, at most ``MAX_REACH``): ``reach_radius``
+    with the largest ``travel_per_height`` over every place on the surface that reads the cell
+    (every tile's copy of it): ``[..., 0]`` the distance, ``[..., 1]``, ``[..., 2]`` the extent
+    along x and along y, all three bounds on where the rays of a pixel in the cell can pass. The shader follows a pixel's rays in its base point's linearisation, so
+    the base point's cell must list every element its rays can pass over.
+
+    On a mesh each triangle's travel (the largest at its corners, edge midpoints and centroid, in
+    the interpolated linearisation of ``shader_jacobian``) goes to every cell its uv bounding box
+    (in each tile) overlaps. Cells no triangle covers have no base points: reach 0.
+    """
+    nu, nv = scene.grid.resolution
+    surface = scene.surface
+    tiles = np.asarray(surface.tiles)
+    tan = math.tan(math.radians(scene.grid.max_angle_deg))
+    travel = np.zeros((nv, nu, 3))
+    if surface.kind == "plane":
+        # one Jacobian everywhere: a plane's cells all get the same reach
+        travel[:] = travel_per_height(surface, np.array([0.5, 0.5]), tan) / tan
+    elif surface.kind == "mesh":
+        corners = surface.uv[surface.faces]  # (F, 3, 2)
+        samples = np.concatenate([corners, (corners + np.roll(corners, -1, axis=1)) / 2,
+                                  corners.mean(axis=1, keepdims=True)], axis=1)  # (F, 7, 2)
+        per_triangle = travel_per_height(surface, samples, tan).max(axis=1) / tan  # (F, 3)
+        for tu in range(tiles[0]):
+            for tv in range(tiles[1]):
+                # the triangle's extent in this tile's pattern coordinates, in cells
+                pattern = corners * tiles - (tu, tv)
+                lo = np.floor(pattern.min(axis=1) * (nu, nv)).astype(int)
+                hi = np.floor(pattern.max(axis=1) * (nu, nv)).astype(int)
+                lo = np.clip(lo, 0, (nu - 1, nv - 1))
+                hi = np.clip(hi, 0, (nu - 1, nv - 1))
+                inside = np.all(pattern.max(axis=1) >= 0, axis=1) & np.all(pattern.min(axis=1) <= 1, axis=1)
+                for f in np.nonzero(inside)[0]:
+                    block = travel[lo[f, 1]:hi[f, 1] + 1, lo[f, 0]:hi[f, 0] + 1]
+                    np.maximum(block, per_triangle[f], out=block)
+    else:
+        s = np.linspace(0.0, 1.0, _CELL_SAMPLES)
+        su, sv = np.meshgrid(s, s)
+        offsets = np.stack([su.ravel(), sv.ravel()], axis=-1)  # (S, 2) inside a cell
+        iu, iv = np.meshgrid(np.arange(nu), np.arange(nv))
+        cell = np.stack([iu, iv], axis=-1)[..., None, :]  # (nv, nu, 1, 2)
+        pattern = (cell + offsets) / (nu, nv)  # (nv, nu, S, 2)
+        for tu in range(tiles[0]):
+            for tv in range(tiles[1]):
+                uv = (pattern + (tu, tv)) / tiles
+                t = travel_per_height(surface, uv, tan).max(axis=-2) / tan
+                np.maximum(travel, t, out=travel)
+    return np.minimum(reach_radius(scene, travel), MAX_REACH)
 
 
 def _cap_positions(e: Element) -> np.ndarray:

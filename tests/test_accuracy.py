@@ -35,7 +35,7 @@ def _compare(prepare, report_dir, record_result, name, view, light, settings=Non
     settings = settings or baseline_settings()
     prepared = prepare(scene)
     record = compare_view(scene, prepared, cam, lamp, settings, report_dir)
-    record["failures"] = check_record(scene, record)
+    record["failures"] = record["failures"] or check_record(scene, record)  # kept: nothing judged
     if judge is not None:
         record["failures"] += judge(scene, record, lambda: measure_frame_times(prepared, cam, lamp, settings,
                                                                                   timing_size(scene, cam, lamp)))

@@ -263,6 +263,7 @@ def test_memory_of_the_papers_60x60_row():
         grid=np.zeros((60, 60), dtype=np.uint32), data=np.zeros((61, 61, 4), dtype=np.float32),
         material_base=0, material_index={}, max_cell_elements=0, max_profile_points=0,
         cell_counts=np.zeros((60, 60), dtype=np.int32), texels_used=0, reach=0.0,
+        cell_reach=np.zeros((60, 60, 3)),
     )
     assert packed.memory_bytes == 73936
     assert round(packed.memory_kb) == 72

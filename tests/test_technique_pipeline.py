@@ -10,11 +10,11 @@ from dataclasses import replace
 import pytest
 
 from groovebench import baselines as B
-from groovebench.compare import Settings, edge_margin
+from groovebench.compare import Settings
+from groovebench.judge_mask import judge_pixels
 from groovebench.techniques_pipeline import METHOD_UNDER_TEST, NOT_REPRESENTED, compare_techniques, record_fields
 from realtime.registry import known
-from scenes.camera import base_points, interior_mask
-from scenes.geometry import reach_radius
+from scenes.camera import base_points
 from tests.conftest import ROOT, catalogue_scene
 from tests.test_cli import assert_refused, groovebench, snapshot
 from tests.test_regression import _record
@@ -24,21 +24,21 @@ ALL = ("grooves", "normal_map", "plain")
 
 
 def _wide_v_groove(size=(48, 36)):
-    """v_groove seen from far above, the whole plane and its edges in the picture: the edge
-    margin decides which pixels are judged."""
+    """v_groove seen from far above, the whole plane and its edges in the picture: which pixels'
+    rays stay clear of the edges decides which are judged."""
     scene = catalogue_scene("v_groove")
     wide = replace(scene.views[0], position=(0.0, -0.4, 1.6), target=(0.0, 0.0, 0.0), fov_deg=45.0)
     return replace(scene, views=(wide,)).with_resolution(*size)
 
 
 def test_every_technique_is_judged_on_the_scenes_pixels(tmp_path, prepare_technique):
-    """The judged mask comes from the scene (its reach) and the reference, never from a
-    technique's facts: the three techniques are scored on the same pixels, and the plane's edge
-    band of the scene's reach is left out for all of them."""
+    """The judged mask comes from the scene (each pixel's rays through its height band,
+    ``groovebench.judge_mask``) and the reference, never from a technique's facts: the three
+    techniques are scored on the same pixels, and those whose rays leave the plane are left out
+    for all of them."""
     scene = _wide_v_groove()
     view, light = scene.views[0], scene.lights[0]
-    assert reach_radius(scene) > 0.01  # else the margin would not depend on where it comes from
-    expected = interior_mask(scene.surface, view, edge_margin(scene), base_points(scene.surface, view))
+    expected = judge_pixels(scene, view, light, base_points(scene.surface, view), None).mask
     assert 0 < expected.sum() < expected.size  # the edge is in the picture
     prepared = {name: prepare_technique(name, scene) for name in ALL}
     records = compare_techniques(scene, prepared, view, light, FAST, tmp_path)
