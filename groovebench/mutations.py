@@ -146,8 +146,8 @@ MUTATIONS: tuple[Mutation, ...] = (
     ),
     Mutation(
         "reach_without_light_ray", "shared", "scenes/geometry.py",
-        "return t * (max(scene.h_max, -scene.h_min) + scene.h_max - scene.h_min)",
-        "return t * max(scene.h_max, -scene.h_min)",
+        "return max(scene.h_max, -scene.h_min), scene.h_max - scene.h_min",
+        "return max(scene.h_max, -scene.h_min), 0.0",
         "The reach covering only the eye ray's travel through the groove layer, as paper 3.2 describes "
         "it, forgetting the light ray's travel from there up to the highest protrusion.",
         ("tests/test_reach.py",),

@@ -17,7 +17,7 @@ from realtime.packing import (
     decode_cell,
     pack_scene,
 )
-from scenes.geometry import element_footprint, footprint_corners, groove_elements, reach_radius
+from scenes.geometry import cell_reach, element_footprint, footprint_corners, groove_elements, reach_radius
 from scenes.loader import load_scene
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -92,7 +92,7 @@ def test_decode_cell_round_trips_every_block(name, request):
     scene = get_scene(name, request)
     packed = pack_scene(scene)
     elements = groove_elements(scene)
-    lists = cell_lists(scene, elements, reach_radius(scene))
+    lists = cell_lists(scene, elements, cell_reach(scene))
     nu, nv = scene.grid.resolution
     checked = 0
     for iv in range(nv):
@@ -332,7 +332,7 @@ def test_profile_with_24_faces_packs_with_an_exact_mask(tmp_path):
 def test_max_cell_elements_is_the_largest_cell_count(name, expected, request):
     scene = get_scene(name, request)
     packed = pack_scene(scene)
-    lists = cell_lists(scene, groove_elements(scene), reach_radius(scene))
+    lists = cell_lists(scene, groove_elements(scene), cell_reach(scene))
     assert packed.max_cell_elements == max(len(c) for row in lists for c in row) == expected
     assert packed.max_cell_elements == packed.cell_counts.max()
 

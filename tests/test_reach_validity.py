@@ -109,10 +109,14 @@ def test_travel_on_a_plane_follows_height_scale_size_and_tiles(tmp_path):
 
 
 def test_catalogue_reach_is_unchanged():
-    """On the catalogue's planes (size 1, k = 1) a groove unit of height is a groove unit across:
-    every cell's reach is the formula's with travel 1, bit for bit."""
+    """On the catalogue's planes of size 1, k = 1 and one tile a groove unit of height is a groove
+    unit across: every cell's reach is the formula's with travel 1, bit for bit (height_scale_ridge,
+    k = 4, is the catalogue's case where it is not: tested above through its shadow)."""
     for path in catalogue_paths():
         scene = load_scene(path)
+        s = scene.surface
+        if (s.height_scale, tuple(s.size), tuple(s.tiles)) != (1.0, (1.0, 1.0), (1, 1)):
+            continue
         assert np.all(pack_scene(scene).cell_reach == reach_radius(scene)), scene.name  # all three
 
 
