@@ -253,57 +253,136 @@ def _build(scene: Scene) -> tuple[m3d.Manifold, dict[int, tuple[str, int, int]]]
     return result, source_of
 
 
-#: How far (groove units) a triangle's vertices may lie from a profile face's surface and still
-#: be on it: the booleans and the refinement compute vertices in double precision (~1e-15), and
-#: the narrowest catalogue profile is 8e-3 wide.
+#: How far (groove units) a triangle's vertices may lie from a groove's surface and still be on
+#: it: the booleans and the refinement compute vertices in double precision (~1e-15), and the
+#: narrowest catalogue profile is 8e-3 wide.
 ON_FACE_TOL = 1e-9
 
+#: The tie rule of DESIGN.md ("Ties"), as ranks (lower wins): a subtraction beats the base, the
+#: base beats an addition; among equals the lowest groove index wins. The shader's
+#: ``top_of_solid`` visits its candidates in this order and keeps the first of equal heights.
+TIE_RANK = {KIND_SUBTRACTION: 0, KIND_SLAB: 1, KIND_ADDITION: 2}
 
-def profile_face_of(scene: Scene, gi: int, triangles: np.ndarray) -> np.ndarray:
-    """For triangles (K, 3, 3) in groove space from groove ``gi``'s solids, the index of the
-    profile face whose surface each lies on, -1 for none (caps, the subtraction's top, the
-    internal range's edge).
 
-    A triangle is on face ``j`` of an element (a tile's copy included) when its centroid lies
-    between the element's caps and all three vertices lie on the face's plane: ``h`` on the
-    face's line at their ``d``, within the face's ``d`` range for a sloped face; ``d`` equal to
-    the face's for a vertical one, at any height. The whole wall is the vertical face's, as in
-    the shader, where that wall bounds the neighbouring faces' spans (docs/geometry.md).
+@dataclass(frozen=True)
+class SurfaceOwners:
+    """Per triangle, the surface piece that owns it by the tie rule: ``groove`` (-1 for the base,
+    and for a triangle no piece owns: slab sides and bottom, a mesh chart's crop walls, the
+    tiles' edge), ``kind`` (``KIND_*``, -1 where none owns), ``face`` (the profile face whose
+    plane, wall or cap it is, -1 for the base or none), ``material`` (a material name, "" where
+    none owns)."""
+
+    groove: np.ndarray
+    kind: np.ndarray
+    face: np.ndarray
+    material: np.ndarray
+
+
+def _wall_materials(profile: Profile, groove_material: str, surface_material: str) -> tuple[list, list]:
+    """Per face ``j``: its own material, and that of the wall at its ``d`` limits, left and right:
+    the vertical face standing there, else the groove's (the shader's ``wall0`` / ``wall1``)."""
+    marks = profile.face_materials or ("groove",) * profile.face_count
+    own = [surface_material if m == "surface" else groove_material for m in marks]
+    d = profile.d
+    vertical = [d[j + 1] == d[j] for j in range(profile.face_count)]
+    left = [own[j - 1] if j > 0 and vertical[j - 1] else groove_material for j in range(profile.face_count)]
+    right = [own[j + 1] if j + 1 < profile.face_count and vertical[j + 1] else groove_material
+             for j in range(profile.face_count)]
+    return own, left, right
+
+
+def surface_owners(scene: Scene, triangles: np.ndarray) -> SurfaceOwners:
+    """Which surface piece each groove-space triangle (K, 3, 3) of the grooved solid lies on, the
+    tie rule deciding where several do (DESIGN.md, "Ties"; docs/geometry.md).
+
+    The pieces are the shader's: for every element (a tile's copy included) and every
+    non-vertical profile face ``j`` (``d`` in ``[d_j, d_j+1]``, between the caps), the subtraction
+    piece ``h >= line_j(d)`` if the face is internal and the addition piece ``0 <= h <= line_j(d)``
+    where the face rises above 0; and the base ``h <= 0``. A triangle lies on a piece's boundary
+    when its three vertices lie on one of the boundary's planes and within its extent, and its
+    outward normal points out of the solid on the piece's side: into a subtraction piece (air),
+    out of an addition piece (material), up from the base. The boundary parts are the face's own
+    plane (the face's material), its walls at ``d_j`` and ``d_j+1`` (the material of the
+    vertical face standing there, else the groove's, as in the shader) and its caps (the
+    groove's). A triangle on a piece's boundary whose far side is air of the same groove cannot
+    be a surface at all, so every piece a surface triangle lies on is a true tie candidate.
     """
-    profile = scene.profiles[scene.grooves[gi].profile]
-    d_pts, h_pts = profile.d, profile.h
-    face = np.full(len(triangles), -1, dtype=np.int64)
+    k_tri = len(triangles)
+    surface = scene.surface
+    n_grooves = len(scene.grooves)
+    best = np.full(k_tri, np.iinfo(np.int64).max)  # rank * (n_grooves + 1) + groove + 1
+    groove = np.full(k_tri, -1, dtype=np.int64)
+    kind = np.full(k_tri, -1, dtype=np.int64)
+    face = np.full(k_tri, -1, dtype=np.int64)
+    material = np.full(k_tri, "", dtype=object)
+
+    def offer(idx, on, rank_kind, gi, j, name):
+        key = TIE_RANK[rank_kind] * (n_grooves + 1) + gi + 1
+        win = idx[on][key < best[idx[on]]]
+        best[win], groove[win], kind[win], face[win], material[win] = key, gi, rank_kind, j, name
+
+    a, b = triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0]
+    normal = np.cross(a, b)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        normal = normal / np.linalg.norm(normal, axis=1, keepdims=True)  # NaN for slivers: no owner
+    h_all = triangles[..., 2]
+    offer(np.arange(k_tri), np.all(np.abs(h_all) <= ON_FACE_TOL, axis=1) & (normal[:, 2] > 0),
+          KIND_SLAB, -1, -1, surface.material)
+
     centroid = triangles.mean(axis=1)
-    own = [e for e in groove_elements(scene) if e.groove == gi]
-    # A tiled surface has a copy of each element per tile: only the triangles whose centroid lies
-    # in a copy's footprint box can be on its faces, so each copy looks at those alone.
-    boxes = [(footprint_corners(e).min(axis=0) - ON_FACE_TOL, footprint_corners(e).max(axis=0) + ON_FACE_TOL)
-             for e in own]
-    for dx, dy in _pattern_shifts(scene.surface):
-        c_all = centroid[:, :2] - (dx, dy)
-        for e, (lo, hi) in zip(own, boxes):
-            near = np.flatnonzero(np.all((c_all >= lo) & (c_all <= hi), axis=1) & (face < 0))
+    by_x = np.argsort(centroid[:, 0], kind="stable")
+    x_sorted = centroid[by_x, 0]
+    elements = groove_elements(scene)
+    for dx, dy in _pattern_shifts(surface):
+        for e in elements:
+            g = scene.grooves[e.groove]
+            profile = scene.profiles[g.profile]
+            corners = footprint_corners(e) + (dx, dy)
+            lo, hi = corners.min(axis=0) - ON_FACE_TOL, corners.max(axis=0) + ON_FACE_TOL
+            near = by_x[np.searchsorted(x_sorted, lo[0]):np.searchsorted(x_sorted, hi[0], side="right")]
+            near = near[(centroid[near, 1] >= lo[1]) & (centroid[near, 1] <= hi[1])]
             if not len(near):
                 continue
-            tri = triangles[near]
-            xy, c_xy = tri[..., :2] - (dx, dy), c_all[near]
-            inside = np.ones(len(near), dtype=bool)
-            for a, b, c in (e.cap_start, e.cap_end):
-                inside &= c_xy @ (a, b) + c >= -ON_FACE_TOL
-            a, b, c = e.line
-            d = xy @ (a, b) + c
-            d_c = c_xy @ (a, b) + c
+            tri, n, c_xy = triangles[near], normal[near], centroid[near, :2] - (dx, dy)
+            xy, h = tri[..., :2] - (dx, dy), tri[..., 2]
+            la, lb, lc = e.line
+            d, d_c, n_d = xy @ (la, lb) + lc, c_xy @ (la, lb) + lc, n[:, :2] @ (la, lb)
+            caps = []
+            for ca, cb, cc in (e.cap_start, e.cap_end):
+                caps.append((xy @ (ca, cb) + cc, c_xy @ (ca, cb) + cc, n[:, :2] @ (ca, cb)))
+            inside = (caps[0][1] >= -ON_FACE_TOL) & (caps[1][1] >= -ON_FACE_TOL)
+            own, wall_left, wall_right = _wall_materials(profile, g.material, surface.material)
+            dp, hp = profile.d, profile.h
+            internal = [cls == "internal" for cls in profile.face_classes]
             for j in range(profile.face_count):
-                dd, dh = d_pts[j + 1] - d_pts[j], h_pts[j + 1] - h_pts[j]
-                if dd == 0:
-                    on = np.all(np.abs(d - d_pts[j]) <= ON_FACE_TOL, axis=1)
-                else:
-                    off = np.abs(dd * (tri[..., 2] - h_pts[j]) - dh * (d - d_pts[j])) / math.hypot(dd, dh)
-                    on = (np.all(off <= ON_FACE_TOL, axis=1) & (d_c >= d_pts[j] - ON_FACE_TOL)
-                          & (d_c <= d_pts[j + 1] + ON_FACE_TOL))
-                hit = (face[near] < 0) & inside & on
-                face[near[hit]] = j
-    return face
+                d0, d1, h0, h1 = dp[j], dp[j + 1], hp[j], hp[j + 1]
+                if d1 == d0:
+                    continue  # a vertical face has no piece: its neighbours' d limits are the wall
+                line = h0 + (d - d0) * (h1 - h0) / (d1 - d0)  # the face's height at each vertex
+                in_range = (d_c >= d0 - ON_FACE_TOL) & (d_c <= d1 + ON_FACE_TOL)
+                on_plane = (np.all(np.abs(h - line) * (d1 - d0) / math.hypot(d1 - d0, h1 - h0) <= ON_FACE_TOL, axis=1)
+                            & in_range & inside & (n[:, 2] > 0))
+                at_left = np.all(np.abs(d - d0) <= ON_FACE_TOL, axis=1) & inside
+                at_right = np.all(np.abs(d - d1) <= ON_FACE_TOL, axis=1) & inside
+                # (kind, side, span): side +1 where the solid's outward normal at the piece's
+                # wall or cap points into the piece (air), -1 out of it (material); span: the
+                # piece's height range at the vertices
+                pieces = []
+                if internal[j]:
+                    above = np.all(h >= line - ON_FACE_TOL, axis=1)
+                    pieces.append((KIND_SUBTRACTION, 1.0, above))
+                if max(h0, h1) > 0:
+                    below = np.all((h >= -ON_FACE_TOL) & (h <= line + ON_FACE_TOL), axis=1)
+                    pieces.append((KIND_ADDITION, -1.0, below))
+                for piece_kind, side, span in pieces:
+                    offer(near, on_plane & span, piece_kind, e.groove, j, own[j])
+                    offer(near, at_left & span & (side * n_d > 0.5), piece_kind, e.groove, j, wall_left[j])
+                    offer(near, at_right & span & (side * n_d < -0.5), piece_kind, e.groove, j, wall_right[j])
+                    for k, (c_v, _, n_c) in enumerate(caps):
+                        other = caps[1 - k][1] >= -ON_FACE_TOL
+                        on_cap = np.all(np.abs(c_v) <= ON_FACE_TOL, axis=1) & in_range & other & span
+                        offer(near, on_cap & (side * n_c > 0.5), piece_kind, e.groove, j, g.material)
+    return SurfaceOwners(groove=groove, kind=kind, face=face, material=material)
 
 
 def _chart_prism(surface, lo: float, hi: float) -> m3d.Manifold:
@@ -519,24 +598,27 @@ def grooved_mesh(scene: Scene, refine: float | None = None) -> GroovedMesh:
 
     run_index = np.asarray(mesh.run_index, dtype=np.int64) // 3
     run_ids = np.asarray(mesh.run_original_id, dtype=np.int64)
-    names = tuple(sorted({material for material, _, _ in source_of.values()}))
     per_run = []
     for rid in run_ids:
         if int(rid) not in source_of:
             raise CsgError(f"scene '{scene.name}': output triangles come from unknown solid {rid}")
-        material, groove, kind = source_of[int(rid)]
-        per_run.append((names.index(material), groove, kind))
-    per_run = np.array(per_run, dtype=np.int64).reshape(-1, 3)
-    material, groove, kind = (np.repeat(per_run[:, c], np.diff(run_index)) for c in range(3))
-    if len(material) != len(tris):
-        raise CsgError(f"scene '{scene.name}': material runs cover {len(material)} of {len(tris)} triangles")
-    surface_material = names.index(scene.surface.material)
-    for gi, g in enumerate(scene.grooves):
-        faces = scene.profiles[g.profile].surface_faces()
-        if faces:
-            mine = np.flatnonzero(groove == gi)
-            on = profile_face_of(scene, gi, verts[tris[mine]])
-            material[mine[np.isin(on, faces)]] = surface_material
+        per_run.append(source_of[int(rid)])
+    counts = np.diff(run_index)
+    if counts.sum() != len(tris):
+        raise CsgError(f"scene '{scene.name}': material runs cover {counts.sum()} of {len(tris)} triangles")
+    material = np.repeat(np.array([m for m, _, _ in per_run], dtype=object), counts)
+    groove, kind = (np.repeat(np.array([r[c] for r in per_run], dtype=np.int64), counts) for c in (1, 2))
+    # manifold3d labels each output triangle with the solid it came from; where two solids'
+    # faces are coplanar (a tie) its pick is arbitrary (measured: mostly the higher groove
+    # index), so every surface piece's owner is decided by geometry and the tie rule instead,
+    # as the shader decides it (surface_owners). What no piece owns (the slab's sides and
+    # bottom, crop walls, the tiles' edges) keeps manifold3d's label.
+    owners = surface_owners(scene, verts[tris])
+    owned = owners.kind >= 0
+    material[owned], groove[owned], kind[owned] = owners.material[owned], owners.groove[owned], owners.kind[owned]
+    names = tuple(sorted(set(material)))
+    index_of = {name: i for i, name in enumerate(names)}
+    material = np.array([index_of[name] for name in material], dtype=np.int64)
     if scene.surface.kind == "mesh":
         verts, tris, parent = split_at_folds(scene.surface, verts, tris)
         material, groove, kind = material[parent], groove[parent], kind[parent]
