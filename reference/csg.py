@@ -385,6 +385,112 @@ def surface_owners(scene: Scene, triangles: np.ndarray) -> SurfaceOwners:
     return SurfaceOwners(groove=groove, kind=kind, face=face, material=material)
 
 
+def _point_at(line, cap, value: float) -> np.ndarray:
+    """Where the element's ``d = value`` meets the cap line (groove units)."""
+    a, b, c = line
+    ca, cb, cc = cap
+    det = a * cb - b * ca
+    return np.array([((value - c) * cb + b * cc) / det, (-a * cc - ca * (value - c)) / det])
+
+
+#: Groove units by which a tie cut runs past the ends of the boundary it follows, so that the
+#: triangles that only touch its end (a wall at a cap's end) are cut too: far below any feature.
+TIE_CUT_OVERRUN = 1e-6
+
+
+def tie_cuts(scene: Scene, triangles: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The groove-space segments ``(a, b)`` along which the mesh must be split so that every
+    triangle lies wholly inside or wholly outside every surface piece it is coplanar with.
+
+    The booleans merge coplanar faces of two grooves into one face and triangulate it anew, so
+    a triangle of a tie region may reach past the piece that owns it (a crossing's floor made of
+    triangles from arm to arm). For each element and non-vertical profile face, the triangles on
+    one of its piece's planes (the face's plane, a wall, a free cap) that cross a boundary line of
+    the piece there (a ``d`` limit, a free cap) within its extent ask for a cut along that
+    boundary. Boundaries at a miter are not cut: across it the same groove's face continues.
+    Horizontal boundaries (a wall's foot against another groove's deeper coplanar wall) are not
+    cut either: a vertical cut cannot make them, and no catalogue scene has one."""
+    if not len(triangles):
+        return []
+    normal = np.cross(triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        normal = normal / np.linalg.norm(normal, axis=1, keepdims=True)
+    centroid = triangles.mean(axis=1)
+    reach = float(np.max(np.ptp(triangles[..., :2], axis=1)))  # the largest triangle's extent
+    by_x = np.argsort(centroid[:, 0], kind="stable")
+    x_sorted = centroid[by_x, 0]
+    cuts: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
+
+    def crossing(tri_xy, on, a, b):
+        """Of the triangles ``on`` a plane, whether any crosses the segment a -> b's line within
+        its extent."""
+        if not on.any():
+            return False
+        t = b - a
+        length = float(np.hypot(*t))
+        t = t / length
+        side = (tri_xy[on] - a) @ np.array([-t[1], t[0]])
+        along = (tri_xy[on] - a) @ t
+        hit = ((side.min(axis=1) < -ON_FACE_TOL) & (side.max(axis=1) > ON_FACE_TOL)
+               & (along.max(axis=1) >= -ON_FACE_TOL) & (along.min(axis=1) <= length + ON_FACE_TOL))
+        return bool(hit.any())
+
+    def want(tri_xy, on, a, b, shift):
+        t = (b - a) / np.hypot(*(b - a))
+        a, b = a - TIE_CUT_OVERRUN * t, b + TIE_CUT_OVERRUN * t
+        if crossing(tri_xy, on, a, b):
+            key = tuple(np.round(np.concatenate([a + shift, b + shift]), 12))
+            cuts[key] = (a + shift, b + shift)
+
+    for dx, dy in _pattern_shifts(scene.surface):
+        shift = np.array([dx, dy], dtype=np.float64)
+        for e in groove_elements(scene):
+            profile = e.profile
+            corners = footprint_corners(e) + shift
+            lo, hi = corners.min(axis=0) - reach, corners.max(axis=0) + reach
+            near = by_x[np.searchsorted(x_sorted, lo[0]):np.searchsorted(x_sorted, hi[0], side="right")]
+            near = near[(centroid[near, 1] >= lo[1]) & (centroid[near, 1] <= hi[1])]
+            if not len(near):
+                continue
+            tri, n = triangles[near], normal[near]
+            xy, h = tri[..., :2] - shift, tri[..., 2]
+            la, lb, lc = e.line
+            d, n_d = xy @ (la, lb) + lc, n[:, :2] @ (la, lb)
+            free = [cap for cap, is_free in ((e.cap_start, e.start_is_free), (e.cap_end, e.end_is_free)) if is_free]
+            on_cap = [np.all(np.abs(xy @ cap[:2] + cap[2]) <= ON_FACE_TOL, axis=1) & (np.abs(n[:, :2] @ cap[:2]) > 0.5)
+                      for cap in free]
+            dp, hp = profile.d, profile.h
+            for j in range(profile.face_count):
+                d0, d1, h0, h1 = dp[j], dp[j + 1], hp[j], hp[j + 1]
+                if d1 == d0:
+                    continue
+                line = h0 + (d - d0) * (h1 - h0) / (d1 - d0)
+                on_plane = (np.all(np.abs(h - line) * (d1 - d0) / math.hypot(d1 - d0, h1 - h0) <= ON_FACE_TOL, axis=1)
+                            & (n[:, 2] > 0))
+                limits = [(_point_at(e.line, e.cap_start, v), _point_at(e.line, e.cap_end, v)) for v in (d0, d1)]
+                for a, b in limits:
+                    want(xy, on_plane, a, b, shift)
+                    for on in on_cap:
+                        want(xy, on, a, b, shift)
+                for cap in free:
+                    want(xy, on_plane, _point_at(e.line, cap, d0), _point_at(e.line, cap, d1), shift)
+                    for v in (d0, d1):
+                        on_wall = np.all(np.abs(d - v) <= ON_FACE_TOL, axis=1) & (np.abs(n_d) > 0.5)
+                        want(xy, on_wall, _point_at(e.line, cap, v - TIE_CUT_OVERRUN),
+                             _point_at(e.line, cap, v + TIE_CUT_OVERRUN), shift)
+    return list(cuts.values())
+
+
+def split_at_ties(scene: Scene, verts: np.ndarray, tris: np.ndarray):
+    """``(verts, tris, parent)``: the groove-space mesh cut along ``tie_cuts`` (``parent``: the
+    input triangle each output one came from); the mesh stays closed (``_cut_segment``)."""
+    parent = np.arange(len(tris))
+    for a, b in tie_cuts(scene, verts[tris]):
+        verts, tris, parent = _near(verts, tris, parent, np.minimum(a, b), np.maximum(a, b),
+                                    lambda v, t, q: _cut_segment(v, t, q, a, b))
+    return verts, tris, parent
+
+
 def _chart_prism(surface, lo: float, hi: float) -> m3d.Manifold:
     """The mesh surface's uv chart (scaled to the tiles) extruded from ``h = lo`` to ``hi``, as
     one closed double-precision mesh: the chart on top, reversed below, a wall on each
@@ -611,8 +717,11 @@ def grooved_mesh(scene: Scene, refine: float | None = None) -> GroovedMesh:
     # manifold3d labels each output triangle with the solid it came from; where two solids'
     # faces are coplanar (a tie) its pick is arbitrary (measured: mostly the higher groove
     # index), so every surface piece's owner is decided by geometry and the tie rule instead,
-    # as the shader decides it (surface_owners). What no piece owns (the slab's sides and
-    # bottom, crop walls, the tiles' edges) keeps manifold3d's label.
+    # as the shader decides it (surface_owners), once the merged coplanar faces are cut where
+    # their owner changes (split_at_ties). What no piece owns (the slab's sides and bottom,
+    # crop walls, the tiles' edges) keeps manifold3d's label.
+    verts, tris, parent = split_at_ties(scene, verts, tris)
+    material, groove, kind = material[parent], groove[parent], kind[parent]
     owners = surface_owners(scene, verts[tris])
     owned = owners.kind >= 0
     material[owned], groove[owned], kind[owned] = owners.material[owned], owners.groove[owned], owners.kind[owned]

@@ -48,13 +48,56 @@ def _material(mesh, name):
     return list(mesh.material_names).index(name)
 
 
-def _crossing_regions(scene, mesh):
-    tri, c, n = _triangles(mesh)
-    d0, d1 = np.abs(_d(scene, 0, c[:, :2])), np.abs(_d(scene, 1, c[:, :2]))
-    floor = _flat_at(tri, n, -0.003) & (d0 < 0.0035) & (d1 < 0.0035)
-    lips = _flat_at(tri, n, 0.001) & (d0 > 0.0045) & (d0 < 0.0055) & (d1 > 0.0045) & (d1 < 0.0055)
-    own_lips_1 = _flat_at(tri, n, 0.001) & (d1 > 0.0045) & (d1 < 0.0055) & (d0 > 0.0075)
-    return floor, lips, own_lips_1
+def _containing(tri2d: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Index of the triangle (K, 3, 2) holding each point (P, 2), -1 for none."""
+    a, b, c = tri2d[None, :, 0], tri2d[None, :, 1], tri2d[None, :, 2]
+    p = points[:, None, :]
+
+    def cross(o, q):
+        return (q[..., 0] - o[..., 0]) * (p[..., 1] - o[..., 1]) - (q[..., 1] - o[..., 1]) * (p[..., 0] - o[..., 0])
+
+    w = np.stack([cross(b, c), cross(c, a), cross(a, b)], axis=-1)
+    inside = np.all(w >= 0, axis=-1) | np.all(w <= 0, axis=-1)
+    return np.where(inside.any(axis=1), np.argmax(inside, axis=1), -1)
+
+
+def _owners_at(mesh, candidates: np.ndarray, points: np.ndarray, basis: np.ndarray, origin=(0.0, 0.0, 0.0)):
+    """The triangles among ``candidates`` (a mask) holding groove-space ``points`` (P, 3), all
+    on one plane with 2-D coordinates ``(x - origin) @ basis`` (basis (3, 2)): an exact
+    point-in-triangle test, so a triangle reaching past its owner's piece is caught wherever the
+    points fall. Every point must be held by one."""
+    idx = np.flatnonzero(candidates)
+    tri2d = (mesh.groove_vertices[mesh.faces[idx]] - origin) @ basis
+    at = _containing(tri2d, (points - origin) @ basis)
+    assert (at >= 0).all(), f"{(at < 0).sum()} of {len(points)} points on no triangle"
+    return idx[at]
+
+
+XY = np.array([[1.0, 0.0], [0.0, 1.0], [0.0, 0.0]])
+
+
+def _region_points(scene, rng, n, h, inside):
+    """``n`` random groove-space points at height ``h`` near the scene's centre for which
+    ``inside(xy)`` holds."""
+    xy = rng.uniform(0.48, 0.52, size=(200000, 2))
+    xy = xy[inside(xy)][:n]
+    assert len(xy) == n
+    return np.column_stack([xy, np.full(n, h)])
+
+
+def _crossing_owners(scene, mesh):
+    """Owners of random points of the crossing's tie regions (the floors' overlap, the lip
+    tops' overlaps) and of the second groove's lip tops away from the crossing."""
+    tri, _, n = _triangles(mesh)
+    rng = np.random.default_rng(3)
+    d0 = lambda xy: np.abs(_d(scene, 0, xy))  # noqa: E731
+    d1 = lambda xy: np.abs(_d(scene, 1, xy))  # noqa: E731
+    lip = lambda d: (d > 0.0045 + 1e-6) & (d < 0.0055 - 1e-6)  # noqa: E731
+    floor = _region_points(scene, rng, 300, -0.003, lambda xy: (d0(xy) < 0.0035 - 1e-6) & (d1(xy) < 0.0035 - 1e-6))
+    lips = _region_points(scene, rng, 100, 0.001, lambda xy: lip(d0(xy)) & lip(d1(xy)))
+    own_lips_1 = _region_points(scene, rng, 100, 0.001, lambda xy: lip(d1(xy)) & (d0(xy) > 0.0075))
+    return [_owners_at(mesh, _flat_at(tri, n, h), pts, XY) for h, pts in
+            ((-0.003, floor), (0.001, lips), (0.001, own_lips_1))]
 
 
 def test_crossing_floor_and_lip_tops_take_the_lower_index(tmp_path):
@@ -63,8 +106,7 @@ def test_crossing_floor_and_lip_tops_take_the_lower_index(tmp_path):
     0's red addition; groove 1's own lip tops elsewhere are the base's material (the marks)."""
     scene = catalogue_scene("tie_crossing")
     mesh = grooved_mesh(scene)
-    floor, lips, own_lips_1 = _crossing_regions(scene, mesh)
-    assert floor.sum() >= 2 and lips.sum() >= 8 and own_lips_1.sum() >= 8
+    floor, lips, own_lips_1 = _crossing_owners(scene, mesh)
     red, base = _material(mesh, "red"), _material(mesh, "base")
     for region, kind in ((floor, KIND_SUBTRACTION), (lips, KIND_ADDITION)):
         assert (mesh.groove[region] == 0).all(), f"groove labels {np.unique(mesh.groove[region], return_counts=True)}"
@@ -75,8 +117,8 @@ def test_crossing_floor_and_lip_tops_take_the_lower_index(tmp_path):
     # The same grooves in the other order: now the blue one is groove 0 and wins, marks and all.
     swapped = replace(scene, grooves=scene.grooves[::-1])
     mesh = grooved_mesh(swapped)
-    floor, lips, _ = _crossing_regions(swapped, mesh)
-    assert (mesh.groove[floor | lips] == 0).all()
+    floor, lips, _ = _crossing_owners(swapped, mesh)
+    assert (mesh.groove[floor] == 0).all() and (mesh.groove[lips] == 0).all()
     assert (mesh.material[floor] == _material(mesh, "groove")).all()
     assert (mesh.material[lips] == _material(mesh, "base")).all()
 
@@ -87,16 +129,22 @@ def test_t_junction_floor_takes_the_lower_index():
     groove's (index 0), and the ending groove's floor outside the through groove its own."""
     scene = catalogue_scene("tie_t_junction")
     mesh = grooved_mesh(scene)
-    tri, c, n = _triangles(mesh)
-    floor = _flat_at(tri, n, -0.003)
-    d_through, d_ending = np.abs(_d(scene, 0, c[:, :2])), np.abs(_d(scene, 1, c[:, :2]))
+    tri, _, n = _triangles(mesh)
     (ending,) = [e for e in groove_elements(scene) if e.groove == 1]
-    before_cap = c[:, :2] @ ending.cap_end[:2] + ending.cap_end[2] > 0
-    tie = floor & (d_through < 0.004) & (d_ending < 0.004) & before_cap
-    alone = floor & (d_through > 0.004) & (d_ending < 0.004)
-    assert tie.sum() >= 2 and alone.sum() >= 2
-    assert (mesh.groove[tie] == 0).all() and (mesh.material[tie] == _material(mesh, "groove")).all()
-    assert (mesh.groove[alone] == 1).all() and (mesh.material[alone] == _material(mesh, "red")).all()
+    d_t = lambda xy: np.abs(_d(scene, 0, xy))  # noqa: E731
+    d_e = lambda xy: np.abs(_d(scene, 1, xy))  # noqa: E731
+    cap = lambda xy: xy @ ending.cap_end[:2] + ending.cap_end[2]  # noqa: E731
+    rng = np.random.default_rng(4)
+    tie = _region_points(scene, rng, 300, -0.003, lambda xy: (d_t(xy) < 0.004 - 1e-6) & (d_e(xy) < 0.004 - 1e-6)
+                         & (cap(xy) > 1e-6))
+    past_cap = _region_points(scene, rng, 100, -0.003, lambda xy: (d_t(xy) < 0.004 - 1e-6) & (cap(xy) < -1e-6))
+    alone = _region_points(scene, rng, 100, -0.003, lambda xy: (d_t(xy) > 0.004 + 1e-6) & (d_e(xy) < 0.004 - 1e-6)
+                           & (cap(xy) > 1e-6))
+    floor = _flat_at(tri, n, -0.003)
+    for points, want, material in ((tie, 0, "groove"), (past_cap, 0, "groove"), (alone, 1, "red")):
+        at = _owners_at(mesh, floor, points, XY)
+        assert (mesh.groove[at] == want).all(), f"labels {np.unique(mesh.groove[at], return_counts=True)}"
+        assert (mesh.material[at] == _material(mesh, material)).all()
 
 
 # Lips with flat tops, vertical walls below them, sloped faces down to a flat floor: two
@@ -158,31 +206,38 @@ path = [[0.4, 0.5], [0.8, 0.5]]
 """
 
 
-def _overlap_check(scene, mesh, lo=0.4, hi=0.6, period=1.0):
-    """Every groove triangle (|d| <= 0.007, not on the base) of the overlap u in (lo, hi) is
-    groove 0's red; those beyond it, u in (hi, hi + 0.2), groove 1's, with its marks."""
-    tri, c, n = _triangles(mesh)
-    u = np.mod(c[:, 0], period)
-    d = c[:, 1] - 0.5
-    on_base = _flat_at(tri, n, 0.0)
-    inner = (np.abs(d) < 0.007) & ~on_base & (n[:, 2] > -0.5)  # the top surface, not the slab's bottom
-    overlap = inner & (u > lo + 1e-6) & (u < hi - 1e-6)
-    beyond = inner & (u > hi + 1e-6) & (u < hi + 0.2 - 1e-6)
-    walls = overlap & (np.abs(n[:, 2]) < 1e-9)
-    sloped = overlap & (np.abs(n[:, 2]) > 1e-9) & (np.abs(n[:, 2]) < 1 - 1e-9)
-    assert walls.sum() >= 4 and sloped.sum() >= 4 and beyond.sum() >= 20
+def _overlap_check(mesh, lo=0.4, hi=0.6):
+    """Random points of the top surface (|d| < 0.007) and of both walls (d = +-0.0045, h in
+    (-0.001, 0.001)) on the overlap u in (lo, hi) are groove 0's red; top points beyond it, u in
+    (hi, hi + 0.2), groove 1's, with its marks (the base's material on its marked faces)."""
+    tri, _, n = _triangles(mesh)
+    rng = np.random.default_rng(5)
+    m = 1e-4
+
+    def top(u_lo, u_hi, count):
+        pts = np.column_stack([rng.uniform(u_lo + m, u_hi - m, count), 0.5 + rng.uniform(-0.0069, 0.0069, count),
+                               np.zeros(count)])
+        return _owners_at(mesh, n[:, 2] > 1e-9, pts, XY)
+
+    overlap = [top(lo, hi, 400)]
+    for d in (-0.0045, 0.0045):
+        on_wall = (np.abs(n[:, 2]) < 1e-9) & np.all(np.abs(tri[..., 1] - (0.5 + d)) <= TOL, axis=1)
+        pts = np.column_stack([rng.uniform(lo + m, hi - m, 100), np.full(100, 0.5 + d),
+                               rng.uniform(-0.001 + 1e-6, 0.001 - 1e-6, 100)])
+        overlap.append(_owners_at(mesh, on_wall, pts, np.array([[1.0, 0.0], [0.0, 0.0], [0.0, 1.0]])))
+    overlap = np.concatenate(overlap)
+    sloped = (np.abs(n[overlap, 2]) > 1e-9) & (np.abs(n[overlap, 2]) < 1 - 1e-9)
+    assert sloped.sum() >= 20, "the sloped faces must be among the points"
     red = _material(mesh, "red")
     assert (mesh.groove[overlap] == 0).all(), f"labels {np.unique(mesh.groove[overlap], return_counts=True)}"
     assert (mesh.material[overlap] == red).all(), f"materials {np.unique(mesh.material[overlap], return_counts=True)}"
+    beyond = top(hi, hi + 0.2, 400)
     assert (mesh.groove[beyond] == 1).all()
-    # Beyond the overlap the marks hold: the faces marked "surface" carry the base's material.
-    base, blue = _material(mesh, "base"), _material(mesh, "blue")
-    assert set(np.unique(mesh.material[beyond])) == {base, blue}
+    assert set(np.unique(mesh.material[beyond])) == {_material(mesh, "base"), _material(mesh, "blue")}
 
 
 def test_collinear_overlap_ties_on_every_face(tmp_path):
-    scene = _scene(tmp_path, OVERLAP)
-    _overlap_check(scene, grooved_mesh(scene))
+    _overlap_check(grooved_mesh(_scene(tmp_path, OVERLAP)))
 
 
 def test_subtraction_beats_a_lower_index_addition(tmp_path):
@@ -201,11 +256,15 @@ path = [[0.5, 0.2], [0.5, 0.8]]
 """
     scene = _scene(tmp_path, grooves)
     mesh = grooved_mesh(scene)
-    tri, c, n = _triangles(mesh)
-    d0, d1 = np.abs(c[:, 1] - 0.5), np.abs(c[:, 0] - 0.5)
-    tie = _flat_at(tri, n, 0.001) & (d0 > 0.0045) & (d0 < 0.0055) & (d1 < 0.004)
-    floor = _flat_at(tri, n, -0.003) & (d0 < 0.0025) & (d1 < 0.004)
-    assert tie.sum() >= 2 and floor.sum() >= 2
+    tri, _, n = _triangles(mesh)
+    rng = np.random.default_rng(6)
+    d0 = lambda xy: np.abs(xy[:, 1] - 0.5)  # noqa: E731
+    d1 = lambda xy: np.abs(xy[:, 0] - 0.5)  # noqa: E731
+    tie = _region_points(scene, rng, 100, 0.001, lambda xy: (d0(xy) > 0.0045 + 1e-6) & (d0(xy) < 0.0055 - 1e-6)
+                         & (d1(xy) < 0.004 - 1e-6))
+    floor = _region_points(scene, rng, 100, -0.003, lambda xy: (d0(xy) < 0.0025 - 1e-6) & (d1(xy) < 0.004 - 1e-6))
+    tie = _owners_at(mesh, _flat_at(tri, n, 0.001), tie, XY)
+    floor = _owners_at(mesh, _flat_at(tri, n, -0.003), floor, XY)
     assert (mesh.groove[tie] == 1).all() and (mesh.kind[tie] == KIND_SUBTRACTION).all()
     assert (mesh.material[tie] == _material(mesh, "blue")).all()
     assert (mesh.groove[floor] == 0).all() and (mesh.material[floor] == _material(mesh, "red")).all()
@@ -220,14 +279,13 @@ def test_ties_on_a_tiled_plane_a_cylinder_and_a_mesh(tmp_path):
     tiled = _scene(tmp_path, OVERLAP.replace("[0.2, 0.5], [0.6, 0.5]", "[0.7, 0.5], [1.1, 0.5]")
                    .replace("[0.4, 0.5], [0.8, 0.5]", "[0.9, 0.5], [1.3, 0.5]"),
                    surface='type = "plane"\nsize = [2.0, 1.0]\nheight_scale = 1.0\ntiles = [2, 1]', name="tiled")
-    # groove space is (2u, v): the overlap u in [0.9, 1.1] of the pattern repeats at 0.9 + k
-    _overlap_check(tiled, grooved_mesh(tiled), lo=0.9, hi=1.1, period=2.0)
+    _overlap_check(grooved_mesh(tiled), lo=0.9, hi=1.1)
     plane = _scene(tmp_path, OVERLAP)
     cylinder = replace(plane, surface=Cylinder(base_center=(0.0, 0.0, -0.5), radius=0.5, length=1.0,
                                                height_scale=1.0, material="base"))
-    _overlap_check(cylinder, grooved_mesh(cylinder))
+    _overlap_check(grooved_mesh(cylinder))
     on_mesh = mesh_scene(plane, plane_mesh_file(tmp_path, plane.surface))
-    _overlap_check(on_mesh, grooved_mesh(on_mesh))
+    _overlap_check(grooved_mesh(on_mesh))
 
 
 @pytest.mark.parametrize("name", ["tie_crossing", "tie_t_junction"])
