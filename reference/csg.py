@@ -206,10 +206,13 @@ def _build(scene: Scene) -> tuple[m3d.Manifold, dict[int, tuple[str, int, int]]]
     surface = scene.surface
     top = scene.h_max + 1.0
     n, m = surface.tiles
-    slab = _box((0, 0, -surface.thickness), (n, m, 0)).as_original()
+    # as deep as the deepest groove and more (Scene.slab_thickness): a thinner slab would leave
+    # every hit below its bottom to the air
+    bottom = -scene.slab_thickness
+    slab = _box((0, 0, bottom), (n, m, 0)).as_original()
     # original id -> (material, groove index, kind): where each output face came from
     source_of = {slab.original_id(): (surface.material, -1, KIND_SLAB)}
-    column = _box((0, 0, -surface.thickness - 1.0), (n, m, top + 1.0))
+    column = _box((0, 0, bottom - 1.0), (n, m, top + 1.0))
     additions, subtractions = [], []
     elements = groove_elements(scene)
     shifts = _pattern_shifts(surface)
@@ -242,7 +245,7 @@ def _build(scene: Scene) -> tuple[m3d.Manifold, dict[int, tuple[str, int, int]]]
         # The slab and the grooves fill the tiles' whole rectangle; the surface is only the
         # chart. The crop's walls are slab side walls (the comparisons mask them likewise). A
         # chart of the whole square would only retriangulate the walls: it is left as it is.
-        crop = _chart_prism(surface, -surface.thickness - 1.0, top + 1.0).as_original()
+        crop = _chart_prism(surface, bottom - 1.0, top + 1.0).as_original()
         source_of[crop.original_id()] = source_of[slab.original_id()]
         result = result ^ crop
     limit = ZERO_VOLUME_FRACTION * slab.volume()
@@ -467,11 +470,14 @@ def tie_cuts(scene: Scene, triangles: np.ndarray) -> list[tuple[np.ndarray, np.n
                 line = h0 + (d - d0) * (h1 - h0) / (d1 - d0)
                 on_plane = (np.all(np.abs(h - line) * (d1 - d0) / math.hypot(d1 - d0, h1 - h0) <= ON_FACE_TOL, axis=1)
                             & (n[:, 2] > 0))
-                limits = [(_point_at(e.line, e.cap_start, v), _point_at(e.line, e.cap_end, v)) for v in (d0, d1)]
-                for a, b in limits:
+                for v in (d0, d1):
+                    a, b = _point_at(e.line, e.cap_start, v), _point_at(e.line, e.cap_end, v)
                     want(xy, on_plane, a, b, shift)
-                    for on in on_cap:
-                        want(xy, on, a, b, shift)
+                    if v in (profile.d_min, profile.d_max):
+                        # a cap is the groove's across all its faces: only its outer edges can
+                        # separate it from another groove's coplanar cap
+                        for on in on_cap:
+                            want(xy, on, a, b, shift)
                 for cap in free:
                     want(xy, on_plane, _point_at(e.line, cap, d0), _point_at(e.line, cap, d1), shift)
                     for v in (d0, d1):

@@ -23,6 +23,7 @@ from scenes.model import (
     Path,
     Plane,
     PointLight,
+    SLAB_MARGIN,
     Profile,
     Scene,
     Tolerance,
@@ -146,7 +147,32 @@ def scene_from_dict(data: dict, source: str = "<memory>", default_name: str = "s
         groove_elements(scene)
     except GeometryError as exc:
         r.fail(f"grooves[{exc.groove}].path", str(exc))
+    _check_slab(r, scene)
     return scene
+
+
+def _check_slab(r: _Reader, scene: Scene) -> None:
+    """The reference's slab (``Scene.slab_thickness``: ``surface.thickness``, deepened under the
+    deepest groove) must be thinner than the surface's radius of curvature (a mesh's: the radius
+    over which its normals turn), or its underside, offset against the normals, folds over
+    itself. The field named is the one that sets the slab: the thickness, or the deepest
+    profile's points."""
+    surface = scene.surface
+    if surface.kind == "plane":
+        return
+    radius = surface.bend_radius if surface.kind == "mesh" else surface.radius
+    k = surface.height_scale
+    slab = scene.slab_thickness
+    if slab * k < radius:
+        return
+    if slab == surface.thickness:
+        r.fail("surface.thickness", f"the slab ({slab * k:g} m) must be thinner than the radius of curvature "
+                                    f"({radius:g} m)")
+    deepest = min((g.profile for g in scene.grooves), key=lambda name: scene.profiles[name].h_min)
+    depth = -scene.profiles[deepest].h_min
+    r.fail(f"profiles.{deepest}.points", f"depth {depth:g} groove units ({depth * k:g} m) needs a reference slab of "
+                                         f"{slab:g} groove units ({slab * k:g} m: 1 + {SLAB_MARGIN:g} times the depth), "
+                                         f"which must be thinner than the surface's radius of curvature ({radius:g} m)")
 
 
 def _named_tables(r: _Reader, value: Any, field: str) -> dict:

@@ -167,7 +167,8 @@ class Plane:
     ``size``: world extent along ``axis_u`` and ``axis_v`` (metres); the plane is centred on the
     world origin in ``z = 0`` with normal ``+z``. ``height_scale``: world length of one groove-space
     height unit (the ``k`` of DESIGN.md); ``material``: the base surface's material name.
-    ``thickness``: depth of the reference slab below the base surface, in groove units.
+    ``thickness``: least depth of the reference slab below the base surface, in groove units
+    (``Scene.slab_thickness`` deepens it under deeper grooves).
     ``tiles``: the groove pattern repeats n x m times; groove space is ``(n u, m v, h)``.
     """
 
@@ -304,6 +305,13 @@ class Tolerance:
     reason: str
 
 
+#: The reference's slab reaches this fraction of the deepest groove's depth below its floor
+#: (``Scene.slab_thickness``): any margin keeps the floor off the slab's bottom face (a floor on
+#: it would leave a zero-thickness solid, and no hit below the slab at all); half the depth keeps
+#: it far from rounding at every scale.
+SLAB_MARGIN = 0.5
+
+
 @dataclass(frozen=True)
 class Scene:
     """A whole scene: a surface with grooves, materials, views and lights.
@@ -333,6 +341,13 @@ class Scene:
     def h_max(self) -> float:
         """Highest groove height of the scene (>= 0), groove units."""
         return max([0.0] + [self.profiles[g.profile].h_max for g in self.grooves])
+
+    @property
+    def slab_thickness(self) -> float:
+        """Depth of the reference's slab below the base surface, groove units: the surface's
+        ``thickness``, or ``(1 + SLAB_MARGIN)`` times the deepest groove's depth where that is
+        more, so that every groove lies inside the slab with material under its floor."""
+        return max(self.surface.thickness, (1 + SLAB_MARGIN) * -self.h_min)
 
     def view(self, name: str) -> Camera:
         """The view called ``name``."""

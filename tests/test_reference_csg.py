@@ -74,7 +74,7 @@ def test_vertical_heights_match_H(name):
 def test_no_vertex_above_H(name):
     scene, mesh = scene_and_mesh(name)
     v = mesh.groove_vertices
-    top = v[v[:, 2] > -scene.surface.thickness / 2]
+    top = v[v[:, 2] > -scene.slab_thickness / 2]
     # Vertices sit on H's discontinuities (wall edges, cap corners, a lip's ridge ending at a wall):
     # compare with H's supremum nearby, sampled on a ring of radius r. A sample in the right
     # piece of H is within r of the vertex, so it undershoots the supremum by at most r times H's
@@ -162,7 +162,7 @@ def float32_hit_bound(scene, theta: float) -> float:
     world length of one groove unit.
     """
     surface = scene.surface
-    corners = surface.to_world(np.array([[u, v, h] for u in (0, 1) for v in (0, 1) for h in (-surface.thickness, scene.h_max)]))
+    corners = surface.to_world(np.array([[u, v, h] for u in (0, 1) for v in (0, 1) for h in (-scene.slab_thickness, scene.h_max)]))
     ulp = float(np.spacing(np.float32(np.abs(corners).max())))
     unit = min(*surface.size, surface.height_scale)
     return ulp / math.cos(theta) / unit
@@ -227,9 +227,9 @@ def test_v_groove_removed_volume_is_closed_form():
     width, depth = profile.d_max - profile.d_min, -profile.h_min
     length = _length_inside_unit_square(*map(np.array, groove.path.points))
     expected = width * depth / 2 * length
-    removed = scene.surface.thickness - build_solid(scene).volume()
+    removed = scene.slab_thickness - build_solid(scene).volume()
     assert removed == pytest.approx(expected, rel=1e-9)
-    assert scene.surface.thickness - to_trimesh(mesh, "groove").volume == pytest.approx(expected, rel=1e-9)
+    assert scene.slab_thickness - to_trimesh(mesh, "groove").volume == pytest.approx(expected, rel=1e-9)
 
 
 def test_v_groove_faces_carry_their_materials():
@@ -275,3 +275,95 @@ def test_mitered_closed_and_crossing_paths():
     uv = np.random.default_rng(4).uniform(0.01, 0.99, size=(5000, 2))
     err = np.abs(vertical_heights(mesh, uv) - height_field(scene, uv))
     assert err.max() <= 1e-5, f"max height error {err.max():.3g}"
+
+
+# -- the slab: sized from the profiles ----------------------------------------------------------
+
+def _thin_slab_scene(tmp_path):
+    """square_groove (floor at h = -0.003) on a slab declared 0.001 thick."""
+    text = (CATALOGUE[SCENE_NAMES.index("square_groove")]).read_text()
+    text = text.replace('[surface]\n', '[surface]\nthickness = 0.001\n', 1)
+    path = tmp_path / "thin_slab.toml"
+    path.write_text(text)
+    scene = load_scene(path)
+    assert scene.surface.thickness == 0.001 < -scene.h_min
+    return scene
+
+
+def test_slab_reaches_below_a_groove_deeper_than_the_thickness(tmp_path):
+    """The slab is deepened under the deepest groove (Scene.slab_thickness): the floor 0.003
+    below a slab declared 0.001 thick is in the mesh, where H says, with material under it."""
+    from scenes.model import SLAB_MARGIN
+
+    scene = _thin_slab_scene(tmp_path)
+    assert scene.slab_thickness == pytest.approx((1 + SLAB_MARGIN) * 0.003)
+    mesh = grooved_mesh(scene)
+    assert to_trimesh(mesh, "groove").is_watertight
+    uv = np.random.default_rng(2).uniform(0.01, 0.99, size=(4000, 2))
+    truth = height_field(scene, uv)
+    deep = truth < -scene.surface.thickness
+    assert deep.sum() >= 20
+    err = np.abs(vertical_heights(mesh, uv) - truth)
+    assert err.max() <= 1e-9, f"max height error {err.max():.3g} ({deep.sum()} points below the declared slab)"
+    assert mesh.groove_vertices[:, 2].min() == pytest.approx(-scene.slab_thickness, abs=1e-12)
+
+
+def test_reference_sees_the_floor_below_the_declared_slab(tmp_path, prepare):
+    """Rendered at 64 x 48: the reference's hits below the declared slab are there (before, it
+    met nothing there but the slab's side walls, or nothing), at the heights the shader finds."""
+    from reference.render import render_center
+
+    scene = _thin_slab_scene(tmp_path).with_resolution(64, 48)
+    cam, light = scene.view("oblique"), scene.lights[0]
+    reference = render_center(scene, cam, light)
+    realtime = prepare(scene).render(cam, light)
+    to_h = lambda frame: scene.surface.to_groove(frame.position.reshape(-1, 3))[:, 2].reshape(frame.hit.shape)  # noqa: E731
+    both = reference.hit & realtime.hit
+    h_ref, h_rt = to_h(reference), to_h(realtime)
+    deep = both & (h_ref < -scene.surface.thickness)
+    assert deep.sum() >= 30, f"only {deep.sum()} reference hits below the declared slab"
+    assert (realtime.hit == reference.hit).all()
+    assert np.abs(h_ref - h_rt)[both].max() <= 1e-6
+
+
+def test_loader_refuses_a_slab_as_thick_as_the_curvature_radius(tmp_path):
+    """On a sphere of radius 0.1 m a groove 0.07 deep needs a slab of 0.105 m: refused, naming
+    the profile's points and the depth; a shallower groove on the same sphere loads."""
+    from scenes.loader import SceneError
+
+    def sphere(depth):
+        text = f"""
+[surface]
+type = "sphere"
+center = [0.0, 0.0, 0.0]
+radius = 0.1
+height_scale = 1.0
+material = "base"
+[materials.base]
+albedo = [0.5, 0.5, 0.5]
+[profiles.deep]
+points = [[-0.01, 0.0], [0.0, {-depth}], [0.01, 0.0]]
+[[grooves]]
+profile = "deep"
+material = "base"
+path = [[0.2, 0.5], [0.4, 0.5]]
+[[views]]
+name = "front"
+position = [0.0, -1.0, 0.0]
+target = [0.0, 0.0, 0.0]
+[[lights]]
+name = "sun"
+type = "directional"
+direction = [0.0, 1.0, 0.0]
+irradiance = [1.0, 1.0, 1.0]
+"""
+        path = tmp_path / "deep_sphere.toml"
+        path.write_text(text)
+        return load_scene(path)
+
+    with pytest.raises(SceneError) as info:
+        sphere(0.07)
+    assert info.value.field == "profiles.deep.points"
+    assert "depth 0.07 " in info.value.problem and "0.105" in info.value.problem and "0.1 m" in info.value.problem
+    assert str(info.value).startswith(str(tmp_path / "deep_sphere.toml"))
+    assert sphere(0.05).slab_thickness == pytest.approx(0.075)
