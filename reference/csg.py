@@ -281,7 +281,7 @@ class SurfaceOwners:
     material: np.ndarray
 
 
-def _wall_materials(profile: Profile, groove_material: str, surface_material: str) -> tuple[list, list]:
+def _wall_materials(profile: Profile, groove_material: str, surface_material: str) -> tuple[list, list, list]:
     """Per face ``j``: its own material, and that of the wall at its ``d`` limits, left and right:
     the vertical face standing there, else the groove's (the shader's ``wall0`` / ``wall1``)."""
     marks = profile.face_materials or ("groove",) * profile.face_count
@@ -396,6 +396,10 @@ def _point_at(line, cap, value: float) -> np.ndarray:
     return np.array([((value - c) * cb + b * cc) / det, (-a * cc - ca * (value - c)) / det])
 
 
+#: Groove units: triangles up to this extent are looked for near an element by their centroids
+#: (``tie_cuts``); the refinement makes most edges shorter (``REFINE_LENGTH``).
+TIE_SEARCH_REACH = 0.05
+
 #: Groove units by which a tie cut runs past the ends of the boundary it follows, so that the
 #: triangles that only touch its end (a wall at a cap's end) are cut too: far below any feature.
 TIE_CUT_OVERRUN = 1e-6
@@ -413,14 +417,24 @@ def tie_cuts(scene: Scene, triangles: np.ndarray) -> list[tuple[np.ndarray, np.n
     boundary. Boundaries at a miter are not cut: across it the same groove's face continues.
     Horizontal boundaries (a wall's foot against another groove's deeper coplanar wall) are not
     cut either: a vertical cut cannot make them, and no catalogue scene has one."""
+    # Only triangles within the grooves' height range can lie on a piece (not the slab's
+    # bottom, nor its side walls, which reach below it).
+    h = triangles[..., 2]
+    triangles = triangles[np.all((h >= scene.h_min - ON_FACE_TOL) & (h <= scene.h_max + ON_FACE_TOL), axis=1)]
     if not len(triangles):
         return []
     normal = np.cross(triangles[:, 1] - triangles[:, 0], triangles[:, 2] - triangles[:, 0])
     with np.errstate(invalid="ignore", divide="ignore"):
         normal = normal / np.linalg.norm(normal, axis=1, keepdims=True)
     centroid = triangles.mean(axis=1)
-    reach = float(np.max(np.ptp(triangles[..., :2], axis=1)))  # the largest triangle's extent
-    by_x = np.argsort(centroid[:, 0], kind="stable")
+    t_lo, t_hi = triangles[..., :2].min(axis=1), triangles[..., :2].max(axis=1)
+    # Triangles are found near an element by their centroids, within the extent of the small
+    # ones (the refinement bounds most edges); the few larger ones (wide flat stretches of the
+    # base) are tested by their bounding boxes.
+    reach = TIE_SEARCH_REACH
+    big = np.flatnonzero(np.max(t_hi - t_lo, axis=1) > reach)
+    small = np.setdiff1d(np.arange(len(triangles)), big)
+    by_x = small[np.argsort(centroid[small, 0], kind="stable")]
     x_sorted = centroid[by_x, 0]
     cuts: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
 
@@ -453,6 +467,8 @@ def tie_cuts(scene: Scene, triangles: np.ndarray) -> list[tuple[np.ndarray, np.n
             lo, hi = corners.min(axis=0) - reach, corners.max(axis=0) + reach
             near = by_x[np.searchsorted(x_sorted, lo[0]):np.searchsorted(x_sorted, hi[0], side="right")]
             near = near[(centroid[near, 1] >= lo[1]) & (centroid[near, 1] <= hi[1])]
+            lo, hi = lo + reach, hi - reach  # the footprint box itself
+            near = np.concatenate([near, big[np.all((t_lo[big] <= hi) & (t_hi[big] >= lo), axis=1)]])
             if not len(near):
                 continue
             tri, n = triangles[near], normal[near]
