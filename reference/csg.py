@@ -267,6 +267,40 @@ ON_FACE_TOL = 1e-9
 TIE_RANK = {KIND_SUBTRACTION: 0, KIND_SLAB: 1, KIND_ADDITION: 2}
 
 
+class _Bins:
+    """Triangles binned by centroid on a square grid of ``size`` groove units, so that those
+    near a box are found without scanning them all (a tiled surface has thousands of element
+    copies, each looking at its neighbourhood only)."""
+
+    def __init__(self, centroid_xy: np.ndarray, size: float):
+        self.centroid, self.size = centroid_xy, size
+        cell = np.floor(centroid_xy / size).astype(np.int64)
+        self.origin = cell.min(axis=0) if len(cell) else np.zeros(2, dtype=np.int64)
+        cell = cell - self.origin
+        self.ny = int(cell[:, 1].max()) + 1 if len(cell) else 1
+        self.nx = int(cell[:, 0].max()) + 1 if len(cell) else 0
+        key = cell[:, 0] * self.ny + cell[:, 1]
+        self.order = np.argsort(key, kind="stable")
+        self.keys = key[self.order]
+
+    def within(self, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+        """Indices of the triangles whose centroid lies in the box ``lo..hi``."""
+        c0 = np.floor(lo / self.size).astype(np.int64) - self.origin
+        c1 = np.floor(hi / self.size).astype(np.int64) - self.origin
+        y0, y1 = max(int(c0[1]), 0), min(int(c1[1]), self.ny - 1)
+        runs = []
+        for ix in range(max(int(c0[0]), 0), min(int(c1[0]), self.nx - 1) + 1):
+            a = np.searchsorted(self.keys, ix * self.ny + y0)
+            b = np.searchsorted(self.keys, ix * self.ny + y1, side="right")
+            if b > a:
+                runs.append(self.order[a:b])
+        if not runs or y0 > y1:
+            return np.empty(0, dtype=np.int64)
+        found = np.concatenate(runs)
+        c = self.centroid[found]
+        return found[np.all((c >= lo) & (c <= hi), axis=1)]
+
+
 @dataclass(frozen=True)
 class SurfaceOwners:
     """Per triangle, the surface piece that owns it by the tie rule: ``groove`` (-1 for the base,
@@ -333,17 +367,14 @@ def surface_owners(scene: Scene, triangles: np.ndarray) -> SurfaceOwners:
           KIND_SLAB, -1, -1, surface.material)
 
     centroid = triangles.mean(axis=1)
-    by_x = np.argsort(centroid[:, 0], kind="stable")
-    x_sorted = centroid[by_x, 0]
+    bins = _Bins(centroid[:, :2], TIE_SEARCH_REACH)
     elements = groove_elements(scene)
     for dx, dy in _pattern_shifts(surface):
         for e in elements:
             g = scene.grooves[e.groove]
             profile = scene.profiles[g.profile]
             corners = footprint_corners(e) + (dx, dy)
-            lo, hi = corners.min(axis=0) - ON_FACE_TOL, corners.max(axis=0) + ON_FACE_TOL
-            near = by_x[np.searchsorted(x_sorted, lo[0]):np.searchsorted(x_sorted, hi[0], side="right")]
-            near = near[(centroid[near, 1] >= lo[1]) & (centroid[near, 1] <= hi[1])]
+            near = bins.within(corners.min(axis=0) - ON_FACE_TOL, corners.max(axis=0) + ON_FACE_TOL)
             if not len(near):
                 continue
             tri, n, c_xy = triangles[near], normal[near], centroid[near, :2] - (dx, dy)
@@ -397,7 +428,8 @@ def _point_at(line, cap, value: float) -> np.ndarray:
 
 
 #: Groove units: triangles up to this extent are looked for near an element by their centroids
-#: (``tie_cuts``); the refinement makes most edges shorter (``REFINE_LENGTH``).
+#: (``tie_cuts``; the refinement makes most edges shorter, ``REFINE_LENGTH``), binned on a grid
+#: of this size (``_Bins``).
 TIE_SEARCH_REACH = 0.05
 
 #: Groove units by which a tie cut runs past the ends of the boundary it follows, so that the
@@ -433,9 +465,8 @@ def tie_cuts(scene: Scene, triangles: np.ndarray) -> list[tuple[np.ndarray, np.n
     # base) are tested by their bounding boxes.
     reach = TIE_SEARCH_REACH
     big = np.flatnonzero(np.max(t_hi - t_lo, axis=1) > reach)
-    small = np.setdiff1d(np.arange(len(triangles)), big)
-    by_x = small[np.argsort(centroid[small, 0], kind="stable")]
-    x_sorted = centroid[by_x, 0]
+    small = np.flatnonzero(np.max(t_hi - t_lo, axis=1) <= reach)
+    bins = _Bins(centroid[small, :2], reach)
     cuts: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
 
     def crossing(tri_xy, on, a, b):
@@ -464,11 +495,9 @@ def tie_cuts(scene: Scene, triangles: np.ndarray) -> list[tuple[np.ndarray, np.n
         for e in groove_elements(scene):
             profile = e.profile
             corners = footprint_corners(e) + shift
-            lo, hi = corners.min(axis=0) - reach, corners.max(axis=0) + reach
-            near = by_x[np.searchsorted(x_sorted, lo[0]):np.searchsorted(x_sorted, hi[0], side="right")]
-            near = near[(centroid[near, 1] >= lo[1]) & (centroid[near, 1] <= hi[1])]
-            lo, hi = lo + reach, hi - reach  # the footprint box itself
-            near = np.concatenate([near, big[np.all((t_lo[big] <= hi) & (t_hi[big] >= lo), axis=1)]])
+            lo, hi = corners.min(axis=0), corners.max(axis=0)
+            near = np.concatenate([small[bins.within(lo - reach, hi + reach)],
+                                   big[np.all((t_lo[big] <= hi) & (t_hi[big] >= lo), axis=1)]])
             if not len(near):
                 continue
             tri, n = triangles[near], normal[near]
