@@ -459,14 +459,15 @@ def tie_cuts(scene: Scene, triangles: np.ndarray) -> list[tuple[np.ndarray, np.n
     with np.errstate(invalid="ignore", divide="ignore"):
         normal = normal / np.linalg.norm(normal, axis=1, keepdims=True)
     centroid = triangles.mean(axis=1)
-    t_lo, t_hi = triangles[..., :2].min(axis=1), triangles[..., :2].max(axis=1)
-    # Triangles are found near an element by their centroids, within the extent of the small
-    # ones (the refinement bounds most edges); the few larger ones (wide flat stretches of the
-    # base) are tested by their bounding boxes.
-    reach = TIE_SEARCH_REACH
-    big = np.flatnonzero(np.max(t_hi - t_lo, axis=1) > reach)
-    small = np.flatnonzero(np.max(t_hi - t_lo, axis=1) <= reach)
-    bins = _Bins(centroid[small, :2], reach)
+    # Triangles are found near an element by their centroids, within the extent of the largest
+    # triangle of their class: the small ones (the refinement bounds most edges), and the larger
+    # ones (wide flat stretches of the base the refinement left), binned apart.
+    extent = np.max(np.ptp(triangles[..., :2], axis=1), axis=1)
+    classes = []
+    for members in (np.flatnonzero(extent <= TIE_SEARCH_REACH), np.flatnonzero(extent > TIE_SEARCH_REACH)):
+        if len(members):
+            reach = max(TIE_SEARCH_REACH, float(extent[members].max()))
+            classes.append((members, reach, _Bins(centroid[members, :2], reach)))
     cuts: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
 
     def crossing(tri_xy, on, a, b):
@@ -496,8 +497,7 @@ def tie_cuts(scene: Scene, triangles: np.ndarray) -> list[tuple[np.ndarray, np.n
             profile = e.profile
             corners = footprint_corners(e) + shift
             lo, hi = corners.min(axis=0), corners.max(axis=0)
-            near = np.concatenate([small[bins.within(lo - reach, hi + reach)],
-                                   big[np.all((t_lo[big] <= hi) & (t_hi[big] >= lo), axis=1)]])
+            near = np.concatenate([members[bins.within(lo - reach, hi + reach)] for members, reach, bins in classes])
             if not len(near):
                 continue
             tri, n = triangles[near], normal[near]
@@ -532,13 +532,31 @@ def tie_cuts(scene: Scene, triangles: np.ndarray) -> list[tuple[np.ndarray, np.n
     return list(cuts.values())
 
 
+#: Groove units: tie cuts are applied in groups by the grid cell of this size holding their
+#: midpoints, each group to the faces near it alone (a tiled scene has thousands of cuts).
+TIE_CUT_GROUP = 0.25
+
+
 def split_at_ties(scene: Scene, verts: np.ndarray, tris: np.ndarray):
     """``(verts, tris, parent)``: the groove-space mesh cut along ``tie_cuts`` (``parent``: the
     input triangle each output one came from); the mesh stays closed (``_cut_segment``)."""
     parent = np.arange(len(tris))
+    groups: dict[tuple, list] = {}
     for a, b in tie_cuts(scene, verts[tris]):
-        verts, tris, parent = _near(verts, tris, parent, np.minimum(a, b), np.maximum(a, b),
-                                    lambda v, t, q: _cut_segment(v, t, q, a, b))
+        groups.setdefault(tuple(np.floor((a + b) / 2 / TIE_CUT_GROUP).astype(int)), []).append((a, b))
+    for group in groups.values():
+        lo = np.min([np.minimum(a, b) for a, b in group], axis=0)
+        hi = np.max([np.maximum(a, b) for a, b in group], axis=0)
+
+        def cut_all(v, t, q, group=group):
+            # every face near a segment of the group is among the group's faces: each cut
+            # sees all faces on both sides of the edges it splits
+            for a, b in group:
+                v, t, q = _near(v, t, q, np.minimum(a, b), np.maximum(a, b),
+                                lambda v2, t2, q2: _cut_segment(v2, t2, q2, a, b))
+            return v, t, q
+
+        verts, tris, parent = _near(verts, tris, parent, lo, hi, cut_all)
     return verts, tris, parent
 
 
