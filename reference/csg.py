@@ -532,32 +532,36 @@ def tie_cuts(scene: Scene, triangles: np.ndarray) -> list[tuple[np.ndarray, np.n
     return list(cuts.values())
 
 
-#: Groove units: tie cuts are applied in groups by the grid cell of this size holding their
-#: midpoints, each group to the faces near it alone (a tiled scene has thousands of cuts).
-TIE_CUT_GROUP = 0.25
+#: Groove units: tie cuts are applied in groups by the grid cell holding their midpoints, each
+#: group to the faces near it alone, coarse cells first, then finer ones within them (a tiled
+#: scene has thousands of cuts, and picking the faces near a box costs a pass over the faces).
+TIE_CUT_GROUPS = (2.0, 0.25)
+
+
+def _apply_cuts(verts, tris, parent, cuts, sizes):
+    """``_cut_segment`` along every cut, each on the faces near it: grouped by ``sizes`` (every
+    face near a cut of a group is near the group's box, so each cut still sees the faces on both
+    sides of the edges it splits)."""
+    if not sizes:
+        for a, b in cuts:
+            verts, tris, parent = _near(verts, tris, parent, np.minimum(a, b), np.maximum(a, b),
+                                        lambda v, t, q: _cut_segment(v, t, q, a, b))
+        return verts, tris, parent
+    groups: dict[tuple, list] = {}
+    for a, b in cuts:
+        groups.setdefault(tuple(np.floor((a + b) / 2 / sizes[0]).astype(int)), []).append((a, b))
+    for group in groups.values():
+        lo = np.min([np.minimum(a, b) for a, b in group], axis=0)
+        hi = np.max([np.maximum(a, b) for a, b in group], axis=0)
+        verts, tris, parent = _near(verts, tris, parent, lo, hi,
+                                    lambda v, t, q, group=group: _apply_cuts(v, t, q, group, sizes[1:]))
+    return verts, tris, parent
 
 
 def split_at_ties(scene: Scene, verts: np.ndarray, tris: np.ndarray):
     """``(verts, tris, parent)``: the groove-space mesh cut along ``tie_cuts`` (``parent``: the
     input triangle each output one came from); the mesh stays closed (``_cut_segment``)."""
-    parent = np.arange(len(tris))
-    groups: dict[tuple, list] = {}
-    for a, b in tie_cuts(scene, verts[tris]):
-        groups.setdefault(tuple(np.floor((a + b) / 2 / TIE_CUT_GROUP).astype(int)), []).append((a, b))
-    for group in groups.values():
-        lo = np.min([np.minimum(a, b) for a, b in group], axis=0)
-        hi = np.max([np.maximum(a, b) for a, b in group], axis=0)
-
-        def cut_all(v, t, q, group=group):
-            # every face near a segment of the group is among the group's faces: each cut
-            # sees all faces on both sides of the edges it splits
-            for a, b in group:
-                v, t, q = _near(v, t, q, np.minimum(a, b), np.maximum(a, b),
-                                lambda v2, t2, q2: _cut_segment(v2, t2, q2, a, b))
-            return v, t, q
-
-        verts, tris, parent = _near(verts, tris, parent, lo, hi, cut_all)
-    return verts, tris, parent
+    return _apply_cuts(verts, tris, np.arange(len(tris)), tie_cuts(scene, verts[tris]), TIE_CUT_GROUPS)
 
 
 def _chart_prism(surface, lo: float, hi: float) -> m3d.Manifold:
