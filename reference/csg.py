@@ -674,11 +674,14 @@ def _cut_segment(verts, tris, parent, a, b):
     ab = b - a
     length = float(np.hypot(*ab))
     normal = np.array([-ab[1], ab[0]]) / length
-    d = (verts[:, :2] - a) @ normal
-    d = np.where(np.abs(d) <= SPLIT_TOL, 0.0, d)
     edges = _unique_edges(tris)
-    di, dj = d[edges[:, 0]], d[edges[:, 1]]
+    # distances of the edges' ends only: tris may be a few faces of a large mesh
+    d = (verts[edges, :2] - a) @ normal
+    d = np.where(np.abs(d) <= SPLIT_TOL, 0.0, d)
+    di, dj = d[:, 0], d[:, 1]
     crossing = di * dj < 0
+    if not crossing.any():
+        return verts, tris, parent
     edges, di, dj = edges[crossing], di[crossing], dj[crossing]
     w = di / (di - dj)
     points = verts[edges[:, 0]] + w[:, None] * (verts[edges[:, 1]] - verts[edges[:, 0]])
