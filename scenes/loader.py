@@ -30,6 +30,7 @@ from scenes.model import (
     Path,
     Plane,
     PointLight,
+    SLAB_MARGIN,
     Profile,
     Scene,
     Tolerance,
@@ -282,7 +283,6 @@ def scene_from_dict(data: dict, source: str = "<memory>", default_name: str = "s
         max_angle_deg=r.number(grid_data.get("max_angle_deg", 80.0), "grid.max_angle_deg", 0.0, 89.0),
     )
     tolerances = _tolerances(r, data.get("tolerances", {}))
-    _check_reliefs(r, grooves, profiles, surface)
     _check_counts(r, grooves, surface)
 
     scene = Scene(
@@ -303,16 +303,8 @@ def scene_from_dict(data: dict, source: str = "<memory>", default_name: str = "s
     except GeometryError as exc:
         r.fail(f"grooves[{exc.groove}].path", str(exc))
     _check_inside(r, scene, elements)
+    _check_slab(r, scene)
     return scene
-
-
-def _check_reliefs(r: _Reader, grooves, profiles: dict, surface) -> None:
-    # A dig through the slab's underside would cut a hole the realtime model has no notion of.
-    for i, g in enumerate(grooves):
-        p = profiles[g.profile]
-        if -p.h_min >= surface.thickness:
-            r.fail(f"grooves[{i}].profile", f"profile '{p.name}' digs {-p.h_min:g} deep, through the slab "
-                                            f"(surface.thickness = {surface.thickness:g} groove units)")
 
 
 def _check_counts(r: _Reader, grooves, surface) -> None:
@@ -347,6 +339,30 @@ def _check_inside(r: _Reader, scene: Scene, elements) -> None:
             if not repeats[k] and (hi[k] <= 0.0 or lo[k] >= 1.0):
                 r.fail(f"grooves[{gi}].path", f"the groove lies entirely outside the surface "
                                               f"({axis} from {lo[k]:g} to {hi[k]:g}, the surface spans [0, 1])")
+
+
+def _check_slab(r: _Reader, scene: Scene) -> None:
+    """The reference's slab (``Scene.slab_thickness``: ``surface.thickness``, deepened under the
+    deepest groove) must be thinner than the surface's radius of curvature (a mesh's: the radius
+    over which its normals turn), or its underside, offset against the normals, folds over
+    itself. The field named is the one that sets the slab: the thickness, or the deepest
+    profile's points."""
+    surface = scene.surface
+    if surface.kind == "plane":
+        return
+    radius = surface.bend_radius if surface.kind == "mesh" else surface.radius
+    k = surface.height_scale
+    slab = scene.slab_thickness
+    if slab * k < radius:
+        return
+    if slab == surface.thickness:
+        r.fail("surface.thickness", f"the slab ({slab * k:g} m) must be thinner than the radius of curvature "
+                                    f"({radius:g} m)")
+    deepest = min((g.profile for g in scene.grooves), key=lambda name: scene.profiles[name].h_min)
+    depth = -scene.profiles[deepest].h_min
+    r.fail(f"profiles.{deepest}.points", f"depth {depth:g} groove units ({depth * k:g} m) needs a reference slab of "
+                                         f"{slab:g} groove units ({slab * k:g} m: 1 + {SLAB_MARGIN:g} times the depth), "
+                                         f"which must be thinner than the surface's radius of curvature ({radius:g} m)")
 
 
 def _named_tables(r: _Reader, value: Any, field: str, most: int, limit: str) -> dict:
