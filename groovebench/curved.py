@@ -61,6 +61,11 @@ def interior_groove_mask(scene: Scene, view: Camera, light: Light, realtime, ref
             & realtime.hit)
 
 
+#: Two normals show the same facet within this angle (degrees), as the judge's
+#: ``normal_agreement_deg`` (scenes/tolerances.py).
+FACET_TOL_DEG = 1.0
+
+
 def frame_errors(scene: Scene, realtime, reference, mask: np.ndarray) -> dict:
     """Disagreement of two center-mode frames over ``mask``: hit height (groove units and as a
     fraction of the scene's depth), visible normal, radiance."""
@@ -69,6 +74,13 @@ def frame_errors(scene: Scene, realtime, reference, mask: np.ndarray) -> dict:
     h_ref = scene.surface.to_groove(reference.position[mask])[:, 2]
     dh = np.abs(h_rt - h_ref) / depth
     angle = metrics.normal_angle_deg(realtime.normal[mask], reference.normal[mask])
+    # Pixels on a facet edge see another facet when float32 rounding moves the edge past their
+    # centre: a 74-degree normal error on one pixel of 2,562 doubled the mean normal error at
+    # s = 1/8. The method's continuous error (the Jacobian at the base point) is measured where
+    # both sides see the same facet; facet changes are counted apart (facet_off_pixels).
+    same = angle <= FACET_TOL_DEG
+    same_mask = mask.copy()
+    same_mask[mask] = same
     return {
         "pixels": int(mask.sum()),
         "depth": float(depth),
@@ -76,8 +88,12 @@ def frame_errors(scene: Scene, realtime, reference, mask: np.ndarray) -> dict:
         "height_rel_p90": float(np.percentile(dh, 90)),
         "height_off_fraction": float((dh > HEIGHT_TOL_OF_DEPTH).mean()),
         "normal_deg_mean": float(np.nanmean(angle)),
-        "facet_off_fraction": float((~(angle <= 1.0)).mean()),
+        "normal_deg_mean_same_facet": float(np.nanmean(angle[same])) if same.any() else float("nan"),
+        "facet_off_fraction": float((~same).mean()),
+        "facet_off_pixels": int((~same).sum()),
         "rel_rmse": metrics.rel_rmse(realtime.radiance, reference.radiance, mask),
+        "rel_rmse_same_facet": metrics.rel_rmse(realtime.radiance, reference.radiance, same_mask)
+        if same_mask.any() else float("nan"),
     }
 
 

@@ -21,8 +21,8 @@ from scenes.model import Scene
 
 #: What is plotted: frame_errors keys, with their captions.
 SERIES = (("height_rel_p90", "|h_shader - h_ref| / depth, 90th percentile"),
-          ("normal_deg_mean", "visible normal, mean angle (deg)"),
-          ("rel_rmse", "radiance rel_rmse"))
+          ("normal_deg_mean_same_facet", "visible normal, mean angle where both see the same facet (deg)"),
+          ("rel_rmse_same_facet", "radiance rel_rmse where both see the same facet"))
 
 
 def depth_over_radius(scene: Scene) -> float:
@@ -45,8 +45,9 @@ def run_sweep(scene: Scene, out: Path, scales=(1.0, 0.5, 0.25, 0.125), view_name
     for row in rows:
         row["depth_over_radius"] = row["s"] * ratio
         progress(f"s = {row['s']:g} (depth / radius {row['depth_over_radius']:.2e}): height p90 "
-                 f"{row['height_rel_p90']:.2e} of depth, normal {row['normal_deg_mean']:.3f} deg, "
-                 f"rel_rmse {row['rel_rmse']:.2e} over {row['pixels']} pixels")
+                 f"{row['height_rel_p90']:.2e} of depth, normal {row['normal_deg_mean_same_facet']:.3f} deg, "
+                 f"rel_rmse {row['rel_rmse_same_facet']:.2e} over {row['pixels']} pixels "
+                 f"({row['facet_off_pixels']} on another facet)")
     result = {"scene": scene.name, "scene_file": str(scene.source), "view": view.name, "light": light.name,
               "size": "x".join(map(str, view.resolution)),
               "command": command, "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
@@ -65,11 +66,11 @@ def sweep_markdown(result: dict) -> str:
     lines = [f"# Method error against depth / radius: {result['scene']} ({result['view']}, {result['light']}, "
              f"{result['size']})", "",
              f"- command: `{result['command']}`", f"- date: {result['date']}", "",
-             "| s | depth / radius | pixels | height p90 / depth | normal deg (mean) | rel_rmse |",
-             "|---:|---:|---:|---:|---:|---:|"]
+             "| s | depth / radius | pixels | height p90 / depth | normal deg (mean, same facet) | rel_rmse (same facet) | pixels on another facet |",
+             "|---:|---:|---:|---:|---:|---:|---:|"]
     for r in result["rows"]:
         lines.append(f"| {r['s']:g} | {r['depth_over_radius']:.3e} | {r['pixels']} | {r['height_rel_p90']:.3e} | "
-                     f"{r['normal_deg_mean']:.4f} | {r['rel_rmse']:.3e} |")
+                     f"{r['normal_deg_mean_same_facet']:.4f} | {r['rel_rmse_same_facet']:.3e} | {r['facet_off_pixels']} |")
     lines += ["", "Log-log slopes against depth (1 = the error relative to depth falls linearly with depth / radius):", ""]
     lines += [f"- {caption}: {result['slopes'][key]:.2f}" for key, caption in SERIES]
     return "\n".join(lines) + "\n"

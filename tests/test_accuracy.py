@@ -157,6 +157,9 @@ class _Scaled:
     def frame_times(self, *args, **kwargs):
         return self.prepared.frame_times(*args, **kwargs)
 
+    def __getattr__(self, name):  # everything else (facts, technique_facts, ...) is the shader's
+        return getattr(self.prepared, name)
+
 
 def _verdicts(prepare, report_dir, record_result, path, view, light, factor=None):
     scene = load_scene(ROOT / "scenes" / f"{path}.toml")

@@ -167,14 +167,14 @@ def test_method_normal_error_falls_at_least_linearly_with_depth(depth_sweep):
     """The shader evaluates its Jacobian at the base point, not at the hit, a distance about
     ``depth tan`` away on a surface of radius R: its wall normals are off by about
     ``depth tan / R``, linear in the depth. Metric: the mean angle between the shader's and the
-    reference's normals over interior in-groove pixels, fitted log-log over s = 1 .. 1/8
-    (measured: 0.298, 0.160, 0.086, 0.040 deg, slope 0.95; against an analytic ray cast of the
-    ring grooves the reference's normals are exact to 1e-3 deg and the shader's are off by the
-    same amounts: docs/geometry.md). With the chord mesh's visibility the reference saw another
-    facet on 1.1-1.8 % of these pixels at every scale and the slope was -0.05."""
+    reference's normals over interior in-groove pixels where both see the same facet (within
+    1 degree), fitted log-log over s = 1 .. 1/8 (measured: 0.189, 0.095, 0.047, 0.024 deg, slope
+    0.99). Over all pixels the mean was 0.298, 0.160, 0.086 and then 0.069 or 0.040 at s = 1/8,
+    depending on whether one pixel of 2,562 on a facet edge saw the other facet (a 74-degree
+    error): a statistic one pixel carries, so facet changes are counted apart (below)."""
     from groovebench.curved import log_slope
 
-    assert log_slope(depth_sweep, "normal_deg_mean") >= 0.9
+    assert log_slope(depth_sweep, "normal_deg_mean_same_facet") >= 0.9
 
 
 #: The shader's rasterised base point lies on a chord of the SWEEP_TESSELLATION base mesh, up to
@@ -207,11 +207,17 @@ def test_method_height_error_is_linear_in_depth_plus_the_base_mesh_floor(depth_s
 
 
 def test_method_facet_and_radiance_errors_fall_with_depth(depth_sweep):
-    """Facet and radiance disagreement, measured over s = 1 .. 1/8: facet-off fraction 2.1e-3,
-    1.2e-3, 7.8e-4, 7.8e-4 (slope 0.49: a facet edge moves by the method's error, ~s^2, but the
-    last few pixels on it are float32 ties), rel_rmse 0.036, 0.028, 0.020, 0.009 (slope 0.63,
-    dominated by shadow-edge pixels). Both fall; neither as fast as s."""
+    """Radiance where both sides see the same facet falls linearly with the depth (rel_rmse
+    2.7e-3, 1.3e-3, 6.4e-4, 3.3e-4 at s = 1 .. 1/8: slope 1.0). Facet changes are pixels on a
+    facet edge that the method's error moves (~s^2) and, at the last few, float32 ties: 44, 12,
+    4 and 3 pixels. Their count must fall at least as s^0.3 times the pixels judged, with a floor
+    of 4 pixels (the judge's own floor, scenes/tolerances.py): two or three tie pixels at s = 1/8
+    are within counting noise of any slope."""
     from groovebench.curved import log_slope
 
-    assert log_slope(depth_sweep, "rel_rmse") >= 0.4
-    assert log_slope(depth_sweep, "facet_off_fraction") >= 0.3
+    assert log_slope(depth_sweep, "rel_rmse_same_facet") >= 0.9
+    first = depth_sweep[0]
+    for row in depth_sweep:
+        allowed = max(4, first["facet_off_fraction"] * row["s"] ** 0.3 * row["pixels"])
+        assert row["facet_off_pixels"] <= allowed, (row["s"], row["facet_off_pixels"], allowed)
+
