@@ -14,7 +14,7 @@ baselines (written at the end of the run, not at all if the run is interrupted);
 tests judge their records against them. ``--baseline-dir`` chooses the folder (default
 ``baselines/`` at the repository root).
 
-Enabled by ``-p reports.pytest_plugin`` (pyproject.toml's addopts); ``--report-dir``
+Enabled by ``-p groovebench.pytest_plugin`` (pyproject.toml's addopts); ``--report-dir``
 chooses the folder (default ``test-report``).
 """
 
