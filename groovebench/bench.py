@@ -13,7 +13,8 @@ import sys
 import time
 from pathlib import Path
 
-from groovebench.techniques_pipeline import DEFAULT_TECHNIQUES, record_fields
+from groovebench.compare import record_fields
+from groovebench.techniques_pipeline import DEFAULT_TECHNIQUES
 from realtime.technique import PreparedScene
 from scenes.model import Scene
 

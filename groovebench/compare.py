@@ -18,15 +18,39 @@ import metrics
 from groovebench import cpu_lock
 from groovebench.judge_mask import judge_pixels
 from groovebench.refcache import cached_reference, scene_content_hash
-from groovebench.techniques_pipeline import record_fields
 from metrics.maps import MISMATCH_COLOURS, diff_x16, error_map_rgb, magma_rgb, mismatch_classes_rgb, preview_srgb
-from realtime.technique import PreparedScene
+from realtime.technique import PreparedScene, TechniqueFacts
 from reports.exr import write_exr
 from reports._atomic import inside
 from reports.images import write_png
 from scenes.camera import base_angles, base_points
 from scenes.frames import Frame
 from scenes.model import Camera, Light, Scene
+
+
+def _res(value) -> str | None:
+    return None if value is None else "x".join(map(str, value))
+
+
+def record_fields(facts: TechniqueFacts) -> dict:
+    """The technique's part of a record: its name, memory and the rule it is counted by, timing
+    method, and its own facts where it has them (``None`` where not: the grid and data resolution
+    and cell limits of the paper's shader, the normal map's resolution and mip levels). Memory in
+    KB (1024 B)."""
+    extras = facts.extras
+    return {
+        "technique": facts.name,
+        "memory_kb": facts.memory_kb,
+        "memory_bytes": facts.memory_bytes,
+        "memory_rule": facts.memory_rule,
+        "grid_res": _res(extras.get("grid_res")),
+        "data_res": _res(extras.get("data_res")),
+        "max_cell_elements": extras.get("max_cell_elements"),
+        "texels_used": extras.get("texels_used"),
+        "cell_entries": extras.get("cell_entries"),
+        "map_res": _res(extras.get("resolution")),
+        "mip_levels": extras.get("mip_levels"),
+    }
 
 
 @dataclass(frozen=True)

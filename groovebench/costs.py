@@ -17,7 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from groovebench.techniques_pipeline import DEFAULT_TECHNIQUES, record_fields
+from groovebench.compare import record_fields
+from groovebench.techniques_pipeline import DEFAULT_TECHNIQUES
 from reports.plots import svg_plot
 from scenes.model import Camera, Grid, Groove, Material, Path as GroovePath, Plane, PointLight, Profile, Scene, classify_faces
 

@@ -1,5 +1,5 @@
 """The registry's techniques in the pipeline: which ones a command runs, what of a technique's facts
-goes into a record, how each technique's records are judged, and one case compared for several
+goes into a record (``groovebench.compare.record_fields``), how each technique's records are judged, and one case compared for several
 techniques against one reference.
 
 Judging. The absolute bounds of ``scenes/tolerances.py`` (``groovebench.compare.check_record``)
@@ -17,8 +17,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from groovebench.compare import check_record, compare_view, reference_frame
 from realtime.registry import create
-from realtime.technique import PreparedScene, TechniqueFacts
+from realtime.technique import PreparedScene
 from scenes.model import Camera, Light, Scene
 
 #: The technique commands run unless told otherwise, and the one the scenes' bounds judge: the
@@ -44,36 +45,9 @@ def techniques(names) -> dict[str, object]:
     return {name: create(name) for name in names}
 
 
-def _res(value) -> str | None:
-    return None if value is None else "x".join(map(str, value))
-
-
-def record_fields(facts: TechniqueFacts) -> dict:
-    """The technique's part of a record: its name, memory and the rule it is counted by, timing
-    method, and its own facts where it has them (``None`` where not: the grid and data resolution
-    and cell limits of the paper's shader, the normal map's resolution and mip levels). Memory in
-    KB (1024 B)."""
-    extras = facts.extras
-    return {
-        "technique": facts.name,
-        "memory_kb": facts.memory_kb,
-        "memory_bytes": facts.memory_bytes,
-        "memory_rule": facts.memory_rule,
-        "grid_res": _res(extras.get("grid_res")),
-        "data_res": _res(extras.get("data_res")),
-        "max_cell_elements": extras.get("max_cell_elements"),
-        "texels_used": extras.get("texels_used"),
-        "cell_entries": extras.get("cell_entries"),
-        "map_res": _res(extras.get("resolution")),
-        "mip_levels": extras.get("mip_levels"),
-    }
-
-
 def verdict(scene: Scene, record: dict) -> None:
     """Fill ``failures``, ``passed`` and ``verdict_note`` of ``record``: the scene's bounds for the
     method under test (passed True/False), not judged for a peer (passed None, note says why)."""
-    from groovebench.compare import check_record
-
     if record.get("judged_pixels") == 0:
         # nothing was measured: compare_view's failure says why, for every technique alike
         record["passed"] = False
@@ -93,8 +67,6 @@ def compare_techniques(scene: Scene, prepared: dict[str, PreparedScene], view: C
     """One case (view, light, mode) for every prepared technique (``{name: PreparedScene}``), each
     judged (``verdict``): the reference is rendered once and shared, and every technique is judged
     on the same pixels (the judged mask is the scene's, ``groovebench.compare``)."""
-    from groovebench.compare import compare_view, reference_frame
-
     sized = scene if settings.size is None else scene.with_resolution(*settings.size)
     reference = reference_frame(sized, sized.view(view.name), sized.light(light.name), settings)
     records = []

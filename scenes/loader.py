@@ -20,7 +20,8 @@ import numpy as np
 
 from scenes import limits as L
 from scenes.geometry import GeometryError, footprint_corners, groove_elements
-from scenes.surfaces import Cylinder, MeshError, MeshSurface, Sphere
+from scenes.mesh_surface import MeshError, MeshSurface
+from scenes.surfaces import Cylinder, Sphere
 from scenes.model import (
     Camera,
     DirectionalLight,
@@ -33,9 +34,9 @@ from scenes.model import (
     SLAB_MARGIN,
     Profile,
     Scene,
-    Tolerance,
     classify_faces,
 )
+from scenes.tolerances import Tolerance
 from scenes.errors import GroovebenchError
 
 

@@ -27,9 +27,9 @@ from typing import Literal
 
 import numpy as np
 
-from scenes.surfaces import _Parametric
 from scenes.errors import GroovebenchError
 from scenes.limits import MAX_MESH_FILE_BYTES, MAX_MESH_TRIANGLES, MESH_SUFFIXES
+from scenes.parametric import Parametric
 
 #: Triangles of less area than this (uv: of the unit square; space: of the squared bounding box
 #: diagonal) are degenerate: the uv -> space map of such a triangle is singular or meaningless.
@@ -122,7 +122,7 @@ def _readonly(a: np.ndarray, dtype) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class MeshSurface(_Parametric):
+class MeshSurface(Parametric):
     """A triangle mesh read from ``file`` (OBJ, PLY or glTF, by trimesh), its uv chart as surface
     coordinates.
 

@@ -17,6 +17,9 @@ from typing import Literal, Union
 import numpy as np
 
 from scenes.errors import GroovebenchError
+from scenes.mesh_surface import MeshSurface
+from scenes.surfaces import Cylinder, Sphere
+from scenes.tolerances import DEFAULTS, Tolerance
 
 Vec2 = tuple[float, float]
 Vec3 = tuple[float, float, float]
@@ -244,8 +247,6 @@ class Plane:
                 "triangles": np.array([[0, 1, 2], [0, 2, 3]])}
 
 
-from scenes.surfaces import Cylinder, MeshSurface, Sphere  # noqa: E402  (they use nothing from here)
-
 Surface = Union[Plane, Sphere, Cylinder, MeshSurface]
 
 
@@ -301,14 +302,6 @@ class Grid:
 
     resolution: tuple[int, int] = (32, 32)
     max_angle_deg: float = 80.0
-
-
-@dataclass(frozen=True)
-class Tolerance:
-    """An accuracy bound with the reason for its value."""
-
-    value: float
-    reason: str
 
 
 #: The reference's slab reaches this fraction of the deepest groove's depth below its floor
@@ -370,8 +363,6 @@ class Scene:
         raise KeyError(f"scene '{self.name}' has no light '{name}' (lights: {', '.join(lt.name for lt in self.lights)})")
 
     def tolerance(self, key: str) -> Tolerance:
-        from scenes.tolerances import DEFAULTS
-
         return self.tolerances.get(key, DEFAULTS[key])
 
     def with_resolution(self, width: int, height: int) -> "Scene":

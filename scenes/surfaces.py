@@ -4,8 +4,8 @@ is ``P + k H N`` (DESIGN.md). With ``tiles = (n, m)`` the groove pattern repeats
 groove space is then ``(x, y) = (n u, m v)`` and the pattern is read at ``(x mod 1, y mod 1)``.
 
 Every surface offers the same methods as ``scenes.model.Plane``: ``frame``, ``to_world``,
-``to_groove``, ``intersect`` and ``tessellate``. ``MeshSurface`` (any triangle mesh with uv,
-``scenes.mesh_surface``) is re-exported here.
+``to_groove``, ``intersect`` and ``tessellate``. ``MeshSurface`` (any triangle mesh with uv) lives
+in ``scenes.mesh_surface``; all three build on ``scenes.parametric.Parametric``.
 """
 
 from __future__ import annotations
@@ -16,52 +16,15 @@ from typing import Literal
 
 import numpy as np
 
+from scenes.parametric import Parametric
+
 
 def _as_uv(uv) -> np.ndarray:
     return np.asarray(uv, dtype=np.float64)
 
 
-class _Parametric:
-    """Shared machinery: groove space <-> surface uv, and the tessellated base mesh."""
-
-    tiles: tuple[int, int]
-    height_scale: float
-    #: Whether u (v) meets itself: u = 1 is u = 0 on a sphere or a cylinder.
-    wraps: tuple[bool, bool] = (True, False)
-    #: Whether ``to_world`` is affine on each piece of the reference's flat mesh (a plane, a flat
-    #: triangle mesh): then warped flat faces stay flat and their own normals are exact.
-    piecewise_affine: bool = False
-
-    def frame(self, uv):  # pragma: no cover - each surface defines it
-        raise NotImplementedError
-
-    def to_world(self, xyh) -> np.ndarray:
-        """Groove-space points ``(..., 3)`` (tile coordinates and height) to world points."""
-        xyh = np.asarray(xyh, dtype=np.float64)
-        uv = xyh[..., :2] / np.asarray(self.tiles, dtype=np.float64)
-        p, _, _, n = self.frame(uv)
-        return p + (self.height_scale * xyh[..., 2:3]) * n
-
-    def jacobian_at(self, uv) -> np.ndarray:
-        """(..., 3, 3): columns d/dx, d/dy of P in groove space and k N, at surface coordinates ``uv``."""
-        _, du, dv, n = self.frame(uv)
-        return np.stack([du / self.tiles[0], dv / self.tiles[1], self.height_scale * n], axis=-1)
-
-    def tessellate(self, detail: tuple[int, int]):
-        """The base surface as triangles for the rasteriser: per vertex ``position, uv, dP/du,
-        dP/dv, N`` (arrays (V, ...)) and ``triangles`` (T, 3)."""
-        nu, nv = detail
-        u, v = np.meshgrid(np.linspace(0, 1, nu + 1), np.linspace(0, 1, nv + 1))
-        uv = np.stack([u.ravel(), v.ravel()], axis=-1)
-        p, du, dv, n = self.frame(uv)
-        idx = np.arange((nu + 1) * (nv + 1)).reshape(nv + 1, nu + 1)
-        a, b, c, d = idx[:-1, :-1], idx[:-1, 1:], idx[1:, 1:], idx[1:, :-1]
-        triangles = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)])
-        return {"position": p, "uv": uv, "dpdu": du, "dpdv": dv, "normal": n, "triangles": triangles}
-
-
 @dataclass(frozen=True)
-class Sphere(_Parametric):
+class Sphere(Parametric):
     """A UV sphere. ``u`` runs once around (longitude ``2 pi u`` from +x towards +y), ``v`` from the
     south pole (``v = 0``) to the north pole. ``center`` and ``radius`` in metres."""
 
@@ -114,7 +77,7 @@ class Sphere(_Parametric):
 
 
 @dataclass(frozen=True)
-class Cylinder(_Parametric):
+class Cylinder(Parametric):
     """An open cylinder around the +z axis through ``base_center``: ``u`` once around, ``v`` up its
     ``length``. Metres."""
 
@@ -162,6 +125,3 @@ class Cylinder(_Parametric):
     #: cylinder is straight, so few rows are exact.
     def tessellate(self, detail=(512, 16)):
         return super().tessellate(detail)
-
-
-from scenes.mesh_surface import MeshError, MeshSurface  # noqa: E402,F401  (it builds on _Parametric)

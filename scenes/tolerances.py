@@ -4,7 +4,16 @@ A scene file may override any of them in its ``[tolerances]`` table (``value`` a
 both required), so a looser bound is always explained where it is used.
 """
 
-from scenes.model import Tolerance
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Tolerance:
+    """An accuracy bound with the reason for its value."""
+
+    value: float
+    reason: str
+
 
 DEFAULTS: dict[str, Tolerance] = {
     "parity_rel_rmse": Tolerance(

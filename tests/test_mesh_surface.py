@@ -14,7 +14,7 @@ import pytest
 from groovebench.refcache import scene_content_hash
 from scenes import load_scene
 from scenes.loader import SceneError
-from scenes.surfaces import MeshError, MeshSurface
+from scenes.mesh_surface import MeshError, MeshSurface
 from tests.conftest import CATALOGUE, catalogue_scene
 
 

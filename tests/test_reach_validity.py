@@ -27,7 +27,8 @@ from realtime.packing import pack_scene
 from scenes.camera import base_points
 from scenes.geometry import MAX_REACH, cell_reach, reach_depth, reach_radius, travel_per_height
 from scenes.loader import load_scene
-from scenes.surfaces import Cylinder, MeshSurface
+from scenes.mesh_surface import MeshSurface
+from scenes.surfaces import Cylinder
 from tests.conftest import CATALOGUE, catalogue_paths
 from tests.test_mesh_surface import grid, write_obj
 

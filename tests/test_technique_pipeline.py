@@ -12,7 +12,8 @@ import pytest
 from groovebench import baselines as B
 from groovebench.compare import Settings
 from groovebench.judge_mask import judge_pixels
-from groovebench.techniques_pipeline import METHOD_UNDER_TEST, NOT_REPRESENTED, compare_techniques, record_fields
+from groovebench.compare import record_fields
+from groovebench.techniques_pipeline import METHOD_UNDER_TEST, NOT_REPRESENTED, compare_techniques
 from realtime.registry import known
 from scenes.camera import base_points
 from tests.conftest import ROOT, catalogue_scene
