@@ -137,20 +137,61 @@ def measure_frame_times(prepared: PreparedScene, view: Camera, light: Light, set
 
 def compare_view(scene: Scene, prepared: PreparedScene, view: Camera, light: Light, settings: Settings,
                  out_dir: Path, reference: Frame | None = None) -> dict:
-    """Render, measure and write one view under one light; returns its result record."""
+    """One view under one light, in three steps: render both sides (and time the technique),
+    judge (every figure of the record), write (images, and the record's image paths). Returns
+    the result record. ``reference``: the reference frame when the caller rendered it already."""
     with cpu_lock.shared():
-        return _compare_view(scene, prepared, view, light, settings, out_dir, reference)
+        rendered = render_case(scene, prepared, view, light, settings, reference)
+        judged = judge_case(rendered, prepared, settings)
+        return write_case(rendered, judged, settings, out_dir)
 
 
-def _compare_view(scene, prepared, view, light, settings, out_dir, reference) -> dict:
+@dataclass(frozen=True)
+class Rendered:
+    """Both sides of one case, at the size compared: the scene and view resized to it."""
+
+    scene: Scene
+    view: Camera
+    light: Light
+    reference: Frame
+    realtime: Frame
+    #: ``measure_frame_times``' figures
+    times: dict
+
+
+@dataclass(frozen=True)
+class Judged:
+    """A case's record without its images, and what the images are drawn from: the judged
+    pixels, FLIP's per-pixel error map (None with no judged pixel) and the per-pixel geometric
+    agreements (None where either side has no AOVs or no pixel is judged)."""
+
+    record: dict
+    mask: np.ndarray
+    flip_map: np.ndarray | None
+    agreements: dict | None
+
+
+def render_case(scene: Scene, prepared: PreparedScene, view: Camera, light: Light, settings: Settings,
+                reference: Frame | None = None) -> Rendered:
+    """Render the reference (cached, or the one given) and the technique, and time the technique
+    against the plain one (``measure_frame_times``), at ``settings.size`` where it is set."""
     if settings.size is not None:
         scene = scene.with_resolution(*settings.size)
         view = scene.view(view.name)
-    width, height = view.resolution
     reference = reference if reference is not None else reference_frame(scene, view, light, settings)
     realtime = prepared.render(view, light, settings.mode, settings.k)
     times = measure_frame_times(prepared, view, light, settings, timing_size(scene, view, light, settings.mode))
+    return Rendered(scene, view, light, reference, realtime, times)
 
+
+def judge_case(rendered: Rendered, prepared: PreparedScene, settings: Settings) -> Judged:
+    """Every figure of the record, from the two frames, the judged mask and the scene: image
+    errors, robust counts, silhouette numbers, geometric agreements, the error map's scale, and
+    the case's facts (sizes, versions, timing). ``passed`` is left None for the caller's verdict;
+    a case with no judged pixel fails, saying why."""
+    scene, view, light = rendered.scene, rendered.view, rendered.light
+    reference, realtime = rendered.reference, rendered.realtime
+    width, height = view.resolution
     base = base_points(scene.surface, view)
     # judged: pixels whose rays stay clear of the slab's sides; valid: within their cell's reach
     judged = judge_pixels(scene, view, light, base, prepared.facts.get("cell_reach"))
@@ -196,7 +237,7 @@ def _compare_view(scene, prepared, view, light, settings, out_dir, reference) ->
         "within_validity": None if empty or judged.valid is None else bool(judged.valid[mask].all()),
         "validity_fraction": None if empty or judged.valid is None else float(judged.valid[mask].mean()),
         "max_angle_deg": max_angle,
-        **times,
+        **rendered.times,
         "speed_case": is_speed_case(scene, view, light, settings.mode),
         "timing_size": "x".join(map(str, timing_size(scene, view, light, settings.mode))),
         "gl_renderer": prepared.facts["gl_renderer"],
@@ -215,7 +256,33 @@ def _compare_view(scene, prepared, view, light, settings, out_dir, reference) ->
         # a comparison with nothing to judge fails, saying why (the callers keep these failures)
         "failures": [f"no judged pixels: {empty}"] if empty else [],
     }
+    # the scale error.png is drawn at (write_case), a figure of the record
+    _, record["error_scale"] = error_map_rgb(*_masked(test, ref, mask))
 
+    agreements = None
+    if realtime.has_aovs and reference.has_aovs and not empty:
+        agreements = geometric_agreement(scene, realtime, reference, mask)
+        for kind, agreement in agreements.items():
+            record[f"{kind}_agreement"] = agreement.fraction
+        # pixels judged: the regression tolerance of an agreement is a number of these
+        record["agreement_pixels"] = agreements["facet"].n_pixels
+    return Judged(record, mask, None if flip is None else flip.error_map, agreements)
+
+
+def _masked(test: np.ndarray, ref: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Both radiance images with the pixels not judged set to 0."""
+    return np.where(mask[..., None], test, 0), np.where(mask[..., None], ref, 0)
+
+
+def write_case(rendered: Rendered, judged: Judged, settings: Settings, out_dir: Path) -> dict:
+    """Write the case's images (both frames as EXR with their AOVs; previews, error, FLIP, diff and
+    mismatch maps as PNG) under ``case_folder``; returns the record with their paths (relative to
+    ``out_dir``) and the mismatch map's legend. Changes no figure."""
+    scene, view, light = rendered.scene, rendered.view, rendered.light
+    realtime, reference = rendered.realtime, rendered.reference
+    record, mask = dict(judged.record), judged.mask
+    width, height = view.resolution
+    test, ref = realtime.radiance, reference.radiance
     target = case_folder(out_dir, scene, view, light, settings, record["technique"])
     target.mkdir(parents=True, exist_ok=True)
     folder = target.relative_to(out_dir)
@@ -225,27 +292,20 @@ def _compare_view(scene, prepared, view, light, settings, out_dir, reference) ->
     }
     # with no judged pixel the previews are exposed for the whole image
     exposure = 1.0 / max(record["reference_peak"] if mask.any() else float(ref.max(initial=0.0)), 1e-12)
+    masked_test, masked_ref = _masked(test, ref, mask)
     write_png(out_dir / folder / "realtime.png", preview_srgb(test, exposure))
     write_png(out_dir / folder / "reference.png", preview_srgb(ref, exposure))
-    error_rgb, error_scale = error_map_rgb(np.where(mask[..., None], test, 0), np.where(mask[..., None], ref, 0))
-    write_png(out_dir / folder / "error.png", error_rgb)
-    write_png(out_dir / folder / "flip.png", magma_rgb(flip.error_map if flip else np.zeros((height, width))))
-    write_png(out_dir / folder / "diff.png", diff_x16(np.where(mask[..., None], test, 0) * exposure,
-                                                     np.where(mask[..., None], ref, 0) * exposure))
-    record["error_scale"] = error_scale
+    write_png(out_dir / folder / "error.png", error_map_rgb(masked_test, masked_ref, record["error_scale"])[0])
+    flip_map = judged.flip_map if judged.flip_map is not None else np.zeros((height, width))
+    write_png(out_dir / folder / "flip.png", magma_rgb(flip_map))
+    write_png(out_dir / folder / "diff.png", diff_x16(masked_test * exposure, masked_ref * exposure))
     for key in ("realtime_png", "reference_png", "error_png", "diff_png", "flip_png"):
         images[key] = str(folder / f"{key.split('_')[0]}.png")
-
-    if realtime.has_aovs and reference.has_aovs and not empty:
-        agreements = geometric_agreement(scene, realtime, reference, mask)
-        for kind, agreement in agreements.items():
-            record[f"{kind}_agreement"] = agreement.fraction
-        # pixels judged: the regression tolerance of an agreement is a number of these
-        record["agreement_pixels"] = agreements["facet"].n_pixels
+    if judged.agreements is not None:
         write_png(out_dir / folder / "mismatch.png", mismatch_classes_rgb(
-            {kind: a.disagree_map for kind, a in agreements.items()}, preview_srgb(ref, exposure)))
+            {kind: a.disagree_map for kind, a in judged.agreements.items()}, preview_srgb(ref, exposure)))
         images["mismatch_png"] = str(folder / "mismatch.png")
-        record["mismatch_legend"] = {kind: "#%02x%02x%02x" % MISMATCH_COLOURS[kind] for kind in agreements}
+        record["mismatch_legend"] = {kind: "#%02x%02x%02x" % MISMATCH_COLOURS[kind] for kind in judged.agreements}
     record["images"] = {k: str(v) for k, v in images.items()}
     return record
 
