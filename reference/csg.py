@@ -241,7 +241,7 @@ def _build(scene: Scene) -> tuple[m3d.Manifold, dict[int, tuple[str, int, int]]]
         result = m3d.Manifold.batch_boolean([result] + subtractions, m3d.OpType.Subtract)
     if result.status() != m3d.Error.NoError:
         raise CsgError(f"scene '{scene.name}': the boolean failed ({result.status()})")
-    if surface.kind == "mesh" and not surface.covers_unit_square():
+    if not surface.covers_unit_square():
         # The slab and the grooves fill the tiles' whole rectangle; the surface is only the
         # chart. The crop's walls are slab side walls (the comparisons mask them likewise). A
         # chart of the whole square would only retriangulate the walls: it is left as it is.

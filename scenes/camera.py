@@ -67,15 +67,7 @@ def interior_mask(surface, cam: Camera, margin: float, base=None) -> np.ndarray:
     pixels out.
     """
     uv, hit = base if base is not None else base_points(surface, cam)
-    if surface.kind == "mesh":
-        # the chart's boundary is where the reference's crop walls stand (on a chart of the
-        # whole unit square: the same pixels as a plane's test below)
-        return hit & (surface.boundary_distance(uv) >= margin)
-    # the margin is a reach, in groove units: a tile of uv holds 1 / tiles of it
-    per_axis = margin / np.asarray(surface.tiles, dtype=np.float64)
-    if surface.kind == "plane":
-        return hit & np.all((uv >= per_axis) & (uv <= 1 - per_axis), axis=-1)
-    return hit & (uv[..., 1] >= per_axis[1]) & (uv[..., 1] <= 1 - per_axis[1])
+    return hit & surface.interior(uv, margin)
 
 
 def base_angles(surface, cam: Camera, light: Light, base=None) -> tuple[np.ndarray, np.ndarray]:
@@ -94,18 +86,17 @@ def base_angles(surface, cam: Camera, light: Light, base=None) -> tuple[np.ndarr
 def groove_rays(surface, cam: Camera, light: Light, base=None) -> tuple[np.ndarray, np.ndarray]:
     """``(eye_xy, light_xy)`` (H, W, 2): how far the eye ray and the light ray of each pixel move in
     groove-space ``(x, y)`` per unit of groove height, in the shader's linearisation at the pixel's
-    base point (``scenes.geometry.shader_jacobian``; the shader's ``e.xy`` and ``e_l.xy``). The
+    base point (``Surface.shader_jacobian``; the shader's ``e.xy`` and ``e_l.xy``). The
     light's direction is taken at the base point (the shader takes it at the visible point, a
     reach away: for a point light a difference of reach / distance in angle). ``light_xy`` is 0
     where the light is below the base surface (the shader traces no light ray there); both are NaN
     where the eye sees the base surface's back or the linearisation is singular (a sphere's pole).
     """
-    from scenes.geometry import shader_jacobian
 
     uv, hit = base if base is not None else base_points(surface, cam)
     uv = np.where(hit[..., None], uv, 0.5)  # misses get some point of the surface, then NaN
     points = surface.frame(uv)[0]
-    jacobian = shader_jacobian(surface, uv)
+    jacobian = surface.shader_jacobian(uv)
     # a degenerate linearisation (a base point on a sphere's pole) has no inverse: NaN there
     singular = ~(np.abs(np.linalg.det(jacobian)) > 0)[..., None, None]
     with np.errstate(all="ignore"):

@@ -317,25 +317,6 @@ def reach_depth(scene: Scene) -> tuple[float, float]:
     return max(scene.h_max, -scene.h_min), scene.h_max - scene.h_min
 
 
-def shader_jacobian(surface, uv) -> np.ndarray:
-    """(..., 3, 3): the linearisation ``[dP/dx, dP/dy, k N]`` the shader works in at surface
-    coordinates ``uv`` (groove-space x, y: per tile). On a mesh that is the barycentric
-    interpolation of the rasterised vertices' ``dP/du``, ``dP/dv`` (averaged over the triangles
-    around each vertex, ``MeshSurface.tessellate``) and normals, not the triangle's own map; on a
-    parametric surface the vertices carry the exact frame, so the exact one (to the tessellation's
-    interpolation error)."""
-    if surface.kind != "mesh":
-        return np.asarray(surface.jacobian_at(uv), dtype=np.float64)
-    mesh = surface.tessellate()
-    tri, w = surface.locate(uv)
-    corners = mesh["triangles"][tri]
-    du = np.einsum("...k,...ki->...i", w, mesh["dpdu"][corners])
-    dv = np.einsum("...k,...ki->...i", w, mesh["dpdv"][corners])
-    n = np.einsum("...k,...ki->...i", w, mesh["normal"][corners])
-    n = n / np.linalg.norm(n, axis=-1, keepdims=True)
-    return np.stack([du / surface.tiles[0], dv / surface.tiles[1], surface.height_scale * n], axis=-1)
-
-
 def travel_per_height(surface, uv, tan_angle: float) -> np.ndarray:
     """(..., 3): the largest groove-space distance a ray travels per unit of groove height, over
     every direction within ``atan(tan_angle)`` of the base normal, in the local linearisation
@@ -352,7 +333,7 @@ def travel_per_height(surface, uv, tan_angle: float) -> np.ndarray:
     is tangent, as on planes, spheres and cylinders). The axis bounds matter where ``J`` is
     anisotropic: towards a sphere's poles a ray runs far along x (around), not along y.
     """
-    j = shader_jacobian(surface, uv)
+    j = surface.shader_jacobian(uv)
     a = j[..., :, :2]
     n = j[..., :, 2] / surface.height_scale
     n_a = np.einsum("...i,...ij->...j", n, a)
@@ -399,7 +380,7 @@ def cell_reach(scene: Scene) -> np.ndarray:
     the base point's cell must list every element its rays can pass over.
 
     On a mesh each triangle's travel (the largest at its corners, edge midpoints and centroid, in
-    the interpolated linearisation of ``shader_jacobian``) goes to every cell its uv bounding box
+    the interpolated linearisation of ``MeshSurface.shader_jacobian``) goes to every cell its uv bounding box
     (in each tile) overlaps. Cells no triangle covers have no base points: reach 0.
     """
     nu, nv = scene.grid.resolution

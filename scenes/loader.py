@@ -349,9 +349,7 @@ def _check_slab(r: _Reader, scene: Scene) -> None:
     itself. The field named is the one that sets the slab: the thickness, or the deepest
     profile's points."""
     surface = scene.surface
-    if surface.kind == "plane":
-        return
-    radius = surface.bend_radius if surface.kind == "mesh" else surface.radius
+    radius = surface.bend_radius  # inf on a plane: any slab holds
     k = surface.height_scale
     slab = scene.slab_thickness
     if slab * k < radius:

@@ -483,6 +483,24 @@ class MeshSurface(Parametric):
             hit[s:s + step] = found
         return uv_out.reshape(dirs.shape[:-1] + (2,)), hit.reshape(dirs.shape[:-1])
 
+    def interior(self, uv, margin: float) -> np.ndarray:
+        """The chart's boundary is where the reference's crop walls stand (on a chart of the
+        whole unit square: the same pixels as a plane's test). ``margin`` in groove units."""
+        return self.boundary_distance(uv) >= margin
+
+    def shader_jacobian(self, uv) -> np.ndarray:
+        """The barycentric interpolation of the rasterised vertices' ``dP/du``, ``dP/dv``
+        (averaged over the triangles around each vertex, ``tessellate``) and normals, not the
+        triangle's own map: what the shader interpolates."""
+        mesh = self.tessellate()
+        tri, w = self.locate(uv)
+        corners = mesh["triangles"][tri]
+        du = np.einsum("...k,...ki->...i", w, mesh["dpdu"][corners])
+        dv = np.einsum("...k,...ki->...i", w, mesh["dpdv"][corners])
+        n = np.einsum("...k,...ki->...i", w, mesh["normal"][corners])
+        n = n / np.linalg.norm(n, axis=-1, keepdims=True)
+        return np.stack([du / self.tiles[0], dv / self.tiles[1], self.height_scale * n], axis=-1)
+
     def boundary_distance(self, uv) -> np.ndarray:
         """(...,): distance in groove units (uv times the tiles, the units of a groove's reach)
         from each point to the chart's boundary (its crop walls)."""

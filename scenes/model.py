@@ -17,8 +17,7 @@ from typing import Literal, Union
 import numpy as np
 
 from scenes.errors import GroovebenchError
-from scenes.mesh_surface import MeshSurface
-from scenes.surfaces import Cylinder, Sphere
+from scenes.parametric import Surface
 from scenes.tolerances import DEFAULTS, Tolerance
 
 Vec2 = tuple[float, float]
@@ -215,6 +214,21 @@ class Plane:
     def jacobian_at(self, uv) -> np.ndarray:
         return np.broadcast_to(self.jacobian(), np.shape(uv)[:-1] + (3, 3))
 
+    def shader_jacobian(self, uv) -> np.ndarray:
+        """One linear map everywhere: the shader's is the exact one."""
+        return np.asarray(self.jacobian_at(uv), dtype=np.float64)
+
+    def covers_unit_square(self) -> bool:
+        return True
+
+    #: A plane does not bend (metres).
+    bend_radius = math.inf
+
+    def interior(self, uv, margin: float) -> np.ndarray:
+        """Both directions have edges. ``margin`` in groove units: a tile of uv holds 1 / tiles of it."""
+        per_axis = margin / np.asarray(self.tiles, dtype=np.float64)
+        return np.all((uv >= per_axis) & (uv <= 1 - per_axis), axis=-1)
+
     def frame(self, uv):
         """``(P, dP/du, dP/dv, N)`` at surface coordinates ``uv`` (..., 2)."""
         uv = np.asarray(uv, dtype=np.float64)
@@ -245,9 +259,6 @@ class Plane:
         p, du, dv, n = self.frame(uv)
         return {"position": p, "uv": uv, "dpdu": du, "dpdv": dv, "normal": n,
                 "triangles": np.array([[0, 1, 2], [0, 2, 3]])}
-
-
-Surface = Union[Plane, Sphere, Cylinder, MeshSurface]
 
 
 @dataclass(frozen=True)

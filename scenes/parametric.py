@@ -1,11 +1,48 @@
-"""The machinery every curved surface shares (``scenes.surfaces``' sphere and cylinder,
-``scenes.mesh_surface``'s triangle mesh): groove space <-> surface uv, the Jacobian, and the
-tessellated base mesh. Its own module so that the surface modules import it and not each other.
+"""The surface interface (``Surface``) and the machinery every curved surface shares
+(``scenes.surfaces``' sphere and cylinder, ``scenes.mesh_surface``'s triangle mesh): groove space
+<-> surface uv, the Jacobian, and the tessellated base mesh. Its own module so that the surface
+modules import it and not each other.
 """
 
 from __future__ import annotations
 
+from typing import Protocol
+
 import numpy as np
+
+
+class Surface(Protocol):
+    """What every surface (``scenes.model.Plane``, ``Sphere``, ``Cylinder``, ``MeshSurface``)
+    offers, so that code asks the surface instead of switching on its ``kind`` (which names it in
+    scene files and messages). Units: uv in [0, 1]^2, groove units (uv times the tiles) for
+    margins, metres for positions and radii."""
+
+    kind: str
+    tiles: tuple[int, int]
+    height_scale: float
+    wraps: tuple[bool, bool]
+    piecewise_affine: bool
+
+    def frame(self, uv): ...
+    def to_world(self, xyh) -> np.ndarray: ...
+    def to_groove(self, xyz) -> np.ndarray: ...
+    def intersect(self, origin, dirs): ...
+    def tessellate(self, detail=...): ...
+    def jacobian_at(self, uv) -> np.ndarray: ...
+
+    def shader_jacobian(self, uv) -> np.ndarray:
+        """(..., 3, 3): the linearisation ``[dP/dx, dP/dy, k N]`` the shader works in at ``uv``."""
+
+    def covers_unit_square(self) -> bool:
+        """Whether the surface is the whole of uv's [0, 1]^2 (else the reference crops its slab)."""
+
+    @property
+    def bend_radius(self) -> float:
+        """Smallest radius of curvature of the base surface (metres; inf on a plane)."""
+
+    def interior(self, uv, margin: float) -> np.ndarray:
+        """(...,) bool: whether each point lies at least ``margin`` groove units inside the
+        surface's edges (a wrapping direction has none)."""
 
 
 class Parametric:
@@ -33,6 +70,20 @@ class Parametric:
         """(..., 3, 3): columns d/dx, d/dy of P in groove space and k N, at surface coordinates ``uv``."""
         _, du, dv, n = self.frame(uv)
         return np.stack([du / self.tiles[0], dv / self.tiles[1], self.height_scale * n], axis=-1)
+
+    def shader_jacobian(self, uv) -> np.ndarray:
+        """The vertices the shader interpolates carry the exact frame, so the exact Jacobian (to
+        the tessellation's interpolation error)."""
+        return np.asarray(self.jacobian_at(uv), dtype=np.float64)
+
+    def covers_unit_square(self) -> bool:
+        return True
+
+    def interior(self, uv, margin: float) -> np.ndarray:
+        """Sphere and cylinder wrap in u: only v has edges (a sphere's poles, a cylinder's ends).
+        ``margin`` in groove units: a tile of uv holds 1 / tiles of it."""
+        per_axis = margin / np.asarray(self.tiles, dtype=np.float64)
+        return (uv[..., 1] >= per_axis[1]) & (uv[..., 1] <= 1 - per_axis[1])
 
     def tessellate(self, detail: tuple[int, int]):
         """The base surface as triangles for the rasteriser: per vertex ``position, uv, dP/du,

@@ -36,6 +36,11 @@ class Sphere(Parametric):
     thickness: float = 0.05
     kind: Literal["sphere"] = "sphere"
 
+    @property
+    def bend_radius(self) -> float:
+        """Radius of curvature (metres): the radius."""
+        return self.radius
+
     def frame(self, uv):
         uv = _as_uv(uv)
         phi, theta = 2 * math.pi * uv[..., 0], math.pi * uv[..., 1]
@@ -89,6 +94,11 @@ class Cylinder(Parametric):
     tiles: tuple[int, int] = (1, 1)
     thickness: float = 0.05
     kind: Literal["cylinder"] = "cylinder"
+
+    @property
+    def bend_radius(self) -> float:
+        """Radius of curvature (metres): the radius."""
+        return self.radius
 
     def frame(self, uv):
         uv = _as_uv(uv)

@@ -89,6 +89,29 @@ def test_mesh_of_a_plane_has_the_planes_frame(tmp_path):
     assert len(mesh.fold_edges()) == 0, "a planar grid has no folds: every inner edge is one affine piece"
 
 
+def test_mesh_of_a_plane_meets_the_plane_on_the_whole_surface_interface(tmp_path):
+    """``scenes.parametric.Surface``: a flat mesh of the whole unit square answers every question
+    as the plane does; each member of the protocol exists on both."""
+    from scenes.parametric import Surface
+
+    plane = catalogue_scene("star4").surface
+    mesh = mesh_scene(catalogue_scene("star4"), plane_mesh_file(tmp_path, plane)).surface
+    members = {name for name in vars(Surface) if not name.startswith("_")} | set(Surface.__annotations__)
+    for surface in (plane, mesh):
+        assert not [m for m in members if not hasattr(surface, m)]
+    uv = np.random.default_rng(2).uniform(0, 1, (2000, 2))
+    np.testing.assert_allclose(mesh.shader_jacobian(uv), plane.shader_jacobian(uv), atol=1e-14)
+    assert mesh.covers_unit_square() and plane.covers_unit_square()
+    assert mesh.bend_radius == plane.bend_radius == math.inf
+    margin = 0.3  # groove units; the uv stay 1e-9 off the thresholds so rounding decides none
+    edge = np.minimum(uv, 1 - uv) * np.asarray(plane.tiles)
+    uv = uv[np.abs(edge - margin).min(axis=-1) > 1e-9]
+    inside = plane.interior(uv, margin)
+    assert inside.any() and not inside.all()
+    np.testing.assert_array_equal(mesh.interior(uv, margin), inside)
+    np.testing.assert_array_equal(inside, (edge[np.abs(edge - margin).min(axis=-1) > 1e-9] >= margin).all(axis=-1))
+
+
 def test_frame_interpolates_vertex_normals_and_extends_past_the_chart(tmp_path):
     """Barycentric interpolation of the vertex normals inside a triangle; off the chart the
     nearest triangle's affine map goes on, as a plane's does."""

@@ -102,3 +102,24 @@ def test_shader_on_a_tiled_plane_sees_the_tiled_true_surface(gl, prepare):
     # and the pattern really repeats: more than one tile is visible with grooves in it
     tiles_with_grooves = {tuple(t) for t in np.floor(xyh[xyh[:, 2] < -1e-4, :2]).astype(int)}
     assert len(tiles_with_grooves) >= 2
+
+
+@pytest.mark.parametrize("surface", SURFACES)
+def test_every_surface_offers_the_surface_interface(surface):
+    """``scenes.parametric.Surface``, with its answers for the analytic surfaces: the exact
+    Jacobian for the shader, the whole unit square, the radius as bend radius, and edges only
+    where u or v does not wrap."""
+    from scenes.parametric import Surface
+
+    members = {name for name in vars(Surface) if not name.startswith("_")} | set(Surface.__annotations__)
+    assert not [m for m in members if not hasattr(surface, m)]
+    uv = _uv()
+    np.testing.assert_array_equal(surface.shader_jacobian(uv), surface.jacobian_at(uv))
+    assert surface.covers_unit_square()
+    assert surface.bend_radius == getattr(surface, "radius", math.inf)
+    margin = 0.2  # groove units
+    edge = np.minimum(uv, 1 - uv) * np.asarray(surface.tiles)
+    keep = np.abs(edge - margin).min(axis=-1) > 1e-9  # no point decided by rounding
+    uv, edge = uv[keep], edge[keep]
+    has_edges = ~np.asarray(surface.wraps)
+    np.testing.assert_array_equal(surface.interior(uv, margin), (edge[:, has_edges] >= margin).all(axis=-1))
