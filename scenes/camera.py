@@ -158,17 +158,6 @@ def clear_of_sides(surface, base, hull: np.ndarray, clearance: np.ndarray) -> np
     The hull is convex: on a plane its corners inside the (tiles') rectangle suffice; on a mesh,
     whose chart need not be convex, the disc around the base point that holds the hull must be."""
     uv, hit = base
-    tiles = np.asarray(surface.tiles, dtype=np.float64)
-    c = clearance[..., None]
     finite = np.isfinite(hull).all(axis=(-1, -2)) & np.isfinite(clearance)
     hull = np.where(finite[..., None, None], hull, 0.0)
-    if surface.kind == "mesh":
-        radius = np.linalg.norm(hull - (uv * tiles)[..., None, :], axis=-1).max(axis=-1)
-        inside = surface.boundary_distance(uv) >= radius + clearance
-    else:
-        lo = (hull >= c[..., None, :]).all(axis=-2)
-        hi = (hull <= tiles - c[..., None, :]).all(axis=-2)
-        inside = (lo & hi)[..., 1]
-        if surface.kind == "plane":
-            inside &= (lo & hi)[..., 0]
-    return hit & finite & inside
+    return hit & finite & surface.holds_hull(uv, hull, clearance)

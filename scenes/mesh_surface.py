@@ -488,6 +488,13 @@ class MeshSurface(Parametric):
         whole unit square: the same pixels as a plane's test). ``margin`` in groove units."""
         return self.boundary_distance(uv) >= margin
 
+    def holds_hull(self, uv, hull, clearance) -> np.ndarray:
+        """The chart need not be convex: the disc around the base point that holds the hull must
+        be inside it."""
+        tiles = np.asarray(self.tiles, dtype=np.float64)
+        radius = np.linalg.norm(hull - (np.asarray(uv) * tiles)[..., None, :], axis=-1).max(axis=-1)
+        return self.boundary_distance(uv) >= radius + clearance
+
     def shader_jacobian(self, uv) -> np.ndarray:
         """The barycentric interpolation of the rasterised vertices' ``dP/du``, ``dP/dv``
         (averaged over the triangles around each vertex, ``tessellate``) and normals, not the

@@ -17,7 +17,7 @@ from typing import Literal, Union
 import numpy as np
 
 from scenes.errors import GroovebenchError
-from scenes.parametric import Surface
+from scenes.parametric import Surface, hull_inside_tiles
 from scenes.tolerances import DEFAULTS, Tolerance
 
 Vec2 = tuple[float, float]
@@ -228,6 +228,9 @@ class Plane:
         """Both directions have edges. ``margin`` in groove units: a tile of uv holds 1 / tiles of it."""
         per_axis = margin / np.asarray(self.tiles, dtype=np.float64)
         return np.all((uv >= per_axis) & (uv <= 1 - per_axis), axis=-1)
+
+    def holds_hull(self, uv, hull, clearance) -> np.ndarray:
+        return hull_inside_tiles(self, hull, clearance)
 
     def frame(self, uv):
         """``(P, dP/du, dP/dv, N)`` at surface coordinates ``uv`` (..., 2)."""

@@ -44,6 +44,10 @@ class Surface(Protocol):
         """(...,) bool: whether each point lies at least ``margin`` groove units inside the
         surface's edges (a wrapping direction has none)."""
 
+    def holds_hull(self, uv, hull, clearance) -> np.ndarray:
+        """(...,) bool: whether the convex groove-space hull (..., K, 2) around each base point
+        ``uv`` stays ``clearance`` (...,) groove units inside the surface's edges."""
+
 
 class Parametric:
     """Shared machinery: groove space <-> surface uv, and the tessellated base mesh."""
@@ -85,6 +89,9 @@ class Parametric:
         per_axis = margin / np.asarray(self.tiles, dtype=np.float64)
         return (uv[..., 1] >= per_axis[1]) & (uv[..., 1] <= 1 - per_axis[1])
 
+    def holds_hull(self, uv, hull, clearance) -> np.ndarray:
+        return hull_inside_tiles(self, hull, clearance)
+
     def tessellate(self, detail: tuple[int, int]):
         """The base surface as triangles for the rasteriser: per vertex ``position, uv, dP/du,
         dP/dv, N`` (arrays (V, ...)) and ``triangles`` (T, 3)."""
@@ -96,3 +103,13 @@ class Parametric:
         a, b, c, d = idx[:-1, :-1], idx[:-1, 1:], idx[1:, 1:], idx[1:, :-1]
         triangles = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)])
         return {"position": p, "uv": uv, "dpdu": du, "dpdv": dv, "normal": n, "triangles": triangles}
+
+
+def hull_inside_tiles(surface, hull: np.ndarray, clearance: np.ndarray) -> np.ndarray:
+    """A convex hull (..., K, 2) is inside the tiles' rectangle, ``clearance`` (...,) groove units
+    from its edges, when all its corners are; only directions that do not wrap have edges."""
+    tiles = np.asarray(surface.tiles, dtype=np.float64)
+    c = clearance[..., None]
+    lo = (hull >= c[..., None, :]).all(axis=-2)
+    hi = (hull <= tiles - c[..., None, :]).all(axis=-2)
+    return (lo & hi)[..., ~np.asarray(surface.wraps)].all(axis=-1)

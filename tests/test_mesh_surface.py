@@ -109,6 +109,9 @@ def test_mesh_of_a_plane_meets_the_plane_on_the_whole_surface_interface(tmp_path
     inside = plane.interior(uv, margin)
     assert inside.any() and not inside.all()
     np.testing.assert_array_equal(mesh.interior(uv, margin), inside)
+    point = (uv * np.asarray(plane.tiles))[:, None, :]
+    clearance = np.full(len(uv), margin)
+    np.testing.assert_array_equal(mesh.holds_hull(uv, point, clearance), plane.holds_hull(uv, point, clearance))
     np.testing.assert_array_equal(inside, (edge[np.abs(edge - margin).min(axis=-1) > 1e-9] >= margin).all(axis=-1))
 
 

@@ -123,3 +123,7 @@ def test_every_surface_offers_the_surface_interface(surface):
     uv, edge = uv[keep], edge[keep]
     has_edges = ~np.asarray(surface.wraps)
     np.testing.assert_array_equal(surface.interior(uv, margin), (edge[:, has_edges] >= margin).all(axis=-1))
+    # a hull of the base point alone holds where the point is that far inside
+    point = (uv * np.asarray(surface.tiles))[:, None, :]
+    np.testing.assert_array_equal(surface.holds_hull(uv, point, np.full(len(uv), margin)),
+                                  surface.interior(uv, margin))
