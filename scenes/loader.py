@@ -20,7 +20,8 @@ import numpy as np
 
 from scenes import limits as L
 from scenes.geometry import GeometryError, footprint_corners, groove_elements
-from scenes.surfaces import Cylinder, MeshError, MeshSurface, Sphere
+from scenes.mesh_surface import MeshError, MeshSurface
+from scenes.surfaces import Cylinder, Sphere
 from scenes.model import (
     Camera,
     DirectionalLight,
@@ -33,9 +34,9 @@ from scenes.model import (
     SLAB_MARGIN,
     Profile,
     Scene,
-    Tolerance,
     classify_faces,
 )
+from scenes.tolerances import Tolerance
 from scenes.errors import GroovebenchError
 
 
@@ -348,9 +349,7 @@ def _check_slab(r: _Reader, scene: Scene) -> None:
     itself. The field named is the one that sets the slab: the thickness, or the deepest
     profile's points."""
     surface = scene.surface
-    if surface.kind == "plane":
-        return
-    radius = surface.bend_radius if surface.kind == "mesh" else surface.radius
+    radius = surface.bend_radius  # inf on a plane: any slab holds
     k = surface.height_scale
     slab = scene.slab_thickness
     if slab * k < radius:

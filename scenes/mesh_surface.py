@@ -27,9 +27,9 @@ from typing import Literal
 
 import numpy as np
 
-from scenes.surfaces import _Parametric
 from scenes.errors import GroovebenchError
 from scenes.limits import MAX_MESH_FILE_BYTES, MAX_MESH_TRIANGLES, MESH_SUFFIXES
+from scenes.parametric import Parametric
 
 #: Triangles of less area than this (uv: of the unit square; space: of the squared bounding box
 #: diagonal) are degenerate: the uv -> space map of such a triangle is singular or meaningless.
@@ -122,7 +122,7 @@ def _readonly(a: np.ndarray, dtype) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class MeshSurface(_Parametric):
+class MeshSurface(Parametric):
     """A triangle mesh read from ``file`` (OBJ, PLY or glTF, by trimesh), its uv chart as surface
     coordinates.
 
@@ -482,6 +482,31 @@ class MeshSurface(_Parametric):
             uv_out[s:s + step] = np.einsum("nk,nki->ni", w, self.uv[self.faces[best]])
             hit[s:s + step] = found
         return uv_out.reshape(dirs.shape[:-1] + (2,)), hit.reshape(dirs.shape[:-1])
+
+    def interior(self, uv, margin: float) -> np.ndarray:
+        """The chart's boundary is where the reference's crop walls stand (on a chart of the
+        whole unit square: the same pixels as a plane's test). ``margin`` in groove units."""
+        return self.boundary_distance(uv) >= margin
+
+    def holds_hull(self, uv, hull, clearance) -> np.ndarray:
+        """The chart need not be convex: the disc around the base point that holds the hull must
+        be inside it."""
+        tiles = np.asarray(self.tiles, dtype=np.float64)
+        radius = np.linalg.norm(hull - (np.asarray(uv) * tiles)[..., None, :], axis=-1).max(axis=-1)
+        return self.boundary_distance(uv) >= radius + clearance
+
+    def shader_jacobian(self, uv) -> np.ndarray:
+        """The barycentric interpolation of the rasterised vertices' ``dP/du``, ``dP/dv``
+        (averaged over the triangles around each vertex, ``tessellate``) and normals, not the
+        triangle's own map: what the shader interpolates."""
+        mesh = self.tessellate()
+        tri, w = self.locate(uv)
+        corners = mesh["triangles"][tri]
+        du = np.einsum("...k,...ki->...i", w, mesh["dpdu"][corners])
+        dv = np.einsum("...k,...ki->...i", w, mesh["dpdv"][corners])
+        n = np.einsum("...k,...ki->...i", w, mesh["normal"][corners])
+        n = n / np.linalg.norm(n, axis=-1, keepdims=True)
+        return np.stack([du / self.tiles[0], dv / self.tiles[1], self.height_scale * n], axis=-1)
 
     def boundary_distance(self, uv) -> np.ndarray:
         """(...,): distance in groove units (uv times the tiles, the units of a groove's reach)

@@ -17,6 +17,8 @@ from typing import Literal, Union
 import numpy as np
 
 from scenes.errors import GroovebenchError
+from scenes.parametric import Surface, hull_inside_tiles
+from scenes.tolerances import DEFAULTS, Tolerance
 
 Vec2 = tuple[float, float]
 Vec3 = tuple[float, float, float]
@@ -212,6 +214,24 @@ class Plane:
     def jacobian_at(self, uv) -> np.ndarray:
         return np.broadcast_to(self.jacobian(), np.shape(uv)[:-1] + (3, 3))
 
+    def shader_jacobian(self, uv) -> np.ndarray:
+        """One linear map everywhere: the shader's is the exact one."""
+        return np.asarray(self.jacobian_at(uv), dtype=np.float64)
+
+    def covers_unit_square(self) -> bool:
+        return True
+
+    #: A plane does not bend (metres).
+    bend_radius = math.inf
+
+    def interior(self, uv, margin: float) -> np.ndarray:
+        """Both directions have edges. ``margin`` in groove units: a tile of uv holds 1 / tiles of it."""
+        per_axis = margin / np.asarray(self.tiles, dtype=np.float64)
+        return np.all((uv >= per_axis) & (uv <= 1 - per_axis), axis=-1)
+
+    def holds_hull(self, uv, hull, clearance) -> np.ndarray:
+        return hull_inside_tiles(self, hull, clearance)
+
     def frame(self, uv):
         """``(P, dP/du, dP/dv, N)`` at surface coordinates ``uv`` (..., 2)."""
         uv = np.asarray(uv, dtype=np.float64)
@@ -242,11 +262,6 @@ class Plane:
         p, du, dv, n = self.frame(uv)
         return {"position": p, "uv": uv, "dpdu": du, "dpdv": dv, "normal": n,
                 "triangles": np.array([[0, 1, 2], [0, 2, 3]])}
-
-
-from scenes.surfaces import Cylinder, MeshSurface, Sphere  # noqa: E402  (they use nothing from here)
-
-Surface = Union[Plane, Sphere, Cylinder, MeshSurface]
 
 
 @dataclass(frozen=True)
@@ -301,14 +316,6 @@ class Grid:
 
     resolution: tuple[int, int] = (32, 32)
     max_angle_deg: float = 80.0
-
-
-@dataclass(frozen=True)
-class Tolerance:
-    """An accuracy bound with the reason for its value."""
-
-    value: float
-    reason: str
 
 
 #: The reference's slab reaches this fraction of the deepest groove's depth below its floor
@@ -370,8 +377,6 @@ class Scene:
         raise KeyError(f"scene '{self.name}' has no light '{name}' (lights: {', '.join(lt.name for lt in self.lights)})")
 
     def tolerance(self, key: str) -> Tolerance:
-        from scenes.tolerances import DEFAULTS
-
         return self.tolerances.get(key, DEFAULTS[key])
 
     def with_resolution(self, width: int, height: int) -> "Scene":
