@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from scenes.camera import clear_of_sides, groove_rays, pixel_footprint, ray_hull
-from scenes.geometry import reach_depth
+from scenes.geometry import reach_depth, travel_per_height
 from scenes.model import Camera, Light, Scene
 
 #: Relative slack on the reach: a ray at exactly the grid's maximum angle needs exactly the reach,
@@ -69,7 +69,15 @@ def judge_pixels(scene: Scene, view: Camera, light: Light, base, cell_reach: np.
     eye_xy, light_xy = groove_rays(scene.surface, view, light, base)
     tiles = np.asarray(scene.surface.tiles, dtype=np.float64)
     hull = ray_hull(uv * tiles, eye_xy, light_xy, scene.h_min, scene.h_max)
-    mask = clear_of_sides(scene.surface, base, hull, pixel_footprint(scene.surface, base))
+    clearance = pixel_footprint(scene.surface, base)
+    if not scene.surface.covers_unit_square():
+        # A chart cropped out of uv (a mesh's walls, each its own island) meets other charts in
+        # the world: at a convex fold (the house's corners) the neighbouring wall's slab stands
+        # up to its thickness beyond the fold, inside this chart's grooves, in the reference only.
+        # Measured on fig11_house bottom_right: 10 of 15,955 judged pixels at 128 x 128 and 98 of
+        # 75,724 at 320 x 240 on its corner's bed joints without this margin.
+        clearance = clearance + scene.slab_thickness * travel_per_height(scene.surface, uv, 1.0)[..., 0]
+    mask = clear_of_sides(scene.surface, base, hull, clearance)
 
     eye_depth, light_depth = reach_depth(scene)
     # as the reach: the distance, and the extents along x and along y
