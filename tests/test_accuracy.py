@@ -161,7 +161,9 @@ class _Scaled:
         return getattr(self.prepared, name)
 
 
-def _verdicts(prepare, report_dir, record_result, path, view, light, factor=None):
+def _verdicts(prepare, out_dir, record_result, path, view, light, factor=None):
+    """Each ``VERDICT_SIZES`` record of the case, judged; ``record_result`` None: not put into
+    the test report (a deliberately defective shader's records are no result of the suite's)."""
     scene = load_scene(ROOT / "scenes" / f"{path}.toml")
     prepared = prepare(scene)
     if factor is not None:
@@ -169,10 +171,11 @@ def _verdicts(prepare, report_dir, record_result, path, view, light, factor=None
     out = {}
     for size in VERDICT_SIZES:
         settings = Settings(size=size, timing_frames=1, timing_warmup=0, timing_rounds=1, timing_budget_ms=0.0)
-        record = compare_view(scene, prepared, scene.view(view), scene.light(light), settings, report_dir)
+        record = compare_view(scene, prepared, scene.view(view), scene.light(light), settings, out_dir)
         record["failures"] = check_record(scene, record)
         record["passed"] = not record["failures"]
-        record_result(record)
+        if record_result is not None:
+            record_result(record)
         out["x".join(map(str, size))] = record
     return out
 
@@ -188,10 +191,12 @@ def test_the_verdict_does_not_depend_on_the_image_size(gl, prepare, report_dir, 
 
 
 @pytest.mark.parametrize("path, view, light", [VERDICT_CASES[0], VERDICT_CASES[4]])
-def test_a_shading_defect_fails_at_every_size(gl, prepare, report_dir, record_result, path, view, light):
+def test_a_shading_defect_fails_at_every_size(gl, prepare, tmp_path, path, view, light):
     """The size-robust bounds still see a real defect: radiance 3 % off everywhere (a lost factor)
-    fails at each size, on the count of pixels over the per-pixel threshold."""
-    records = _verdicts(prepare, report_dir, record_result, path, view, light, factor=1.03)
+    fails at each size, on the count of pixels over the per-pixel threshold. Its images go to a
+    folder of its own and its records stay out of the test report: they would overwrite the
+    verdict test's images of the same cases and mark the report failed."""
+    records = _verdicts(prepare, tmp_path, None, path, view, light, factor=1.03)
     for size, record in records.items():
         assert any(f.startswith("pixels_over_threshold") for f in record["failures"]), (size, record["failures"])
 
