@@ -393,7 +393,8 @@ def test_a_perturbed_shader_fails_against_the_committed_baselines_and_the_restor
     for rec in restored:
         assert rec["regressions"] == [], f"{rec['view']}-{rec['light']}: {rec['regressions']}"
         assert rec["baseline"]["status"] == "compared"
-        assert [n for n in rec["baseline"]["notes"] if "timed" not in n] == []
+        # overhead_ratio notes record what load did to the timing (by design, never a failure)
+        assert [n for n in rec["baseline"]["notes"] if not n.startswith("overhead_ratio")] == []
 
 
 def test_speed_is_judged_only_on_the_speed_case(v_groove, stored):
