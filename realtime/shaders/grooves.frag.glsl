@@ -18,30 +18,13 @@
 uniform usampler2D u_grid;
 uniform sampler2D u_data;
 uniform ivec2 u_grid_res;
-uniform ivec2 u_tiles;           // the pattern repeats u_tiles times over the surface's uv
 uniform int u_material_base;
 uniform int u_base_material;
-uniform float u_height_scale;
-uniform vec3 u_eye;
-uniform bool u_light_is_point;
-uniform vec3 u_light_position;   // point light, world
-uniform vec3 u_light_direction;  // directional light: direction of travel, world
-uniform vec3 u_light_power;      // intensity (point) or irradiance (directional), RGB
 uniform float u_eps;             // groove units: ties between coincident surfaces
 uniform float u_shadow_offset;   // groove units: light rays start this far off the surface
 uniform vec2 u_height_band;      // groove units: below / above every groove surface
 
-in vec3 v_world;
-in vec2 v_uv;
-in vec3 v_dpdu;
-in vec3 v_dpdv;
-in vec3 v_normal;
-
-#include "pixel_ray.glsl"
-
-layout(location = 0) out vec4 o_radiance;  // linear RGB; a = 1 where the surface is seen
-layout(location = 1) out vec4 o_normal;    // unit world normal of the visible facet; w = lit
-layout(location = 2) out vec4 o_position;  // world point seen; w = groove index + 1 (0: base)
+#include "surface_pass.glsl"
 
 vec4 fetch_data(int i) {
     int width = textureSize(u_data, 0).x;

@@ -7,28 +7,11 @@
 #include "shading.glsl"
 
 uniform sampler2D u_normal_map;  // unit groove-space normals of one pattern tile, RGB16F, mipmapped
-uniform ivec2 u_tiles;           // the pattern repeats u_tiles times over the surface's uv
-uniform float u_height_scale;
-uniform vec3 u_eye;
-uniform bool u_light_is_point;
-uniform vec3 u_light_position;   // point light, world
-uniform vec3 u_light_direction;  // directional light: direction of travel, world
-uniform vec3 u_light_power;      // intensity (point) or irradiance (directional), RGB
 uniform usampler2D u_material_map;  // material index at each texel, same tile as the normal map
 uniform bvec2 u_repeat;          // per axis: the pattern repeats (else the map ends at its edge)
 uniform vec4 u_materials[2 * MATERIALS];  // per material: (albedo rgb, roughness), (specular rgb, 0)
 
-in vec3 v_world;
-in vec2 v_uv;
-in vec3 v_dpdu;
-in vec3 v_dpdv;
-in vec3 v_normal;
-
-#include "pixel_ray.glsl"
-
-layout(location = 0) out vec4 o_radiance;  // linear RGB; a = 1 where the surface is seen
-layout(location = 1) out vec4 o_normal;    // unit world normal of the visible facet; w = lit
-layout(location = 2) out vec4 o_position;  // world point seen; w = groove index + 1 (0: base)
+#include "surface_pass.glsl"
 
 int wrap(int i, int n, bool repeat) {
     return repeat ? ((i % n) + n) % n : clamp(i, 0, n - 1);

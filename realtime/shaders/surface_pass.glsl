@@ -1,0 +1,22 @@
+// What every technique's fragment program shares with the GL harness (realtime/harness.py):
+// the common uniforms (Harness.common_uniforms), the base surface's interpolated vertex data
+// (surface.vert.glsl), the exact pixel ray, and the three AOV targets the harness reads back.
+uniform ivec2 u_tiles;           // the pattern repeats u_tiles times over the surface's uv
+uniform float u_height_scale;
+uniform vec3 u_eye;
+uniform bool u_light_is_point;
+uniform vec3 u_light_position;   // point light, world
+uniform vec3 u_light_direction;  // directional light: direction of travel, world
+uniform vec3 u_light_power;      // intensity (point) or irradiance (directional), RGB
+
+in vec3 v_world;
+in vec2 v_uv;
+in vec3 v_dpdu;
+in vec3 v_dpdv;
+in vec3 v_normal;
+
+#include "pixel_ray.glsl"
+
+layout(location = 0) out vec4 o_radiance;  // linear RGB; a = 1 where the surface is seen
+layout(location = 1) out vec4 o_normal;    // unit world normal of the visible facet; w = lit
+layout(location = 2) out vec4 o_position;  // world point seen; w = groove index + 1 (0: base)
