@@ -7,6 +7,8 @@
                       [--warmup N] [--rounds N] [--no-reference] [--technique NAME[:KEY=VALUE...][,NAME...]]
     groovebench costs [--out DIR] [--size WxH] [--max-total N] [--csg-budget S | --no-csg]
                       [--technique NAME[:KEY=VALUE...][,NAME...]]
+    groovebench profile [SCENE.toml ...] [--out DIR] [--size WxH] [--frames N] [--warmup N] [--rounds N]
+                        [--max-total N] [--dense N] [--no-generated]
     groovebench meshspeed [--out DIR] [--size WxH] [--frames N] [--warmup N] [--max-total N]
                           [--shadow-map N] [--csg-budget S]
     groovebench baselines update [SCENE.toml ...] [--baseline-dir DIR] [--technique NAME[:KEY=VALUE...][,NAME...]]
@@ -318,6 +320,20 @@ def build_parser() -> argparse.ArgumentParser:
                      help="stop building CSG meshes once one takes over a tenth of this many seconds (default 300)")
     csg.add_argument("--no-csg", action="store_true", help="time only the real-time side")
     _add_technique(costs)
+    profile = sub.add_parser("profile", help="where the time goes: the groove shader's deployed frame by stage "
+                                             "(cell lookup, eye passes, shadow ray) and per-pixel work counts")
+    profile.add_argument("scenes", nargs="*", type=Path, metavar="SCENE.toml",
+                         help="scene files, after the generated scenes of costs (every view, first light)")
+    profile.add_argument("--out", type=_out_folder, default="out/time_profile", metavar="DIR")
+    profile.add_argument("--size", type=_size, default=(1920, 1080), metavar="WxH")
+    profile.add_argument("--frames", type=_count(1), default=30, help="timed frames per stage and round (median)")
+    profile.add_argument("--warmup", type=_count(0), default=5, help="untimed frames first, per stage and round")
+    profile.add_argument("--rounds", type=_count(1), default=3, help="interleaved rounds of every stage")
+    profile.add_argument("--max-total", type=_count(10), default=10000,
+                         help="largest random scene of costs (10, 100, ... up to this)")
+    profile.add_argument("--dense", type=_count(1, 64), default=4, metavar="N",
+                         help="the counters are summarised apart over pixels whose cell has at least N elements")
+    profile.add_argument("--no-generated", action="store_true", help="profile the scene files only")
     meshspeed = sub.add_parser("meshspeed", help="the paper's speed claim: groove shader vs rasterised true mesh vs "
                                                  "plain on 10 to 10,000 random grooves (frame time, memory, CSG build)")
     meshspeed.add_argument("--out", type=_out_folder, default="out/mesh_speed", metavar="DIR")
@@ -515,6 +531,25 @@ def _check_costs(args, command: str):
     return run
 
 
+def _check_profile(args, command: str):
+    from groovebench.studies.costs import PER_CELL, TOTALS, random_scene, star_scene
+    from groovebench.studies.time_profile import run_profile
+
+    if args.no_generated and not args.scenes:
+        raise OptionError("--no-generated", "leaves nothing to profile: name scene files")
+    generated = [] if args.no_generated else (
+        [star_scene(n) for n in PER_CELL] + [random_scene(n) for n in TOTALS if n <= args.max_total])
+    scenes = generated + _load_scenes(args.scenes)
+    check_unique_names(scenes)
+
+    def run() -> int:
+        page = run_profile(scenes, args.out, args.size, args.frames, args.warmup, args.rounds, args.dense,
+                           command)
+        print(page.read_text())
+        return EXIT_PASSED
+    return run
+
+
 def _check_meshspeed(args, command: str):
     from groovebench.studies.mesh_speed import run_mesh_speed
     from groovebench.studies.costs import TOTALS
@@ -662,7 +697,7 @@ def _check_corpus(args, command: str):
 
 
 CHECKS = {"compare": _check_compare, "corpus": _check_corpus, "bench": _check_bench, "costs": _check_costs,
-          "meshspeed": _check_meshspeed, "reproduce": _check_reproduce, "sweep": _check_sweep, "matrix": _check_matrix,
+          "profile": _check_profile, "meshspeed": _check_meshspeed, "reproduce": _check_reproduce, "sweep": _check_sweep, "matrix": _check_matrix,
           "baselines": _check_baselines,
           "mutate": _check_mutate, "fuzz": lambda args, command: (lambda: args.run(args, command))}
 """Per command: ``check(args, command)`` validates every option and scene file, writing nothing,

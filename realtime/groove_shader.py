@@ -39,11 +39,14 @@ class GrooveShader(Technique):
 
 
 class PreparedGrooves(SurfacePass):
-    def __init__(self, harness: Harness, scene: Scene, extra_defines: dict[str, object] | None = None):
+    def __init__(self, harness: Harness, scene: Scene, extra_defines: dict[str, object] | None = None,
+                 packed: PackedScene | None = None):
+        """``packed``: ``pack_scene(scene)`` already made, so that variants of the program (other
+        ``extra_defines``) over one scene pack it once; ``pack_s`` is then 0."""
         self.harness, self.scene = harness, scene
         ctx = harness.ctx
         start = time.perf_counter()
-        self.packed: PackedScene = pack_scene(scene)
+        self.packed: PackedScene = packed or pack_scene(scene)
         pack_s = time.perf_counter() - start
         defines = {
             "MAX_CELL_ELEMENTS": max(1, self.packed.max_cell_elements),

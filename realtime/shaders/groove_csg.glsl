@@ -24,7 +24,8 @@
 //
 // Needs: MAX_CELL_ELEMENTS (<= 64), MAX_PROFILE_POINTS, INDEX_BITS (defines), fetch_data(int),
 // u_grid, u_grid_res, u_grid_inv_width and u_height_band (the scene's lowest and highest groove
-// height, slightly widened).
+// height, slightly widened). COUNT_WORK (groovebench/studies/time_profile.py) counts the current
+// ray's passes and spans in g_scans and g_spans; off, nothing is counted.
 
 #define MAX_FACES (MAX_PROFILE_POINTS - 1)
 #define MAX_SPANS (MAX_CELL_ELEMENTS * MAX_FACES)
@@ -88,6 +89,10 @@ vec2 g_base_xy;
 vec2 g_e_xy;
 uvec2 g_met;        // bit k: element k's spans may be non-empty (found by the first pass)
 bool g_first_scan;
+#ifdef COUNT_WORK
+int g_scans;        // passes over the cell's elements
+int g_spans;        // spans formed, over all passes
+#endif
 
 void begin_ray(uint cell_word, vec2 base_xy, vec2 e_xy) {
     g_elements = cell_word == 0u ? 0 : int((cell_word - 1u) % 64u) + 1;
@@ -96,6 +101,10 @@ void begin_ray(uint cell_word, vec2 base_xy, vec2 e_xy) {
     g_e_xy = e_xy;
     g_met = uvec2(0u);
     g_first_scan = true;
+#ifdef COUNT_WORK
+    g_scans = 0;
+    g_spans = 0;
+#endif
 }
 
 // The block index of the cell's k-th element: INDEX_BITS bits each, 32 / INDEX_BITS a word of the
@@ -315,6 +324,10 @@ void scan(inout Scan s) {
         }
     }
     g_first_scan = false;
+#ifdef COUNT_WORK
+    ++g_scans;
+    g_spans += s.spans;
+#endif
 }
 
 SurfaceHit surface_of(Candidate c) {
@@ -325,6 +338,21 @@ SurfaceHit surface_of(Candidate c) {
 #define PHASE_TIE_NEXT 1     // the tie rule's next candidate in the window
 #define PHASE_TIE_CHECK 2    // does it count
 
+// The scan a search from the top starts with: its first pass tells whether the base top counts.
+Scan descent(float eps) {
+    Scan s;
+    s.mode = SCAN_DESCEND;
+    s.eps = eps;
+    s.upper = BIG;
+    s.removed_floor = BIG;
+    s.material_ceiling = BIG;
+    s.query = 0.0;
+    s.window_lo = 0.0;
+    s.window_hi = 0.0;
+    s.after_key = -1;
+    return s;
+}
+
 // Highest point of the solid along the ray of begin_ray, or t = -BIG when it is at most floor_t
 // (or there is none). DESIGN.md's tie rule: candidates are visited subtractions first, then the
 // base, then additions (cells list their elements in groove order), and a later one must be
@@ -333,16 +361,7 @@ SurfaceHit surface_of(Candidate c) {
 SurfaceHit top_of_solid(float eps, float floor_t) {
     SurfaceHit none = SurfaceHit(-BIG, vec3(0.0, 0.0, 1.0), -1, -1);
     SurfaceHit best = none;
-    Scan s;
-    s.mode = SCAN_DESCEND;
-    s.eps = eps;
-    s.upper = BIG;
-    s.removed_floor = BIG;
-    s.material_ceiling = BIG;
-    s.query = 0.0;           // the base top: the first pass tells whether it counts
-    s.window_lo = 0.0;
-    s.window_hi = 0.0;
-    s.after_key = -1;
+    Scan s = descent(eps);
     Candidate c;             // the candidate under examination
     bool searching = true;   // c is the result of this pass, not yet validated
     int phase = PHASE_DESCEND;

@@ -6,6 +6,23 @@
 // deliberate error that tests/test_regression.py expects the baselines to catch.
 #include "shading.glsl"
 
+// Where the time goes (groovebench/studies/time_profile.py). TIME_STAGE cuts the groove work
+// after a stage: 1 the grid cell's lookup, 2 and the eye ray's first pass (the one that marks the
+// elements met), 3 and the eye ray's whole search, no shadow ray; 4 (the default) is the whole
+// shader. What a cut stage computed is folded into a test no pixel passes, so the compiler keeps
+// it and the stage's image is that of its result (the base surface, stages 1-2; unshadowed, 3).
+// COUNT_WORK writes per-pixel work counts in place of radiance and position (at the end of main).
+#define TIME_STAGE_LOOKUP 1
+#define TIME_STAGE_FIRST_PASS 2
+#define TIME_STAGE_EYE_RAY 3
+#define TIME_STAGE_FULL 4
+#ifndef TIME_STAGE
+#define TIME_STAGE TIME_STAGE_FULL
+#endif
+#if defined(COUNT_WORK) && TIME_STAGE != TIME_STAGE_FULL
+#error COUNT_WORK counts the whole shader's work: leave TIME_STAGE out
+#endif
+
 // Renderer diagnosis (groovebench/renderer_diagnosis.py): NV_FASTMATH_OFF asks NVIDIA's compiler
 // for IEEE arithmetic (no contracted multiply-adds, exact division); other drivers ignore the
 // pragma. OUTPUT_BASE_POINT writes the base point instead of the hit point, to
@@ -55,6 +72,24 @@ uint cell_at(vec2 pattern_uv) {
     if (any(lessThan(pattern_uv, vec2(0.0))) || any(greaterThan(pattern_uv, vec2(1.0)))) return 0u;
     return texelFetch(u_grid, cell_of(pattern_uv), 0).r;
 }
+
+#if TIME_STAGE == TIME_STAGE_FIRST_PASS
+// Everything the first pass leaves for the later ones, in one number.
+float digest(Scan s) {
+    Candidate c = s.best;
+    return c.t + dot(c.normal, vec3(1.0)) + float(c.key + c.groove + c.material + s.in_window + s.spans)
+         + float(c.sub_at_t) + float(c.other_at_t) + float(s.removed) + float(s.in_material)
+         + s.removal_bottom + s.material_top + float(g_met.x ^ g_met.y);
+}
+#endif
+
+#ifdef COUNT_WORK
+int elements_met() {
+    int n = 0;
+    for (int k = 0; k < 64; ++k) n += met(k) ? 1 : 0;
+    return n;
+}
+#endif
 #endif
 
 void main() {
@@ -77,17 +112,30 @@ void main() {
     uint cell = cell_at(pattern_uv);
     // The blocks' equations are in pattern coordinates: cells share them (realtime/packing.py).
     begin_ray(cell, pattern_uv, e.xy);
+#if TIME_STAGE == TIME_STAGE_LOOKUP
+    float kept = float(g_elements + g_offset);
+#elif TIME_STAGE == TIME_STAGE_FIRST_PASS
+    Scan first = descent(u_eps);
+    scan(first);
+    float kept = digest(first);
+#else
     SurfaceHit hit = top_of_solid(u_eps, -BIG);
     t_hit = hit.t;
     normal_g = hit.normal;
     groove = hit.groove;
     if (hit.material >= 0) material = hit.material;
 #endif
+#ifdef COUNT_WORK
+    vec3 eye_work = vec3(g_scans, g_spans, elements_met());
+    vec2 light_work = vec2(0.0);
+    int cell_elements = g_elements;
+#endif
+#endif
     vec3 hit_world = base_world + t_hit * (jacobian * e);
     vec3 to_light = u_light_is_point ? u_light_position - hit_world : -u_light_direction;
     vec3 light_g = to_groove * to_light;
     bool shadowed = light_g.z <= 0.0;
-#ifndef NO_GROOVES
+#if !defined(NO_GROOVES) && TIME_STAGE == TIME_STAGE_FULL
     if (!shadowed && cell != 0u) {
         // The light ray starts u_shadow_offset off the surface along its normal, as the
         // reference's does: then no tolerance has to tell the surface itself from a blocker,
@@ -98,6 +146,9 @@ void main() {
         float eps = u_eps * (1.0 + length(e_l.xy));
         // Only whether something rises above the start matters: the search stops below it.
         shadowed = top_of_solid(eps, start.z + eps).t > start.z + eps;
+#ifdef COUNT_WORK
+        light_work = vec2(g_scans, g_spans);
+#endif
     }
 #endif
     vec3 n = normalize(transpose(to_groove) * normal_g);
@@ -106,8 +157,17 @@ void main() {
     bool lit = !shadowed && dot(n, wo) > 0.0;
     vec3 irradiance = u_light_is_point ? u_light_power / dot(to_light, to_light) : u_light_power;
     vec3 radiance = lit ? eval_bsdf_cos(load_material(material), n, wi, wo) * irradiance : vec3(0.0);
+#if !defined(NO_GROOVES) && TIME_STAGE < TIME_STAGE_EYE_RAY
+    if (kept == 3.0e-38) radiance.r += 1.0;
+#endif
 
-#ifdef OUTPUT_BASE_POINT
+#if defined(COUNT_WORK) && !defined(NO_GROOVES)
+    // The AOV targets' radiance: (eye ray passes, light ray passes, elements in the cell);
+    // position: (elements the eye ray met, spans it formed, spans the light ray formed), counts
+    // over the cell of the pixel's base point. The light ray's are 0 where none is cast.
+    write_outputs(vec3(eye_work.x, light_work.x, cell_elements), n, lit,
+                  vec3(eye_work.z, eye_work.y, light_work.y), groove);
+#elif defined(OUTPUT_BASE_POINT)
     write_outputs(radiance, n, lit, base_world, groove);
 #else
     write_outputs(radiance, n, lit, hit_world, groove);

@@ -1,0 +1,342 @@
+"""Where the time goes: the groove shader's deployed frame split into its stages, and the work
+each pixel does, counted.
+
+GPU profilers do not see GL fragment shaders here, so the profile is built from the shader itself
+(shaders/grooves.frag.glsl). ``TIME_STAGE`` cuts the groove work after a stage and keeps what
+the earlier stages computed live; the variants, and the plain shader of the same surface as the
+floor, are timed as deployed in one run, interleaved round by round (``rounds``), so their
+differences attribute the frame (``PARTS``). ``COUNT_WORK`` writes per-pixel counts of the work
+into the AOV targets instead: passes of the eye and light rays over the cell's elements, the
+cell's elements, those the eye ray met, spans formed. The counts are of the algorithm, not of
+the rasteriser, so llvmpipe's hold on any GPU; the times are the machine's.
+
+Scenes: the cost curves' (``groovebench.studies.costs``: stars of n grooves through one point,
+n random scratches) and any scene files. Writes ``time_profile.json``, ``.md`` and ``.html``.
+"""
+
+from __future__ import annotations
+
+import html
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from groovebench.studies.bench import gpu_name
+from realtime.gl import check_errors, create_context
+from realtime.groove_shader import GrooveShader, PreparedGrooves
+from realtime.harness import Harness
+from realtime.packing import pack_scene
+from realtime.technique import PreparedScene
+from scenes.model import Camera, Light, Scene
+
+#: The programs timed, each a stage further than the one before: the plain shader of the same
+#: surface (NO_GROOVES: rasterisation, the groove frame, shading), ``TIME_STAGE`` 1, 2 and 3,
+#: and the whole shader (``TIME_STAGE`` left out: the deployed program itself).
+STAGES = ("plain", "lookup", "first_pass", "eye_ray", "full")
+
+#: The frame's parts: name, (the stage that adds it, the stage before), what it is.
+PARTS = (
+    ("base", ("plain", None), "the plain shader: rasterisation, the groove frame, shading"),
+    ("cell lookup", ("lookup", "plain"), "the grid cell's word"),
+    ("eye first pass", ("first_pass", "lookup"), "the eye ray's first pass over the cell (it marks the elements met)"),
+    ("eye later passes", ("eye_ray", "first_pass"), "the eye ray's other passes (descent, validation, ties)"),
+    ("shadow ray", ("full", "eye_ray"), "the light ray's search"),
+)
+
+#: Pixels a GPU shades in lockstep, as rows x columns (a 32-wide warp as 4 x 8 pixels): a warp
+#: takes as many passes as its slowest pixel, so ``lockstep`` reports the tiles' maxima too.
+WARP_TILE = (4, 8)
+
+#: Per-pixel counters of COUNT_WORK: name -> (AOV image, channel), as grooves.frag.glsl writes them.
+COUNTERS = {
+    "eye_passes": ("radiance", 0), "light_passes": ("radiance", 1), "cell_elements": ("radiance", 2),
+    "elements_met": ("position", 0), "eye_spans": ("position", 1), "light_spans": ("position", 2),
+}
+
+#: The targets of issue 14 (on a GPU at 1920x1080, deployed): the overhead ratio against the
+#: plain shader at most 2 up to 4 grooves per cell and at most 5 at 16 (the stars), 10,000
+#: random scratches at 60 FPS or more. scene name -> ("overhead", bound) or ("frame_ms", bound).
+TARGETS = {**{f"star_{n}": ("overhead", 2.0) for n in (1, 2, 4)}, "star_16": ("overhead", 5.0),
+           "random_10000": ("frame_ms", 1000.0 / 60.0)}
+
+
+def prepare_stages(scene: Scene, ctx=None) -> dict[str, PreparedScene]:
+    """The programs of ``STAGES`` and the counting one (``"count"``) over ``scene``, packed once."""
+    technique = GrooveShader(ctx or create_context())
+    harness = Harness.for_context(technique.ctx)
+    packed = pack_scene(scene)
+
+    def variant(defines):
+        return PreparedGrooves(harness, scene, defines, packed)
+
+    full = variant({})
+    return {"plain": full.plain, "lookup": variant({"TIME_STAGE": 1}), "first_pass": variant({"TIME_STAGE": 2}),
+            "eye_ray": variant({"TIME_STAGE": 3}), "full": full, "count": variant({"COUNT_WORK": 1})}
+
+
+def time_stages(programs: dict[str, PreparedScene], view: Camera, light: Light, frames: int, warmup: int,
+                rounds: int) -> dict:
+    """Median deployed frame ms of each of ``STAGES`` over ``rounds`` rounds, each timing every
+    stage in turn (``Harness.time_frames``), so load from elsewhere falls on all alike."""
+    width, height = view.resolution
+    harness = programs["full"].harness
+    draws = {name: (lambda w, h, fbo, p=programs[name]: p.draw(view, light, w, h, fbo)) for name in STAGES}
+    samples = {name: [] for name in STAGES}
+    method = ""
+    for _ in range(rounds):
+        for name, times in harness.time_frames(draws, width, height, warmup, frames).items():
+            samples[name] += times.samples_ms
+            method = times.method
+    check_errors(harness.ctx, f"timing the stages of '{programs['full'].scene.name}'")
+    return {"timing_method": method, "stage_ms": {name: statistics.median(s) for name, s in samples.items()}}
+
+
+def parts(stage_ms: dict[str, float]) -> dict[str, float]:
+    """ms of each of ``PARTS``: differences of consecutive stages (noise can make one negative)."""
+    return {name: stage_ms[stage] - (stage_ms[before] if before else 0.0) for name, (stage, before), _ in PARTS}
+
+
+def count_work(program: PreparedScene, view: Camera, light: Light) -> dict[str, np.ndarray]:
+    """The ``COUNTERS`` of every pixel (float arrays, image shape) and ``hit`` (bool), drawn by
+    the counting program of ``prepare_stages``."""
+    frame = program.render(view, light)
+    images = {"radiance": frame.radiance, "position": frame.position}
+    out = {name: images[image][..., channel] for name, (image, channel) in COUNTERS.items()}
+    out["hit"] = frame.hit
+    return out
+
+
+def summarise(counts: dict[str, np.ndarray], dense: int) -> dict[str, dict]:
+    """Each counter's mean, p50, p95 and max over three groups of pixels: every hit pixel, those
+    whose cell has an element, and those whose cell has at least ``dense`` (``pixels``: how many)."""
+    hit = counts["hit"]
+    groups = {"hit": hit, "cells >= 1": hit & (counts["cell_elements"] >= 1),
+              f"cells >= {dense}": hit & (counts["cell_elements"] >= dense)}
+    out = {}
+    for group, mask in groups.items():
+        stats = {"pixels": int(mask.sum())}
+        for name in COUNTERS:
+            values = counts[name][mask]
+            stats[name] = None if values.size == 0 else {
+                "mean": float(values.mean()), "p50": float(np.percentile(values, 50)),
+                "p95": float(np.percentile(values, 95)), "max": float(values.max())}
+        out[group] = stats
+    return out
+
+
+def lockstep(counts: dict[str, np.ndarray], tile: tuple[int, int] = WARP_TILE) -> dict:
+    """Passes (eye + light ray) per hit pixel, mean, against the mean over ``tile``-sized tiles
+    with a hit pixel of the tile's most: what a SIMD machine that runs a tile in lockstep pays.
+    ``divergence``: their ratio (1: every pixel of a tile takes as many)."""
+    hit = counts["hit"]
+    passes = np.where(hit, counts["eye_passes"] + counts["light_passes"], 0.0)
+    rows, cols = tile
+    h, w = hit.shape
+    ph, pw = -h % rows, -w % cols  # pad to whole tiles; padding is no hit
+    tiles = np.pad(passes, ((0, ph), (0, pw))).reshape((h + ph) // rows, rows, (w + pw) // cols, cols)
+    tile_hit = np.pad(hit, ((0, ph), (0, pw))).reshape(tiles.shape).any(axis=(1, 3))
+    if not hit.any():
+        return {"tile": list(tile), "pixel_mean": None, "tile_max_mean": None, "divergence": None}
+    pixel_mean = float(passes[hit].mean())
+    tile_max_mean = float(tiles.max(axis=(1, 3))[tile_hit].mean())
+    return {"tile": list(tile), "pixel_mean": pixel_mean, "tile_max_mean": tile_max_mean,
+            "divergence": tile_max_mean / pixel_mean}
+
+
+def target_of(record: dict) -> dict | None:
+    """Issue 14's target for this scene (``TARGETS``), the measured figure and whether it is met."""
+    if record["scene"] not in TARGETS:
+        return None
+    kind, bound = TARGETS[record["scene"]]
+    value = record["overhead_ratio"] if kind == "overhead" else record["stage_ms"]["full"]
+    return {"kind": kind, "bound": bound, "value": value, "met": value <= bound, "by": value / bound}
+
+
+def reading(record: dict) -> str:
+    """One line: the largest part of the frame and its share, the passes per ray, the target."""
+    share = record["parts_share"]
+    groove_parts = {k: v for k, v in share.items() if k != "base"}
+    top = max(groove_parts, key=groove_parts.get)
+    counters = record["counters"]["cells >= 1"] if record["counters"]["cells >= 1"]["pixels"] else record["counters"]["hit"]
+    where = "in grooved cells" if record["counters"]["cells >= 1"]["pixels"] else "over the hit pixels"
+    line = (f"largest groove part: {top}, {100 * share[top]:.0f} % of the frame (base {100 * share['base']:.0f} %); "
+            f"{_mean(counters, 'eye_passes')} passes per eye ray, {_mean(counters, 'light_passes')} per light ray "
+            f"{where}")
+    warp = record["lockstep"]
+    if warp["divergence"] is not None:
+        line += f"; a {warp['tile'][0]}x{warp['tile'][1]} tile pays {warp['divergence']:.2f}x its pixels' mean passes"
+    target = record.get("target")
+    if target:
+        what = f"overhead {target['value']:.2f}x" if target["kind"] == "overhead" else f"frame {target['value']:.2f} ms"
+        bound = f"{target['bound']:g}x" if target["kind"] == "overhead" else f"{target['bound']:.2f} ms (60 FPS)"
+        line += (f"; {what} against the target {bound}: " +
+                 ("met" if target["met"] else f"missed by {target['by']:.2f}x, {top} the largest groove part"))
+    return line
+
+
+def _mean(stats: dict, name: str) -> str:
+    return "-" if stats[name] is None else f"{stats[name]['mean']:.2f}"
+
+
+def profile_scene(scene: Scene, frames: int, warmup: int, rounds: int, dense: int, ctx=None) -> list[dict]:
+    """One record per view of ``scene`` (under its first light): stage times, parts, counters."""
+    start = time.perf_counter()
+    programs = prepare_stages(scene, ctx)
+    prepare_s = time.perf_counter() - start
+    full = programs["full"]
+    light = scene.lights[0]
+    records = []
+    for view in scene.views:
+        timed = time_stages(programs, view, light, frames, warmup, rounds)
+        stage_ms = timed["stage_ms"]
+        part_ms = parts(stage_ms)
+        counts = count_work(programs["count"], view, light)
+        record = {
+            "scene": scene.name, "view": view.name, "light": light.name, "grooves": len(scene.grooves),
+            "width": view.resolution[0], "height": view.resolution[1],
+            "max_cell_elements": full.packed.max_cell_elements, "grid_res": full.packed.grid_res,
+            "gl_renderer": full.harness.renderer, "timing_method": timed["timing_method"],
+            "frame_timing": "deployed", "frames": frames, "warmup": warmup, "rounds": rounds,
+            "stage_ms": stage_ms, "parts_ms": part_ms,
+            "parts_share": {k: v / stage_ms["full"] for k, v in part_ms.items()},
+            "overhead_ratio": stage_ms["full"] / stage_ms["plain"],
+            "dense": dense, "counters": summarise(counts, dense), "lockstep": lockstep(counts),
+            "prepare_s": prepare_s,
+        }
+        record["target"] = target_of(record)
+        record["reading"] = reading(record)
+        records.append(record)
+    return records
+
+
+def run_profile(scenes: list[Scene], out: Path, size: tuple[int, int], frames: int, warmup: int, rounds: int,
+                dense: int, command: str) -> Path:
+    """Profile each of ``scenes`` at ``size``; progress on stderr; returns the Markdown file."""
+    from reports._atomic import atomic_open
+    from reports.results import write_json
+
+    ctx = create_context()
+    records = []
+    for i, scene in enumerate(scenes, 1):
+        start = time.perf_counter()
+        new = profile_scene(scene.with_resolution(*size), frames, warmup, rounds, dense, ctx)
+        records += new
+        for r in new:
+            ms = r["stage_ms"]
+            print(f"[{i}/{len(scenes)}] {r['scene']} {r['view']}: " +
+                  ", ".join(f"{name} {ms[name]:.2f}" for name in STAGES) +
+                  f" ms; {r['reading']} ({time.perf_counter() - start:.1f} s)", file=sys.stderr, flush=True)
+    out.mkdir(parents=True, exist_ok=True)
+    meta = {"command": command, "date": time.strftime("%Y-%m-%d %H:%M %Z"),
+            "machine": f"{platform.node()} ({platform.machine()})", "gpu": gpu_name()}
+    write_json(out / "time_profile.json", {**meta, "records": records})
+    with atomic_open(out / "time_profile.md") as f:
+        f.write(profile_markdown(records, meta))
+    with atomic_open(out / "time_profile.html") as f:
+        f.write(profile_html(records, meta))
+    return out / "time_profile.md"
+
+
+def profile_markdown(records: list[dict], meta: dict) -> str:
+    if not records:
+        return "No profile records.\n"
+    first = records[0]
+    lines = [
+        "# Where the time goes", "",
+        f"- command: `{meta['command']}`",
+        f"- date: {meta['date']}; machine: {meta['machine']}, GPU: {meta['gpu'] or 'none'}",
+        f"- GL renderer: {first['gl_renderer']}; timing: {first['timing_method']}, deployed programs (one sRGB8 "
+        f"colour target with depth), median of {first['frames']} frames after {first['warmup']} warm-up in "
+        f"{first['rounds']} round(s), every stage timed in turn in each round; image {first['width']}x{first['height']}",
+        "- stages (shaders/grooves.frag.glsl `TIME_STAGE`): each program does the work of the one before and more; "
+        "a part is the difference of two consecutive stages' frame times (noise can make a small one negative):",
+        *[f"  - {name}: {what}" for name, _, what in PARTS],
+        "- counters (`COUNT_WORK`), per pixel, of the algorithm (the same on any rasteriser): passes of the eye and "
+        "light rays over the cell's elements, the elements in the pixel's cell, those the eye ray's first pass met, "
+        "spans formed (eye, light); mean / p50 / p95 / max over the pixel group",
+        "- targets (issue 14; a GPU at 1920x1080): overhead at most 2x up to 4 grooves per cell (star_1-4), at most "
+        "5x at 16 (star_16); 10,000 random scratches at 60 FPS or more. On a software rasteriser they are not the "
+        "verdict: the shares and counts are what carries over",
+        "",
+        "## Frame by stage", "",
+        "| scene | view | max/cell | " + " | ".join(f"{n} ms" for n in STAGES) + " | overhead | "
+        + " | ".join(f"{n} %" for n, _, _ in PARTS) + " | target |",
+        "|---|---|---:|" + "---:|" * (len(STAGES) + 1 + len(PARTS)) + "---|",
+    ]
+    for r in records:
+        target = r["target"]
+        verdict = "-" if not target else ("met" if target["met"] else f"missed by {target['by']:.2f}x")
+        lines.append(f"| {r['scene']} | {r['view']} | {r['max_cell_elements']} | "
+                     + " | ".join(f"{r['stage_ms'][n]:.3f}" for n in STAGES) + f" | {r['overhead_ratio']:.2f} | "
+                     + " | ".join(f"{100 * r['parts_share'][n]:.0f}" for n, _, _ in PARTS) + f" | {verdict} |")
+    lines += ["", "## Work per pixel", "",
+              "| scene | view | pixels | " + " | ".join(COUNTERS) + " |",
+              "|---|---|---|" + "---:|" * len(COUNTERS)]
+    for r in records:
+        for group, stats in r["counters"].items():
+            cells = " | ".join("-" if stats[n] is None else
+                               f"{stats[n]['mean']:.2f} / {stats[n]['p50']:g} / {stats[n]['p95']:g} / {stats[n]['max']:g}"
+                               for n in COUNTERS)
+            lines.append(f"| {r['scene']} | {r['view']} | {group}: {stats['pixels']} | {cells} |")
+    lines += ["", f"## Lockstep: passes per pixel against per {WARP_TILE[0]}x{WARP_TILE[1]} tile", "",
+              "A GPU shades a warp's pixels together, so a tile takes as many passes (eye + light ray) as its "
+              "slowest pixel: tile max is the mean over tiles with a hit pixel of that most.", "",
+              "| scene | view | passes per hit pixel | tile max | divergence |", "|---|---|---:|---:|---:|"]
+    for r in records:
+        w = r["lockstep"]
+        lines.append(f"| {r['scene']} | {r['view']} | " + (" | ".join(
+            ["-"] * 3) if w["divergence"] is None else
+            f"{w['pixel_mean']:.2f} | {w['tile_max_mean']:.2f} | {w['divergence']:.2f}") + " |")
+    lines += ["", "## Reading", ""]
+    lines += [f"- {r['scene']} ({r['view']}): {r['reading']}" for r in records]
+    return "\n".join(lines) + "\n"
+
+
+#: Fill colours of the parts in the stacked bars, in ``PARTS`` order.
+PART_COLOURS = ("#bfbfbf", "#d48806", "#1f6feb", "#722ed1", "#d4380d")
+
+
+def stacked_bars(records: list[dict], width: int = 640, bar: int = 18) -> str:
+    """Inline SVG: one horizontal bar per record, its deployed frame split into ``PARTS`` (share of
+    the frame; a negative part is drawn as nothing), with the frame ms at its end."""
+    label_w, m = 170, 10
+    plot_w = width - label_w - 80
+    height = 2 * m + (bar + 6) * len(records) + 24
+    parts_svg = [f'<svg width="{width}" height="{height}" xmlns="http://www.w3.org/2000/svg" font-size="11">']
+    for i, r in enumerate(records):
+        y = m + i * (bar + 6)
+        parts_svg.append(f'<text x="{label_w - 6}" y="{y + bar - 5}" text-anchor="end">'
+                         f'{html.escape(r["scene"] + " " + r["view"])}</text>')
+        x = float(label_w)
+        for (name, _, _), colour in zip(PARTS, PART_COLOURS):
+            share = max(0.0, r["parts_share"][name])
+            w = share * plot_w
+            parts_svg.append(f'<rect x="{x:.1f}" y="{y}" width="{w:.1f}" height="{bar}" fill="{colour}">'
+                             f'<title>{html.escape(name)}: {r["parts_ms"][name]:.3f} ms ({100 * share:.0f} %)</title></rect>')
+            x += w
+        parts_svg.append(f'<text x="{x + 4:.1f}" y="{y + bar - 5}">{r["stage_ms"]["full"]:.2f} ms</text>')
+    y = height - 14
+    x = float(label_w)
+    for (name, _, _), colour in zip(PARTS, PART_COLOURS):
+        parts_svg.append(f'<rect x="{x:.1f}" y="{y - 9}" width="10" height="10" fill="{colour}"/>'
+                         f'<text x="{x + 13:.1f}" y="{y}">{html.escape(name)}</text>')
+        x += 14 + 6.5 * len(name) + 10
+    parts_svg.append("</svg>")
+    return "".join(parts_svg)
+
+
+def profile_html(records: list[dict], meta: dict) -> str:
+    return f"""<!doctype html><html><head><meta charset="utf-8"><title>Where the time goes</title>
+<style>body{{font-family:system-ui,sans-serif;margin:1.5em;color:#222}} code{{background:#f3f3f3;padding:0 .3em}}</style>
+</head><body>
+<h1>Where the time goes</h1>
+<p>command: <code>{html.escape(meta['command'])}</code>. Each bar is one scene's deployed frame, split into the
+shader's stages (share of the frame); hover a part for its ms.</p>
+{stacked_bars(records) if records else '<p>No records.</p>'}
+<pre>{html.escape(profile_markdown(records, meta))}</pre>
+</body></html>
+"""
