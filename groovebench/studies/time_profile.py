@@ -166,6 +166,8 @@ def reading(record: dict) -> str:
     line = (f"largest groove part: {top}, {100 * share[top]:.0f} % of the frame (base {100 * share['base']:.0f} %); "
             f"{_mean(counters, 'eye_passes')} passes per eye ray, {_mean(counters, 'light_passes')} per light ray "
             f"{where}")
+    if not record["counters"]["cells >= 1"]["pixels"]:
+        line += " (no pixel's cell has an element: the groove parts are the cost of code no pixel's branch takes)"
     warp = record["lockstep"]
     if warp["divergence"] is not None:
         line += f"; a {warp['tile'][0]}x{warp['tile'][1]} tile pays {warp['divergence']:.2f}x its pixels' mean passes"
