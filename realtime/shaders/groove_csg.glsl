@@ -125,6 +125,25 @@ bool met(int k) {
     return ((word >> uint(k & 31)) & 1u) == 1u;
 }
 
+// The first n bits (n <= 64), built a word at a time: GLSL leaves a shift by 32 undefined.
+uvec2 elements_mask(int n) {
+    uint low = n >= 32 ? 0xFFFFFFFFu : (1u << uint(n)) - 1u;
+    uint high = n >= 64 ? 0xFFFFFFFFu : n > 32 ? (1u << uint(n - 32)) - 1u : 0u;
+    return uvec2(low, high);
+}
+
+// The index of the lowest set bit of a non-zero mask, cleared. GLSL 3.30 has no findLSB: the
+// bit alone is a power of two, exact as a float, and log2 of it is within a few ulp of its
+// exponent, so rounding gives the index.
+int take_lowest(inout uvec2 mask) {
+    bool in_low = mask.x != 0u;
+    uint word = in_low ? mask.x : mask.y;
+    uint bit = word & (~word + 1u);
+    if (in_low) mask.x ^= bit;
+    else mask.y ^= bit;
+    return int(log2(float(bit)) + 0.5) + (in_low ? 0 : 32);
+}
+
 void mark_met(int k) {
     if (k < 32) g_met.x |= 1u << uint(k);
     else g_met.y |= 1u << uint(k - 32);
@@ -228,9 +247,13 @@ void scan(inout Scan s) {
     s.spans = 0;
     consider(s, 0.0, KEY_BASE, vec3(0.0, 0.0, 1.0), -1, -1);
     vec2 base_xy = g_base_xy, e_xy = g_e_xy;
-    for (int k = 0; k < MAX_CELL_ELEMENTS; ++k) {
-        if (k >= g_elements) break;
-        if (g_first_scan || met(k)) {
+    // The elements to visit, a bit each: the whole list on the first pass, then those met. Each
+    // turn takes the lowest bit, so a later pass turns as often as it has elements to visit, not
+    // as often as the cell has elements (lanes of a SIMD group turn as often as their longest).
+    uvec2 todo = g_first_scan ? elements_mask(g_elements) : g_met;
+    for (int turn = 0; turn < MAX_CELL_ELEMENTS; ++turn) {
+        if (todo == uvec2(0u)) break;
+        int k = take_lowest(todo);
         int cursor = 3 * cell_block(k);
         vec4 line = fetch_data(cursor);
         vec4 cap0 = fetch_data(cursor + 1);
@@ -320,7 +343,6 @@ void scan(inout Scan s) {
                 p1 = p2;
                 wall0 = wall1;
             }
-        }
         }
     }
     g_first_scan = false;
