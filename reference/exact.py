@@ -21,10 +21,12 @@ solution with ``0 < t < t_max`` inside its face (``reference.newton.is_hit``).
 Then the band search makes that sound: every point of a warped face lies within
 ``deviation_bound`` of its chord, so within the chord's box and plane slab grown by that much,
 and every face whose grown region the ray crosses before the nearest hit found so far is solved
-too (``ExactVisibility.band``, on a grid of cells). A ray nearly parallel to a face may meet
-its warped face twice, or Newton may not converge there: such pairs are also solved by
+too (``ExactVisibility.band``, on a grid of cells). A ray nearly parallel to a face (``GRAZING_COS``) may
+meet its warped face twice, and Newton may take either root: such pairs are also solved by
 bracketing the ray's groove-space height over the face's plane (``solve_grazing``), whose
-first root is the nearer meeting. No chord point stands in for a hit: a ray that meets no
+first root is the nearer meeting. So is every pair, at any angle, on which Newton does not
+converge within its steps (tests/test_newton.py: 0.9 % of a sphere's rays at ``|cos|`` 0.1,
+tests/test_exact_grazing.py just above it): no pair Newton cannot settle is dropped. No chord point stands in for a hit: a ray that meets no
 warped face misses, and a light ray is blocked only by a warped face it truly meets.
 
 Before the band search the candidates were the chord hit's ring and the first three crossings
@@ -45,6 +47,9 @@ from reference.normals import surface_jacobian, warped_normals
 
 #: A candidate whose chord is within this cosine of parallel to the ray is solved by bracketing
 #: too (``solve_grazing``): ``GRAZING_SAMPLES`` samples across its box, ``BISECTIONS`` halvings.
+#: Below it the ray may meet the warped face twice and Newton may converge to either root, so a
+#: converged Newton solution is not enough there. Above it a converged solution is trusted; a
+#: pair Newton does not converge on is bracketed whatever its cosine (``first_hits``).
 GRAZING_COS, GRAZING_SAMPLES, BISECTIONS = 0.1, 17, 60
 
 #: The band search's fine cells are this many times the median face's box (world); its coarse
@@ -249,7 +254,7 @@ class ExactVisibility:
     def solve_grazing(self, o: np.ndarray, d: np.ndarray, face: np.ndarray, t0: np.ndarray, t1: np.ndarray):
         """``(a, b, t, ok)`` as ``solve``, for rays nearly parallel to their face, which may meet
         its warped face twice within it (Newton from the centroid then takes either root, or
-        none): the first root in ``[t0, t1]`` of the ray's groove-space height over the face's
+        none), and for any pair Newton did not converge on: the first root in ``[t0, t1]`` of the ray's groove-space height over the face's
         plane, ``phi(t) = n_g . (to_groove(o + t d) - X0)``, bracketed by ``GRAZING_SAMPLES``
         samples and bisected. Every root found is returned as its own row (``ray`` index into
         the inputs first): the caller keeps the nearest inside its face."""
@@ -316,7 +321,11 @@ class ExactVisibility:
             ray, face = key // len(self.mesh.faces), key % len(self.mesh.faces)
             ab, t, ok = self.solve(o[ray], d[ray], face)
             cos = np.abs(np.einsum("ki,ki->k", d[ray], self.chord_normal[face])) / np.linalg.norm(d[ray], axis=1)
-            grazing = np.flatnonzero(cos < GRAZING_COS)
+            # bracketed: grazing pairs (either root, or none, from Newton) and every pair Newton
+            # did not settle, whatever its angle: a ray just above GRAZING_COS may need more
+            # steps than Newton takes (tests/test_exact_grazing.py), and dropping it would lose
+            # its hit
+            grazing = np.flatnonzero((cos < GRAZING_COS) | ~ok)
             if len(grazing):
                 t_in, t_out = _slab(o[ray[grazing]], d[ray[grazing]], self.box_lo[face[grazing]], self.box_hi[face[grazing]])
                 t_in = np.maximum(t_in, 0.0)
