@@ -26,7 +26,8 @@ meet its warped face twice, and Newton may take either root: such pairs are also
 bracketing the ray's groove-space height over the face's plane (``solve_grazing``), whose
 first root is the nearer meeting. So is every pair, at any angle, on which Newton does not
 converge within its steps (tests/test_newton.py: 0.9 % of a sphere's rays at ``|cos|`` 0.1,
-tests/test_exact_grazing.py just above it): no pair Newton cannot settle is dropped. No chord point stands in for a hit: a ray that meets no
+tests/test_exact_grazing.py just above it): no pair Newton cannot settle is dropped. A bracketed root counts only where the face's point is on
+the ray (``reference.newton.on_ray``): a zero-area face's height is 0 everywhere. No chord point stands in for a hit: a ray that meets no
 warped face misses, and a light ray is blocked only by a warped face it truly meets.
 
 Before the band search the candidates were the chord hit's ring and the first three crossings
@@ -292,6 +293,11 @@ class ExactVisibility:
         ok = np.abs(det) > 1e-300
         safe = np.where(ok, det, 1.0)
         ab = np.stack([(q1 * g22 - q2 * g12) / safe, (q2 * g11 - q1 * g12) / safe], axis=1)
+        # a sign change is a root only where the face's point at (a, b) is on the ray (Newton's
+        # convergence rule): phi also changes sign where the plane is meaningless (a zero-area
+        # face of the CSG mesh, whose normal is rounding) or where to_groove jumps
+        p = surface.to_world(x0[row] + ab[:, :1] * e1 + ab[:, 1:] * e2)
+        ok &= newton.on_ray(o[row], p, p - (o[row] + t[:, None] * d[row]))
         return row, ab, t, ok
 
     def first_hits(self, o: np.ndarray, d: np.ndarray, chord_face: np.ndarray, t_max: np.ndarray) -> dict[str, np.ndarray]:

@@ -87,9 +87,16 @@ def solve(surface, o: np.ndarray, d: np.ndarray, x0: np.ndarray, e1: np.ndarray,
         delta[ok] = np.linalg.solve(m[ok], -f[ok][..., None])[..., 0]
         ab, t = ab + delta[:, :2], t + delta[:, 2]
         x, p, f = residual(ab, t)
-    size = 1.0 + np.maximum(np.linalg.norm(o, axis=1), np.linalg.norm(p, axis=1))
-    ok &= np.all(np.isfinite(f), axis=1) & (np.linalg.norm(f, axis=1) <= _setting("residual_of_size") * size)
+    ok &= on_ray(o, p, f)
     return ab, t, ok
+
+
+def on_ray(o: np.ndarray, p: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """(K,) bool, the convergence rule: the point ``p`` (world) of a warped face is on its ray
+    from ``o``, its residual ``f = p - (o + t d)`` finite and within ``residual_of_size`` of the
+    coordinates' size. ``solve``'s, and the check of ``reference.exact``'s bracketed roots."""
+    size = 1.0 + np.maximum(np.linalg.norm(o, axis=1), np.linalg.norm(p, axis=1))
+    return np.all(np.isfinite(f), axis=1) & (np.linalg.norm(f, axis=1) <= _setting("residual_of_size") * size)
 
 
 def is_hit(ab: np.ndarray, t: np.ndarray, ok: np.ndarray, t_max: np.ndarray) -> np.ndarray:
@@ -99,4 +106,4 @@ def is_hit(ab: np.ndarray, t: np.ndarray, ok: np.ndarray, t_max: np.ndarray) -> 
     return ok & (ab[:, 0] >= -tol) & (ab[:, 1] >= -tol) & (ab.sum(axis=1) <= 1 + tol) & (t > 0) & (t < t_max)
 
 
-__all__ = ["SETTINGS", "is_hit", "solve"]
+__all__ = ["SETTINGS", "is_hit", "on_ray", "solve"]

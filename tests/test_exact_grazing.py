@@ -88,3 +88,45 @@ def test_first_hits_keep_every_hit_just_above_grazing(surface, scale):
             f"found t - near {(hits['t'] - near)[missed][:4].tolist()}")
         np.testing.assert_allclose(hits["point"], aimed, atol=1e-9)
         assert np.all(hits["face"] == target)
+
+
+@pytest.mark.parametrize("surface", [SPHERE, CYLINDER], ids=["sphere", "cylinder"])
+def test_a_zero_area_face_gives_no_false_hit(surface):
+    """The CSG meshes hold zero-area faces (two groove vertices a rounding apart: fig10_bottom_left
+    has some), whose plane is rounding; Newton does not converge on them and bracketing the
+    height over that plane finds sign changes that are no meeting. Rays at every angle through
+    the patch's interior, one such face added along an inner edge: every ray still hits at the
+    analytic near root (the aimed point), none earlier."""
+    mesh, target, (x0, e1, e2) = _patch(surface, 1.0)
+    a, b = mesh.faces[target, 0], mesh.faces[target, 1]  # the aimed-at face's first edge
+    twin = mesh.groove_vertices[b].copy()
+    twin[0] = twin[0] + 5 * np.spacing(twin[0])  # a few float steps along the edge, as in the CSG meshes
+    groove = np.vstack([mesh.groove_vertices, twin])
+    sliver = [a, b, len(groove) - 1]
+    faces = np.vstack([mesh.faces, [sliver]])
+    m = len(faces)
+    mesh = GroovedMesh(vertices=surface.to_world(groove), groove_vertices=groove, faces=faces,
+                       material=np.zeros(m, np.int64), material_names=("base",), groove=np.full(m, -1),
+                       kind=np.zeros(m, np.int64), build_s=0.0)
+    vis = ExactVisibility(surface, mesh)
+    rng = np.random.default_rng(11)
+    n = 4000
+    ab = rng.uniform(-0.8, 1.8, (n, 2))  # within the patch, away from its border
+    x = x0 + ab[:, :1] * e1 + ab[:, 1:] * e2
+    aimed = surface.to_world(x)
+    normal = surface.frame(x[:, :2] / np.asarray(surface.tiles))[3]
+    d = rng.normal(size=(n, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    d = np.where((np.einsum("ki,ki->k", d, normal) < 0)[:, None], d, -d)  # entering at the aimed point
+    # below this cosine a ray's entry and exit can fall within one of the bracketing's samples
+    # (they are 2 R |cos| apart): tangent rays are not this test's subject
+    keep = -np.einsum("ki,ki->k", d, normal) > 0.01
+    d, aimed, normal, n = d[keep], aimed[keep], normal[keep], int(keep.sum())
+    o = aimed - 0.05 * d
+    near, _ = _roots(surface, o, d)
+    np.testing.assert_allclose(near, 0.05, atol=1e-12)
+    hits = vis.first_hits(o, d, np.full(n, -1), np.full(n, np.inf))
+    wrong = ~(np.abs(hits["t"] - near) < 1e-8)
+    cos_w = -np.einsum("ki,ki->k", d, normal)[wrong]
+    assert not wrong.any(), (f"{wrong.sum()} of {n} rays hit off the analytic root, cos {np.round(np.sort(cos_w), 4).tolist()}: faces "
+                             f"{np.unique(hits['face'][wrong]).tolist()}, t - near {(hits['t'] - near)[wrong][:4].tolist()}")
