@@ -21,14 +21,16 @@ solution with ``0 < t < t_max`` inside its face (``reference.newton.is_hit``).
 Then the band search makes that sound: every point of a warped face lies within
 ``deviation_bound`` of its chord, so within the chord's box and plane slab grown by that much,
 and every face whose grown region the ray crosses before the nearest hit found so far is solved
-too (``ExactVisibility.band``, on a grid of cells). A ray nearly parallel to a face (``GRAZING_COS``) may
-meet its warped face twice, and Newton may take either root: such pairs are also solved by
-bracketing the ray's groove-space height over the face's plane (``solve_grazing``), whose
-first root is the nearer meeting. So is every pair, at any angle, on which Newton does not
-converge within its steps (tests/test_newton.py: 0.9 % of a sphere's rays at ``|cos|`` 0.1,
-tests/test_exact_grazing.py just above it): no pair Newton cannot settle is dropped. A bracketed root counts only where the face's point is on
-the ray (``reference.newton.on_ray``): a zero-area face's height is 0 everywhere. No chord point stands in for a hit: a ray that meets no
-warped face misses, and a light ray is blocked only by a warped face it truly meets.
+too (``ExactVisibility.band``, on a grid of cells). A ray nearly parallel to a face
+(``GRAZING_COS``) may meet its warped face twice, and Newton may take either root: such pairs
+are also solved by bracketing the ray's groove-space height over the face's plane
+(``solve_grazing``), whose first root is the nearer meeting. So is every pair, at any angle, on
+which Newton does not converge within its steps (tests/test_newton.py: 0.9 % of a sphere's rays
+at ``|cos|`` 0.1; tests/test_exact_grazing.py just above it): no pair Newton cannot settle is
+dropped. A bracketed root counts only where the face's point is on the ray
+(``reference.newton.on_ray``): a zero-area face's height is 0 everywhere. No chord point stands
+in for a hit: a ray that meets no warped face misses, and a light ray is blocked only by a
+warped face it truly meets.
 
 Before the band search the candidates were the chord hit's ring and the first three crossings
 of an outer copy of the mesh: on rays that graze the silhouette the true hit lay on a face
