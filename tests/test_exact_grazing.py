@@ -48,14 +48,16 @@ def _patch(surface, scale: float) -> tuple[GroovedMesh, int, tuple]:
     return mesh, target, (x0, e1, e2)
 
 
-# Face sizes where Newton from the centroid fails on some of these rays on main: on the sphere
-# 18 of 2000 at test_newton.py's face size, 652 at twice it; on the cylinder 102 at three times
-# (none below: its face does not bend along v).
+# Face sizes where Newton from the centroid does not converge on some of these rays (main
+# dropped those pairs: 10, 356 and 58 of the 2000 rays lost their hit); the cylinder's face
+# does not bend along v, and Newton settles all at test_newton.py's size.
 CASES = [(SPHERE, 1.0), (SPHERE, 2.0), (CYLINDER, 3.0)]
 
 
 @pytest.mark.parametrize("surface, scale", CASES, ids=["sphere-1", "sphere-2", "cylinder-3"])
 def test_first_hits_keep_every_hit_just_above_grazing(surface, scale):
+    """2000 rays at |cos| 0.1-0.13 to the aimed-at face's chord normal, into random points of it:
+    each hits that face at the aimed point, the near root, with the chord hit given and without."""
     mesh, target, (x0, e1, e2) = _patch(surface, scale)
     vis = ExactVisibility(surface, mesh)
     n = 2000
@@ -127,6 +129,7 @@ def test_a_zero_area_face_gives_no_false_hit(surface):
     np.testing.assert_allclose(near, 0.05, atol=1e-12)
     hits = vis.first_hits(o, d, np.full(n, -1), np.full(n, np.inf))
     wrong = ~(np.abs(hits["t"] - near) < 1e-8)
-    cos_w = -np.einsum("ki,ki->k", d, normal)[wrong]
-    assert not wrong.any(), (f"{wrong.sum()} of {n} rays hit off the analytic root, cos {np.round(np.sort(cos_w), 4).tolist()}: faces "
-                             f"{np.unique(hits['face'][wrong]).tolist()}, t - near {(hits['t'] - near)[wrong][:4].tolist()}")
+    cos_w = np.round(np.sort(-np.einsum("ki,ki->k", d, normal)[wrong]), 4).tolist()
+    assert not wrong.any(), (
+        f"{wrong.sum()} of {n} rays hit off the analytic root, cos {cos_w}: faces "
+        f"{np.unique(hits['face'][wrong]).tolist()}, t - near {(hits['t'] - near)[wrong][:4].tolist()}")
