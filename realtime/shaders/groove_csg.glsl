@@ -17,8 +17,8 @@
 // from the top: a pass (scan) finds the highest candidate under a bound and, in the same pass,
 // whether the previous one counts; one that does not gives the next bound (below the
 // subtraction that removes it, or below the material it lacks), so the passes are a few per ray
-// whatever the cell's capacity, each linear in the elements the ray meets (marked in a bit mask
-// before the first pass: its stretch through the height band over the element's footprint). Ties
+// whatever the cell's capacity, each linear in the elements the ray meets (the first pass marks
+// them in a bit mask: its stretch through the height band over the element's footprint). Ties
 // among candidates within a few eps of the top are then replayed in the visit order of DESIGN.md's
 // tie rule. Registers only: the state is a few candidates and bounds, no array indexed by span.
 //
