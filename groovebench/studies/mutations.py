@@ -176,12 +176,10 @@ MUTATIONS: tuple[Mutation, ...] = (
     ),
     Mutation(
         "early_out_at_base_point", "realtime", "realtime/shaders/groove_csg.glsl",
-        "        bool beside = max(d_at_lo, d_at_hi) < header.z - MET_MARGIN\n"
-        "                    || min(d_at_lo, d_at_hi) > header.w + MET_MARGIN;\n",
-        "        bool beside = d_b < header.z || d_b > header.w;\n",
-        "The early-out (the marks of the elements met) tested at the ray's base point only, not over "
-        "its stretch through the height band: it drops elements the ray meets above or below h = 0 "
-        "(lips seen obliquely, walls).",
+        "bool beside = max(d_at_lo, d_at_hi) < header.z || min(d_at_lo, d_at_hi) > header.w;",
+        "bool beside = d_b < header.z || d_b > header.w;",
+        "The early-out tested at the ray's base point only, not over its stretch through the height "
+        "band: it skips elements the ray meets above or below h = 0 (lips seen obliquely, walls).",
         (f"{_REALTIME}::test_visible_point_lies_on_the_height_oracle",),
     ),
     Mutation(

@@ -125,6 +125,13 @@ bool met(int k) {
     return ((word >> uint(k & 31)) & 1u) == 1u;
 }
 
+// The first n bits (n <= 64), built a word at a time: GLSL leaves a shift by 32 undefined.
+uvec2 elements_mask(int n) {
+    uint low = n >= 32 ? 0xFFFFFFFFu : (1u << uint(n)) - 1u;
+    uint high = n >= 64 ? 0xFFFFFFFFu : n > 32 ? (1u << uint(n - 32)) - 1u : 0u;
+    return uvec2(low, high);
+}
+
 // The index of the lowest set bit of a non-zero mask, cleared. GLSL 3.30 has no findLSB: the
 // bit alone is a power of two, exact as a float, and log2 of it is within a few ulp of its
 // exponent, so rounding gives the index.
@@ -228,42 +235,8 @@ bool above_the_scan(Scan s, float floor_of_spans) {
     return floor_of_spans >= s.upper && floor_of_spans - s.eps > s.query;
 }
 
-// Clip [lo, hi] to {t : g0 + g1 t >= 0}, as clip() does, without the surfaces.
-void clip_range(float g0, float g1, inout float lo, inout float hi) {
-    if (g1 > 0.0) lo = max(lo, -g0 / g1);
-    else if (g1 < 0.0) hi = min(hi, -g0 / g1);
-    else if (g0 < 0.0) { lo = BIG; hi = -BIG; }
-}
-
-// Marks the elements the ray meets (g_met): those whose caps leave some of the ray's stretch
-// through the height band, and whose footprint that stretch does not pass beside. Only they
-// can have spans, so every pass visits them alone. The marks must hold every element whose spans
-// scan() would form; scan() forms them from the same expressions, but a compiler may round the
-// two sites differently (contracted multiply-adds), so the marks are a little generous: by
-// MET_MARGIN groove units, far above float32 rounding, far below any footprint's width.
-#define MET_MARGIN 1e-5
-void mark_elements_met() {
-    for (int k = 0; k < MAX_CELL_ELEMENTS; ++k) {
-        if (k >= g_elements) break;
-        int cursor = 3 * cell_block(k);
-        vec4 line = fetch_data(cursor);
-        vec4 cap0 = fetch_data(cursor + 1);
-        vec4 cap1 = fetch_data(cursor + 2);
-        vec4 header = fetch_data(int(line.w) - 1);
-        float lo = u_height_band.x, hi = u_height_band.y;
-        clip_range(dot(cap0.xy, g_base_xy) + cap0.z, dot(cap0.xy, g_e_xy), lo, hi);
-        clip_range(dot(cap1.xy, g_base_xy) + cap1.z, dot(cap1.xy, g_e_xy), lo, hi);
-        float d_b = dot(line.xy, g_base_xy) + line.z;
-        float k_d = dot(line.xy, g_e_xy);
-        float d_at_lo = d_b + lo * k_d, d_at_hi = d_b + hi * k_d;
-        bool beside = max(d_at_lo, d_at_hi) < header.z - MET_MARGIN
-                    || min(d_at_lo, d_at_hi) > header.w + MET_MARGIN;
-        if (lo <= hi + MET_MARGIN && !beside) mark_met(k);
-    }
-}
-
-// One pass over the elements the ray meets (marked on the first): every span is formed and
-// handed to the scan's mode.
+// One pass over the cell's elements (the first walks the whole list and marks the elements
+// met, later ones visit those only): every span is formed and handed to the scan's mode.
 void scan(inout Scan s) {
     s.best = Candidate(-BIG, -1, vec3(0.0, 0.0, 1.0), -1, -1, false, false);
     s.removed = false;
@@ -274,12 +247,10 @@ void scan(inout Scan s) {
     s.spans = 0;
     consider(s, 0.0, KEY_BASE, vec3(0.0, 0.0, 1.0), -1, -1);
     vec2 base_xy = g_base_xy, e_xy = g_e_xy;
-    if (g_first_scan) mark_elements_met();
-    g_first_scan = false;
-    // The elements met, a bit each. Each turn takes the lowest bit, so a pass turns as often as
-    // the ray meets elements, not as often as the cell has elements (lanes of a SIMD group turn
-    // as often as their longest).
-    uvec2 todo = g_met;
+    // The elements to visit, a bit each: the whole list on the first pass, then those met. Each
+    // turn takes the lowest bit, so a later pass turns as often as it has elements to visit, not
+    // as often as the cell has elements (lanes of a SIMD group turn as often as their longest).
+    uvec2 todo = g_first_scan ? elements_mask(g_elements) : g_met;
     for (int turn = 0; turn < MAX_CELL_ELEMENTS; ++turn) {
         if (todo == uvec2(0u)) break;
         int k = take_lowest(todo);
@@ -313,6 +284,7 @@ void scan(inout Scan s) {
         float d_at_lo = d_b + lo * k_d, d_at_hi = d_b + hi * k_d;
         bool beside = max(d_at_lo, d_at_hi) < header.z || min(d_at_lo, d_at_hi) > header.w;
 
+        if (lo <= hi && !beside && g_first_scan) mark_met(k);
         // The lowest height of the element's spans: the band's and caps' bottom, or where the ray
         // enters the footprint, computed as the outer faces' d-limit clips compute it (inner
         // faces' limits divide nearer numbers by the same k_d, so they are never lower).
@@ -373,6 +345,7 @@ void scan(inout Scan s) {
             }
         }
     }
+    g_first_scan = false;
 #ifdef COUNT_WORK
     ++g_scans;
     g_spans += s.spans;
