@@ -82,6 +82,9 @@ def test_first_hits_keep_every_hit_just_above_grazing(surface, scale):
     assert np.all(np.einsum("ki,ki->k", d, normal) < 0)
     near, _ = _roots(surface, o, d)
     np.testing.assert_allclose(o + near[:, None] * d, aimed, atol=1e-12)
+    # the case exists: Newton alone leaves some of these rays' pairs with their face unsettled
+    unsettled = ~vis.solve(o, d, np.full(n, target))[2]
+    assert unsettled.any(), "Newton settles every ray here: the test no longer exercises the bracketing"
     for chord_face in (np.full(n, target), np.full(n, -1)):  # with a chord hit, and the band alone
         hits = vis.first_hits(o, d, chord_face, np.full(n, np.inf))
         missed = ~(np.abs(hits["t"] - near) < 1e-8)

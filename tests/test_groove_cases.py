@@ -70,6 +70,23 @@ def test_the_limit_itself_still_packs():
     assert pack_scene(_star(MAX_CELL_ELEMENTS)).max_cell_elements == MAX_CELL_ELEMENTS
 
 
+@pytest.mark.parametrize("n", [40, MAX_CELL_ELEMENTS])
+def test_cells_of_more_than_32_elements_render_on_the_height_oracle(gl, prepare, n):
+    """Stars of 40 and 64 grooves through one point: the centre cells list more than 32 elements,
+    so the shader's mask of the elements met uses its second word (bits 32-63, the lowest-bit
+    turns' ``+ 32``). Every pixel's point lies on H and nothing of H stands between it and the eye,
+    as for the catalogue's features, on views of the centre."""
+    from tests.test_realtime import feature_views, off_the_first_hit
+
+    scene = _star(n)
+    assert pack_scene(scene).max_cell_elements > 32
+    for cam in feature_views(scene):
+        frame = prepare(scene).render(cam, scene.lights[0])
+        _, bad = off_the_first_hit(scene, frame, cam)
+        assert bad.size > 0
+        assert bad.mean() <= 2e-3, f"star of {n}, {cam.name}: {bad.sum()} of {bad.size} pixels not on the first hit of H"
+
+
 def test_dense_cell_scene_has_at_least_16_elements_in_a_cell():
     assert pack_scene(catalogue_scene("dense_cell")).max_cell_elements >= 16
 

@@ -171,6 +171,18 @@ def seen_points(scene, frame):
     return uvh, frame.normal.reshape(-1, 3)[hit], frame.groove.ravel()[hit]
 
 
+def off_the_first_hit(scene, frame, cam):
+    """(uvh (N, 3), bad (N,) bool) of the pixels that see the surface: bad where the point is off
+    H (walls included, to 1e-6) or some of H stands between it and the eye (64 samples)."""
+    uvh, _, _ = seen_points(scene, frame)
+    eye = scene.surface.to_groove(np.asarray(cam.position))
+    s = np.linspace(0.0, 1.0, 65)[1:-1]
+    t_top = np.clip((scene.h_max - uvh[:, 2]) / (eye[2] - uvh[:, 2]), 0.0, 1.0)
+    samples = uvh[:, None, :] + (s[None, :, None] * t_top[:, None, None]) * (eye - uvh)[:, None, :]
+    heights = height_field(scene, samples[..., :2].reshape(-1, 2)).reshape(samples.shape[:2])
+    return uvh, ~(on_true_surface(scene, uvh) & np.all(samples[..., 2] >= heights - 1e-6, axis=1))
+
+
 @pytest.mark.parametrize("name", FEATURES)
 def test_visible_point_lies_on_the_height_oracle(gl, prepare, name):
     """Every pixel's point lies on H (walls included, to 1e-6) and nothing of H stands between it
@@ -178,13 +190,7 @@ def test_visible_point_lies_on_the_height_oracle(gl, prepare, name):
     scene = catalogue_scene(name)
     for cam in feature_views(scene):
         frame = prepare(scene).render(cam, scene.lights[0])
-        uvh, _, _ = seen_points(scene, frame)
-        eye = scene.surface.to_groove(np.asarray(cam.position))
-        s = np.linspace(0.0, 1.0, 65)[1:-1]
-        t_top = np.clip((scene.h_max - uvh[:, 2]) / (eye[2] - uvh[:, 2]), 0.0, 1.0)
-        samples = uvh[:, None, :] + (s[None, :, None] * t_top[:, None, None]) * (eye - uvh)[:, None, :]
-        heights = height_field(scene, samples[..., :2].reshape(-1, 2)).reshape(samples.shape[:2])
-        bad = ~(on_true_surface(scene, uvh) & np.all(samples[..., 2] >= heights - 1e-6, axis=1))
+        uvh, bad = off_the_first_hit(scene, frame, cam)
         assert bad.mean() <= 2e-3, f"{cam.name}: {bad.sum()} of {bad.size} pixels not on the first hit of H"
         if cam.name == "above":
             assert uvh[:, 2].min() < scene.h_min / 2, f"{cam.name}: no pixel sees a groove's bottom"

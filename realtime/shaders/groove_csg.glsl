@@ -133,15 +133,14 @@ uvec2 elements_mask(int n) {
 }
 
 // The index of the lowest set bit of a non-zero mask, cleared. GLSL 3.30 has no findLSB: the
-// bit alone is a power of two, exact as a float, and log2 of it is within a few ulp of its
-// exponent, so rounding gives the index.
+// bit alone is a power of two, exact as a float, whose exponent field is its index.
 int take_lowest(inout uvec2 mask) {
     bool in_low = mask.x != 0u;
     uint word = in_low ? mask.x : mask.y;
     uint bit = word & (~word + 1u);
     if (in_low) mask.x ^= bit;
     else mask.y ^= bit;
-    return int(log2(float(bit)) + 0.5) + (in_low ? 0 : 32);
+    return int(floatBitsToUint(float(bit)) >> 23u) - 127 + (in_low ? 0 : 32);
 }
 
 void mark_met(int k) {
