@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from groovebench.studies.bench import gpu_name
+from groovebench.studies.cell_walk import footprint_scene, walk_view, walk_work
 from realtime.gl import check_errors, create_context
 from realtime.groove_shader import GrooveShader, PreparedGrooves
 from realtime.harness import Harness
@@ -191,6 +192,7 @@ def profile_scene(scene: Scene, frames: int, warmup: int, rounds: int, dense: in
     prepare_s = time.perf_counter() - start
     full = programs["full"]
     light = scene.lights[0]
+    walk_packed = pack_scene(footprint_scene(scene))
     records = []
     for view in scene.views:
         timed = time_stages(programs, view, light, frames, warmup, rounds)
@@ -208,6 +210,7 @@ def profile_scene(scene: Scene, frames: int, warmup: int, rounds: int, dense: in
             "overhead_ratio": stage_ms["full"] / stage_ms["plain"],
             "dense": dense, "counters": summarise(counts, dense), "lockstep": lockstep(counts),
             "prepare_s": prepare_s,
+            "cell_walk": walk_work(scene, walk_view(view), light, full.packed, walk_packed),
         }
         record["target"] = target_of(record)
         record["reading"] = reading(record)
@@ -293,6 +296,22 @@ def profile_markdown(records: list[dict], meta: dict) -> str:
         lines.append(f"| {r['scene']} | {r['view']} | " + (" | ".join(
             ["-"] * 3) if w["divergence"] is None else
             f"{w['pixel_mean']:.2f} | {w['tile_max_mean']:.2f} | {w['divergence']:.2f}") + " |")
+    lines += ["", "## Reach lists against a grid walk (paper 3.2), counted", "",
+              "The kept packing lists in each cell every element within its reach, so one lookup gathers what a "
+              "pixel's rays can meet; the paper's alternative lists footprints only and walks the cells along the "
+              "rays (`groovebench/studies/cell_walk.py`). Elements a first pass scans per pixel, eye and light ray "
+              "together (mean / p95): the reach list, and a walk from the base surface (low) or across the whole "
+              "height band (high), an element again in each cell that lists it. A later pass of a walk walks again; "
+              "the reach list's later passes visit the elements met only. Memory: both packings' textures.", "",
+              "| scene | view | counted at | reach list | walk (low) | walk (high) | reach KB | walk KB | "
+              "max/cell reach | max/cell walk |", "|---|---|---|---:|---:|---:|---:|---:|---:|---:|"]
+    for r in records:
+        w = r.get("cell_walk")
+        if not w or w["reach"] is None:
+            continue
+        lines.append(f"| {r['scene']} | {r['view']} | {w['size'][0]}x{w['size'][1]} | " + " | ".join(
+            f"{w[k]['mean']:.2f} / {w[k]['p95']:g}" for k in ("reach", "walk_low", "walk_high"))
+            + f" | {w['reach_kb']:.1f} | {w['walk_kb']:.1f} | {w['reach_max_cell']} | {w['walk_max_cell']} |")
     lines += ["", "## Reading", ""]
     lines += [f"- {r['scene']} ({r['view']}): {r['reading']}" for r in records]
     return "\n".join(lines) + "\n"
