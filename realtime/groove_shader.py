@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 
 import moderngl
@@ -9,9 +10,9 @@ import numpy as np
 
 from realtime.gl import check_errors, create_context
 from realtime.harness import Harness, SurfacePass
-from realtime.packing import PackedScene, pack_scene
+from realtime.packing import WALK_MARGIN, PackedScene, pack_scene
 from realtime.plain import PreparedPlain
-from realtime.registry import register
+from realtime.registry import UnknownTechniqueError, register
 from realtime.shaders import load_source
 from realtime.technique import Technique, TechniqueFacts
 from scenes.frames import Frame
@@ -23,30 +24,55 @@ from scenes.model import Camera, Light, Scene
 #: 6e-8, so coincident surfaces reached through different constraints differ by about that.
 EPSILON = 2e-8
 
+#: How the grid finds a pixel's elements (``GrooveShader``'s ``lists``).
+LIST_KINDS = ("reach", "walk")
+
 
 @register("grooves")
 class GrooveShader(Technique):
     """Bosch & Patow's shader; one GL context serves every scene prepared with it."""
 
-    def __init__(self, ctx: moderngl.Context | None = None, extra_defines: dict[str, object] | None = None):
+    def __init__(self, ctx: moderngl.Context | None = None, extra_defines: dict[str, object] | None = None,
+                 lists: str = "reach"):
         """``extra_defines``: more ``#define NAME VALUE`` lines for the fragment programs, e.g.
-        ``{"PROFILE_OFFSET": 1e-4}`` to perturb the shader on purpose (tests/test_regression.py)."""
+        ``{"PROFILE_OFFSET": 1e-4}`` to perturb the shader on purpose (tests/test_regression.py).
+        ``lists``: ``reach`` (each cell lists every element within its reach; one lookup a pixel)
+        or ``walk`` (cells list their footprints' elements and the rays walk the grid: paper 3.2's
+        alternative, ``grooves:lists=walk``)."""
+        if lists not in LIST_KINDS:
+            raise UnknownTechniqueError(f"technique grooves: lists must be one of {', '.join(LIST_KINDS)}, got {lists!r}")
         self.ctx = ctx or create_context()
         self.extra_defines = dict(extra_defines or {})
+        self.lists = lists
 
     def prepare(self, scene: Scene) -> "PreparedGrooves":
-        return PreparedGrooves(Harness.for_context(self.ctx), scene, self.extra_defines)
+        return PreparedGrooves(Harness.for_context(self.ctx), scene, self.extra_defines, lists=self.lists)
+
+
+def walk_cells(packed: PackedScene, band: tuple[float, float], scene: Scene) -> int:
+    """The most cells a walk visits along a ray whose stretch through ``band`` stays within the
+    reach of its cell (the pixels judged valid): the eye ray's stretch spans the whole band where
+    the reach counts its depth below or above the base, at most twice as far (the light ray's is
+    within its part of the reach); 1.25 more for the band's margins; one cell more per axis for
+    where it starts and ends."""
+    nu, nv = packed.grid_res
+    depth = max(scene.h_max, -scene.h_min)
+    stretch = (band[1] - band[0]) / depth if depth > 0 else 1.0
+    extent_u = float(packed.cell_reach[..., 1].max(initial=0.0))
+    extent_v = float(packed.cell_reach[..., 2].max(initial=0.0))
+    return max(1, math.ceil(1.25 * stretch * extent_u * nu) + math.ceil(1.25 * stretch * extent_v * nv) + 2)
 
 
 class PreparedGrooves(SurfacePass):
     def __init__(self, harness: Harness, scene: Scene, extra_defines: dict[str, object] | None = None,
-                 packed: PackedScene | None = None):
-        """``packed``: ``pack_scene(scene)`` already made, so that variants of the program (other
-        ``extra_defines``) over one scene pack it once; ``pack_s`` is then 0."""
-        self.harness, self.scene = harness, scene
+                 packed: PackedScene | None = None, lists: str = "reach"):
+        """``packed``: ``pack_scene(scene)`` already made (with ``list_reach=WALK_MARGIN`` for
+        ``lists='walk'``), so that variants of the program (other ``extra_defines``) over one scene
+        pack it once; ``pack_s`` is then 0. ``lists``: as ``GrooveShader`` takes it."""
+        self.harness, self.scene, self.lists = harness, scene, lists
         ctx = harness.ctx
         start = time.perf_counter()
-        self.packed: PackedScene = packed or pack_scene(scene)
+        self.packed: PackedScene = packed or pack_scene(scene, WALK_MARGIN if lists == "walk" else None)
         pack_s = time.perf_counter() - start
         defines = {
             "MAX_CELL_ELEMENTS": max(1, self.packed.max_cell_elements),
@@ -55,6 +81,9 @@ class PreparedGrooves(SurfacePass):
             "DATA_WIDTH_LOG2": self.packed.data_res[0].bit_length() - 1,
             **(extra_defines or {}),
         }
+        if lists == "walk":
+            defines.update(CELL_WALK=1, CELL_WALK_BLOCKS=max(1, self.packed.blocks),
+                           MAX_WALK_CELLS=walk_cells(self.packed, self._height_band(), scene))
         grid = self.packed.grid_texture
         self.grid_texture = ctx.texture((grid.shape[1], grid.shape[0]), 1, grid.tobytes(), dtype="u4")
         data = self.packed.data
@@ -80,6 +109,7 @@ class PreparedGrooves(SurfacePass):
                 "texels_used": self.packed.texels_used,
                 "cell_entries": int(self.packed.cell_counts.sum()),
                 "max_cell_elements": self.packed.max_cell_elements,
+                "lists": lists,
                 "reach": self.packed.reach,
                 # (nv, nu, 3) groove units: what each cell's list covers, for each pixel's validity
                 "cell_reach": self.packed.cell_reach,
@@ -95,6 +125,8 @@ class PreparedGrooves(SurfacePass):
             "u_base_material": self.packed.material_index[self.scene.surface.material],
             "u_eps": EPSILON,
             "u_height_band": self._height_band(),
+            **({"u_walk_repeats": tuple(int(t > 1 or w) for t, w in zip(self.scene.surface.tiles, self.scene.surface.wraps))}
+               if self.lists == "walk" else {}),
             "u_grid": 0,
             "u_data": 1,
         }

@@ -175,12 +175,23 @@ def cell_lists(scene: Scene, elements: list[Element], reach: float | np.ndarray)
     return lists
 
 
-def pack_scene(scene: Scene) -> PackedScene:
-    """Lay the scene out in the grid and data textures."""
+#: Groove units: how far beyond its footprint a grid walk's lists hold an element
+#: (``pack_scene(scene, list_reach=WALK_MARGIN)``). A walk in float32 can step past a cell whose
+#: corner the ray only grazes, by a rounding of at most about 1e-6 here; the neighbouring cells it
+#: steps through are within this of that corner.
+WALK_MARGIN = 1e-4
+
+
+def pack_scene(scene: Scene, list_reach: float | None = None) -> PackedScene:
+    """Lay the scene out in the grid and data textures. ``list_reach``: None, each cell lists
+    every element within its reach (``scenes.geometry.cell_reach``); a distance (groove units),
+    the elements within that of the cell only, for a shader that walks the grid along its rays
+    (``WALK_MARGIN``). ``cell_reach`` is the cells' reach either way: what the rays of a pixel
+    judged valid may cross."""
     elements = periodic_copies(scene, groove_elements(scene))
     reaches = cell_reach(scene)
     reach = float(reaches[..., 0].max(initial=0.0))
-    lists = cell_lists(scene, elements, reaches)
+    lists = cell_lists(scene, elements, reaches if list_reach is None else list_reach)
     nu, nv = scene.grid.resolution
 
     used_profiles = sorted({e.profile.name for e in elements})

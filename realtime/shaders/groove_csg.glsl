@@ -22,15 +22,29 @@
 // among candidates within a few eps of the top are then replayed in the visit order of DESIGN.md's
 // tie rule. Registers only: the state is a few candidates and bounds, no array indexed by span.
 //
+// CELL_WALK: the paper's alternative to cell lists within a reach (section 3.2). Cells list only
+// the elements whose footprint meets them (groovebench/studies/cell_walk.py), and a pass walks the
+// cells along the ray's stretch through the height band, visiting each cell's elements, skipping
+// those the cell before listed too; the first pass marks the entries it meets (in walk order, the
+// first 64), later passes walk again and visit those only. An element is keyed by its block, so
+// the tie rule's order is the lists' (block) order as without the walk.
+//
 // Needs: MAX_CELL_ELEMENTS (<= 64), MAX_PROFILE_POINTS, INDEX_BITS (defines), fetch_data(int),
 // u_grid, u_grid_res, u_grid_inv_width and u_height_band (the scene's lowest and highest groove
 // height, slightly widened). COUNT_WORK (groovebench/studies/time_profile.py) counts the current
 // ray's passes and spans in g_scans and g_spans; off, nothing is counted.
 
 #define MAX_FACES (MAX_PROFILE_POINTS - 1)
+#ifdef CELL_WALK
+// The walk (CELL_WALK_BLOCKS blocks, MAX_WALK_CELLS cells a ray at most) keys an element by its
+// block, which is its place in the tie rule's order: cells list blocks in that order.
+#define MAX_SPANS (MAX_WALK_CELLS * MAX_CELL_ELEMENTS * MAX_FACES)
+#define KEY_BASE (CELL_WALK_BLOCKS * MAX_FACES)
+#else
 #define MAX_SPANS (MAX_CELL_ELEMENTS * MAX_FACES)
 // Visit order of the tie rule as keys: subtraction spans (element, face), the base, additions.
 #define KEY_BASE MAX_SPANS
+#endif
 // Candidates this many eps below the top are replayed by the tie rule: the rule's winner lies
 // within eps of the top, and only a chain of candidates each within eps of the next reaching
 // further down than this (five or more coincident surfaces) could make the replay differ from
@@ -109,15 +123,19 @@ void begin_ray(uint cell_word, vec2 base_xy, vec2 e_xy) {
 
 // The block index of the cell's k-th element: INDEX_BITS bits each, 32 / INDEX_BITS a word of the
 // lists that follow the cells in the grid texture.
-int cell_block(int k) {
-    if (g_elements == 1) return g_offset;
+int list_block(int count, int offset, int k) {
+    if (count == 1) return offset;
     const int per_word = 32 / INDEX_BITS;
-    int w = u_grid_res.x * u_grid_res.y + g_offset + k / per_word;
+    int w = u_grid_res.x * u_grid_res.y + offset + k / per_word;
     // w / nu without an integer division (software rasterisers divide lane by lane): exact for
     // w < 2^22 with u_grid_inv_width = float32(1 / nu), as packing guarantees.
     int row = int((float(w) + 0.5) * u_grid_inv_width);
     uint word = texelFetch(u_grid, ivec2(w - row * u_grid_res.x, row), 0).r;
     return int((word >> uint(INDEX_BITS * (k % per_word))) & ((1u << uint(INDEX_BITS)) - 1u));
+}
+
+int cell_block(int k) {
+    return list_block(g_elements, g_offset, k);
 }
 
 bool met(int k) {
@@ -234,9 +252,103 @@ bool above_the_scan(Scan s, float floor_of_spans) {
     return floor_of_spans >= s.upper && floor_of_spans - s.eps > s.query;
 }
 
-// One pass over the cell's elements (the first walks the whole list and marks the elements
-// met, later ones visit those only): every span is formed and handed to the scan's mode.
-void scan(inout Scan s) {
+// One element's spans along the ray (base_xy, e_xy) handed to the scan; whether the ray's
+// stretch through the band meets its footprint. key_index: its place in the tie rule's order.
+bool visit(inout Scan s, int block, int key_index, vec2 base_xy, vec2 e_xy) {
+    int cursor = 3 * block;
+    vec4 line = fetch_data(cursor);
+    vec4 cap0 = fetch_data(cursor + 1);
+    vec4 cap1 = fetch_data(cursor + 2);
+    int points = int(line.w);
+    vec4 header = fetch_data(points - 1);
+    int n_points = int(abs(header.x));
+    int internal_mask = int(header.y);
+    // A negative count: the texel before the header holds the faces shaded with the base
+    // surface's material (realtime/packing.py).
+    int surface_mask = header.x < 0.0 ? int(fetch_data(points - 2).x) : 0;
+    int material = int(cap0.w);
+    int groove = int(cap1.w);
+
+    float d_b = dot(line.xy, base_xy) + line.z;
+    float k_d = dot(line.xy, e_xy);
+    // Only heights within the scene's band can hold a candidate surface, so the spans start
+    // there; a slightly wider band never binds where a candidate lies.
+    float lo = u_height_band.x, hi = u_height_band.y;
+    vec3 g_lo = vec3(0.0), g_hi = vec3(0.0);
+    int m_lo = material, m_hi = material;
+    clip(dot(cap0.xy, base_xy) + cap0.z, dot(cap0.xy, e_xy), vec3(cap0.xy, 0.0), material,
+         lo, hi, g_lo, g_hi, m_lo, m_hi);
+    clip(dot(cap1.xy, base_xy) + cap1.z, dot(cap1.xy, e_xy), vec3(cap1.xy, 0.0), material,
+         lo, hi, g_lo, g_hi, m_lo, m_hi);
+    // Skip the element when the ray's stretch within the band passes beside its footprint:
+    // most of a dense cell's elements, at the cost of one comparison.
+    float d_at_lo = d_b + lo * k_d, d_at_hi = d_b + hi * k_d;
+    bool beside = max(d_at_lo, d_at_hi) < header.z || min(d_at_lo, d_at_hi) > header.w;
+
+    bool meets = lo <= hi && !beside;
+    // The lowest height of the element's spans: the band's and caps' bottom, or where the ray
+    // enters the footprint, computed as the outer faces' d-limit clips compute it (inner
+    // faces' limits divide nearer numbers by the same k_d, so they are never lower).
+    float floor_of_spans = lo;
+    if (k_d > 0.0) floor_of_spans = max(lo, -(d_b - header.z) / k_d);
+    else if (k_d < 0.0) floor_of_spans = max(lo, -(header.w - d_b) / -k_d);
+    if (lo <= hi && !beside && !above_the_scan(s, floor_of_spans)) {
+        vec2 p0 = profile_point(points, 0);
+        vec2 p1 = profile_point(points, 1);
+        // The material of the wall at p0.x (and wall1 at p1.x): a vertical face's there,
+        // else the groove's (the edge of the internal range). Collinear vertical faces share
+        // one (scenes/loader.py). The first point has no face before it.
+        int wall0 = material;
+        for (int j = 0; j < MAX_FACES; ++j) {
+            if (j >= n_points - 1) break;
+            vec2 p2 = j + 2 < n_points ? profile_point(points, j + 2) : p1;
+            float dd = p1.x - p0.x;
+            float dh = p1.y - p0.y;
+            int face_mat = face_material(surface_mask, j, material);
+            int wall1 = dd == 0.0 ? face_mat
+                      : (j + 2 < n_points && p2.x == p1.x) ? face_material(surface_mask, j + 1, material)
+                      : material;
+            // Vertical faces have no span of their own: the neighbouring faces' d limits
+            // are the wall, with the wall's normal and material.
+            if (dd > 0.0) {
+                float f_lo = lo, f_hi = hi;
+                vec3 fg_lo = g_lo, fg_hi = g_hi;
+                int fm_lo = m_lo, fm_hi = m_hi;
+                clip(d_b - p0.x, k_d, vec3(line.xy, 0.0), wall0, f_lo, f_hi, fg_lo, fg_hi, fm_lo, fm_hi);
+                clip(p1.x - d_b, -k_d, vec3(-line.xy, 0.0), wall1, f_lo, f_hi, fg_lo, fg_hi, fm_lo, fm_hi);
+                if (f_lo <= f_hi) {
+                    // above(t) >= 0 where the ray is above the face's line.
+                    float above0 = -dh * (d_b - p0.x) - dd * p0.y;
+                    float above1 = dd - dh * k_d;
+                    vec3 above_grad = vec3(-dh * line.xy, dd);
+                    int key = key_index * MAX_FACES + j;
+                    if (((internal_mask >> j) & 1) == 1) {
+                        float s_lo = f_lo, s_hi = f_hi;
+                        vec3 sg_lo = fg_lo, sg_hi = fg_hi;
+                        int sm_lo = fm_lo, sm_hi = fm_hi;
+                        clip(above0, above1, above_grad, face_mat, s_lo, s_hi, sg_lo, sg_hi, sm_lo, sm_hi);
+                        if (s_lo <= s_hi) subtraction_span(s, s_lo, s_hi, sg_lo, groove, sm_lo, key);
+                    }
+                    if (max(p0.y, p1.y) > 0.0) {
+                        float a_lo = f_lo, a_hi = f_hi;
+                        vec3 ag_lo = fg_lo, ag_hi = fg_hi;
+                        int am_lo = fm_lo, am_hi = fm_hi;
+                        clip(-above0, -above1, -above_grad, face_mat, a_lo, a_hi, ag_lo, ag_hi, am_lo, am_hi);
+                        // h >= 0 bounds the span's bottom, never its top: its material is moot.
+                        clip(0.0, 1.0, vec3(0.0, 0.0, 1.0), -1, a_lo, a_hi, ag_lo, ag_hi, am_lo, am_hi);
+                        if (a_lo <= a_hi) addition_span(s, a_lo, a_hi, -ag_hi, groove, am_hi, KEY_BASE + 1 + key);
+                    }
+                }
+            }
+            p0 = p1;
+            p1 = p2;
+            wall0 = wall1;
+        }
+    }
+    return meets;
+}
+
+void start_scan(inout Scan s) {
     s.best = Candidate(-BIG, -1, vec3(0.0, 0.0, 1.0), -1, -1, false, false);
     s.removed = false;
     s.removal_bottom = BIG;
@@ -245,6 +357,21 @@ void scan(inout Scan s) {
     s.in_window = 0;
     s.spans = 0;
     consider(s, 0.0, KEY_BASE, vec3(0.0, 0.0, 1.0), -1, -1);
+}
+
+void end_scan(Scan s) {
+    g_first_scan = false;
+#ifdef COUNT_WORK
+    ++g_scans;
+    g_spans += s.spans;
+#endif
+}
+
+#ifndef CELL_WALK
+// One pass over the cell's elements (the first walks the whole list and marks the elements
+// met, later ones visit those only): every span is formed and handed to the scan's mode.
+void scan(inout Scan s) {
+    start_scan(s);
     vec2 base_xy = g_base_xy, e_xy = g_e_xy;
     // The elements to visit, a bit each: the whole list on the first pass, then those met. Each
     // turn takes the lowest bit, so a later pass turns as often as it has elements to visit, not
@@ -253,103 +380,88 @@ void scan(inout Scan s) {
     for (int turn = 0; turn < MAX_CELL_ELEMENTS; ++turn) {
         if (todo == uvec2(0u)) break;
         int k = take_lowest(todo);
-        int cursor = 3 * cell_block(k);
-        vec4 line = fetch_data(cursor);
-        vec4 cap0 = fetch_data(cursor + 1);
-        vec4 cap1 = fetch_data(cursor + 2);
-        int points = int(line.w);
-        vec4 header = fetch_data(points - 1);
-        int n_points = int(abs(header.x));
-        int internal_mask = int(header.y);
-        // A negative count: the texel before the header holds the faces shaded with the base
-        // surface's material (realtime/packing.py).
-        int surface_mask = header.x < 0.0 ? int(fetch_data(points - 2).x) : 0;
-        int material = int(cap0.w);
-        int groove = int(cap1.w);
-
-        float d_b = dot(line.xy, base_xy) + line.z;
-        float k_d = dot(line.xy, e_xy);
-        // Only heights within the scene's band can hold a candidate surface, so the spans start
-        // there; a slightly wider band never binds where a candidate lies.
-        float lo = u_height_band.x, hi = u_height_band.y;
-        vec3 g_lo = vec3(0.0), g_hi = vec3(0.0);
-        int m_lo = material, m_hi = material;
-        clip(dot(cap0.xy, base_xy) + cap0.z, dot(cap0.xy, e_xy), vec3(cap0.xy, 0.0), material,
-             lo, hi, g_lo, g_hi, m_lo, m_hi);
-        clip(dot(cap1.xy, base_xy) + cap1.z, dot(cap1.xy, e_xy), vec3(cap1.xy, 0.0), material,
-             lo, hi, g_lo, g_hi, m_lo, m_hi);
-        // Skip the element when the ray's stretch within the band passes beside its footprint:
-        // most of a dense cell's elements, at the cost of one comparison.
-        float d_at_lo = d_b + lo * k_d, d_at_hi = d_b + hi * k_d;
-        bool beside = max(d_at_lo, d_at_hi) < header.z || min(d_at_lo, d_at_hi) > header.w;
-
-        if (lo <= hi && !beside && g_first_scan) mark_met(k);
-        // The lowest height of the element's spans: the band's and caps' bottom, or where the ray
-        // enters the footprint, computed as the outer faces' d-limit clips compute it (inner
-        // faces' limits divide nearer numbers by the same k_d, so they are never lower).
-        float floor_of_spans = lo;
-        if (k_d > 0.0) floor_of_spans = max(lo, -(d_b - header.z) / k_d);
-        else if (k_d < 0.0) floor_of_spans = max(lo, -(header.w - d_b) / -k_d);
-        if (lo <= hi && !beside && !above_the_scan(s, floor_of_spans)) {
-            vec2 p0 = profile_point(points, 0);
-            vec2 p1 = profile_point(points, 1);
-            // The material of the wall at p0.x (and wall1 at p1.x): a vertical face's there,
-            // else the groove's (the edge of the internal range). Collinear vertical faces share
-            // one (scenes/loader.py). The first point has no face before it.
-            int wall0 = material;
-            for (int j = 0; j < MAX_FACES; ++j) {
-                if (j >= n_points - 1) break;
-                vec2 p2 = j + 2 < n_points ? profile_point(points, j + 2) : p1;
-                float dd = p1.x - p0.x;
-                float dh = p1.y - p0.y;
-                int face_mat = face_material(surface_mask, j, material);
-                int wall1 = dd == 0.0 ? face_mat
-                          : (j + 2 < n_points && p2.x == p1.x) ? face_material(surface_mask, j + 1, material)
-                          : material;
-                // Vertical faces have no span of their own: the neighbouring faces' d limits
-                // are the wall, with the wall's normal and material.
-                if (dd > 0.0) {
-                    float f_lo = lo, f_hi = hi;
-                    vec3 fg_lo = g_lo, fg_hi = g_hi;
-                    int fm_lo = m_lo, fm_hi = m_hi;
-                    clip(d_b - p0.x, k_d, vec3(line.xy, 0.0), wall0, f_lo, f_hi, fg_lo, fg_hi, fm_lo, fm_hi);
-                    clip(p1.x - d_b, -k_d, vec3(-line.xy, 0.0), wall1, f_lo, f_hi, fg_lo, fg_hi, fm_lo, fm_hi);
-                    if (f_lo <= f_hi) {
-                        // above(t) >= 0 where the ray is above the face's line.
-                        float above0 = -dh * (d_b - p0.x) - dd * p0.y;
-                        float above1 = dd - dh * k_d;
-                        vec3 above_grad = vec3(-dh * line.xy, dd);
-                        int key = k * MAX_FACES + j;
-                        if (((internal_mask >> j) & 1) == 1) {
-                            float s_lo = f_lo, s_hi = f_hi;
-                            vec3 sg_lo = fg_lo, sg_hi = fg_hi;
-                            int sm_lo = fm_lo, sm_hi = fm_hi;
-                            clip(above0, above1, above_grad, face_mat, s_lo, s_hi, sg_lo, sg_hi, sm_lo, sm_hi);
-                            if (s_lo <= s_hi) subtraction_span(s, s_lo, s_hi, sg_lo, groove, sm_lo, key);
-                        }
-                        if (max(p0.y, p1.y) > 0.0) {
-                            float a_lo = f_lo, a_hi = f_hi;
-                            vec3 ag_lo = fg_lo, ag_hi = fg_hi;
-                            int am_lo = fm_lo, am_hi = fm_hi;
-                            clip(-above0, -above1, -above_grad, face_mat, a_lo, a_hi, ag_lo, ag_hi, am_lo, am_hi);
-                            // h >= 0 bounds the span's bottom, never its top: its material is moot.
-                            clip(0.0, 1.0, vec3(0.0, 0.0, 1.0), -1, a_lo, a_hi, ag_lo, ag_hi, am_lo, am_hi);
-                            if (a_lo <= a_hi) addition_span(s, a_lo, a_hi, -ag_hi, groove, am_hi, KEY_BASE + 1 + key);
-                        }
-                    }
-                }
-                p0 = p1;
-                p1 = p2;
-                wall0 = wall1;
-            }
-        }
+        if (visit(s, cell_block(k), k, base_xy, e_xy) && g_first_scan) mark_met(k);
     }
-    g_first_scan = false;
+    end_scan(s);
+}
+#else
+uniform ivec2 u_walk_repeats;   // 1 along u / v where the pattern repeats (tiles, a sphere's u)
+
+#define NO_BLOCK 0x7FFFFFFF
+
+void begin_walk(vec2 base_xy, vec2 e_xy) {
+    g_elements = 0;
+    g_offset = 0;
+    g_base_xy = base_xy;
+    g_e_xy = e_xy;
+    g_met = uvec2(0u);
+    g_first_scan = true;
 #ifdef COUNT_WORK
-    ++g_scans;
-    g_spans += s.spans;
+    g_scans = 0;
+    g_spans = 0;
 #endif
 }
+
+// One pass along the ray's stretch through the band, cell by cell (a DDA over the grid, in
+// steps of whole cells): each cell's elements that the cell before did not list (lists are in
+// block order, so a merge finds them), the first 64 entries of the walk marked on the first pass
+// and the unmarked ones skipped later. Cells past the pattern's edge are its copies where the
+// pattern repeats, read with the ray moved by the whole periods crossed; elsewhere empty.
+void scan(inout Scan s) {
+    start_scan(s);
+    float lo = u_height_band.x, hi = u_height_band.y;
+    vec2 res = vec2(u_grid_res);
+    vec2 g0 = (g_base_xy + lo * g_e_xy) * res;  // the stretch's low end, in cells
+    vec2 dg = (hi - lo) * g_e_xy * res;          // and its length
+    ivec2 c = ivec2(floor(g0));
+    ivec2 towards = ivec2(sign(dg));
+    vec2 delta = vec2(dg.x != 0.0 ? 1.0 / abs(dg.x) : BIG, dg.y != 0.0 ? 1.0 / abs(dg.y) : BIG);
+    // the stretch's parameter (0 to 1) at the next cell boundary along x and along y
+    vec2 next = vec2(dg.x > 0.0 ? (float(c.x + 1) - g0.x) * delta.x : dg.x < 0.0 ? (g0.x - float(c.x)) * delta.x : BIG,
+                     dg.y > 0.0 ? (float(c.y + 1) - g0.y) * delta.y : dg.y < 0.0 ? (g0.y - float(c.y)) * delta.y : BIG);
+    int prev_count = 0, prev_offset = 0;
+    ivec2 prev_tile = ivec2(0);
+    int entry = 0;
+    for (int step = 0; step < MAX_WALK_CELLS; ++step) {
+        ivec2 tile = ivec2(floor(vec2(c) / res));
+        bool outside = (u_walk_repeats.x == 0 && tile.x != 0) || (u_walk_repeats.y == 0 && tile.y != 0);
+        uint word = outside ? 0u : texelFetch(u_grid, c - tile * u_grid_res, 0).r;
+        int count = word == 0u ? 0 : int((word - 1u) % 64u) + 1;
+        int offset = word == 0u ? 0 : int((word - 1u) / 64u);
+        vec2 base_xy = g_base_xy - vec2(tile);
+        int p = 0;
+        int prev_block = (tile == prev_tile && prev_count > 0) ? list_block(prev_count, prev_offset, 0) : NO_BLOCK;
+        for (int k = 0; k < MAX_CELL_ELEMENTS; ++k) {
+            if (k >= count) break;
+            int block = list_block(count, offset, k);
+            for (int q = 0; q < MAX_CELL_ELEMENTS; ++q) {
+                if (prev_block >= block) break;
+                ++p;
+                prev_block = p < prev_count ? list_block(prev_count, prev_offset, p) : NO_BLOCK;
+            }
+            if (prev_block == block) continue;  // the cell before visited it
+            if (g_first_scan || entry >= 64 || met(entry)) {
+                bool meets = visit(s, block, block, base_xy, g_e_xy);
+                if (g_first_scan && meets && entry < 64) mark_met(entry);
+            }
+            ++entry;
+        }
+        prev_count = count;
+        prev_offset = offset;
+        prev_tile = tile;
+        if (min(next.x, next.y) > 1.0) break;
+        if (next.x < next.y) {
+            c.x += towards.x;
+            next.x += delta.x;
+        } else {
+            c.y += towards.y;
+            next.y += delta.y;
+        }
+    }
+    if (g_first_scan) g_elements = entry;
+    end_scan(s);
+}
+#endif
 
 SurfaceHit surface_of(Candidate c) {
     return SurfaceHit(c.t, c.normal, c.groove, c.material);
