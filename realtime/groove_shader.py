@@ -79,11 +79,10 @@ class PreparedGrooves(SurfacePass):
             "MAX_PROFILE_POINTS": max(2, self.packed.max_profile_points),
             "INDEX_BITS": self.packed.index_bits,
             "DATA_WIDTH_LOG2": self.packed.data_res[0].bit_length() - 1,
+            **({"CELL_WALK": 1, "CELL_WALK_BLOCKS": max(1, self.packed.blocks),
+                "MAX_WALK_CELLS": walk_cells(self.packed, self._height_band(), scene)} if lists == "walk" else {}),
             **(extra_defines or {}),
         }
-        if lists == "walk":
-            defines.update(CELL_WALK=1, CELL_WALK_BLOCKS=max(1, self.packed.blocks),
-                           MAX_WALK_CELLS=walk_cells(self.packed, self._height_band(), scene))
         grid = self.packed.grid_texture
         self.grid_texture = ctx.texture((grid.shape[1], grid.shape[0]), 1, grid.tobytes(), dtype="u4")
         data = self.packed.data

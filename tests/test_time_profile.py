@@ -138,7 +138,7 @@ def test_counters_where_a_groove_casts_the_shadow(shadowed):
 def test_stage_times_are_positive_and_parts_add_up(one_groove):
     scene, programs = one_groove
     timed = time_stages(programs, scene.views[0], scene.lights[0], frames=1, warmup=0, rounds=2)
-    assert set(timed["stage_ms"]) == set(STAGES)
+    assert set(timed["stage_ms"]) == set(STAGES) | {"walk"}
     assert all(ms > 0 for ms in timed["stage_ms"].values())
     assert timed["timing_method"] in ("gpu-timer-query", "wall-clock-finish")
     split = parts(timed["stage_ms"])

@@ -26,11 +26,10 @@ from pathlib import Path
 import numpy as np
 
 from groovebench.studies.bench import gpu_name
-from groovebench.studies.cell_walk import footprint_scene, walk_view, walk_work
 from realtime.gl import check_errors, create_context
 from realtime.groove_shader import GrooveShader, PreparedGrooves
 from realtime.harness import Harness
-from realtime.packing import pack_scene
+from realtime.packing import WALK_MARGIN, pack_scene
 from realtime.technique import PreparedScene
 from scenes.model import Camera, Light, Scene
 
@@ -66,27 +65,33 @@ TARGETS = {**{f"star_{n}": ("overhead", 2.0) for n in (1, 2, 4)}, "star_16": ("o
 
 
 def prepare_stages(scene: Scene, ctx=None) -> dict[str, PreparedScene]:
-    """The programs of ``STAGES`` and the counting one (``"count"``) over ``scene``, packed once."""
+    """The programs of ``STAGES`` and the counting one (``"count"``) over ``scene``, packed once;
+    ``"walk"`` and ``"walk_count"``: the deployed and counting programs of ``grooves:lists=walk``
+    (paper 3.2's grid walk), timed beside them."""
     technique = GrooveShader(ctx or create_context())
     harness = Harness.for_context(technique.ctx)
     packed = pack_scene(scene)
+    walk_packed = pack_scene(scene, list_reach=WALK_MARGIN)
 
-    def variant(defines):
-        return PreparedGrooves(harness, scene, defines, packed)
+    def variant(defines, lists="reach"):
+        return PreparedGrooves(harness, scene, defines, walk_packed if lists == "walk" else packed, lists=lists)
 
     full = variant({})
     return {"plain": full.plain, "lookup": variant({"TIME_STAGE": 1}), "first_pass": variant({"TIME_STAGE": 2}),
-            "eye_ray": variant({"TIME_STAGE": 3}), "full": full, "count": variant({"COUNT_WORK": 1})}
+            "eye_ray": variant({"TIME_STAGE": 3}), "full": full, "count": variant({"COUNT_WORK": 1}),
+            "walk": variant({}, "walk"), "walk_count": variant({"COUNT_WORK": 1}, "walk")}
 
 
 def time_stages(programs: dict[str, PreparedScene], view: Camera, light: Light, frames: int, warmup: int,
                 rounds: int) -> dict:
-    """Median deployed frame ms of each of ``STAGES`` over ``rounds`` rounds, each timing every
-    stage in turn (``Harness.time_frames``), so load from elsewhere falls on all alike."""
+    """Median deployed frame ms of each of ``STAGES`` (and of the walk, where ``programs`` has it)
+    over ``rounds`` rounds, each timing every program in turn (``Harness.time_frames``), so load
+    from elsewhere falls on all alike."""
     width, height = view.resolution
     harness = programs["full"].harness
-    draws = {name: (lambda w, h, fbo, p=programs[name]: p.draw(view, light, w, h, fbo)) for name in STAGES}
-    samples = {name: [] for name in STAGES}
+    names = STAGES + tuple(name for name in ("walk",) if name in programs)
+    draws = {name: (lambda w, h, fbo, p=programs[name]: p.draw(view, light, w, h, fbo)) for name in names}
+    samples = {name: [] for name in names}
     method = ""
     for _ in range(rounds):
         for name, times in harness.time_frames(draws, width, height, warmup, frames).items():
@@ -190,9 +195,8 @@ def profile_scene(scene: Scene, frames: int, warmup: int, rounds: int, dense: in
     start = time.perf_counter()
     programs = prepare_stages(scene, ctx)
     prepare_s = time.perf_counter() - start
-    full = programs["full"]
+    full, walk = programs["full"], programs["walk"]
     light = scene.lights[0]
-    walk_packed = pack_scene(footprint_scene(scene))
     records = []
     for view in scene.views:
         timed = time_stages(programs, view, light, frames, warmup, rounds)
@@ -210,7 +214,12 @@ def profile_scene(scene: Scene, frames: int, warmup: int, rounds: int, dense: in
             "overhead_ratio": stage_ms["full"] / stage_ms["plain"],
             "dense": dense, "counters": summarise(counts, dense), "lockstep": lockstep(counts),
             "prepare_s": prepare_s,
-            "cell_walk": walk_work(scene, walk_view(view), light, full.packed, walk_packed),
+            "walk": {
+                "frame_ms": stage_ms["walk"], "against_reach": stage_ms["walk"] / stage_ms["full"],
+                "memory_kb": walk.packed.memory_kb, "reach_memory_kb": full.packed.memory_kb,
+                "max_cell_elements": walk.packed.max_cell_elements,
+                "counters": summarise(count_work(programs["walk_count"], view, light), dense)["hit"],
+            },
         }
         record["target"] = target_of(record)
         record["reading"] = reading(record)
@@ -296,22 +305,24 @@ def profile_markdown(records: list[dict], meta: dict) -> str:
         lines.append(f"| {r['scene']} | {r['view']} | " + (" | ".join(
             ["-"] * 3) if w["divergence"] is None else
             f"{w['pixel_mean']:.2f} | {w['tile_max_mean']:.2f} | {w['divergence']:.2f}") + " |")
-    lines += ["", "## Reach lists against a grid walk (paper 3.2), counted", "",
-              "The kept packing lists in each cell every element within its reach, so one lookup gathers what a "
-              "pixel's rays can meet; the paper's alternative lists footprints only and walks the cells along the "
-              "rays (`groovebench/studies/cell_walk.py`). Elements a first pass scans per pixel, eye and light ray "
-              "together (mean / p95): the reach list, and a walk from the base surface (low) or across the whole "
-              "height band (high), an element again in each cell that lists it. A later pass of a walk walks again; "
-              "the reach list's later passes visit the elements met only. Memory: both packings' textures.", "",
-              "| scene | view | counted at | reach list | walk (low) | walk (high) | reach KB | walk KB | "
-              "max/cell reach | max/cell walk |", "|---|---|---|---:|---:|---:|---:|---:|---:|---:|"]
+    lines += ["", "## Reach lists against the grid walk (paper 3.2)", "",
+              "The kept packing lists in each cell every element within its reach, so one lookup at the base point "
+              "gathers what a pixel's rays can meet. The paper's alternative, `grooves:lists=walk`, lists footprints "
+              "only and walks the cells along each ray's stretch through the height band, pass by pass (its later "
+              "passes visit the steps that met an element). Same images on every valid pixel "
+              "(tests/test_grid_walk.py); deployed frames timed in the same rounds. Elements: those the first pass "
+              "visits per hit pixel (reach: the cell's list; walk: the cells' along the eye ray), mean; passes per "
+              "eye and light ray over the hit pixels, mean.", "",
+              "| scene | view | reach ms | walk ms | walk / reach | reach KB | walk KB | max/cell reach | max/cell walk "
+              "| elements reach | elements walk | eye passes reach | eye passes walk | light passes reach | light passes walk |",
+              "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in records:
-        w = r.get("cell_walk")
-        if not w or w["reach"] is None:
-            continue
-        lines.append(f"| {r['scene']} | {r['view']} | {w['size'][0]}x{w['size'][1]} | " + " | ".join(
-            f"{w[k]['mean']:.2f} / {w[k]['p95']:g}" for k in ("reach", "walk_low", "walk_high"))
-            + f" | {w['reach_kb']:.1f} | {w['walk_kb']:.1f} | {w['reach_max_cell']} | {w['walk_max_cell']} |")
+        w, c = r["walk"], r["counters"]["hit"]
+        lines.append(f"| {r['scene']} | {r['view']} | {r['stage_ms']['full']:.3f} | {w['frame_ms']:.3f} | "
+                     f"{w['against_reach']:.2f} | {w['reach_memory_kb']:.1f} | {w['memory_kb']:.1f} | "
+                     f"{r['max_cell_elements']} | {w['max_cell_elements']} | "
+                     + " | ".join(f"{_mean(c, n)} | {_mean(w['counters'], n)}"
+                                  for n in ("cell_elements", "eye_passes", "light_passes")) + " |")
     lines += ["", "## Reading", ""]
     lines += [f"- {r['scene']} ({r['view']}): {r['reading']}" for r in records]
     return "\n".join(lines) + "\n"

@@ -25,8 +25,9 @@
 // CELL_WALK: the paper's alternative to cell lists within a reach (section 3.2). Cells list only
 // the elements whose footprint meets them (groovebench/studies/cell_walk.py), and a pass walks the
 // cells along the ray's stretch through the height band, visiting each cell's elements, skipping
-// those the cell before listed too; the first pass marks the entries it meets (in walk order, the
-// first 64), later passes walk again and visit those only. An element is keyed by its block, so
+// those the cell before listed too; the first pass marks the steps of the walk where it meets an
+// element (the first 64), later passes walk again and visit those steps' elements only. An
+// element skipped as the cell before's is met there, so that step is marked if it matters. An element is keyed by its block, so
 // the tie rule's order is the lists' (block) order as without the walk.
 //
 // Needs: MAX_CELL_ELEMENTS (<= 64), MAX_PROFILE_POINTS, INDEX_BITS (defines), fetch_data(int),
@@ -404,8 +405,8 @@ void begin_walk(vec2 base_xy, vec2 e_xy) {
 
 // One pass along the ray's stretch through the band, cell by cell (a DDA over the grid, in
 // steps of whole cells): each cell's elements that the cell before did not list (lists are in
-// block order, so a merge finds them), the first 64 entries of the walk marked on the first pass
-// and the unmarked ones skipped later. Cells past the pattern's edge are its copies where the
+// block order, so a merge finds them); the steps that met one are marked on the first pass (the
+// first 64) and the unmarked ones skipped later. Cells past the pattern's edge are its copies where the
 // pattern repeats, read with the ray moved by the whole periods crossed; elsewhere empty.
 void scan(inout Scan s) {
     start_scan(s);
@@ -428,11 +429,13 @@ void scan(inout Scan s) {
         uint word = outside ? 0u : texelFetch(u_grid, c - tile * u_grid_res, 0).r;
         int count = word == 0u ? 0 : int((word - 1u) % 64u) + 1;
         int offset = word == 0u ? 0 : int((word - 1u) / 64u);
+        // A later pass visits the steps where the first met an element (the first 64 steps).
+        bool wanted = g_first_scan || step >= 64 || met(step);
         vec2 base_xy = g_base_xy - vec2(tile);
         int p = 0;
-        int prev_block = (tile == prev_tile && prev_count > 0) ? list_block(prev_count, prev_offset, 0) : NO_BLOCK;
+        int prev_block = (wanted && tile == prev_tile && prev_count > 0) ? list_block(prev_count, prev_offset, 0) : NO_BLOCK;
         for (int k = 0; k < MAX_CELL_ELEMENTS; ++k) {
-            if (k >= count) break;
+            if (!wanted || k >= count) break;
             int block = list_block(count, offset, k);
             for (int q = 0; q < MAX_CELL_ELEMENTS; ++q) {
                 if (prev_block >= block) break;
@@ -440,10 +443,8 @@ void scan(inout Scan s) {
                 prev_block = p < prev_count ? list_block(prev_count, prev_offset, p) : NO_BLOCK;
             }
             if (prev_block == block) continue;  // the cell before visited it
-            if (g_first_scan || entry >= 64 || met(entry)) {
-                bool meets = visit(s, block, block, base_xy, g_e_xy);
-                if (g_first_scan && meets && entry < 64) mark_met(entry);
-            }
+            bool meets = visit(s, block, block, base_xy, g_e_xy);
+            if (g_first_scan && meets && step < 64) mark_met(step);
             ++entry;
         }
         prev_count = count;
