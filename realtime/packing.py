@@ -56,6 +56,11 @@ MAX_PROFILE_FACES = 24
 MAX_CELL_ELEMENTS = 64
 #: Cells' entries in the grid word: ``1 + (count - 1) + COUNT_SLOTS * offset``.
 COUNT_SLOTS = 64
+#: The grid word of a cell that lists no element but has some within its reach, in a grid
+#: walk's packing (``list_reach``): its pixels' rays must walk. 0 is a cell with nothing within
+#: reach either, whose pixels see the base surface unshadowed by grooves, as with reach lists.
+#: No list's word reaches it (offsets stay below ``2**32 // COUNT_SLOTS - 1``).
+WALK_NEAR = 0xFFFFFFFF
 #: The largest texture side packing asks for (GL guarantees 16,384 on GL 4.5 class hardware).
 MAX_TEXTURE_SIDE = 16384
 _EXACT_INT = 2**24
@@ -186,12 +191,14 @@ def pack_scene(scene: Scene, list_reach: float | None = None) -> PackedScene:
     """Lay the scene out in the grid and data textures. ``list_reach``: None, each cell lists
     every element within its reach (``scenes.geometry.cell_reach``); a distance (groove units),
     the elements within that of the cell only, for a shader that walks the grid along its rays
-    (``WALK_MARGIN``). ``cell_reach`` is the cells' reach either way: what the rays of a pixel
+    (``WALK_MARGIN``), and a cell listing none but with some within its reach holds
+    ``WALK_NEAR``. ``cell_reach`` is the cells' reach either way: what the rays of a pixel
     judged valid may cross."""
     elements = periodic_copies(scene, groove_elements(scene))
     reaches = cell_reach(scene)
     reach = float(reaches[..., 0].max(initial=0.0))
-    lists = cell_lists(scene, elements, reaches if list_reach is None else list_reach)
+    near = cell_lists(scene, elements, reaches)
+    lists = near if list_reach is None else cell_lists(scene, elements, list_reach)
     nu, nv = scene.grid.resolution
 
     used_profiles = sorted({e.profile.name for e in elements})
@@ -252,6 +259,9 @@ def pack_scene(scene: Scene, list_reach: float | None = None) -> PackedScene:
         for iu in range(nu):
             cell = sorted(block_of[i] for i in lists[iv][iu])
             if not cell:
+                # a walk's cell that lists nothing, near elements that its pixels' rays may meet
+                if near[iv][iu]:
+                    grid[iv, iu] = WALK_NEAR
                 continue
             counts[iv, iu] = len(cell)
             if len(cell) == 1:
@@ -315,7 +325,7 @@ def _surface_texels(profile: Profile) -> int:
 def cell_blocks(packed: PackedScene, iu: int, iv: int) -> list[int]:
     """The block indices cell ``(iu, iv)`` lists, decoded from its grid word as the shader does."""
     word = int(packed.grid[iv, iu])
-    if word == 0:
+    if word in (0, WALK_NEAR):
         return []
     count, offset = (word - 1) % COUNT_SLOTS + 1, (word - 1) // COUNT_SLOTS
     if count == 1:

@@ -100,8 +100,8 @@ MUTATIONS: tuple[Mutation, ...] = (
     ),
     Mutation(
         "cap_clip_dropped", "realtime", "realtime/shaders/groove_csg.glsl",
-        "        clip(dot(cap1.xy, base_xy) + cap1.z, dot(cap1.xy, e_xy), vec3(cap1.xy, 0.0), material,\n"
-        "             lo, hi, g_lo, g_hi, m_lo, m_hi);\n",
+        "    clip(dot(cap1.xy, base_xy) + cap1.z, dot(cap1.xy, e_xy), vec3(cap1.xy, 0.0), material,\n"
+        "         lo, hi, g_lo, g_hi, m_lo, m_hi);\n",
         "",
         "The end cap's clip deleted (say, while merging the two cap clips): straight grooves that run "
         "off the texture look the same, ends, corners and T-junctions do not.",

@@ -389,8 +389,13 @@ void scan(inout Scan s) {
 uniform ivec2 u_walk_repeats;   // 1 along u / v where the pattern repeats (tiles, a sphere's u)
 
 #define NO_BLOCK 0x7FFFFFFF
+#define WALK_NEAR 0xFFFFFFFFu   // a cell with no list but elements within reach (packing.py)
 
-void begin_walk(vec2 base_xy, vec2 e_xy) {
+bool g_walks;       // the base cell has an element within its reach: else nothing to walk to
+
+// base_cell: the grid word of the pixel's base point's cell.
+void begin_walk(uint base_cell, vec2 base_xy, vec2 e_xy) {
+    g_walks = base_cell != 0u;
     g_elements = 0;
     g_offset = 0;
     g_base_xy = base_xy;
@@ -424,9 +429,11 @@ void scan(inout Scan s) {
     ivec2 prev_tile = ivec2(0);
     int entry = 0;
     for (int step = 0; step < MAX_WALK_CELLS; ++step) {
+        if (!g_walks) break;
         ivec2 tile = ivec2(floor(vec2(c) / res));
         bool outside = (u_walk_repeats.x == 0 && tile.x != 0) || (u_walk_repeats.y == 0 && tile.y != 0);
         uint word = outside ? 0u : texelFetch(u_grid, c - tile * u_grid_res, 0).r;
+        if (word == WALK_NEAR) word = 0u;
         int count = word == 0u ? 0 : int((word - 1u) % 64u) + 1;
         int offset = word == 0u ? 0 : int((word - 1u) / 64u);
         // A later pass visits the steps where the first met an element (the first 64 steps).

@@ -109,12 +109,12 @@ void main() {
     int groove = -1;
     int material = u_base_material;
 #ifndef NO_GROOVES
-#ifdef CELL_WALK
-    // The walk looks its cells up pass by pass (groove_csg.glsl); a light ray is always cast.
-    uint cell = 1u;
-    begin_walk(pattern_uv, e.xy);
-#else
     uint cell = cell_at(pattern_uv);
+#ifdef CELL_WALK
+    // The walk looks its cells up pass by pass (groove_csg.glsl), where the base cell has an
+    // element within reach.
+    begin_walk(cell, pattern_uv, e.xy);
+#else
     // The blocks' equations are in pattern coordinates: cells share them (realtime/packing.py).
     begin_ray(cell, pattern_uv, e.xy);
 #endif
@@ -149,7 +149,7 @@ void main() {
         vec3 start = vec3(pattern_uv + t_hit * e.xy, t_hit) + u_shadow_offset * normalize(normal_g);
         vec3 e_l = light_g / light_g.z;
 #ifdef CELL_WALK
-        begin_walk(start.xy - start.z * e_l.xy, e_l.xy);
+        begin_walk(cell, start.xy - start.z * e_l.xy, e_l.xy);
 #else
         begin_ray(cell, start.xy - start.z * e_l.xy, e_l.xy);
 #endif
