@@ -108,6 +108,15 @@ MUTATIONS: tuple[Mutation, ...] = (
         (f"{_REALTIME}::test_visible_point_lies_on_the_height_oracle",),
     ),
     Mutation(
+        "walk_mark_of_the_next_step", "realtime", "realtime/shaders/groove_csg.glsl",
+        "bool wanted = g_first_scan || step >= 64 || met(step);",
+        "bool wanted = g_first_scan || step >= 64 || met(step + 1);",
+        "The grid walk's later passes reading the mark of the step after their own (an index kept "
+        "one ahead): the first pass is right, so isolated grooves look the same; where a ray walks "
+        "many cells, its later passes skip the cells that matter.",
+        ("tests/test_grid_walk.py::test_long_walks_and_their_later_passes",),
+    ),
+    Mutation(
         "ggx_d_exponent", "realtime", "realtime/shaders/shading.glsl",
         "float d = 1.0 / (PI * a2 * s * s);", "float d = 1.0 / (PI * a2 * s);",
         "GGX's D has the denominator squared; dropping one factor is a classic transcription slip that "
