@@ -10,7 +10,7 @@ import numpy as np
 
 from realtime.gl import check_errors, create_context
 from realtime.harness import Harness, SurfacePass
-from realtime.packing import WALK_MARGIN, PackedScene, pack_scene
+from realtime.packing import WALK_MARGIN, PackedScene, PackingError, pack_scene
 from realtime.plain import PreparedPlain
 from realtime.registry import UnknownTechniqueError, register
 from realtime.shaders import load_source
@@ -51,10 +51,10 @@ class GrooveShader(Technique):
 
 def walk_cells(packed: PackedScene, band: tuple[float, float], scene: Scene) -> int:
     """The most cells a walk visits along a ray whose stretch through ``band`` stays within the
-    reach of its cell (the pixels judged valid): the eye ray's stretch spans the whole band where
-    the reach counts its depth below or above the base, at most twice as far (the light ray's is
-    within its part of the reach); 1.25 more for the band's margins; one cell more per axis for
-    where it starts and ends."""
+    reach of its cell (the pixels judged valid): the eye ray's stretch spans the whole (widened)
+    band where the reach counts its depth below or above the base, at most ``stretch`` times as
+    far (the light ray's depth is the band's, so it stays within that too); a DDA crosses at most
+    the cells of each axis's extent plus one. The factor 1.25 is slack, not a bound."""
     nu, nv = packed.grid_res
     depth = max(scene.h_max, -scene.h_min)
     stretch = (band[1] - band[0]) / depth if depth > 0 else 1.0
@@ -74,6 +74,10 @@ class PreparedGrooves(SurfacePass):
         start = time.perf_counter()
         self.packed: PackedScene = packed or pack_scene(scene, WALK_MARGIN if lists == "walk" else None)
         pack_s = time.perf_counter() - start
+        if (self.packed.list_reach is not None) != (lists == "walk"):
+            # a walk's grid words (WALK_NEAR) and short lists would be read as reach lists, or the reverse
+            raise PackingError(f"{scene.source}: lists={lists!r} given a packing made with list_reach="
+                               f"{self.packed.list_reach!r}; pack with list_reach=WALK_MARGIN for a walk, None else")
         defines = {
             "MAX_CELL_ELEMENTS": max(1, self.packed.max_cell_elements),
             "MAX_PROFILE_POINTS": max(2, self.packed.max_profile_points),

@@ -83,7 +83,8 @@ class PackedScene:
     elements listed per cell; ``texels_used``: texels holding data (the rest is padding);
     ``cell_reach``: (nv, nu, 3) the reach (groove units: distance, extent along x, along y) each
     cell's list was built with (``scenes.geometry.cell_reach``), ``reach`` the largest distance;
-    ``blocks``: groove blocks stored (each element once).
+    ``blocks``: groove blocks stored (each element once); ``list_reach``: ``pack_scene``'s (None:
+    the lists are within the cells' reach; a distance: a grid walk's footprint lists).
     """
 
     grid: np.ndarray
@@ -99,6 +100,7 @@ class PackedScene:
     lists: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.uint32))
     index_bits: int = 1
     blocks: int = 0
+    list_reach: float | None = None
 
     @property
     def grid_res(self) -> tuple[int, int]:
@@ -220,8 +222,9 @@ def pack_scene(scene: Scene, list_reach: float | None = None) -> PackedScene:
                     f"{nu}x{nv}) or lower grid.max_angle_deg (now {scene.grid.max_angle_deg:g}, reach "
                     f"{reaches[iv, iu, 0]:.4g} groove units there)"
                 )
-    # Blocks in the tie rule's order (groove, then segment; periodic copies after their original),
-    # so a cell's list in block order is its elements in that order.
+    # Blocks in the tie rule's order (groove, then segment; an element's periodic copies beside
+    # it, in periodic_copies' order, since the rule does not tell them apart), so a cell's list in
+    # block order is its elements in that order.
     order = sorted(range(len(elements)), key=lambda i: (elements[i].groove, elements[i].segment))
     block_of = {index: b for b, index in enumerate(order)}
     n_blocks = len(order)
@@ -314,6 +317,7 @@ def pack_scene(scene: Scene, list_reach: float | None = None) -> PackedScene:
         lists=np.array(words, dtype=np.uint32),
         index_bits=index_bits,
         blocks=n_blocks,
+        list_reach=list_reach,
     )
 
 

@@ -14,12 +14,12 @@ import numpy as np
 import pytest
 
 from groovebench.judge_mask import judge_pixels
-from realtime.groove_shader import GrooveShader
+from realtime.groove_shader import GrooveShader, walk_cells
 from realtime.packing import WALK_MARGIN, cell_blocks, pack_scene
 from realtime.registry import UnknownTechniqueError, create
 from scenes import load_scene
 from scenes.camera import base_points
-from scenes.model import Camera, Groove, Path as GroovePath
+from scenes.model import Camera, Groove, Path as GroovePath, Profile, classify_faces
 from tests.conftest import ROOT, catalogue_paths, catalogue_scene
 
 SCENES = catalogue_paths() + sorted((ROOT / "scenes" / "paper").glob("*.toml"))
@@ -40,14 +40,31 @@ def tiled_joints():
     scene = catalogue_scene("star8")
     grooves = (Groove("row", GroovePath(((-0.1, 0.5), (1.1, 0.512))), "lipped", "groove"),
                Groove("row_low", GroovePath(((-0.1, 0.02), (1.1, 0.03))), "v", "dark"),
-               Groove("column", GroovePath(((0.3, -0.1), (0.31, 1.1))), "v", "red"))
+               Groove("column", GroovePath(((0.3, -0.1), (0.31, 1.1))), "v", "red"),
+               # stubs that start just inside a tile: no copy of them reaches the tile before, so
+               # a ray walking in from there meets them only in the next period's cells
+               Groove("stub_u", GroovePath(((0.012, 0.485), (0.4, 0.487))), "lipped", "red"),
+               Groove("stub_v", GroovePath(((0.49, 0.012), (0.491, 0.35))), "lipped", "groove"))
     edge, corner, up = (-1 / 6, 0.0, 0.0), (-1 / 6, -1 / 6, 0.0), (0.0, 0.0, 1.0)
     views = (Camera("edge_oblique", (edge[0] + 0.05, -0.06, 0.08), edge, up, 12.0, (96, 72)),
              Camera("edge_grazing", (edge[0] + 0.10, -0.02, 0.04), edge, up, 10.0, (96, 72)),
-             Camera("corner", (corner[0] + 0.04, corner[1] - 0.05, 0.07), corner, up, 14.0, (96, 72)))
+             Camera("corner", (corner[0] + 0.04, corner[1] - 0.05, 0.07), corner, up, 14.0, (96, 72)),
+             Camera("stub_end", (edge[0] - 0.08, -0.005, 0.03), (edge[0] + 0.002, -0.005, 0.0), up, 8.0, (96, 72)))
     return dataclasses.replace(scene, name="tiled_joints", grooves=grooves, views=views,
                                surface=dataclasses.replace(scene.surface, tiles=(3, 3)),
                                grid=dataclasses.replace(scene.grid, resolution=(64, 64)))
+
+
+def deep_star():
+    """Four of star8's grooves cut 40 thousandths deep (13 times the catalogue's) on a grid of
+    512 x 512: the grazing view's valid rays walk more than 64 cells, past the steps the first
+    pass can mark."""
+    scene = catalogue_scene("star8")
+    points = ((-0.006, 0.0), (-0.002, -0.04), (0.002, -0.04), (0.006, 0.0))
+    deep = Profile("deep", points, classify_faces(points))
+    return dataclasses.replace(scene, name="deep_star", profiles={**scene.profiles, "deep": deep},
+                               grooves=tuple(dataclasses.replace(g, profile="deep") for g in scene.grooves[::2]),
+                               grid=dataclasses.replace(scene.grid, resolution=(512, 512)))
 
 
 def fine_grid(name: str, cells: int):
@@ -121,6 +138,19 @@ def test_long_walks_and_their_later_passes(gl_context, name, cells):
     reach = GrooveShader(gl_context).prepare(scene)
     walk = GrooveShader(gl_context, lists="walk").prepare(scene)
     assert walk.technique_facts.extras["max_cell_elements"] <= reach.technique_facts.extras["max_cell_elements"]
+    judged, differ = differing_valid_pixels(scene, reach, walk)
+    assert judged > 0.5 * 96 * 72 * len(scene.views) * len(scene.lights)
+    assert differ == 0, f"{differ} of {judged} valid pixels differ"
+
+
+def test_walks_longer_than_the_marks(gl_context):
+    """Steps past the 64 the first pass can mark are visited on every pass: reading a mark for
+    them instead changes 4,074 of deep_star's 41,472 valid pixels at 96 x 72 (measured when this
+    test was written)."""
+    scene = deep_star().with_resolution(96, 72)
+    reach = GrooveShader(gl_context).prepare(scene)
+    walk = GrooveShader(gl_context, lists="walk").prepare(scene)
+    assert walk_cells(walk.packed, walk._height_band(), scene) > 64
     judged, differ = differing_valid_pixels(scene, reach, walk)
     assert judged > 0.5 * 96 * 72 * len(scene.views) * len(scene.lights)
     assert differ == 0, f"{differ} of {judged} valid pixels differ"

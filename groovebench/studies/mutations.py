@@ -109,12 +109,29 @@ MUTATIONS: tuple[Mutation, ...] = (
     ),
     Mutation(
         "walk_mark_of_the_next_step", "realtime", "realtime/shaders/groove_csg.glsl",
-        "bool wanted = g_first_scan || step >= 64 || met(step);",
-        "bool wanted = g_first_scan || step >= 64 || met(step + 1);",
+        "bool wanted = g_first_scan || walked >= 64 || met(walked);",
+        "bool wanted = g_first_scan || walked >= 64 || met(walked + 1);",
         "The grid walk's later passes reading the mark of the step after their own (an index kept "
         "one ahead): the first pass is right, so isolated grooves look the same; where a ray walks "
         "many cells, its later passes skip the cells that matter.",
         ("tests/test_grid_walk.py::test_long_walks_and_their_later_passes",),
+    ),
+    Mutation(
+        "walk_marks_past_64", "realtime", "realtime/shaders/groove_csg.glsl",
+        "bool wanted = g_first_scan || walked >= 64 || met(walked);",
+        "bool wanted = g_first_scan || met(walked);",
+        "The grid walk's later passes reading a mark for every step, where the mask holds 64: "
+        "steps past them read another step's bit, right wherever walks are short.",
+        ("tests/test_grid_walk.py::test_walks_longer_than_the_marks",),
+    ),
+    Mutation(
+        "walk_period_not_moved", "realtime", "realtime/shaders/groove_csg.glsl",
+        "        vec2 base_xy = g_base_xy - vec2(tile);",
+        "        vec2 base_xy = g_base_xy;",
+        "The grid walk reading the next period's cells without moving the ray by the period: "
+        "periodic copies hide it for grooves that run past the tile's edge, not for those that "
+        "start just inside it.",
+        ("tests/test_grid_walk.py::test_the_walk_crosses_tile_edges",),
     ),
     Mutation(
         "ggx_d_exponent", "realtime", "realtime/shaders/shading.glsl",

@@ -23,17 +23,20 @@
 // tie rule. Registers only: the state is a few candidates and bounds, no array indexed by span.
 //
 // CELL_WALK: the paper's alternative to cell lists within a reach (section 3.2). Cells list only
-// the elements whose footprint meets them (groovebench/studies/cell_walk.py), and a pass walks the
-// cells along the ray's stretch through the height band, visiting each cell's elements, skipping
-// those the cell before listed too; the first pass marks the steps of the walk where it meets an
-// element (the first 64), later passes walk again and visit those steps' elements only. An
-// element skipped as the cell before's is met there, so that step is marked if it matters. An element is keyed by its block, so
-// the tie rule's order is the lists' (block) order as without the walk.
+// the elements whose footprint comes within WALK_MARGIN of them (realtime/packing.py), and a pass
+// walks the cells along the ray's stretch through the height band, visiting each cell's elements
+// but those the cell before listed too. The first pass marks the walk's steps where it met an
+// element (the first 64; later steps are always visited), later passes walk again and visit the
+// marked steps alone: an element skipped as the cell before's was visited there, so that step is
+// marked if the element matters. An element is keyed by its block, so the tie rule's order is the
+// lists' (block) order, as without the walk. Under CELL_WALK, g_elements counts the elements the
+// first pass visited and g_met marks steps, not elements.
 //
 // Needs: MAX_CELL_ELEMENTS (<= 64), MAX_PROFILE_POINTS, INDEX_BITS (defines), fetch_data(int),
 // u_grid, u_grid_res, u_grid_inv_width and u_height_band (the scene's lowest and highest groove
-// height, slightly widened). COUNT_WORK (groovebench/studies/time_profile.py) counts the current
-// ray's passes and spans in g_scans and g_spans; off, nothing is counted.
+// height, slightly widened); with CELL_WALK also CELL_WALK_BLOCKS (blocks stored), MAX_WALK_CELLS
+// (steps a walk takes at most) and u_walk_repeats. COUNT_WORK (groovebench/studies/time_profile.py)
+// counts the current ray's passes and spans in g_scans and g_spans; off, nothing is counted.
 
 #define MAX_FACES (MAX_PROFILE_POINTS - 1)
 #ifdef CELL_WALK
@@ -428,16 +431,18 @@ void scan(inout Scan s) {
     int prev_count = 0, prev_offset = 0;
     ivec2 prev_tile = ivec2(0);
     int entry = 0;
-    for (int step = 0; step < MAX_WALK_CELLS; ++step) {
+    for (int walked = 0; walked < MAX_WALK_CELLS; ++walked) {
         if (!g_walks) break;
-        ivec2 tile = ivec2(floor(vec2(c) / res));
+        // c's period, by a division rounded far from any whole number: a GPU's float division
+        // may be a few ulp off, and an exact multiple of res must not fall to the period below.
+        ivec2 tile = ivec2(floor((vec2(c) + 0.5) / res));
         bool outside = (u_walk_repeats.x == 0 && tile.x != 0) || (u_walk_repeats.y == 0 && tile.y != 0);
         uint word = outside ? 0u : texelFetch(u_grid, c - tile * u_grid_res, 0).r;
         if (word == WALK_NEAR) word = 0u;
         int count = word == 0u ? 0 : int((word - 1u) % 64u) + 1;
         int offset = word == 0u ? 0 : int((word - 1u) / 64u);
         // A later pass visits the steps where the first met an element (the first 64 steps).
-        bool wanted = g_first_scan || step >= 64 || met(step);
+        bool wanted = g_first_scan || walked >= 64 || met(walked);
         vec2 base_xy = g_base_xy - vec2(tile);
         int p = 0;
         int prev_block = (wanted && tile == prev_tile && prev_count > 0) ? list_block(prev_count, prev_offset, 0) : NO_BLOCK;
@@ -451,7 +456,7 @@ void scan(inout Scan s) {
             }
             if (prev_block == block) continue;  // the cell before visited it
             bool meets = visit(s, block, block, base_xy, g_e_xy);
-            if (g_first_scan && meets && step < 64) mark_met(step);
+            if (g_first_scan && meets && walked < 64) mark_met(walked);
             ++entry;
         }
         prev_count = count;

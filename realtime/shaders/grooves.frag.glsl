@@ -22,6 +22,9 @@
 #if defined(COUNT_WORK) && TIME_STAGE != TIME_STAGE_FULL
 #error COUNT_WORK counts the whole shader's work: leave TIME_STAGE out
 #endif
+#if defined(CELL_WALK) && TIME_STAGE != TIME_STAGE_FULL
+#error the stages are the reach lists' (a walk has no lookup stage of its own): leave TIME_STAGE out
+#endif
 
 // Renderer diagnosis (groovebench/renderer_diagnosis.py): NV_FASTMATH_OFF asks NVIDIA's compiler
 // for IEEE arithmetic (no contracted multiply-adds, exact division); other drivers ignore the
