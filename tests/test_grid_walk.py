@@ -185,3 +185,16 @@ def test_walk_lists_are_footprints_within_the_reach_lists():
 def test_an_unknown_list_kind_is_refused(gl_context):
     with pytest.raises(UnknownTechniqueError, match="lists must be one of reach, walk, got 'diagonal'"):
         create("grooves", gl_context, lists="diagonal")
+
+
+@pytest.mark.parametrize("list_reach, lists", [(None, "walk"), (WALK_MARGIN, "reach")])
+def test_a_packing_of_the_other_kind_is_refused(gl_context, list_reach, lists):
+    """A walk's grid words (WALK_NEAR) read as reach lists would decode as a list of 63 far out
+    of range; reach lists walked would visit every element of a reach in every cell."""
+    from realtime.groove_shader import PreparedGrooves
+    from realtime.harness import Harness
+    from realtime.packing import PackingError
+
+    scene = catalogue_scene("star8").with_resolution(32, 24)
+    with pytest.raises(PackingError, match=f"lists='{lists}' given a packing made with list_reach={list_reach!r}"):
+        PreparedGrooves(Harness.for_context(gl_context), scene, None, pack_scene(scene, list_reach), lists=lists)
