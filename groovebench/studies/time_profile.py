@@ -57,6 +57,10 @@ COUNTERS = {
     "elements_met": ("position", 0), "eye_spans": ("position", 1), "light_spans": ("position", 2),
 }
 
+#: The counters reported for the grid walk: the first pass's elements visited (the cell's
+#: elements, for reach lists) and the passes per ray; ``pixels`` as ``summarise`` gives it.
+WALK_COUNTERS = ("pixels", "cell_elements", "eye_passes", "light_passes", "eye_spans", "light_spans")
+
 #: The targets of issue 14 (on a GPU at 1920x1080, deployed): the overhead ratio against the
 #: plain shader at most 2 up to 4 grooves per cell and at most 5 at 16 (the stars), 10,000
 #: random scratches at 60 FPS or more. scene name -> ("overhead", bound) or ("frame_ms", bound).
@@ -218,7 +222,11 @@ def profile_scene(scene: Scene, frames: int, warmup: int, rounds: int, dense: in
                 "frame_ms": stage_ms["walk"], "against_reach": stage_ms["walk"] / stage_ms["full"],
                 "memory_kb": walk.packed.memory_kb, "reach_memory_kb": full.packed.memory_kb,
                 "max_cell_elements": walk.packed.max_cell_elements,
-                "counters": summarise(count_work(programs["walk_count"], view, light), dense)["hit"],
+                # elements visited by the first pass, passes per ray (the walk's mask marks steps,
+                # so its elements_met would count steps: left out)
+                "counters": {name: stats for name, stats in
+                             summarise(count_work(programs["walk_count"], view, light), dense)["hit"].items()
+                             if name in WALK_COUNTERS},
             },
         }
         record["target"] = target_of(record)
