@@ -49,13 +49,22 @@ class GrooveShader(Technique):
         return PreparedGrooves(Harness.for_context(self.ctx), scene, self.extra_defines, lists=self.lists)
 
 
-def walk_cells(packed: PackedScene, band: tuple[float, float], scene: Scene) -> int:
-    """The most cells a walk visits along a ray whose stretch through ``band`` stays within the
+def height_band(scene: Scene) -> tuple[float, float]:
+    """Groove units: the heights the shader's spans start from, the scene's band widened."""
+    lo, hi = scene.h_min, scene.h_max
+    # wider than float32 rounding and than the light ray's start offset, never reaching a feature
+    margin = 0.01 * (hi - lo) + 2 * SHADOW_OFFSET
+    return (lo - margin, hi + margin)
+
+
+def walk_cells(packed: PackedScene, scene: Scene) -> int:
+    """The most cells a walk visits along a ray whose stretch through ``height_band`` stays within the
     reach of its cell (the pixels judged valid): the eye ray's stretch spans the whole (widened)
     band where the reach counts its depth below or above the base, at most ``stretch`` times as
     far (the light ray's depth is the band's, so it stays within that too); a DDA crosses at most
     the cells of each axis's extent plus one. The factor 1.25 is slack, not a bound."""
     nu, nv = packed.grid_res
+    band = height_band(scene)
     depth = max(scene.h_max, -scene.h_min)
     stretch = (band[1] - band[0]) / depth if depth > 0 else 1.0
     extent_u = float(packed.cell_reach[..., 1].max(initial=0.0))
@@ -84,7 +93,7 @@ class PreparedGrooves(SurfacePass):
             "INDEX_BITS": self.packed.index_bits,
             "DATA_WIDTH_LOG2": self.packed.data_res[0].bit_length() - 1,
             **({"CELL_WALK": 1, "CELL_WALK_BLOCKS": max(1, self.packed.blocks),
-                "MAX_WALK_CELLS": walk_cells(self.packed, self._height_band(), scene)} if lists == "walk" else {}),
+                "MAX_WALK_CELLS": walk_cells(self.packed, scene)} if lists == "walk" else {}),
             **(extra_defines or {}),
         }
         grid = self.packed.grid_texture
@@ -127,19 +136,13 @@ class PreparedGrooves(SurfacePass):
             "u_material_base": self.packed.material_base,
             "u_base_material": self.packed.material_index[self.scene.surface.material],
             "u_eps": EPSILON,
-            "u_height_band": self._height_band(),
+            "u_height_band": height_band(self.scene),
             **({"u_walk_repeats": tuple(int(t > 1 or w) for t, w in zip(self.scene.surface.tiles, self.scene.surface.wraps))}
                if self.lists == "walk" else {}),
             "u_grid": 0,
             "u_data": 1,
         }
         self.harness.draw(self.programs, uniforms, [self.grid_texture, self.data_texture], width, height, fbo)
-
-    def _height_band(self) -> tuple[float, float]:
-        lo, hi = self.scene.h_min, self.scene.h_max
-        # wider than float32 rounding and than the light ray's start offset, never reaching a feature
-        margin = 0.01 * (hi - lo) + 2 * SHADOW_OFFSET
-        return (lo - margin, hi + margin)
 
     def render(self, view: Camera, light: Light, mode: str = "center", k: int = 1,
                program: str = "technique") -> Frame:

@@ -150,7 +150,7 @@ def test_walks_longer_than_the_marks(gl_context):
     scene = deep_star().with_resolution(96, 72)
     reach = GrooveShader(gl_context).prepare(scene)
     walk = GrooveShader(gl_context, lists="walk").prepare(scene)
-    assert walk_cells(walk.packed, walk._height_band(), scene) > 64
+    assert walk_cells(walk.packed, scene) > 64
     judged, differ = differing_valid_pixels(scene, reach, walk)
     assert judged > 0.5 * 96 * 72 * len(scene.views) * len(scene.lights)
     assert differ == 0, f"{differ} of {judged} valid pixels differ"

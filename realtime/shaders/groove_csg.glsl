@@ -112,9 +112,28 @@ int g_scans;        // passes over the cell's elements
 int g_spans;        // spans formed, over all passes
 #endif
 
+#ifdef CELL_WALK
+bool g_walks;       // the base cell has an element within its reach: else nothing to walk to
+#endif
+
+// A cell's grid word decoded (realtime/packing.py): its count of elements, and its one block or
+// where its list starts; 0 and 0 for an empty cell.
+int cell_count(uint word) {
+    return word == 0u ? 0 : int((word - 1u) % 64u) + 1;
+}
+
+int cell_offset(uint word) {
+    return word == 0u ? 0 : int((word - 1u) / 64u);
+}
+
+// cell_word: the grid word of the pixel's base point's cell. A walk reads its cells pass by
+// pass; it only needs to know whether this one has anything within reach.
 void begin_ray(uint cell_word, vec2 base_xy, vec2 e_xy) {
-    g_elements = cell_word == 0u ? 0 : int((cell_word - 1u) % 64u) + 1;
-    g_offset = cell_word == 0u ? 0 : int((cell_word - 1u) / 64u);
+    g_elements = cell_count(cell_word);
+    g_offset = cell_offset(cell_word);
+#ifdef CELL_WALK
+    g_walks = cell_word != 0u;
+#endif
     g_base_xy = base_xy;
     g_e_xy = e_xy;
     g_met = uvec2(0u);
@@ -394,23 +413,6 @@ uniform ivec2 u_walk_repeats;   // 1 along u / v where the pattern repeats (tile
 #define NO_BLOCK 0x7FFFFFFF
 #define WALK_NEAR 0xFFFFFFFFu   // a cell with no list but elements within reach (packing.py)
 
-bool g_walks;       // the base cell has an element within its reach: else nothing to walk to
-
-// base_cell: the grid word of the pixel's base point's cell.
-void begin_walk(uint base_cell, vec2 base_xy, vec2 e_xy) {
-    g_walks = base_cell != 0u;
-    g_elements = 0;
-    g_offset = 0;
-    g_base_xy = base_xy;
-    g_e_xy = e_xy;
-    g_met = uvec2(0u);
-    g_first_scan = true;
-#ifdef COUNT_WORK
-    g_scans = 0;
-    g_spans = 0;
-#endif
-}
-
 // One pass along the ray's stretch through the band, cell by cell (a DDA over the grid, in
 // steps of whole cells): each cell's elements that the cell before did not list (lists are in
 // block order, so a merge finds them); the steps that met one are marked on the first pass (the
@@ -439,8 +441,8 @@ void scan(inout Scan s) {
         bool outside = (u_walk_repeats.x == 0 && tile.x != 0) || (u_walk_repeats.y == 0 && tile.y != 0);
         uint word = outside ? 0u : texelFetch(u_grid, c - tile * u_grid_res, 0).r;
         if (word == WALK_NEAR) word = 0u;
-        int count = word == 0u ? 0 : int((word - 1u) % 64u) + 1;
-        int offset = word == 0u ? 0 : int((word - 1u) / 64u);
+        int count = cell_count(word);
+        int offset = cell_offset(word);
         // A later pass visits the steps where the first met an element (the first 64 steps).
         bool wanted = g_first_scan || walked >= 64 || met(walked);
         vec2 base_xy = g_base_xy - vec2(tile);

@@ -113,14 +113,8 @@ void main() {
     int material = u_base_material;
 #ifndef NO_GROOVES
     uint cell = cell_at(pattern_uv);
-#ifdef CELL_WALK
-    // The walk looks its cells up pass by pass (groove_csg.glsl), where the base cell has an
-    // element within reach.
-    begin_walk(cell, pattern_uv, e.xy);
-#else
     // The blocks' equations are in pattern coordinates: cells share them (realtime/packing.py).
     begin_ray(cell, pattern_uv, e.xy);
-#endif
 #if TIME_STAGE == TIME_STAGE_LOOKUP
     float kept = float(g_elements + g_offset);
 #elif TIME_STAGE == TIME_STAGE_FIRST_PASS
@@ -151,11 +145,7 @@ void main() {
         // however grazing the light.
         vec3 start = vec3(pattern_uv + t_hit * e.xy, t_hit) + u_shadow_offset * normalize(normal_g);
         vec3 e_l = light_g / light_g.z;
-#ifdef CELL_WALK
-        begin_walk(cell, start.xy - start.z * e_l.xy, e_l.xy);
-#else
         begin_ray(cell, start.xy - start.z * e_l.xy, e_l.xy);
-#endif
         float eps = u_eps * (1.0 + length(e_l.xy));
         // Only whether something rises above the start matters: the search stops below it.
         shadowed = top_of_solid(eps, start.z + eps).t > start.z + eps;
