@@ -42,6 +42,11 @@ AOV_LAYOUT = ("radiance, a: hit", "normal, w: lit", "position, w: groove + 1")
 #: The define under which a technique's fragment program is its deployed variant: one colour
 #: output (linear radiance, a = 1), which the deployed target stores sRGB-encoded.
 DEPLOYED_DEFINE = "DEPLOYED"
+# A GPU timed right after a long stretch of CPU work (packing 10,000 grooves: 12 s) is still at
+# its idle clocks: on an H200 the plain shader's first 30 frames after it took 5.4-6.8 ms, against
+# 1.18 ms timed after other frames (reports/gpu/README.md). So warm-up lasts this long at least,
+# whatever the warm-up count. Software rasterisers time wall clock on the CPU: none needed.
+GPU_WARMUP_S = 0.5
 #: GL enums moderngl has no name for: the deployed colour target's internal format, and the
 #: switch that makes the hardware sRGB-encode what is written to it (off, it stores the linear
 #: value as it is).
@@ -276,7 +281,8 @@ class Harness:
 
     def time_frames(self, draws: dict[str, Callable[[int, int, moderngl.Framebuffer], None]], width: int,
                     height: int, warmup: int, frames: int, frame_timing: str = "deployed") -> dict[str, FrameTimes]:
-        """Per key, ``frames`` frame times after ``warmup`` untimed ones, keys one after another
+        """Per key, ``frames`` frame times after ``warmup`` untimed ones (on a GPU, as many more
+        as fill ``GPU_WARMUP_S``), keys one after another
         in the dict's order, drawn into the target ``frame_timing`` names (``FRAME_TIMINGS``:
         the deployed one unless told); GPU timer queries, or wall time around ``glFinish`` in
         software."""
@@ -284,7 +290,9 @@ class Harness:
         results = {}
         for key, draw in draws.items():
             samples = []
-            for i in range(warmup + frames):
+            warm_until = time.perf_counter() + (0.0 if self.software else GPU_WARMUP_S)
+            i = 0
+            while i < warmup + frames:
                 if self.software:
                     self.ctx.finish()
                     start = time.perf_counter()
@@ -296,8 +304,11 @@ class Harness:
                     with query:
                         draw(width, height, fbo)
                     elapsed_ms = query.elapsed / 1e6
+                if i == warmup - 1 and time.perf_counter() < warm_until:
+                    continue  # the GPU is still leaving its idle clocks: one more warm-up frame
                 if i >= warmup:
                     samples.append(elapsed_ms)
+                i += 1
             results[key] = FrameTimes.from_samples(samples, self.timing_method, self.renderer, width, height,
                                                    frame_timing)
         return results
