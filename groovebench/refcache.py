@@ -1,7 +1,8 @@
 """Content hashes of scenes, and the on-disk cache of reference renders keyed by them.
 
 A reference render is a pure function of the scene's content, the view and light, the sampling
-(mode, spp, seed, resolution), the Mitsuba/drjit build and variant, and the code that renders it.
+(mode, spp, seed, resolution), the Mitsuba/drjit build and variant, the versions of the libraries
+that build the true mesh, and the code that renders it.
 All of these go into the key, so a cached frame is reused exactly when a new render would give
 the same pixels, and an unchanged scene is never rendered twice.
 
@@ -14,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import importlib.metadata
 import json
 import os
 import warnings
@@ -89,6 +91,16 @@ def reference_code_hash() -> str:
     return digest.hexdigest()
 
 
+#: The libraries that build the true mesh a reference traces: a new release may cut or
+#: triangulate it otherwise (manifold3d 4.0 moved star8's reference by a rel_rmse of 1.1e-3 against
+#: 3.5), so a render cached under one must not stand for the other's.
+MESH_LIBRARIES = ("manifold3d", "trimesh")
+
+
+def mesh_library_versions() -> dict[str, str]:
+    return {name: importlib.metadata.version(name) for name in MESH_LIBRARIES}
+
+
 def cache_dir() -> Path | None:
     """The reference cache folder, or None when ``GROOVEBENCH_CACHE=off``."""
     value = os.environ.get(CACHE_ENV, "")
@@ -112,6 +124,7 @@ def reference_key(scene: Scene, view: Camera, light: Light, mode: str, spp: int,
         "seed": seed if mode == "area" else 0,
         "resolution": list(view.resolution),
         "versions": versions(),
+        "mesh_versions": mesh_library_versions(),
         "code": reference_code_hash(),
     }
     return hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()

@@ -255,7 +255,7 @@ def _build(scene: Scene) -> tuple[m3d.Manifold, dict[int, tuple[str, int, int]]]
     parts = [p for p in result.decompose() if p.volume() > limit]
     if not parts:
         raise CsgError(f"scene '{scene.name}': the grooved solid is empty")
-    # The parts are disjoint, so their union only gathers them (manifold3d 4 has no compose).
+    # The parts are disjoint: their union only gathers them.
     result = parts[0] if len(parts) == 1 else m3d.Manifold.batch_boolean(parts, m3d.OpType.Add)
     return result, source_of
 

@@ -237,6 +237,25 @@ def test_workers_share_reference_renders_by_content_not_by_file(tmp_path):
     assert key(a, 1) != key(a)
 
 
+def test_a_reference_cached_under_another_mesh_library_release_is_not_reused(tmp_path, monkeypatch):
+    # the true mesh is built by manifold3d and trimesh: a render cached under another release of
+    # either is another key (manifold3d 4.0 moved star8's reference by a rel_rmse of 1.1e-3)
+    import importlib.metadata
+
+    from groovebench import refcache
+
+    scene = load_scene(corpus.generate(1, 3, tmp_path)[0])
+    key = lambda: refcache.reference_key(scene, scene.views[0], scene.lights[0], "center", 1, 0)  # noqa: E731
+    before = key()
+    real = importlib.metadata.version
+    for library in refcache.MESH_LIBRARIES:
+        monkeypatch.setattr(importlib.metadata, "version",
+                            lambda name, lib=library: "0.0.0-other" if name == lib else real(name))
+        assert key() != before, library
+    monkeypatch.setattr(importlib.metadata, "version", real)
+    assert key() == before
+
+
 def test_a_path_wholly_outside_the_square_is_dropped(tmp_path, monkeypatch):
     # Version 1's stream drew, for scene 332 of seed 2026, a bent scratch whose centre line lies
     # wholly below v = 0, and wrote a file the loader refused ("the groove lies entirely outside
