@@ -9,6 +9,8 @@
                       [--technique NAME[:KEY=VALUE...][,NAME...]]
     groovebench profile [SCENE.toml ...] [--out DIR] [--size WxH] [--frames N] [--warmup N] [--rounds N]
                         [--max-total N] [--dense N] [--no-generated]
+    groovebench shader-ab SOURCE [SOURCE ...] [--scene SCENE.toml ...] [--out DIR] [--size WxH] [--frames N]
+                          [--warmup N] [--rounds N] [--max-total N] [--no-generated]
     groovebench meshspeed [--out DIR] [--size WxH] [--frames N] [--warmup N] [--max-total N]
                           [--shadow-map N] [--csg-budget S]
     groovebench baselines update [SCENE.toml ...] [--baseline-dir DIR] [--technique NAME[:KEY=VALUE...][,NAME...]]
@@ -334,6 +336,21 @@ def build_parser() -> argparse.ArgumentParser:
     profile.add_argument("--dense", type=_count(1, 64), default=4, metavar="N",
                          help="the counters are summarised apart over pixels whose cell has at least N elements")
     profile.add_argument("--no-generated", action="store_true", help="profile the scene files only")
+    shader_ab = sub.add_parser("shader-ab", help="the groove shader from other sources (git revisions or folders) "
+                                                 "timed against this tree's over the same packing, images compared")
+    shader_ab.add_argument("sources", nargs="+", metavar="SOURCE",
+                           help="a git revision (its realtime/shaders) or a folder of .glsl files")
+    shader_ab.add_argument("--scene", dest="scenes", action="append", type=Path, default=[], metavar="SCENE.toml",
+                           help="a scene file, after the generated scenes of costs (every view, first light); "
+                                "repeatable")
+    shader_ab.add_argument("--out", type=_out_folder, default="out/shader_ab", metavar="DIR")
+    shader_ab.add_argument("--size", type=_size, default=(1920, 1080), metavar="WxH")
+    shader_ab.add_argument("--frames", type=_count(1), default=20, help="timed frames per source and round (median)")
+    shader_ab.add_argument("--warmup", type=_count(0), default=5, help="untimed frames first, per source and round")
+    shader_ab.add_argument("--rounds", type=_count(1), default=3, help="interleaved rounds of every source")
+    shader_ab.add_argument("--max-total", type=_count(10), default=10000,
+                           help="largest random scene of costs (10, 100, ... up to this)")
+    shader_ab.add_argument("--no-generated", action="store_true", help="time the scene files only")
     meshspeed = sub.add_parser("meshspeed", help="the paper's speed claim: groove shader vs rasterised true mesh vs "
                                                  "plain on 10 to 10,000 random grooves (frame time, memory, CSG build)")
     meshspeed.add_argument("--out", type=_out_folder, default="out/mesh_speed", metavar="DIR")
@@ -550,6 +567,28 @@ def _check_profile(args, command: str):
     return run
 
 
+def _check_shader_ab(args, command: str):
+    from groovebench.studies.costs import PER_CELL, TOTALS, random_scene, star_scene
+    from groovebench.studies.shader_ab import ShaderSourceSpecError, check_sources, run_shader_ab
+
+    if args.no_generated and not args.scenes:
+        raise OptionError("--no-generated", "leaves nothing to time: name scene files with --scene")
+    try:
+        checked = check_sources(args.sources)
+    except ShaderSourceSpecError as exc:
+        raise OptionError("SOURCE", str(exc)) from None
+    generated = [] if args.no_generated else (
+        [star_scene(n) for n in PER_CELL] + [random_scene(n) for n in TOTALS if n <= args.max_total])
+    scenes = generated + _load_scenes(args.scenes)
+    check_unique_names(scenes)
+
+    def run() -> int:
+        page = run_shader_ab(scenes, checked, args.out, args.size, args.frames, args.warmup, args.rounds, command)
+        print(page.read_text())
+        return EXIT_PASSED
+    return run
+
+
 def _check_meshspeed(args, command: str):
     from groovebench.studies.mesh_speed import run_mesh_speed
     from groovebench.studies.costs import TOTALS
@@ -697,7 +736,7 @@ def _check_corpus(args, command: str):
 
 
 CHECKS = {"compare": _check_compare, "corpus": _check_corpus, "bench": _check_bench, "costs": _check_costs,
-          "profile": _check_profile, "meshspeed": _check_meshspeed, "reproduce": _check_reproduce, "sweep": _check_sweep, "matrix": _check_matrix,
+          "profile": _check_profile, "shader-ab": _check_shader_ab, "meshspeed": _check_meshspeed, "reproduce": _check_reproduce, "sweep": _check_sweep, "matrix": _check_matrix,
           "baselines": _check_baselines,
           "mutate": _check_mutate, "fuzz": lambda args, command: (lambda: args.run(args, command))}
 """Per command: ``check(args, command)`` validates every option and scene file, writing nothing,

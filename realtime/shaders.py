@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+from contextlib import contextmanager
 from pathlib import Path
 from scenes.errors import GroovebenchError
 
@@ -12,6 +13,20 @@ _INCLUDE = re.compile(r'^\s*#include\s+"([^"]+)"\s*$', re.MULTILINE)
 
 class ShaderSourceError(GroovebenchError, RuntimeError):
     pass
+
+
+@contextmanager
+def sources_from(folder: Path):
+    """Programs loaded inside read their ``.glsl`` files from ``folder`` instead of
+    ``shaders/`` (groovebench/studies/shader_ab.py: other revisions' shaders over this tree's
+    packing). Compilation happens when a technique is prepared, so prepare inside. One thread."""
+    global SHADER_DIR
+    before = SHADER_DIR
+    SHADER_DIR = Path(folder)
+    try:
+        yield
+    finally:
+        SHADER_DIR = before
 
 
 def load_source(name: str, defines: dict[str, object] | None = None) -> str:

@@ -1,0 +1,199 @@
+"""Shader A/B: the groove shader compiled from other sources against this tree's, over the same
+packing of each scene. A source is a git revision (its ``realtime/shaders``) or a folder of
+``.glsl`` files; its shaders must take this tree's defines and uniforms (the packing and the
+Python side are this tree's). The deployed programs are timed in interleaved rounds (each round
+times every source in turn, after the plain shader), so the ratios are of one run, and each
+source's deployed image is compared with this tree's, pixel by pixel: a speed-up that changes
+the image is not one. Writes ``shader_ab.json`` and ``shader_ab.md``; progress on stderr.
+"""
+
+from __future__ import annotations
+
+import io
+import platform
+import statistics
+import subprocess
+import sys
+import tarfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import moderngl
+import numpy as np
+
+from realtime.gl import check_errors, create_context
+from realtime.groove_shader import GrooveShader, PreparedGrooves
+from realtime.harness import Harness
+from realtime.packing import pack_scene
+from realtime.shaders import SHADER_DIR, sources_from
+from scenes.errors import GroovebenchError
+from scenes.model import Scene
+
+#: The name of this tree's shaders in the tables: every ratio is against it.
+HERE = "here"
+_SHADERS_IN_REPO = "realtime/shaders"
+_REPO = Path(__file__).resolve().parents[2]
+
+
+class ShaderSourceSpecError(GroovebenchError, ValueError):
+    """A source that names neither a folder of shaders nor a revision of this repository."""
+
+
+@dataclass(frozen=True)
+class ShaderSource:
+    """``name``: as given (a revision or a folder); ``folder``: where its ``.glsl`` files are;
+    ``commit``: the revision's full hash, or None for a folder."""
+    name: str
+    folder: Path
+    commit: str | None = None
+
+
+def check_sources(specs: list[str]) -> list[tuple[str, str | None]]:
+    """Each spec as a folder of ``.glsl`` files (commit None), or else a git revision of the
+    repository this module is in (its full hash), without extracting anything. Raises
+    ShaderSourceSpecError naming the spec and what is wrong."""
+    checked = []
+    for spec in specs:
+        folder = Path(spec)
+        if folder.is_dir():
+            if not any(folder.glob("*.glsl")):
+                raise ShaderSourceSpecError(f"source {spec!r}: the folder holds no .glsl file")
+            checked.append((spec, None))
+            continue
+        commit = _git("rev-parse", "--verify", "--quiet", f"{spec}^{{commit}}")
+        if commit is None:
+            raise ShaderSourceSpecError(f"source {spec!r}: no such folder, and not a revision of the git "
+                                        f"repository at {_REPO}")
+        if _git("cat-file", "-e", f"{commit.strip()}:{_SHADERS_IN_REPO}") is None:
+            raise ShaderSourceSpecError(f"source {spec!r}: revision {commit.strip()[:12]} has no {_SHADERS_IN_REPO}")
+        checked.append((spec, commit.strip()))
+    return checked
+
+
+def extract_sources(checked: list[tuple[str, str | None]], workdir: Path) -> list[ShaderSource]:
+    """The sources ``check_sources`` gave, a revision's shaders extracted under ``workdir``."""
+    sources = []
+    for i, (spec, commit) in enumerate(checked):
+        if commit is None:
+            sources.append(ShaderSource(spec, Path(spec)))
+            continue
+        archive = _git("archive", "--format=tar", commit, _SHADERS_IN_REPO, text=False)
+        target = workdir / f"source_{i}"
+        with tarfile.open(fileobj=io.BytesIO(archive)) as tar:
+            tar.extractall(target, filter="data")
+        sources.append(ShaderSource(spec, target / _SHADERS_IN_REPO, commit))
+    return sources
+
+
+def _git(*args: str, text: bool = True):
+    try:
+        done = subprocess.run(["git", "-C", str(_REPO), *args], capture_output=True, text=text, check=False)
+    except FileNotFoundError:
+        return None
+    return done.stdout if done.returncode == 0 else None
+
+
+def ab_scene(scene: Scene, sources: list[ShaderSource], frames: int, warmup: int, rounds: int, ctx) -> list[dict]:
+    """One record per view of ``scene`` (first light): the plain frame, each source's deployed
+    frame (median over ``rounds`` interleaved rounds of ``frames``), its ratio to this tree's and
+    the pixels whose deployed colour differs from this tree's."""
+    technique = GrooveShader(ctx)
+    harness = Harness.for_context(technique.ctx)
+    packed = pack_scene(scene)
+    programs = {HERE: PreparedGrooves(harness, scene, {}, packed)}
+    for source in sources:
+        try:
+            with sources_from(source.folder):
+                programs[source.name] = PreparedGrooves(harness, scene, {}, packed)
+        except (GroovebenchError, moderngl.Error) as exc:  # a source that does not compile here
+            raise ShaderSourceSpecError(f"source {source.name!r} does not build over this tree's packing of "
+                                        f"'{scene.name}': {exc}") from exc
+    light = scene.lights[0]
+    records = []
+    for view in scene.views:
+        width, height = view.resolution
+        draws = {"plain": lambda w, h, fbo: programs[HERE].plain.draw(view, light, w, h, fbo)}
+        draws.update({name: (lambda w, h, fbo, p=p: p.draw(view, light, w, h, fbo)) for name, p in programs.items()})
+        samples = {name: [] for name in draws}
+        method = ""
+        for _ in range(rounds):
+            for name, times in harness.time_frames(draws, width, height, warmup, frames).items():
+                samples[name] += times.samples_ms
+                method = times.method
+        check_errors(harness.ctx, f"timing the shader sources on '{scene.name}'")
+        ms = {name: statistics.median(s) for name, s in samples.items()}
+        here = programs[HERE].render_deployed(view, light)
+        differ = {}
+        for source in sources:
+            image = programs[source.name].render_deployed(view, light)
+            differ[source.name] = int(np.any(image != here, axis=-1).sum())
+        records.append({
+            "scene": scene.name, "view": view.name, "light": light.name, "width": width, "height": height,
+            "gl_renderer": harness.renderer, "timing_method": method, "frame_timing": "deployed",
+            "frames": frames, "warmup": warmup, "rounds": rounds, "plain_ms": ms["plain"],
+            "frame_ms": {name: ms[name] for name in programs},
+            "ratio_to_here": {s.name: ms[s.name] / ms[HERE] for s in sources},
+            "pixels_differing": differ, "pixels": width * height,
+        })
+    return records
+
+
+def run_shader_ab(scenes: list[Scene], checked: list[tuple[str, str | None]], out: Path, size, frames: int, warmup: int, rounds: int,
+                  command: str = "") -> Path:
+    """A/B of the sources ``check_sources`` gave against this tree's shaders on each of ``scenes``
+    at ``size``; returns the Markdown file."""
+    import tempfile
+
+    from reports._atomic import atomic_open
+    from reports.results import write_json
+
+    ctx = create_context()
+    records = []
+    with tempfile.TemporaryDirectory(prefix="groovebench-shader-ab-") as workdir:
+        sources = extract_sources(checked, Path(workdir))
+        for i, scene in enumerate(scenes, 1):
+            start = time.perf_counter()
+            new = ab_scene(scene.with_resolution(*size), sources, frames, warmup, rounds, ctx)
+            records += new
+            for r in new:
+                print(f"[{i}/{len(scenes)}] {r['scene']} {r['view']}: here {r['frame_ms'][HERE]:.3f} ms, " +
+                      ", ".join(f"{s.name} {r['frame_ms'][s.name]:.3f} ms ({r['ratio_to_here'][s.name]:.3f}x, "
+                                f"{r['pixels_differing'][s.name]} px differ)" for s in sources) +
+                      f" ({time.perf_counter() - start:.1f} s)", file=sys.stderr, flush=True)
+    meta = {"command": command, "date": time.strftime("%Y-%m-%d %H:%M %Z"),
+            "machine": f"{platform.node()} ({platform.machine()})", "here": str(SHADER_DIR),
+            "sources": [{"name": s.name, "commit": s.commit, "folder": None if s.commit else str(s.folder)}
+                        for s in sources]}
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / "shader_ab.json", {**meta, "records": records})
+    page = out / "shader_ab.md"
+    with atomic_open(page) as f:
+        f.write(shader_ab_markdown(records, meta))
+    return page
+
+
+def shader_ab_markdown(records: list[dict], meta: dict) -> str:
+    if not records:
+        return "# Shader A/B\n\nNo scene was timed.\n"
+    names = [s["name"] for s in meta["sources"]]
+    first = records[0]
+    lines = [
+        "# Shader A/B", "",
+        f"- command: `{meta['command']}`",
+        f"- date: {meta['date']}; machine: {meta['machine']}",
+        f"- GL renderer: {first['gl_renderer']}; timing: {first['timing_method']}, deployed programs (one sRGB8 "
+        f"colour target with depth), median of {first['frames']} frames after {first['warmup']} warm-up in "
+        f"{first['rounds']} interleaved round(s); image {first['width']}x{first['height']}",
+        f"- here: this tree's shaders ({meta['here']}); against: " + ", ".join(
+            f"`{s['name']}`" + (f" ({s['commit'][:12]})" if s["commit"] else " (folder)") for s in meta["sources"]),
+        "- ratio: the source's frame over this tree's (below 1: the source is faster); px differ: pixels whose "
+        "deployed colour is not this tree's (0: the same image)", "",
+        "| scene | view | plain ms | here ms | " + " | ".join(f"`{n}` ms | ratio | px differ" for n in names) + " |",
+        "|---|---|---:|---:|" + "---:|---:|---:|" * len(names),
+    ]
+    for r in records:
+        cells = [f"{r['frame_ms'][n]:.3f} | {r['ratio_to_here'][n]:.3f} | {r['pixels_differing'][n]}" for n in names]
+        lines.append(f"| {r['scene']} | {r['view']} | {r['plain_ms']:.3f} | {r['frame_ms'][HERE]:.3f} | "
+                     + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
