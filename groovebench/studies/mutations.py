@@ -100,7 +100,8 @@ MUTATIONS: tuple[Mutation, ...] = (
     ),
     Mutation(
         "cap_clip_dropped", "realtime", "realtime/shaders/groove_csg.glsl",
-        "    clip(dot(cap1.xy, base_xy) + cap1.z, dot(cap1.xy, e_xy), BOUND_CAP1, lo, hi, c_lo, c_hi);\n",
+        "    clip(dot(cap1.xy, base_xy) + cap1.z, dot(cap1.xy, e_xy), vec3(cap1.xy, 0.0), material,\n"
+        "         lo, hi, g_lo, g_hi, m_lo, m_hi);\n",
         "",
         "The end cap's clip deleted (say, while merging the two cap clips): straight grooves that run "
         "off the texture look the same, ends, corners and T-junctions do not.",
@@ -155,8 +156,8 @@ MUTATIONS: tuple[Mutation, ...] = (
     ),
     Mutation(
         "wall_normal_sign", "realtime", "realtime/shaders/groove_csg.glsl",
-        "if (code == BOUND_WALL1) return vec3(-line.xy, 0.0);",
-        "if (code == BOUND_WALL1) return vec3(line.xy, 0.0);",
+        "clip(p1.x - d_b, -k_d, vec3(-line.xy, 0.0), wall1,",
+        "clip(p1.x - d_b, -k_d, vec3(line.xy, 0.0), wall1,",
         "The gradient of the face's right limit written with the left limit's sign: the wall at d = "
         "p1.x then faces into the material. Heights stay right; only the normal (and shading) of one "
         "wall goes wrong.",

@@ -189,56 +189,20 @@ void mark_met(int k) {
     else g_met.y |= 1u << uint(k - 32);
 }
 
-// The constraints that can bound a span, by which the span's ends name their surface: the
-// element's two caps, the face's two d limits (the walls before and after it), the face's own
-// line (above it: a subtraction; below it: an addition), the base plane h = 0; NONE for an end
-// the band bounds. A code instead of the surface's gradient and material keeps four registers
-// an end down to one while spans are formed; surface_at decodes it for the span handed on.
-#define BOUND_NONE 0
-#define BOUND_CAP0 1
-#define BOUND_CAP1 2
-#define BOUND_WALL0 3
-#define BOUND_WALL1 4
-#define BOUND_ABOVE 5
-#define BOUND_BELOW 6
-#define BOUND_BASE 7
-
-// Intersect [lo, hi] with {t : g0 + g1 t >= 0}, the constraint named by code; the code of the
-// constraint that bounds each end is kept.
-void clip(float g0, float g1, int code, inout float lo, inout float hi, inout int code_lo, inout int code_hi) {
+// Intersect [lo, hi] with {t : g0 + g1 t >= 0}. grad is the constraint's gradient in groove
+// space and mat the material of the surface it is; those of the constraint that bounds a span
+// are kept, as they are the surface normal and material there.
+void clip(float g0, float g1, vec3 grad, int mat, inout float lo, inout float hi, inout vec3 grad_lo,
+          inout vec3 grad_hi, inout int mat_lo, inout int mat_hi) {
     if (g1 > 0.0) {
         float t = -g0 / g1;
-        if (t > lo) { lo = t; code_lo = code; }
+        if (t > lo) { lo = t; grad_lo = grad; mat_lo = mat; }
     } else if (g1 < 0.0) {
         float t = -g0 / g1;
-        if (t < hi) { hi = t; code_hi = code; }
+        if (t < hi) { hi = t; grad_hi = grad; mat_hi = mat; }
     } else if (g0 < 0.0) {
         lo = BIG; hi = -BIG;
     }
-}
-
-// The gradient (groove space) of the constraint a code names, for the element whose line and
-// caps are given and the face whose above-its-line gradient is above_grad: the outward normal
-// of the solid the constraint bounds, up to sign.
-vec3 bound_gradient(int code, vec4 line, vec4 cap0, vec4 cap1, vec3 above_grad) {
-    if (code == BOUND_CAP0) return vec3(cap0.xy, 0.0);
-    if (code == BOUND_CAP1) return vec3(cap1.xy, 0.0);
-    if (code == BOUND_WALL0) return vec3(line.xy, 0.0);
-    if (code == BOUND_WALL1) return vec3(-line.xy, 0.0);
-    if (code == BOUND_ABOVE) return above_grad;
-    if (code == BOUND_BELOW) return -above_grad;
-    if (code == BOUND_BASE) return vec3(0.0, 0.0, 1.0);
-    return vec3(0.0);
-}
-
-// The material of the surface a code names: the groove's on caps and unbounded ends, the wall's
-// at a d limit, the face's on its line, the base's (-1) on h = 0.
-int bound_material(int code, int material, int wall0, int wall1, int face_mat) {
-    if (code == BOUND_WALL0) return wall0;
-    if (code == BOUND_WALL1) return wall1;
-    if (code == BOUND_ABOVE || code == BOUND_BELOW) return face_mat;
-    if (code == BOUND_BASE) return -1;
-    return material;
 }
 
 vec2 profile_point(int first, int j) {
@@ -333,9 +297,12 @@ bool visit(inout Scan s, int block, int key_index, vec2 base_xy, vec2 e_xy) {
     // Only heights within the scene's band can hold a candidate surface, so the spans start
     // there; a slightly wider band never binds where a candidate lies.
     float lo = u_height_band.x, hi = u_height_band.y;
-    int c_lo = BOUND_NONE, c_hi = BOUND_NONE;
-    clip(dot(cap0.xy, base_xy) + cap0.z, dot(cap0.xy, e_xy), BOUND_CAP0, lo, hi, c_lo, c_hi);
-    clip(dot(cap1.xy, base_xy) + cap1.z, dot(cap1.xy, e_xy), BOUND_CAP1, lo, hi, c_lo, c_hi);
+    vec3 g_lo = vec3(0.0), g_hi = vec3(0.0);
+    int m_lo = material, m_hi = material;
+    clip(dot(cap0.xy, base_xy) + cap0.z, dot(cap0.xy, e_xy), vec3(cap0.xy, 0.0), material,
+         lo, hi, g_lo, g_hi, m_lo, m_hi);
+    clip(dot(cap1.xy, base_xy) + cap1.z, dot(cap1.xy, e_xy), vec3(cap1.xy, 0.0), material,
+         lo, hi, g_lo, g_hi, m_lo, m_hi);
     // Skip the element when the ray's stretch within the band passes beside its footprint:
     // most of a dense cell's elements, at the cost of one comparison.
     float d_at_lo = d_b + lo * k_d, d_at_hi = d_b + hi * k_d;
@@ -368,9 +335,10 @@ bool visit(inout Scan s, int block, int key_index, vec2 base_xy, vec2 e_xy) {
             // are the wall, with the wall's normal and material.
             if (dd > 0.0) {
                 float f_lo = lo, f_hi = hi;
-                int fc_lo = c_lo, fc_hi = c_hi;
-                clip(d_b - p0.x, k_d, BOUND_WALL0, f_lo, f_hi, fc_lo, fc_hi);
-                clip(p1.x - d_b, -k_d, BOUND_WALL1, f_lo, f_hi, fc_lo, fc_hi);
+                vec3 fg_lo = g_lo, fg_hi = g_hi;
+                int fm_lo = m_lo, fm_hi = m_hi;
+                clip(d_b - p0.x, k_d, vec3(line.xy, 0.0), wall0, f_lo, f_hi, fg_lo, fg_hi, fm_lo, fm_hi);
+                clip(p1.x - d_b, -k_d, vec3(-line.xy, 0.0), wall1, f_lo, f_hi, fg_lo, fg_hi, fm_lo, fm_hi);
                 if (f_lo <= f_hi) {
                     // above(t) >= 0 where the ray is above the face's line.
                     float above0 = -dh * (d_b - p0.x) - dd * p0.y;
@@ -379,21 +347,19 @@ bool visit(inout Scan s, int block, int key_index, vec2 base_xy, vec2 e_xy) {
                     int key = key_index * MAX_FACES + j;
                     if (((internal_mask >> j) & 1) == 1) {
                         float s_lo = f_lo, s_hi = f_hi;
-                        int sc_lo = fc_lo, sc_hi = fc_hi;
-                        clip(above0, above1, BOUND_ABOVE, s_lo, s_hi, sc_lo, sc_hi);
-                        if (s_lo <= s_hi)
-                            subtraction_span(s, s_lo, s_hi, bound_gradient(sc_lo, line, cap0, cap1, above_grad), groove,
-                                             bound_material(sc_lo, material, wall0, wall1, face_mat), key);
+                        vec3 sg_lo = fg_lo, sg_hi = fg_hi;
+                        int sm_lo = fm_lo, sm_hi = fm_hi;
+                        clip(above0, above1, above_grad, face_mat, s_lo, s_hi, sg_lo, sg_hi, sm_lo, sm_hi);
+                        if (s_lo <= s_hi) subtraction_span(s, s_lo, s_hi, sg_lo, groove, sm_lo, key);
                     }
                     if (max(p0.y, p1.y) > 0.0) {
                         float a_lo = f_lo, a_hi = f_hi;
-                        int ac_lo = fc_lo, ac_hi = fc_hi;
-                        clip(-above0, -above1, BOUND_BELOW, a_lo, a_hi, ac_lo, ac_hi);
+                        vec3 ag_lo = fg_lo, ag_hi = fg_hi;
+                        int am_lo = fm_lo, am_hi = fm_hi;
+                        clip(-above0, -above1, -above_grad, face_mat, a_lo, a_hi, ag_lo, ag_hi, am_lo, am_hi);
                         // h >= 0 bounds the span's bottom, never its top: its material is moot.
-                        clip(0.0, 1.0, BOUND_BASE, a_lo, a_hi, ac_lo, ac_hi);
-                        if (a_lo <= a_hi)
-                            addition_span(s, a_lo, a_hi, -bound_gradient(ac_hi, line, cap0, cap1, above_grad), groove,
-                                          bound_material(ac_hi, material, wall0, wall1, face_mat), KEY_BASE + 1 + key);
+                        clip(0.0, 1.0, vec3(0.0, 0.0, 1.0), -1, a_lo, a_hi, ag_lo, ag_hi, am_lo, am_hi);
+                        if (a_lo <= a_hi) addition_span(s, a_lo, a_hi, -ag_hi, groove, am_hi, KEY_BASE + 1 + key);
                     }
                 }
             }
