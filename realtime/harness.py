@@ -42,10 +42,12 @@ AOV_LAYOUT = ("radiance, a: hit", "normal, w: lit", "position, w: groove + 1")
 #: The define under which a technique's fragment program is its deployed variant: one colour
 #: output (linear radiance, a = 1), which the deployed target stores sRGB-encoded.
 DEPLOYED_DEFINE = "DEPLOYED"
-# A GPU timed right after a long stretch of CPU work (packing 10,000 grooves: 12 s) is still at
-# its idle clocks: on an H200 the plain shader's first 30 frames after it took 5.4-6.8 ms, against
-# 1.18 ms timed after other frames (reports/gpu/README.md). So warm-up lasts this long at least,
-# whatever the warm-up count. Software rasterisers time wall clock on the CPU: none needed.
+#: Seconds of warm-up on a GPU at least before a call's first key is timed, whatever the
+#: warm-up count (0 included). On an H200 the plain shader's deployed frame, timed first right
+#: after 12-15 s of packing on the CPU with 5 warm-up frames of about 1 ms, came out at medians of
+#: 5.39 and 6.79 ms against 1.18 ms timed after other frames (reports/gpu/README.md): most likely
+#: a GPU still at its idle clocks. Half a second is hundreds of such frames, once per call.
+#: Software rasterisers time wall clock on the CPU: none needed.
 GPU_WARMUP_S = 0.5
 #: GL enums moderngl has no name for: the deployed colour target's internal format, and the
 #: switch that makes the hardware sRGB-encode what is written to it (off, it stores the linear
@@ -281,34 +283,35 @@ class Harness:
 
     def time_frames(self, draws: dict[str, Callable[[int, int, moderngl.Framebuffer], None]], width: int,
                     height: int, warmup: int, frames: int, frame_timing: str = "deployed") -> dict[str, FrameTimes]:
-        """Per key, ``frames`` frame times after ``warmup`` untimed ones (on a GPU, as many more
-        as fill ``GPU_WARMUP_S``), keys one after another
+        """Per key, ``frames`` frame times after ``warmup`` untimed ones (on a GPU, the first key's
+        warm-up lasts ``GPU_WARMUP_S`` at least), keys one after another
         in the dict's order, drawn into the target ``frame_timing`` names (``FRAME_TIMINGS``:
         the deployed one unless told); GPU timer queries, or wall time around ``glFinish`` in
         software."""
         fbo = self.framebuffer(width, height, frame_timing)
+
+        def frame_ms(draw) -> float:
+            if self.software:
+                self.ctx.finish()
+                start = time.perf_counter()
+                draw(width, height, fbo)
+                self.ctx.finish()
+                return (time.perf_counter() - start) * 1e3
+            query = self.ctx.query(time=True)
+            with query:
+                draw(width, height, fbo)
+            return query.elapsed / 1e6
+
         results = {}
+        # The keys follow each other with no pause: once the first has warmed the GPU up, the
+        # others find it busy.
+        warm_until = time.perf_counter() + (0.0 if self.software else GPU_WARMUP_S)
         for key, draw in draws.items():
-            samples = []
-            warm_until = time.perf_counter() + (0.0 if self.software else GPU_WARMUP_S)
-            i = 0
-            while i < warmup + frames:
-                if self.software:
-                    self.ctx.finish()
-                    start = time.perf_counter()
-                    draw(width, height, fbo)
-                    self.ctx.finish()
-                    elapsed_ms = (time.perf_counter() - start) * 1e3
-                else:
-                    query = self.ctx.query(time=True)
-                    with query:
-                        draw(width, height, fbo)
-                    elapsed_ms = query.elapsed / 1e6
-                if i == warmup - 1 and time.perf_counter() < warm_until:
-                    continue  # the GPU is still leaving its idle clocks: one more warm-up frame
-                if i >= warmup:
-                    samples.append(elapsed_ms)
-                i += 1
+            done = 0
+            while done < warmup or time.perf_counter() < warm_until:
+                frame_ms(draw)
+                done += 1
+            samples = [frame_ms(draw) for _ in range(frames)]
             results[key] = FrameTimes.from_samples(samples, self.timing_method, self.renderer, width, height,
                                                    frame_timing)
         return results

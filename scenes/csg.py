@@ -257,6 +257,8 @@ def _build(scene: Scene) -> tuple[m3d.Manifold, dict[int, tuple[str, int, int]]]
         raise CsgError(f"scene '{scene.name}': the grooved solid is empty")
     # The parts are disjoint: their union only gathers them.
     result = parts[0] if len(parts) == 1 else m3d.Manifold.batch_boolean(parts, m3d.OpType.Add)
+    if result.status() != m3d.Error.NoError:
+        raise CsgError(f"scene '{scene.name}': gathering its {len(parts)} parts failed ({result.status()})")
     return result, source_of
 
 

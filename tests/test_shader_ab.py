@@ -57,8 +57,23 @@ def test_a_revision_is_read_from_git_and_a_bad_source_is_refused(tmp_path):
     with pytest.raises(ShaderSourceSpecError, match="no-such-revision.*not a revision"):
         check_sources(["no-such-revision"])
     (tmp_path / "empty").mkdir()
-    with pytest.raises(ShaderSourceSpecError, match="holds no .glsl file"):
+    with pytest.raises(ShaderSourceSpecError, match="lacks grooves.frag.glsl"):
         check_sources([str(tmp_path / "empty")])
+    # names the tables use for other columns, and a source given twice, would take a column's place
+    for specs, says in ((["here"], "this tree"), (["plain"], "plain shader"), (["HEAD", "HEAD"], "named twice")):
+        with pytest.raises(ShaderSourceSpecError, match=says):
+            check_sources(specs)
+
+
+def test_the_shader_folder_is_restored_after_a_failure(tmp_path):
+    from realtime import shaders
+
+    before = shaders.SHADER_DIR
+    with pytest.raises(RuntimeError):
+        with shaders.sources_from(tmp_path):
+            assert shaders.SHADER_DIR == tmp_path
+            raise RuntimeError("inside")
+    assert shaders.SHADER_DIR == before
 
 
 def test_a_source_that_does_not_compile_here_is_named(gl_context, tmp_path):
@@ -83,8 +98,12 @@ def test_cli_writes_the_tables_and_refuses_bad_sources_writing_nothing(tmp_path)
     assert [s["name"] for s in data["sources"]] == [str(same)]
     assert all(r["pixels_differing"][str(same)] == 0 for r in data["records"])
     assert "| v_groove |" in (out / "shader_ab.md").read_text()
-    for bad, says in (("no-such-revision", "not a revision"), (str(tmp_path), "holds no .glsl file")):
+    assert data["here"]["commit"] and len(data["here"]["sha256"]) == 64
+    broken = _copy_of_the_shaders(tmp_path, "broken", lambda text: text.replace("void main() {", "void main() { oops;", 1))
+    for bad, says in (("no-such-revision", "not a revision"), (str(tmp_path), "lacks grooves.frag.glsl"),
+                      (str(broken), "does not build")):
         refused = tmp_path / "refused"
-        done = _cli(bad, "--no-generated", "--scene", "scenes/catalogue/v_groove.toml", "--out", str(refused))
+        done = _cli(bad, "--no-generated", "--scene", "scenes/catalogue/v_groove.toml", "--size", "32x24",
+                    "--out", str(refused))
         assert done.returncode == 2 and says in done.stderr, done.stderr
         assert not refused.exists()

@@ -23,7 +23,7 @@ import moderngl
 import numpy as np
 
 from realtime.gl import check_errors, create_context
-from realtime.groove_shader import GrooveShader, PreparedGrooves
+from realtime.groove_shader import PreparedGrooves
 from realtime.harness import Harness
 from realtime.packing import pack_scene
 from realtime.shaders import SHADER_DIR, sources_from
@@ -34,10 +34,15 @@ from scenes.model import Scene
 HERE = "here"
 _SHADERS_IN_REPO = "realtime/shaders"
 _REPO = Path(__file__).resolve().parents[2]
+#: Names the tables use for other columns: a source so named would take their place.
+_RESERVED = (HERE, "plain")
+#: The files a folder must hold to build the groove shader (realtime/groove_shader.py).
+_REQUIRED = ("grooves.frag.glsl", "surface.vert.glsl", "groove_csg.glsl")
 
 
 class ShaderSourceSpecError(GroovebenchError, ValueError):
-    """A source that names neither a folder of shaders nor a revision of this repository."""
+    """A source that cannot be timed: no folder of shaders and no revision of this repository,
+    a name the tables already use, or shaders that do not compile over this tree's packing."""
 
 
 @dataclass(frozen=True)
@@ -55,10 +60,14 @@ def check_sources(specs: list[str]) -> list[tuple[str, str | None]]:
     ShaderSourceSpecError naming the spec and what is wrong."""
     checked = []
     for spec in specs:
+        if spec in _RESERVED or spec in (name for name, _ in checked):
+            raise ShaderSourceSpecError(f"source {spec!r}: " + ("named twice" if spec not in _RESERVED else
+                                        f"the tables use that name for {'this tree' if spec == HERE else 'the plain shader'}"))
         folder = Path(spec)
         if folder.is_dir():
-            if not any(folder.glob("*.glsl")):
-                raise ShaderSourceSpecError(f"source {spec!r}: the folder holds no .glsl file")
+            missing = [name for name in _REQUIRED if not (folder / name).is_file()]
+            if missing:
+                raise ShaderSourceSpecError(f"source {spec!r}: the folder lacks {', '.join(missing)}")
             checked.append((spec, None))
             continue
         commit = _git("rev-parse", "--verify", "--quiet", f"{spec}^{{commit}}")
@@ -76,9 +85,11 @@ def extract_sources(checked: list[tuple[str, str | None]], workdir: Path) -> lis
     sources = []
     for i, (spec, commit) in enumerate(checked):
         if commit is None:
-            sources.append(ShaderSource(spec, Path(spec)))
+            sources.append(ShaderSource(spec, Path(spec).resolve()))
             continue
         archive = _git("archive", "--format=tar", commit, _SHADERS_IN_REPO, text=False)
+        if archive is None:
+            raise ShaderSourceSpecError(f"source {spec!r}: git archive of {commit[:12]}:{_SHADERS_IN_REPO} failed")
         target = workdir / f"source_{i}"
         with tarfile.open(fileobj=io.BytesIO(archive)) as tar:
             tar.extractall(target, filter="data")
@@ -94,12 +105,9 @@ def _git(*args: str, text: bool = True):
     return done.stdout if done.returncode == 0 else None
 
 
-def ab_scene(scene: Scene, sources: list[ShaderSource], frames: int, warmup: int, rounds: int, ctx) -> list[dict]:
-    """One record per view of ``scene`` (first light): the plain frame, each source's deployed
-    frame (median over ``rounds`` interleaved rounds of ``frames``), its ratio to this tree's and
-    the pixels whose deployed colour differs from this tree's."""
-    technique = GrooveShader(ctx)
-    harness = Harness.for_context(technique.ctx)
+def prepare_sources(scene: Scene, sources: list[ShaderSource], ctx) -> dict[str, PreparedGrooves]:
+    """This tree's program (``HERE``) and each source's over one packing of ``scene``."""
+    harness = Harness.for_context(ctx)
     packed = pack_scene(scene)
     programs = {HERE: PreparedGrooves(harness, scene, {}, packed)}
     for source in sources:
@@ -109,34 +117,65 @@ def ab_scene(scene: Scene, sources: list[ShaderSource], frames: int, warmup: int
         except (GroovebenchError, moderngl.Error) as exc:  # a source that does not compile here
             raise ShaderSourceSpecError(f"source {source.name!r} does not build over this tree's packing of "
                                         f"'{scene.name}': {exc}") from exc
+    return programs
+
+
+def time_sources(scene: Scene, programs: dict[str, PreparedGrooves], frames: int, warmup: int,
+                 rounds: int) -> list[dict]:
+    """One record per view of ``scene`` (first light): the plain frame, each program's deployed
+    frame (median over ``rounds`` rounds of ``frames``; each round starts one further along the
+    order, so drift favours none), its ratio to this tree's, and the pixels whose deployed colour
+    differs from this tree's."""
+    harness = programs[HERE].harness
+    names = [name for name in programs if name != HERE]
     light = scene.lights[0]
     records = []
     for view in scene.views:
         width, height = view.resolution
         draws = {"plain": lambda w, h, fbo: programs[HERE].plain.draw(view, light, w, h, fbo)}
         draws.update({name: (lambda w, h, fbo, p=p: p.draw(view, light, w, h, fbo)) for name, p in programs.items()})
+        order = list(draws)
         samples = {name: [] for name in draws}
         method = ""
-        for _ in range(rounds):
-            for name, times in harness.time_frames(draws, width, height, warmup, frames).items():
+        for r in range(rounds):
+            turn = order[r % len(order):] + order[:r % len(order)]
+            for name, times in harness.time_frames({k: draws[k] for k in turn}, width, height, warmup, frames).items():
                 samples[name] += times.samples_ms
                 method = times.method
         check_errors(harness.ctx, f"timing the shader sources on '{scene.name}'")
         ms = {name: statistics.median(s) for name, s in samples.items()}
         here = programs[HERE].render_deployed(view, light)
-        differ = {}
-        for source in sources:
-            image = programs[source.name].render_deployed(view, light)
-            differ[source.name] = int(np.any(image != here, axis=-1).sum())
+        differ = {name: int(np.any(programs[name].render_deployed(view, light) != here, axis=-1).sum())
+                  for name in names}
         records.append({
             "scene": scene.name, "view": view.name, "light": light.name, "width": width, "height": height,
             "gl_renderer": harness.renderer, "timing_method": method, "frame_timing": "deployed",
             "frames": frames, "warmup": warmup, "rounds": rounds, "plain_ms": ms["plain"],
             "frame_ms": {name: ms[name] for name in programs},
-            "ratio_to_here": {s.name: ms[s.name] / ms[HERE] for s in sources},
+            "ratio_to_here": {name: ms[name] / ms[HERE] for name in names},
             "pixels_differing": differ, "pixels": width * height,
         })
     return records
+
+
+def ab_scene(scene: Scene, sources: list[ShaderSource], frames: int, warmup: int, rounds: int, ctx) -> list[dict]:
+    """``prepare_sources`` then ``time_sources`` on one scene."""
+    return time_sources(scene, prepare_sources(scene, sources, ctx), frames, warmup, rounds)
+
+
+def _here_revision() -> dict:
+    """This tree's shaders: HEAD's commit, whether realtime/shaders differs from it, and a hash
+    of its files (what was timed, committed or not)."""
+    import hashlib
+
+    digest = hashlib.sha256()
+    for path in sorted(SHADER_DIR.glob("*.glsl")):
+        digest.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+    head = _git("rev-parse", "HEAD")
+    status = _git("status", "--porcelain", "--", _SHADERS_IN_REPO)
+    return {"folder": str(SHADER_DIR), "commit": head.strip() if head else None,
+            "uncommitted_changes": None if status is None else bool(status.strip()),
+            "sha256": digest.hexdigest()}
 
 
 def run_shader_ab(scenes: list[Scene], checked: list[tuple[str, str | None]], out: Path, size, frames: int, warmup: int, rounds: int,
@@ -152,9 +191,16 @@ def run_shader_ab(scenes: list[Scene], checked: list[tuple[str, str | None]], ou
     records = []
     with tempfile.TemporaryDirectory(prefix="groovebench-shader-ab-") as workdir:
         sources = extract_sources(checked, Path(workdir))
-        for i, scene in enumerate(scenes, 1):
+        # every source built on every scene before any is timed: one that does not compile on the
+        # last scene fails the run in minutes, not after the others' timing
+        prepared = []
+        for scene in scenes:
+            sized = scene.with_resolution(*size)
+            prepared.append((sized, prepare_sources(sized, sources, ctx)))
+            print(f"built {sized.name} for {len(sources) + 1} shader sources", file=sys.stderr, flush=True)
+        for i, (scene, programs) in enumerate(prepared, 1):
             start = time.perf_counter()
-            new = ab_scene(scene.with_resolution(*size), sources, frames, warmup, rounds, ctx)
+            new = time_sources(scene, programs, frames, warmup, rounds)
             records += new
             for r in new:
                 print(f"[{i}/{len(scenes)}] {r['scene']} {r['view']}: here {r['frame_ms'][HERE]:.3f} ms, " +
@@ -162,7 +208,7 @@ def run_shader_ab(scenes: list[Scene], checked: list[tuple[str, str | None]], ou
                                 f"{r['pixels_differing'][s.name]} px differ)" for s in sources) +
                       f" ({time.perf_counter() - start:.1f} s)", file=sys.stderr, flush=True)
     meta = {"command": command, "date": time.strftime("%Y-%m-%d %H:%M %Z"),
-            "machine": f"{platform.node()} ({platform.machine()})", "here": str(SHADER_DIR),
+            "machine": f"{platform.node()} ({platform.machine()})", "here": _here_revision(),
             "sources": [{"name": s.name, "commit": s.commit, "folder": None if s.commit else str(s.folder)}
                         for s in sources]}
     out.mkdir(parents=True, exist_ok=True)
@@ -185,7 +231,7 @@ def shader_ab_markdown(records: list[dict], meta: dict) -> str:
         f"- GL renderer: {first['gl_renderer']}; timing: {first['timing_method']}, deployed programs (one sRGB8 "
         f"colour target with depth), median of {first['frames']} frames after {first['warmup']} warm-up in "
         f"{first['rounds']} interleaved round(s); image {first['width']}x{first['height']}",
-        f"- here: this tree's shaders ({meta['here']}); against: " + ", ".join(
+        f"- here: this tree's shaders ({_describe_here(meta['here'])}); against: " + ", ".join(
             f"`{s['name']}`" + (f" ({s['commit'][:12]})" if s["commit"] else " (folder)") for s in meta["sources"]),
         "- ratio: the source's frame over this tree's (below 1: the source is faster); px differ: pixels whose "
         "deployed colour is not this tree's (0: the same image)", "",
@@ -197,3 +243,10 @@ def shader_ab_markdown(records: list[dict], meta: dict) -> str:
         lines.append(f"| {r['scene']} | {r['view']} | {r['plain_ms']:.3f} | {r['frame_ms'][HERE]:.3f} | "
                      + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
+
+
+def _describe_here(here: dict) -> str:
+    if here["commit"] is None:
+        return f"{here['folder']}, no git revision, sha256 {here['sha256'][:12]}"
+    state = "with uncommitted changes, " if here["uncommitted_changes"] else ""
+    return f"{here['commit'][:12]} {state}sha256 {here['sha256'][:12]}"
