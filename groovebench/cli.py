@@ -548,16 +548,24 @@ def _check_costs(args, command: str):
     return run
 
 
-def _check_profile(args, command: str):
+def _generated_and_files(args, nothing_left: str) -> list[Scene]:
+    """The generated scenes of costs (up to ``--max-total``, none with ``--no-generated``), then
+    the scene files ``args.scenes``; ``nothing_left`` is the problem told when that is none."""
     from groovebench.studies.costs import PER_CELL, TOTALS, random_scene, star_scene
-    from groovebench.studies.time_profile import run_profile
 
     if args.no_generated and not args.scenes:
-        raise OptionError("--no-generated", "leaves nothing to profile: name scene files")
+        raise OptionError("--no-generated", nothing_left)
     generated = [] if args.no_generated else (
         [star_scene(n) for n in PER_CELL] + [random_scene(n) for n in TOTALS if n <= args.max_total])
     scenes = generated + _load_scenes(args.scenes)
     check_unique_names(scenes)
+    return scenes
+
+
+def _check_profile(args, command: str):
+    from groovebench.studies.time_profile import run_profile
+
+    scenes = _generated_and_files(args, "leaves nothing to profile: name scene files")
 
     def run() -> int:
         page = run_profile(scenes, args.out, args.size, args.frames, args.warmup, args.rounds, args.dense,
@@ -568,19 +576,13 @@ def _check_profile(args, command: str):
 
 
 def _check_shader_ab(args, command: str):
-    from groovebench.studies.costs import PER_CELL, TOTALS, random_scene, star_scene
     from groovebench.studies.shader_ab import ShaderSourceSpecError, check_sources, run_shader_ab
 
-    if args.no_generated and not args.scenes:
-        raise OptionError("--no-generated", "leaves nothing to time: name scene files with --scene")
+    scenes = _generated_and_files(args, "leaves nothing to time: name scene files with --scene")
     try:
         checked = check_sources(args.sources)
     except ShaderSourceSpecError as exc:
         raise OptionError("SOURCE", str(exc)) from None
-    generated = [] if args.no_generated else (
-        [star_scene(n) for n in PER_CELL] + [random_scene(n) for n in TOTALS if n <= args.max_total])
-    scenes = generated + _load_scenes(args.scenes)
-    check_unique_names(scenes)
 
     def run() -> int:
         page = run_shader_ab(scenes, checked, args.out, args.size, args.frames, args.warmup, args.rounds, command)

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import functools
 import math
+import statistics
 import time
 from abc import abstractmethod
 from dataclasses import dataclass, replace
@@ -315,6 +316,19 @@ class Harness:
             results[key] = FrameTimes.from_samples(samples, self.timing_method, self.renderer, width, height,
                                                    frame_timing)
         return results
+
+    def median_frame_ms(self, draws: dict[str, Callable[[int, int, moderngl.Framebuffer], None]], width: int,
+                        height: int, warmup: int, frames: int, rounds: int, rotate: bool = False) -> dict[str, float]:
+        """Per key, the median deployed frame ms over ``rounds`` rounds of ``time_frames``, each
+        timing every key in turn, so load from elsewhere falls on all alike; with ``rotate``
+        each round starts one key further along, so drift within a round favours none."""
+        order = list(draws)
+        samples = {key: [] for key in order}
+        for r in range(rounds):
+            turn = order[r % len(order):] + order[:r % len(order)] if rotate else order
+            for key, times in self.time_frames({k: draws[k] for k in turn}, width, height, warmup, frames).items():
+                samples[key] += times.samples_ms
+        return {key: statistics.median(s) for key, s in samples.items()}
 
 
 class SurfacePass(PreparedScene):

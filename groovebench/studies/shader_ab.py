@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import io
 import platform
-import statistics
 import subprocess
 import sys
 import tarfile
@@ -134,22 +133,14 @@ def time_sources(scene: Scene, programs: dict[str, PreparedGrooves], frames: int
         width, height = view.resolution
         draws = {"plain": lambda w, h, fbo: programs[HERE].plain.draw(view, light, w, h, fbo)}
         draws.update({name: (lambda w, h, fbo, p=p: p.draw(view, light, w, h, fbo)) for name, p in programs.items()})
-        order = list(draws)
-        samples = {name: [] for name in draws}
-        method = ""
-        for r in range(rounds):
-            turn = order[r % len(order):] + order[:r % len(order)]
-            for name, times in harness.time_frames({k: draws[k] for k in turn}, width, height, warmup, frames).items():
-                samples[name] += times.samples_ms
-                method = times.method
+        ms = harness.median_frame_ms(draws, width, height, warmup, frames, rounds, rotate=True)
         check_errors(harness.ctx, f"timing the shader sources on '{scene.name}'")
-        ms = {name: statistics.median(s) for name, s in samples.items()}
         here = programs[HERE].render_deployed(view, light)
         differ = {name: int(np.any(programs[name].render_deployed(view, light) != here, axis=-1).sum())
                   for name in names}
         records.append({
             "scene": scene.name, "view": view.name, "light": light.name, "width": width, "height": height,
-            "gl_renderer": harness.renderer, "timing_method": method, "frame_timing": "deployed",
+            "gl_renderer": harness.renderer, "timing_method": harness.timing_method, "frame_timing": "deployed",
             "frames": frames, "warmup": warmup, "rounds": rounds, "plain_ms": ms["plain"],
             "frame_ms": {name: ms[name] for name in programs},
             "ratio_to_here": {name: ms[name] / ms[HERE] for name in names},

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import html
 import platform
-import statistics
 import sys
 import time
 from pathlib import Path
@@ -95,14 +94,9 @@ def time_stages(programs: dict[str, PreparedScene], view: Camera, light: Light, 
     harness = programs["full"].harness
     names = STAGES + tuple(name for name in ("walk",) if name in programs)
     draws = {name: (lambda w, h, fbo, p=programs[name]: p.draw(view, light, w, h, fbo)) for name in names}
-    samples = {name: [] for name in names}
-    method = ""
-    for _ in range(rounds):
-        for name, times in harness.time_frames(draws, width, height, warmup, frames).items():
-            samples[name] += times.samples_ms
-            method = times.method
+    stage_ms = harness.median_frame_ms(draws, width, height, warmup, frames, rounds)
     check_errors(harness.ctx, f"timing the stages of '{programs['full'].scene.name}'")
-    return {"timing_method": method, "stage_ms": {name: statistics.median(s) for name, s in samples.items()}}
+    return {"timing_method": harness.timing_method, "stage_ms": stage_ms}
 
 
 def parts(stage_ms: dict[str, float]) -> dict[str, float]:
