@@ -42,3 +42,49 @@ def is_software(ctx: moderngl.Context) -> bool:
     """True on software rasterisers, whose GPU timer queries are meaningless."""
     name = ctx.info["GL_RENDERER"].lower()
     return any(word in name for word in ("llvmpipe", "softpipe", "swrast", "lavapipe"))
+
+
+_GL_PROGRAM_BINARY_LENGTH = 0x8741
+_GL_NUM_PROGRAM_BINARY_FORMATS = 0x87FE
+
+
+@functools.cache
+def _gl_library():
+    """The GL entry points of the process (GLVND's libOpenGL, else libGL), or None: the calls
+    moderngl does not wrap go to whichever context is current, as moderngl's own do."""
+    import ctypes
+
+    for name in ("libOpenGL.so.0", "libGL.so.1"):
+        try:
+            lib = ctypes.CDLL(name)
+            lib.glGetProgramBinary
+        except (OSError, AttributeError):
+            continue
+        lib.glGetIntegerv.argtypes = [ctypes.c_uint, ctypes.POINTER(ctypes.c_int)]
+        lib.glGetProgramiv.argtypes = [ctypes.c_uint, ctypes.c_uint, ctypes.POINTER(ctypes.c_int)]
+        lib.glGetProgramBinary.argtypes = [ctypes.c_uint, ctypes.c_int, ctypes.POINTER(ctypes.c_int),
+                                           ctypes.POINTER(ctypes.c_uint), ctypes.c_void_p]
+        return lib
+    return None
+
+
+def program_binary(ctx: moderngl.Context, program: moderngl.Program) -> bytes | None:
+    """The driver's binary of a linked ``program`` (glGetProgramBinary), or None where the driver
+    offers no binary format. Its size is the code the driver made of the program: a candidate
+    shader's code size beside its time (groovebench/studies/shader_ab.py)."""
+    import ctypes
+
+    lib = _gl_library()
+    if lib is None:
+        return None
+    formats = ctypes.c_int(0)
+    lib.glGetIntegerv(_GL_NUM_PROGRAM_BINARY_FORMATS, ctypes.byref(formats))
+    length = ctypes.c_int(0)
+    lib.glGetProgramiv(program.glo, _GL_PROGRAM_BINARY_LENGTH, ctypes.byref(length))
+    if formats.value == 0 or length.value <= 0:
+        return None
+    buffer = ctypes.create_string_buffer(length.value)
+    written, binary_format = ctypes.c_int(0), ctypes.c_uint(0)
+    lib.glGetProgramBinary(program.glo, length.value, ctypes.byref(written), ctypes.byref(binary_format), buffer)
+    check_errors(ctx, "reading a program's binary")
+    return buffer.raw[:written.value]

@@ -47,6 +47,27 @@ def test_a_copy_of_the_shaders_draws_the_same_image_and_a_changed_one_does_not(g
         assert set(r["frame_ms"]) == {HERE, str(same), str(shifted)}
         assert all(ms > 0 for ms in r["frame_ms"].values()) and r["plain_ms"] > 0
         assert r["ratio_to_here"][str(same)] == pytest.approx(r["frame_ms"][str(same)] / r["frame_ms"][HERE])
+        # the same source makes the same code; the deliberate error adds some
+        sizes = r["program_bytes"]
+        assert sizes[str(same)] == sizes[HERE] > 0 and sizes[str(shifted)] != sizes[HERE]
+
+
+def test_a_programs_binary_grows_with_its_code(gl_context):
+    from realtime.gl import is_software, program_binary
+
+    vertex = "#version 330 core\nin vec2 p;\nvoid main() { gl_Position = vec4(p, 0.0, 1.0); }"
+    constant = gl_context.program(vertex_shader=vertex, fragment_shader=(
+        "#version 330 core\nout vec4 c;\nvoid main() { c = vec4(1.0); }"))
+    looping = gl_context.program(vertex_shader=vertex, fragment_shader=(
+        "#version 330 core\nout vec4 c;\nuniform int n;\nvoid main() { vec4 s = vec4(0.0);\n"
+        "for (int i = 0; i < n; ++i) s += sin(float(i) * gl_FragCoord) / (1.0 + cos(s)); c = s; }"))
+    small, large = program_binary(gl_context, constant), program_binary(gl_context, looping)
+    # llvmpipe (CI) offers a binary format; a driver that offers none gives None for both
+    assert (small is None) == (large is None)
+    if is_software(gl_context):
+        assert small is not None
+    if small is not None:
+        assert 0 < len(small) < len(large)
 
 
 def test_a_revision_is_read_from_git_and_a_bad_source_is_refused(tmp_path):
@@ -97,7 +118,8 @@ def test_cli_writes_the_tables_and_refuses_bad_sources_writing_nothing(tmp_path)
     data = json.loads((out / "shader_ab.json").read_text())
     assert [s["name"] for s in data["sources"]] == [str(same)]
     assert all(r["pixels_differing"][str(same)] == 0 for r in data["records"])
-    assert "| v_groove |" in (out / "shader_ab.md").read_text()
+    page = (out / "shader_ab.md").read_text()
+    assert "| v_groove |" in page and "Program binaries" in page
     assert data["here"]["commit"] and len(data["here"]["sha256"]) == 64
     broken = _copy_of_the_shaders(tmp_path, "broken", lambda text: text.replace("void main() {", "void main() { oops;", 1))
     for bad, says in (("no-such-revision", "not a revision"), (str(tmp_path), "lacks grooves.frag.glsl"),

@@ -21,7 +21,7 @@ from pathlib import Path
 import moderngl
 import numpy as np
 
-from realtime.gl import check_errors, create_context
+from realtime.gl import check_errors, create_context, program_binary
 from realtime.groove_shader import PreparedGrooves
 from realtime.harness import Harness
 from realtime.packing import pack_scene
@@ -145,8 +145,19 @@ def time_sources(scene: Scene, programs: dict[str, PreparedGrooves], frames: int
             "frame_ms": {name: ms[name] for name in programs},
             "ratio_to_here": {name: ms[name] / ms[HERE] for name in names},
             "pixels_differing": differ, "pixels": width * height,
+            "program_bytes": program_bytes(harness.ctx, programs),
         })
     return records
+
+
+def program_bytes(ctx, programs: dict[str, PreparedGrooves]) -> dict[str, int | None]:
+    """The size of the driver's binary of each deployed program (realtime.gl.program_binary),
+    None where the driver has no binary format: the code each source makes, beside its time."""
+    sizes = {}
+    for name, prepared in programs.items():
+        binary = program_binary(ctx, prepared.programs.deployed.program)
+        sizes[name] = None if binary is None else len(binary)
+    return sizes
 
 
 def ab_scene(scene: Scene, sources: list[ShaderSource], frames: int, warmup: int, rounds: int, ctx) -> list[dict]:
@@ -233,7 +244,22 @@ def shader_ab_markdown(records: list[dict], meta: dict) -> str:
         cells = [f"{r['frame_ms'][n]:.3f} | {r['ratio_to_here'][n]:.3f} | {r['pixels_differing'][n]}" for n in names]
         lines.append(f"| {r['scene']} | {r['view']} | {r['plain_ms']:.3f} | {r['frame_ms'][HERE]:.3f} | "
                      + " | ".join(cells) + " |")
+    lines += ["", "Program binaries: bytes of the driver's binary of each deployed program (glGetProgramBinary; "
+              "'-' where the driver offers none), the code each source makes of the same scene.", "",
+              "| scene | here | " + " | ".join(f"`{n}`" for n in names) + " |",
+              "|---|---:|" + "---:|" * len(names)]
+    seen = set()
+    for r in records:
+        if r["scene"] in seen:
+            continue  # one program per scene, whatever the view
+        seen.add(r["scene"])
+        sizes = r.get("program_bytes", {})
+        lines.append(f"| {r['scene']} | " + " | ".join(_or_dash(sizes.get(n)) for n in [HERE, *names]) + " |")
     return "\n".join(lines) + "\n"
+
+
+def _or_dash(value) -> str:
+    return "-" if value is None else f"{value:,}"
 
 
 def _describe_here(here: dict) -> str:
