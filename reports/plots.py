@@ -55,3 +55,18 @@ def svg_plot(points, x_label: str, y_label: str, width=420, height=280) -> str:
     parts.append(f'<text x="12" y="{height / 2}" transform="rotate(-90 12 {height / 2})" text-anchor="middle">{html.escape(y_label)}</text>')
     parts.append("</svg>")
     return "".join(parts)
+
+
+#: The look every study's page shares (costs, mesh speed, depth sweep, time profile).
+STUDY_CSS = ("body{font-family:system-ui,sans-serif;margin:1.5em;color:#222} "
+             ".plots{display:flex;flex-wrap:wrap;gap:1em} .muted{color:#777} "
+             "code{background:#f3f3f3;padding:0 .3em}")
+
+
+def study_page(title: str, body: str, text: str, heading: str | None = None) -> str:
+    """A study's HTML page: ``title`` (plain text) in the tab and, unless ``heading`` is given,
+    as its heading; ``body`` (HTML: what was run, then the plots); then ``text``, the study's
+    Markdown report, as preformatted text, so the page holds every figure the plots show."""
+    return (f'<!doctype html><html><head><meta charset="utf-8"><title>{html.escape(title)}</title>\n'
+            f"<style>{STUDY_CSS}</style></head><body>\n<h1>{html.escape(heading or title)}</h1>\n{body}\n"
+            f"<pre>{html.escape(text)}</pre>\n</body></html>\n")

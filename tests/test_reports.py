@@ -359,3 +359,12 @@ def test_atomic_writes_leave_ordinary_permissions(tmp_path):
     umask = os.umask(0)
     os.umask(umask)
     assert stat.S_IMODE(os.stat(path).st_mode) == 0o666 & ~umask
+
+
+def test_a_study_page_escapes_its_text_and_holds_the_report():
+    from reports.plots import STUDY_CSS, study_page
+
+    page = study_page("a < b", "<p>plots</p>", "| x | <y> |", heading="Heading & more")
+    assert "<title>a &lt; b</title>" in page and "<h1>Heading &amp; more</h1>" in page
+    assert "<p>plots</p>" in page and "<pre>| x | &lt;y&gt; |</pre>" in page and STUDY_CSS in page
+    assert "<h1>a &lt; b</h1>" in study_page("a < b", "", "")

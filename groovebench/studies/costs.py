@@ -21,7 +21,7 @@ import numpy as np
 from groovebench.compare import record_fields
 from groovebench.studies.bench import timed_rounds
 from groovebench.techniques_pipeline import DEFAULT_TECHNIQUES
-from reports.plots import svg_plot
+from reports.plots import study_page, svg_plot
 from scenes.model import Camera, Grid, Groove, Material, Path as GroovePath, Plane, PointLight, Profile, Scene, classify_faces
 
 PER_CELL = (1, 2, 4, 8, 16)
@@ -193,13 +193,8 @@ def costs_html(series: dict, command: str) -> str:
                  svg_plot([(r[x_key], r["csg_build_s"]) for r in rows if r is _first_of_scene(rows, r)], title,
                           "CSG build s")]
         blocks.append(f"<h2>Against {html.escape(title)}</h2><div class='plots'>{''.join(plots)}</div>")
-    return f"""<!doctype html><html><head><meta charset="utf-8"><title>Groovebench cost curves</title>
-<style>body{{font-family:system-ui,sans-serif;margin:1.5em;color:#222}} .plots{{display:flex;flex-wrap:wrap;gap:1em}}
-.muted{{color:#777}} code{{background:#f3f3f3;padding:0 .3em}}</style></head><body>
-<h1>Groovebench cost curves</h1>
-<p>command: <code>{html.escape(command)}</code><br>GL renderer: {html.escape(first['gl_renderer'])}; timing:
-{html.escape(first['timing_method'])}; image {first['width']}x{first['height']}. Log-log axes; hover a point for its value.</p>
-{''.join(blocks)}
-<pre>{html.escape(costs_markdown(series, command))}</pre>
-</body></html>
-"""
+    intro = (f"<p>command: <code>{html.escape(command)}</code><br>GL renderer: {html.escape(first['gl_renderer'])}; "
+             f"timing: {html.escape(first['timing_method'])}; image {first['width']}x{first['height']}. Log-log axes; "
+             "hover a point for its value.</p>")
+    return study_page("Groovebench cost curves", intro + "".join(blocks), costs_markdown(series, command))
+

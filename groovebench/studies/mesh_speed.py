@@ -15,7 +15,6 @@ time), with its triangle and vertex counts. Writes ``mesh_speed.json``, ``mesh_s
 
 from __future__ import annotations
 
-import html
 import sys
 import time
 from pathlib import Path
@@ -23,7 +22,7 @@ from pathlib import Path
 from groovebench.compare import Settings, measure_frame_times, record_fields
 from groovebench.studies.costs import TOTALS, random_scene
 from realtime.registry import create
-from reports.plots import svg_plot
+from reports.plots import study_page, svg_plot
 from scenes.model import Scene
 
 TECHNIQUES = ("grooves", "mesh", "plain")
@@ -130,11 +129,5 @@ def mesh_speed_html(result: dict) -> str:
              svg_plot(curves("memory_kb"), "grooves", "memory KB"),
              svg_plot([(r["grooves"], r["csg_build_s"]) for r in rows if r["technique"] == "mesh"], "grooves",
                       "CSG build s")]
-    return f"""<!doctype html><html><head><meta charset="utf-8"><title>Groovebench: mesh speed</title>
-<style>body{{font-family:system-ui,sans-serif;margin:1.5em;color:#222}} .plots{{display:flex;flex-wrap:wrap;gap:1em}}
-.muted{{color:#777}}</style></head><body>
-<h1>Groove shader vs rasterised true mesh vs plain</h1>
-<div class='plots'>{''.join(plots)}</div>
-<pre>{html.escape(mesh_speed_markdown(result))}</pre>
-</body></html>
-"""
+    return study_page("Groovebench: mesh speed", f"<div class='plots'>{''.join(plots)}</div>",
+                      mesh_speed_markdown(result), heading="Groove shader vs rasterised true mesh vs plain")

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from groovebench.studies.curved import log_slope, sweep_depth
 from reports._atomic import atomic_open
-from reports.plots import svg_plot
+from reports.plots import study_page, svg_plot
 from reports.results import write_json
 from scenes.model import Scene
 
@@ -79,13 +79,8 @@ def sweep_markdown(result: dict) -> str:
 def sweep_html(result: dict) -> str:
     plots = [svg_plot([(r["depth_over_radius"], r[key]) for r in result["rows"]], "depth / radius",
                       f"{caption} (slope {result['slopes'][key]:.2f})") for key, caption in SERIES]
-    return f"""<!doctype html><html><head><meta charset="utf-8"><title>Groovebench depth sweep</title>
-<style>body{{font-family:system-ui,sans-serif;margin:1.5em;color:#222}} .plots{{display:flex;flex-wrap:wrap;gap:1em}}
-code{{background:#f3f3f3;padding:0 .3em}}</style></head><body>
-<h1>Method error against depth / radius</h1>
-<p>{html.escape(result['scene'])}, view {html.escape(result['view'])}, light {html.escape(result['light'])};
-command: <code>{html.escape(result['command'])}</code>. Log-log axes; hover a point for its value.</p>
-<div class="plots">{''.join(plots)}</div>
-<pre>{html.escape(sweep_markdown(result))}</pre>
-</body></html>
-"""
+    intro = (f"<p>{html.escape(result['scene'])}, view {html.escape(result['view'])}, light "
+             f"{html.escape(result['light'])}; command: <code>{html.escape(result['command'])}</code>. Log-log axes; "
+             "hover a point for its value.</p>")
+    return study_page("Groovebench depth sweep", intro + f'<div class="plots">{"".join(plots)}</div>',
+                      sweep_markdown(result), heading="Method error against depth / radius")

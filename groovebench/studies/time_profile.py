@@ -30,6 +30,7 @@ from realtime.groove_shader import GrooveShader, PreparedGrooves
 from realtime.harness import Harness
 from realtime.packing import WALK_MARGIN, pack_scene
 from realtime.technique import PreparedScene
+from reports.plots import study_page
 from scenes.model import Camera, Light, Scene
 
 #: The programs timed, each a stage further than the one before: the plain shader of the same
@@ -364,13 +365,7 @@ def stacked_bars(records: list[dict], width: int = 640, bar: int = 18) -> str:
 
 
 def profile_html(records: list[dict], meta: dict) -> str:
-    return f"""<!doctype html><html><head><meta charset="utf-8"><title>Where the time goes</title>
-<style>body{{font-family:system-ui,sans-serif;margin:1.5em;color:#222}} code{{background:#f3f3f3;padding:0 .3em}}</style>
-</head><body>
-<h1>Where the time goes</h1>
-<p>command: <code>{html.escape(meta['command'])}</code>. Each bar is one scene's deployed frame, split into the
-shader's stages (share of the frame); hover a part for its ms.</p>
-{stacked_bars(records) if records else '<p>No records.</p>'}
-<pre>{html.escape(profile_markdown(records, meta))}</pre>
-</body></html>
-"""
+    intro = (f"<p>command: <code>{html.escape(meta['command'])}</code>. Each bar is one scene's deployed frame, "
+             "split into the shader's stages (share of the frame); hover a part for its ms.</p>")
+    return study_page("Where the time goes", intro + (stacked_bars(records) if records else "<p>No records.</p>"),
+                      profile_markdown(records, meta))
