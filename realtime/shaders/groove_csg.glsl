@@ -400,17 +400,10 @@ void scan(inout Scan s) {
     // turn takes the lowest bit, so a later pass turns as often as it has elements to visit, not
     // as often as the cell has elements (lanes of a SIMD group turn as often as their longest).
     uvec2 todo = g_first_scan ? elements_mask(g_elements) : g_met;
-    // The next element's block is read from the list before this one is visited, so the list's
-    // fetch overlaps the visit's.
-    int k = -1, block = 0;
-    if (todo != uvec2(0u)) { k = take_lowest(todo); block = cell_block(k); }
     for (int turn = 0; turn < MAX_CELL_ELEMENTS; ++turn) {
-        if (k < 0) break;
-        int k_next = -1, block_next = 0;
-        if (todo != uvec2(0u)) { k_next = take_lowest(todo); block_next = cell_block(k_next); }
-        if (visit(s, block, k, base_xy, e_xy) && g_first_scan) mark_met(k);
-        k = k_next;
-        block = block_next;
+        if (todo == uvec2(0u)) break;
+        int k = take_lowest(todo);
+        if (visit(s, cell_block(k), k, base_xy, e_xy) && g_first_scan) mark_met(k);
     }
     end_scan(s);
 }
