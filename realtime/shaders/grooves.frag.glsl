@@ -1,5 +1,4 @@
 #version 330 core
-#pragma optionNV(unroll none)
 // The paper's groove shader (Algorithm 1): cell lookup, visible point by CSG on the eye ray,
 // shadowing by the same on the light ray, facet normal, shading. With NO_GROOVES defined it is
 // the plain shader of the same surface, the baseline of the overhead ratio. PROFILE_OFFSET (a
