@@ -288,10 +288,7 @@ bool visit(inout Scan s, int block, int key_index, vec2 base_xy, vec2 e_xy) {
     int internal_mask = int(header.y);
     // A negative count: the texel before the header holds the faces shaded with the base
     // surface's material (realtime/packing.py).
-    vec4 before_header = fetch_data(points - 2);
-    vec2 p0 = profile_point(points, 0);
-    vec2 p1 = profile_point(points, 1);
-    int surface_mask = header.x < 0.0 ? int(before_header.x) : 0;
+    int surface_mask = header.x < 0.0 ? int(fetch_data(points - 2).x) : 0;
     int material = int(cap0.w);
     int groove = int(cap1.w);
 
@@ -319,6 +316,8 @@ bool visit(inout Scan s, int block, int key_index, vec2 base_xy, vec2 e_xy) {
     if (k_d > 0.0) floor_of_spans = max(lo, -(d_b - header.z) / k_d);
     else if (k_d < 0.0) floor_of_spans = max(lo, -(header.w - d_b) / -k_d);
     if (lo <= hi && !beside && !above_the_scan(s, floor_of_spans)) {
+        vec2 p0 = profile_point(points, 0);
+        vec2 p1 = profile_point(points, 1);
         // The material of the wall at p0.x (and wall1 at p1.x): a vertical face's there,
         // else the groove's (the edge of the internal range). Collinear vertical faces share
         // one (scenes/loader.py). The first point has no face before it.
@@ -401,17 +400,10 @@ void scan(inout Scan s) {
     // turn takes the lowest bit, so a later pass turns as often as it has elements to visit, not
     // as often as the cell has elements (lanes of a SIMD group turn as often as their longest).
     uvec2 todo = g_first_scan ? elements_mask(g_elements) : g_met;
-    // The next element's block is read from the list before this one is visited, so the list's
-    // fetch overlaps the visit's.
-    int k = -1, block = 0;
-    if (todo != uvec2(0u)) { k = take_lowest(todo); block = cell_block(k); }
     for (int turn = 0; turn < MAX_CELL_ELEMENTS; ++turn) {
-        if (k < 0) break;
-        int k_next = -1, block_next = 0;
-        if (todo != uvec2(0u)) { k_next = take_lowest(todo); block_next = cell_block(k_next); }
-        if (visit(s, block, k, base_xy, e_xy) && g_first_scan) mark_met(k);
-        k = k_next;
-        block = block_next;
+        if (todo == uvec2(0u)) break;
+        int k = take_lowest(todo);
+        if (visit(s, cell_block(k), k, base_xy, e_xy) && g_first_scan) mark_met(k);
     }
     end_scan(s);
 }

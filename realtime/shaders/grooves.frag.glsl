@@ -121,48 +121,37 @@ void main() {
     Scan first = descent(u_eps);
     scan(first);
     float kept = digest(first);
+#else
+    SurfaceHit hit = top_of_solid(u_eps, -BIG);
+    t_hit = hit.t;
+    normal_g = hit.normal;
+    groove = hit.groove;
+    if (hit.material >= 0) material = hit.material;
 #endif
 #ifdef COUNT_WORK
-    vec3 eye_work = vec3(0.0);
+    vec3 eye_work = vec3(g_scans, g_spans, elements_met());
     vec2 light_work = vec2(0.0);
     int cell_elements = g_elements;
 #endif
 #endif
-    vec3 hit_world = base_world;
+    vec3 hit_world = base_world + t_hit * (jacobian * e);
     vec3 to_light = u_light_is_point ? u_light_position - hit_world : -u_light_direction;
     vec3 light_g = to_groove * to_light;
     bool shadowed = light_g.z <= 0.0;
-#if !defined(NO_GROOVES) && TIME_STAGE >= TIME_STAGE_EYE_RAY
-    // One search for both rays, so the compiler emits it once (a loop it cannot unroll).
-    float eps = u_eps, floor_t = -BIG;
-    bool eye_ray = true;
-    while (true) {
-        SurfaceHit hit = top_of_solid(eps, floor_t);
-        if (!eye_ray) {
-            shadowed = hit.t > floor_t;
-#ifdef COUNT_WORK
-            light_work = vec2(g_scans, g_spans);
-#endif
-            break;
-        }
-        t_hit = hit.t;
-        normal_g = hit.normal;
-        groove = hit.groove;
-        if (hit.material >= 0) material = hit.material;
-#ifdef COUNT_WORK
-        eye_work = vec3(g_scans, g_spans, elements_met());
-#endif
-        hit_world = base_world + t_hit * (jacobian * e);
-        to_light = u_light_is_point ? u_light_position - hit_world : -u_light_direction;
-        light_g = to_groove * to_light;
-        shadowed = light_g.z <= 0.0;
-        if (TIME_STAGE != TIME_STAGE_FULL || shadowed || cell == 0u) break;
+#if !defined(NO_GROOVES) && TIME_STAGE == TIME_STAGE_FULL
+    if (!shadowed && cell != 0u) {
+        // The light ray starts u_shadow_offset off the surface along its normal, as the
+        // reference's does: then no tolerance has to tell the surface itself from a blocker,
+        // however grazing the light.
         vec3 start = vec3(pattern_uv + t_hit * e.xy, t_hit) + u_shadow_offset * normalize(normal_g);
         vec3 e_l = light_g / light_g.z;
         begin_ray(cell, start.xy - start.z * e_l.xy, e_l.xy);
-        eps = u_eps * (1.0 + length(e_l.xy));
-        floor_t = start.z + eps;
-        eye_ray = false;
+        float eps = u_eps * (1.0 + length(e_l.xy));
+        // Only whether something rises above the start matters: the search stops below it.
+        shadowed = top_of_solid(eps, start.z + eps).t > start.z + eps;
+#ifdef COUNT_WORK
+        light_work = vec2(g_scans, g_spans);
+#endif
     }
 #endif
     vec3 n = normalize(transpose(to_groove) * normal_g);
