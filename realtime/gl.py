@@ -85,6 +85,10 @@ def program_binary(ctx: moderngl.Context, program: moderngl.Program) -> bytes | 
         return None
     buffer = ctypes.create_string_buffer(length.value)
     written, binary_format = ctypes.c_int(0), ctypes.c_uint(0)
+    check_errors(ctx, "before reading a program's binary")
     lib.glGetProgramBinary(program.glo, length.value, ctypes.byref(written), ctypes.byref(binary_format), buffer)
-    check_errors(ctx, "reading a program's binary")
+    # A driver may refuse a program it cannot hand back (GL_INVALID_OPERATION): no binary, not a
+    # failed run; reading the error clears it, so later checks see only their own.
+    if ctx.error != "GL_NO_ERROR" or written.value <= 0:
+        return None
     return buffer.raw[:written.value]
