@@ -70,25 +70,27 @@ def _gl_library():
 
 def program_binary(ctx: moderngl.Context, program: moderngl.Program) -> bytes | None:
     """The driver's binary of a linked ``program`` (glGetProgramBinary), or None where the driver
-    offers no binary format. Its size is the code the driver made of the program: a candidate
-    shader's code size beside its time (groovebench/studies/shader_ab.py)."""
+    offers no binary format. Its size measures the code the driver made of the program: a
+    candidate shader's code size beside its time (groovebench/studies/shader_ab.py). What a
+    binary holds is the driver's: Mesa's is its serialised intermediate form (NIR), not the machine
+    code llvmpipe runs."""
     import ctypes
 
     lib = _gl_library()
     if lib is None:
         return None
-    formats = ctypes.c_int(0)
+    check_errors(ctx, "before reading a program's binary")  # earlier errors are their callers'
+    formats, length = ctypes.c_int(0), ctypes.c_int(0)
     lib.glGetIntegerv(_GL_NUM_PROGRAM_BINARY_FORMATS, ctypes.byref(formats))
-    length = ctypes.c_int(0)
     lib.glGetProgramiv(program.glo, _GL_PROGRAM_BINARY_LENGTH, ctypes.byref(length))
-    if formats.value == 0 or length.value <= 0:
+    # A 3.3 driver without ARB_get_program_binary refuses both queries (GL_INVALID_ENUM), and one
+    # may refuse to hand a program back (GL_INVALID_OPERATION): no binary, not a failed run.
+    # Reading the error clears it, so later checks see only their own.
+    if ctx.error != "GL_NO_ERROR" or formats.value == 0 or length.value <= 0:
         return None
     buffer = ctypes.create_string_buffer(length.value)
     written, binary_format = ctypes.c_int(0), ctypes.c_uint(0)
-    check_errors(ctx, "before reading a program's binary")
     lib.glGetProgramBinary(program.glo, length.value, ctypes.byref(written), ctypes.byref(binary_format), buffer)
-    # A driver may refuse a program it cannot hand back (GL_INVALID_OPERATION): no binary, not a
-    # failed run; reading the error clears it, so later checks see only their own.
     if ctx.error != "GL_NO_ERROR" or written.value <= 0:
         return None
     return buffer.raw[:written.value]

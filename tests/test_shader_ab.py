@@ -49,7 +49,10 @@ def test_a_copy_of_the_shaders_draws_the_same_image_and_a_changed_one_does_not(g
         assert r["ratio_to_here"][str(same)] == pytest.approx(r["frame_ms"][str(same)] / r["frame_ms"][HERE])
         # the same source makes the same code; the deliberate error adds some
         sizes = r["program_bytes"]
-        assert sizes[str(same)] == sizes[HERE] > 0 and sizes[str(shifted)] != sizes[HERE]
+        if sizes[HERE] is None:  # a driver that offers no binary format: every source's is None
+            assert set(sizes.values()) == {None}
+        else:
+            assert sizes[str(same)] == sizes[HERE] > 0 and sizes[str(shifted)] != sizes[HERE]
 
 
 def test_a_programs_binary_grows_with_its_code(gl_context):
@@ -62,12 +65,15 @@ def test_a_programs_binary_grows_with_its_code(gl_context):
         "#version 330 core\nout vec4 c;\nuniform int n;\nvoid main() { vec4 s = vec4(0.0);\n"
         "for (int i = 0; i < n; ++i) s += sin(float(i) * gl_FragCoord) / (1.0 + cos(s)); c = s; }"))
     small, large = program_binary(gl_context, constant), program_binary(gl_context, looping)
-    # llvmpipe (CI) offers a binary format; a driver that offers none gives None for both
+    # llvmpipe (CI's Debian Mesa) offers one binary format, as Mesa's drivers do when built with
+    # its shader cache; a driver that offers none gives None for both
     assert (small is None) == (large is None)
     if is_software(gl_context):
-        assert small is not None
+        assert small is not None, "llvmpipe offered no program binary (a Mesa built without its shader cache?)"
     if small is not None:
         assert 0 < len(small) < len(large)
+    constant.release()
+    looping.release()
 
 
 def test_a_revision_is_read_from_git_and_a_bad_source_is_refused(tmp_path):

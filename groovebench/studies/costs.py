@@ -197,4 +197,3 @@ def costs_html(series: dict, command: str) -> str:
              f"timing: {html.escape(first['timing_method'])}; image {first['width']}x{first['height']}. Log-log axes; "
              "hover a point for its value.</p>")
     return study_page("Groovebench cost curves", intro + "".join(blocks), costs_markdown(series, command))
-

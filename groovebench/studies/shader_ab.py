@@ -128,6 +128,7 @@ def time_sources(scene: Scene, programs: dict[str, PreparedGrooves], frames: int
     harness = programs[HERE].harness
     names = [name for name in programs if name != HERE]
     light = scene.lights[0]
+    sizes = program_bytes(harness.ctx, programs)  # the programs are the scene's, whatever the view
     records = []
     for view in scene.views:
         width, height = view.resolution
@@ -145,7 +146,7 @@ def time_sources(scene: Scene, programs: dict[str, PreparedGrooves], frames: int
             "frame_ms": {name: ms[name] for name in programs},
             "ratio_to_here": {name: ms[name] / ms[HERE] for name in names},
             "pixels_differing": differ, "pixels": width * height,
-            "program_bytes": program_bytes(harness.ctx, programs),
+            "program_bytes": sizes,
         })
     return records
 
