@@ -12,7 +12,7 @@ import pytest
 
 from groovebench.studies.costs import star_scene
 from groovebench.studies.time_profile import (PARTS, STAGES, count_work, lockstep, parts, prepare_stages,
-                                              summarise, time_stages)
+                                              stage_program_bytes, summarise, time_stages)
 from tests.conftest import catalogue_scene
 
 SIZE = (64, 48)
@@ -146,6 +146,19 @@ def test_stage_times_are_positive_and_parts_add_up(one_groove):
     assert sum(split.values()) == pytest.approx(timed["stage_ms"]["full"], rel=1e-12)
 
 
+def test_each_stage_program_has_its_binary_size_and_the_groove_code_adds_to_it(one_groove):
+    from realtime.gl import is_software
+
+    scene, programs = one_groove
+    sizes = stage_program_bytes(programs)
+    assert list(sizes) == [*STAGES, "walk"]
+    if is_software(programs["full"].harness.ctx):  # llvmpipe (CI) hands its binaries back
+        assert all(isinstance(n, int) and n > 0 for n in sizes.values())
+    if sizes["full"] is not None:
+        # the groove code is more than the plain shader's, and the light ray's search adds to the eye ray's
+        assert sizes["plain"] < sizes["lookup"] and sizes["eye_ray"] < sizes["full"]
+
+
 def test_lockstep_of_a_known_image():
     # one 4x8 tile of ones with one pixel taking 5 eye passes; the second tile: no hit at all
     eye = np.ones((4, 16))
@@ -188,4 +201,5 @@ def test_profile_command(tmp_path):
     assert all(r["scene"] == scene.name and r["width"] == 64 for r in data["records"])
     md = (out / "time_profile.md").read_text()
     assert "## Frame by stage" in md and "## Work per pixel" in md and "## Reading" in md
+    assert "## Program binaries" in md and all(set(r["program_bytes"]) == {*STAGES, "walk"} for r in data["records"])
     assert "<svg" in (out / "time_profile.html").read_text()

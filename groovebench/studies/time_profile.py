@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from groovebench.studies.bench import gpu_name
-from realtime.gl import check_errors, create_context
+from realtime.gl import check_errors, create_context, program_binary
 from realtime.groove_shader import GrooveShader, PreparedGrooves
 from realtime.harness import Harness
 from realtime.packing import WALK_MARGIN, pack_scene
@@ -189,6 +189,19 @@ def _mean(stats: dict, name: str) -> str:
     return "-" if stats[name] is None else f"{stats[name]['mean']:.2f}"
 
 
+def stage_program_bytes(programs: dict[str, PreparedScene]) -> dict[str, int | None]:
+    """The size of the driver's binary of each stage's deployed program and the walk's
+    (realtime.gl.program_binary; None where the driver has none): the code each stage adds, beside
+    the time it adds, for a part that costs where no pixel runs it."""
+    names = STAGES + tuple(name for name in ("walk",) if name in programs)
+    ctx = programs["full"].harness.ctx
+    sizes = {}
+    for name in names:
+        binary = program_binary(ctx, programs[name].programs.deployed.program)
+        sizes[name] = None if binary is None else len(binary)
+    return sizes
+
+
 def profile_scene(scene: Scene, frames: int, warmup: int, rounds: int, dense: int, ctx=None) -> list[dict]:
     """One record per view of ``scene`` (under its first light): stage times, parts, counters."""
     start = time.perf_counter()
@@ -196,6 +209,7 @@ def profile_scene(scene: Scene, frames: int, warmup: int, rounds: int, dense: in
     prepare_s = time.perf_counter() - start
     full, walk = programs["full"], programs["walk"]
     light = scene.lights[0]
+    sizes = stage_program_bytes(programs)
     records = []
     for view in scene.views:
         timed = time_stages(programs, view, light, frames, warmup, rounds)
@@ -212,7 +226,7 @@ def profile_scene(scene: Scene, frames: int, warmup: int, rounds: int, dense: in
             "parts_share": {k: v / stage_ms["full"] for k, v in part_ms.items()},
             "overhead_ratio": stage_ms["full"] / stage_ms["plain"],
             "dense": dense, "counters": summarise(counts, dense), "lockstep": lockstep(counts),
-            "prepare_s": prepare_s,
+            "prepare_s": prepare_s, "program_bytes": sizes,
             "walk": {
                 "frame_ms": stage_ms["walk"], "against_reach": stage_ms["walk"] / stage_ms["full"],
                 "memory_kb": walk.packed.memory_kb, "reach_memory_kb": full.packed.memory_kb,
@@ -290,6 +304,18 @@ def profile_markdown(records: list[dict], meta: dict) -> str:
         lines.append(f"| {r['scene']} | {r['view']} | {r['max_cell_elements']} | "
                      + " | ".join(f"{r['stage_ms'][n]:.3f}" for n in STAGES) + f" | {r['overhead_ratio']:.2f} | "
                      + " | ".join(f"{100 * r['parts_share'][n]:.0f}" for n, _, _ in PARTS) + f" | {verdict} |")
+    lines += ["", "## Program binaries", "",
+              "Bytes of the driver's binary of each stage's deployed program and the walk's (glGetProgramBinary; "
+              "'-' where the driver offers none; Mesa's is its intermediate form, not machine code): the code a "
+              "stage adds, beside the time it adds.", "",
+              "| scene | " + " | ".join(STAGES) + " | walk |", "|---|" + "---:|" * (len(STAGES) + 1)]
+    seen = set()
+    for r in records:
+        if r["scene"] in seen or "program_bytes" not in r:
+            continue  # one set of programs per scene, whatever the view
+        seen.add(r["scene"])
+        lines.append(f"| {r['scene']} | " + " | ".join(
+            "-" if r["program_bytes"].get(n) is None else f"{r['program_bytes'][n]:,}" for n in (*STAGES, "walk")) + " |")
     lines += ["", "## Work per pixel", "",
               "| scene | view | pixels | " + " | ".join(COUNTERS) + " |",
               "|---|---|---|" + "---:|" * len(COUNTERS)]
