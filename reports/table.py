@@ -164,3 +164,11 @@ def write_markdown_summary(path, records, **kwargs):
     with atomic_open(Path(path), "w") as fp:
         fp.write(markdown_summary(records, **kwargs))
     return Path(path)
+
+
+def partial_note(done: int | None, total: int | None) -> list[str]:
+    """The Markdown line of a report written mid-run (a study rewrites its report after every
+    scene): how many of its scenes it holds; none once all are in, or where the counts are unknown."""
+    if done is None or total is None or done >= total:
+        return []
+    return [f"- **partial: {done} of {total} scenes** (the run was still going, or was stopped, when this was written)"]

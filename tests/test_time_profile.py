@@ -201,5 +201,25 @@ def test_profile_command(tmp_path):
     assert all(r["scene"] == scene.name and r["width"] == 64 for r in data["records"])
     md = (out / "time_profile.md").read_text()
     assert "## Frame by stage" in md and "## Work per pixel" in md and "## Reading" in md
+    assert "partial" not in md and data["scenes_done"] == data["scenes"] == 1
     assert "## Program binaries" in md and all(set(r["program_bytes"]) == {*STAGES, "walk"} for r in data["records"])
     assert "<svg" in (out / "time_profile.html").read_text()
+
+
+def test_a_scene_that_cannot_be_packed_fails_the_run_before_anything_is_written(tmp_path):
+    from groovebench.studies.time_profile import run_profile
+    from realtime.packing import PackingError
+
+    out = tmp_path / "profile"
+    # 80 grooves through one point: its cell lists more than the shader's 64, found before any timing
+    with pytest.raises(PackingError, match="80 elements"):
+        run_profile([star_scene(1, SIZE), star_scene(80, SIZE)], out, SIZE, frames=1, warmup=0, rounds=1,
+                    dense=4, command="test")
+    assert not out.exists()
+
+
+def test_a_report_written_mid_run_says_how_many_scenes_it_holds():
+    from reports.table import partial_note
+
+    assert partial_note(2, 9) and "2 of 9 scenes" in partial_note(2, 9)[0]
+    assert partial_note(9, 9) == [] and partial_note(None, 9) == [] and partial_note(3, None) == []
