@@ -172,3 +172,22 @@ def partial_note(done: int | None, total: int | None) -> list[str]:
     if done is None or total is None or done >= total:
         return []
     return [f"- **partial: {done} of {total} scenes** (the run was still going, or was stopped, when this was written)"]
+
+
+def partial_name(name: str, partial: bool) -> str:
+    """The file a study writes its report to: ``name`` once the run is complete, else
+    ``stem.partial.suffix`` beside it (rewritten after every scene), so a run that stops early
+    leaves the last complete report as it was and the scenes it did beside it."""
+    if not partial:
+        return name
+    stem, dot, suffix = name.partition(".")
+    return f"{stem}.partial{dot}{suffix}"
+
+
+def remove_partials(folder, names) -> None:
+    """Remove the partial reports (``partial_name``) of ``names`` in ``folder`` once the complete
+    ones are written."""
+    from pathlib import Path
+
+    for name in names:
+        (Path(folder) / partial_name(name, True)).unlink(missing_ok=True)

@@ -93,6 +93,9 @@ def test_reproduce_writes_every_table1_row(reproduction):
         assert f"| {r.figure} |" in markdown
     assert "not measured" in markdown
     assert "| FPS here, deployed (size) | FPS here, AOV | FPS GPU (timing, size) |" in markdown
+    # the run finished: its partial tables, written after every scene, are gone, and it says none
+    assert data["scenes_done"] == data["scenes"] == len(paper_scene_files()) and "partial" not in markdown
+    assert not list(out.glob("*.partial.*"))
     assert len(lines) == len(result["records"])  # one progress line per panel
     assert all("FPS deployed" in line for line in lines)
     assert all(r["fps_frame_timing"] == "deployed" and r["frame_timing"] == "deployed" for r in result["records"])
@@ -189,3 +192,26 @@ def test_a_gpu_tables_fps_name_their_frame_timing(tmp_path):
             "rel_rmse": 1e-3, "passed": True, "failures": []}
     markdown = table1_markdown({"rows": [ours], "figures": [], "notes": []})
     assert "| 50.0 (96x72) | 40.0 | 900.0 (deployed, 1920x1080) |" in markdown
+
+
+class _Stopped(Exception):
+    pass
+
+
+def test_a_run_stopped_after_a_scene_keeps_its_rows_beside_the_last_complete_table(tmp_path, gl_context):
+    out = tmp_path / "paper"
+    out.mkdir()
+    (out / "table1.json").write_text('{"rows": []}')  # an earlier complete run's, to be kept
+
+    def stop_at_the_second_scene(line: str) -> None:
+        if "fig09_bottom_right" in line:
+            raise _Stopped(line)
+
+    with pytest.raises(_Stopped):
+        run_reproduce(out, only="fig09_*", size=(32, 24), fps_size=(32, 24), frames=1, warmup=0,
+                      progress=stop_at_the_second_scene)
+    assert (out / "table1.json").read_text() == '{"rows": []}'
+    partial = json.loads((out / "table1.partial.json").read_text())
+    assert [r["figure"] for r in partial["rows"]] == ["9 bottom left"]
+    assert partial["scenes_done"] == 1 and partial["scenes"] == 2
+    assert "**partial: 1 of 2 scenes**" in (out / "table1.partial.md").read_text()

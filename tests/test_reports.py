@@ -368,3 +368,15 @@ def test_a_study_page_escapes_its_text_and_holds_the_report():
     assert "<title>a &lt; b</title>" in page and "<h1>Heading &amp; more</h1>" in page
     assert "<p>plots</p>" in page and "<pre>| x | &lt;y&gt; |</pre>" in page and STUDY_CSS in page
     assert "<h1>a &lt; b</h1>" in study_page("a < b", "", "")
+
+
+def test_partial_reports_are_named_beside_the_complete_ones(tmp_path):
+    from reports.table import partial_name, remove_partials
+
+    assert partial_name("table1.json", True) == "table1.partial.json"
+    assert partial_name("time_profile.html", True) == "time_profile.partial.html"
+    assert partial_name("table1.json", False) == "table1.json"
+    (tmp_path / "a.partial.md").write_text("x")
+    (tmp_path / "a.md").write_text("kept")
+    remove_partials(tmp_path, ("a.md", "b.json"))  # one there, one never written
+    assert [p.name for p in tmp_path.iterdir()] == ["a.md"]

@@ -127,6 +127,7 @@ def test_cli_writes_the_tables_and_refuses_bad_sources_writing_nothing(tmp_path)
     page = (out / "shader_ab.md").read_text()
     assert "| v_groove |" in page and "Program binaries" in page
     assert "partial" not in page and data["scenes_done"] == data["scenes"] == 1
+    assert not list(out.glob("*.partial.*"))  # written after each scene, gone once complete
     assert data["here"]["commit"] and len(data["here"]["sha256"]) == 64
     broken = _copy_of_the_shaders(tmp_path, "broken", lambda text: text.replace("void main() {", "void main() { oops;", 1))
     for bad, says in (("no-such-revision", "not a revision"), (str(tmp_path), "lacks grooves.frag.glsl"),

@@ -202,6 +202,7 @@ def test_profile_command(tmp_path):
     md = (out / "time_profile.md").read_text()
     assert "## Frame by stage" in md and "## Work per pixel" in md and "## Reading" in md
     assert "partial" not in md and data["scenes_done"] == data["scenes"] == 1
+    assert not list(out.glob("*.partial.*"))  # written after each scene, gone once complete
     assert "## Program binaries" in md and all(set(r["program_bytes"]) == {*STAGES, "walk"} for r in data["records"])
     assert "<svg" in (out / "time_profile.html").read_text()
 
