@@ -326,16 +326,9 @@ def build_parser() -> argparse.ArgumentParser:
                                              "(cell lookup, eye passes, shadow ray) and per-pixel work counts")
     profile.add_argument("scenes", nargs="*", type=Path, metavar="SCENE.toml",
                          help="scene files, after the generated scenes of costs (every view, first light)")
-    profile.add_argument("--out", type=_out_folder, default="out/time_profile", metavar="DIR")
-    profile.add_argument("--size", type=_size, default=(1920, 1080), metavar="WxH")
-    profile.add_argument("--frames", type=_count(1), default=30, help="timed frames per stage and round (median)")
-    profile.add_argument("--warmup", type=_count(0), default=5, help="untimed frames first, per stage and round")
-    profile.add_argument("--rounds", type=_count(1), default=3, help="interleaved rounds of every stage")
-    profile.add_argument("--max-total", type=_count(10), default=10000,
-                         help="largest random scene of costs (10, 100, ... up to this)")
+    _add_timed_rounds(profile, "stage", "out/time_profile", frames=30, no_generated="profile the scene files only")
     profile.add_argument("--dense", type=_count(1, 64), default=4, metavar="N",
                          help="the counters are summarised apart over pixels whose cell has at least N elements")
-    profile.add_argument("--no-generated", action="store_true", help="profile the scene files only")
     shader_ab = sub.add_parser("shader-ab", help="the groove shader from other sources (git revisions or folders) "
                                                  "timed against this tree's over the same packing, images compared")
     shader_ab.add_argument("sources", nargs="+", metavar="SOURCE",
@@ -343,14 +336,7 @@ def build_parser() -> argparse.ArgumentParser:
     shader_ab.add_argument("--scene", dest="scenes", action="append", type=Path, default=[], metavar="SCENE.toml",
                            help="a scene file, after the generated scenes of costs (every view, first light); "
                                 "repeatable")
-    shader_ab.add_argument("--out", type=_out_folder, default="out/shader_ab", metavar="DIR")
-    shader_ab.add_argument("--size", type=_size, default=(1920, 1080), metavar="WxH")
-    shader_ab.add_argument("--frames", type=_count(1), default=20, help="timed frames per source and round (median)")
-    shader_ab.add_argument("--warmup", type=_count(0), default=5, help="untimed frames first, per source and round")
-    shader_ab.add_argument("--rounds", type=_count(1), default=3, help="interleaved rounds of every source")
-    shader_ab.add_argument("--max-total", type=_count(10), default=10000,
-                           help="largest random scene of costs (10, 100, ... up to this)")
-    shader_ab.add_argument("--no-generated", action="store_true", help="time the scene files only")
+    _add_timed_rounds(shader_ab, "source", "out/shader_ab", frames=20, no_generated="time the scene files only")
     meshspeed = sub.add_parser("meshspeed", help="the paper's speed claim: groove shader vs rasterised true mesh vs "
                                                  "plain on 10 to 10,000 random grooves (frame time, memory, CSG build)")
     meshspeed.add_argument("--out", type=_out_folder, default="out/mesh_speed", metavar="DIR")
@@ -546,6 +532,19 @@ def _check_costs(args, command: str):
         print(f"cost curves: {page}")
         return EXIT_PASSED
     return run
+
+
+def _add_timed_rounds(parser, unit: str, out: str, frames: int, no_generated: str) -> None:
+    """The options of a command that times each ``unit`` (a stage, a source) in interleaved rounds
+    over the generated scenes of costs and scene files (``_generated_and_files`` reads the last two)."""
+    parser.add_argument("--out", type=_out_folder, default=out, metavar="DIR")
+    parser.add_argument("--size", type=_size, default=(1920, 1080), metavar="WxH")
+    parser.add_argument("--frames", type=_count(1), default=frames, help=f"timed frames per {unit} and round (median)")
+    parser.add_argument("--warmup", type=_count(0), default=5, help=f"untimed frames first, per {unit} and round")
+    parser.add_argument("--rounds", type=_count(1), default=3, help=f"interleaved rounds of every {unit}")
+    parser.add_argument("--max-total", type=_count(10), default=10000,
+                        help="largest random scene of costs (10, 100, ... up to this)")
+    parser.add_argument("--no-generated", action="store_true", help=no_generated)
 
 
 def _generated_and_files(args, nothing_left: str) -> list[Scene]:

@@ -94,3 +94,9 @@ def program_binary(ctx: moderngl.Context, program: moderngl.Program) -> bytes | 
     if ctx.error != "GL_NO_ERROR" or written.value <= 0:
         return None
     return buffer.raw[:written.value]
+
+
+def program_binary_size(ctx: moderngl.Context, program: moderngl.Program) -> int | None:
+    """Bytes of ``program_binary``, None where there is none."""
+    binary = program_binary(ctx, program)
+    return None if binary is None else len(binary)

@@ -191,3 +191,25 @@ def remove_partials(folder, names) -> None:
 
     for name in names:
         (Path(folder) / partial_name(name, True)).unlink(missing_ok=True)
+
+
+def write_reports(folder, files: dict, done: int, total: int) -> None:
+    """A study's report files written into ``folder``, each atomically: a ``str`` value as text,
+    any other as JSON. Until ``done`` of ``total`` scenes are in, under their partial names
+    (``partial_name``), beside the last complete report; then under their own, and the partial
+    files are removed."""
+    from pathlib import Path
+
+    from ._atomic import atomic_open
+    from .results import write_json
+
+    partial = done < total
+    for name, content in files.items():
+        path = Path(folder) / partial_name(name, partial)
+        if isinstance(content, str):
+            with atomic_open(path, "w") as fp:
+                fp.write(content)
+        else:
+            write_json(path, content)
+    if not partial:
+        remove_partials(folder, files)

@@ -29,8 +29,7 @@ from groovebench.studies.paper import TABLE1, paper_arithmetic
 from realtime.technique import FRAME_TIMINGS
 from reports.images import write_png
 from reports.results import write_json
-from reports.table import format_number, partial_name, partial_note, remove_partials
-from reports._atomic import atomic_open
+from reports.table import format_number, partial_note, write_reports
 from scenes.loader import load_scene
 from scenes.errors import GroovebenchError
 
@@ -128,13 +127,8 @@ def _write_table1(out: Path, records: list[dict], gpu_rows: dict, command: str, 
     table.update({"command": command, "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
                   "host": platform.node(), "montages": montages, "report": "compare/index.html",
                   "elapsed_s": time.perf_counter() - start, "scenes_done": scenes_done, "scenes": scenes_total})
-    markdown = table1_markdown(table)  # before either file: a failure leaves both as they were
-    partial = scenes_done < scenes_total
-    write_json(out / partial_name("table1.json", partial), table)
-    with atomic_open(out / partial_name("table1.md", partial), "w") as fp:
-        fp.write(markdown)
-    if not partial:
-        remove_partials(out, ("table1.json", "table1.md"))
+    # the Markdown made before either file is written: a failure leaves both as they were
+    write_reports(out, {"table1.json": table, "table1.md": table1_markdown(table)}, scenes_done, scenes_total)
     return table
 
 

@@ -21,12 +21,12 @@ from pathlib import Path
 import moderngl
 import numpy as np
 
-from realtime.gl import check_errors, create_context, program_binary
+from realtime.gl import check_errors, create_context, program_binary_size
 from realtime.groove_shader import PreparedGrooves
 from realtime.harness import Harness
 from realtime.packing import pack_scene
 from realtime.shaders import SHADER_DIR, sources_from
-from reports.table import partial_name, partial_note, remove_partials
+from reports.table import partial_note, write_reports
 from scenes.errors import GroovebenchError
 from scenes.model import Scene
 
@@ -153,13 +153,9 @@ def time_sources(scene: Scene, programs: dict[str, PreparedGrooves], frames: int
 
 
 def program_bytes(ctx, programs: dict[str, PreparedGrooves]) -> dict[str, int | None]:
-    """The size of the driver's binary of each deployed program (realtime.gl.program_binary),
-    None where the driver has no binary format: the code each source makes, beside its time."""
-    sizes = {}
-    for name, prepared in programs.items():
-        binary = program_binary(ctx, prepared.programs.deployed.program)
-        sizes[name] = None if binary is None else len(binary)
-    return sizes
+    """The size of the driver's binary of each deployed program (realtime.gl.program_binary_size):
+    the code each source makes, beside its time."""
+    return {name: program_binary_size(ctx, prepared.programs.deployed.program) for name, prepared in programs.items()}
 
 
 def ab_scene(scene: Scene, sources: list[ShaderSource], frames: int, warmup: int, rounds: int, ctx) -> list[dict]:
@@ -187,9 +183,6 @@ def run_shader_ab(scenes: list[Scene], checked: list[tuple[str, str | None]], ou
     """A/B of the sources ``check_sources`` gave against this tree's shaders on each of ``scenes``
     at ``size``; returns the Markdown file."""
     import tempfile
-
-    from reports._atomic import atomic_open
-    from reports.results import write_json
 
     ctx = create_context()
     records = []
@@ -219,11 +212,9 @@ def run_shader_ab(scenes: list[Scene], checked: list[tuple[str, str | None]], ou
                       f" ({time.perf_counter() - start:.1f} s)", file=sys.stderr, flush=True)
             # after every scene (shader_ab.partial.* until the last), so a run cut short (a lent
             # GPU's time limit) leaves the scenes it did
-            stamped, partial = {**meta, "scenes_done": i}, i < len(scenes)
-            write_json(out / partial_name("shader_ab.json", partial), {**stamped, "records": records})
-            with atomic_open(out / partial_name(page.name, partial)) as f:
-                f.write(shader_ab_markdown(records, stamped))
-        remove_partials(out, ("shader_ab.json", page.name))
+            stamped = {**meta, "scenes_done": i}
+            write_reports(out, {"shader_ab.json": {**stamped, "records": records},
+                                page.name: shader_ab_markdown(records, stamped)}, i, len(scenes))
     return page
 
 

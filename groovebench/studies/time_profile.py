@@ -25,13 +25,13 @@ from pathlib import Path
 import numpy as np
 
 from groovebench.studies.bench import gpu_name
-from realtime.gl import check_errors, create_context, program_binary
+from realtime.gl import check_errors, create_context, program_binary_size
 from realtime.groove_shader import GrooveShader, PreparedGrooves
 from realtime.harness import Harness
 from realtime.packing import WALK_MARGIN, pack_scene
 from realtime.technique import PreparedScene
 from reports.plots import study_page
-from reports.table import partial_name, partial_note, remove_partials
+from reports.table import partial_note, write_reports
 from scenes.model import Camera, Light, Scene
 
 #: The programs timed, each a stage further than the one before: the plain shader of the same
@@ -192,15 +192,11 @@ def _mean(stats: dict, name: str) -> str:
 
 def stage_program_bytes(programs: dict[str, PreparedScene]) -> dict[str, int | None]:
     """The size of the driver's binary of each stage's deployed program and the walk's
-    (realtime.gl.program_binary; None where the driver has none): the code each stage adds, beside
+    (realtime.gl.program_binary_size; None where the driver has none): the code each stage adds, beside
     the time it adds, for a part that costs where no pixel runs it."""
     names = STAGES + tuple(name for name in ("walk",) if name in programs)
     ctx = programs["full"].harness.ctx
-    sizes = {}
-    for name in names:
-        binary = program_binary(ctx, programs[name].programs.deployed.program)
-        sizes[name] = None if binary is None else len(binary)
-    return sizes
+    return {name: program_binary_size(ctx, programs[name].programs.deployed.program) for name in names}
 
 
 def profile_scene(scene: Scene, frames: int, warmup: int, rounds: int, dense: int, ctx=None,
@@ -251,9 +247,6 @@ def profile_scene(scene: Scene, frames: int, warmup: int, rounds: int, dense: in
 def run_profile(scenes: list[Scene], out: Path, size: tuple[int, int], frames: int, warmup: int, rounds: int,
                 dense: int, command: str) -> Path:
     """Profile each of ``scenes`` at ``size``; progress on stderr; returns the Markdown file."""
-    from reports._atomic import atomic_open
-    from reports.results import write_json
-
     ctx = create_context()
     meta = {"command": command, "date": time.strftime("%Y-%m-%d %H:%M %Z"),
             "machine": f"{platform.node()} ({platform.machine()})", "gpu": gpu_name(), "scenes": len(scenes)}
@@ -261,14 +254,10 @@ def run_profile(scenes: list[Scene], out: Path, size: tuple[int, int], frames: i
     def write(records: list[dict], done: int) -> None:
         # after every scene (time_profile.partial.* until the last), so a run cut short (a lent
         # GPU's time limit) leaves the scenes it did
-        stamped, partial = {**meta, "scenes_done": done}, done < len(scenes)
-        write_json(out / partial_name("time_profile.json", partial), {**stamped, "records": records})
-        with atomic_open(out / partial_name("time_profile.md", partial)) as f:
-            f.write(profile_markdown(records, stamped))
-        with atomic_open(out / partial_name("time_profile.html", partial)) as f:
-            f.write(profile_html(records, stamped))
-        if not partial:
-            remove_partials(out, ("time_profile.json", "time_profile.md", "time_profile.html"))
+        stamped = {**meta, "scenes_done": done}
+        write_reports(out, {"time_profile.json": {**stamped, "records": records},
+                            "time_profile.md": profile_markdown(records, stamped),
+                            "time_profile.html": profile_html(records, stamped)}, done, len(scenes))
 
     # every scene packed and built before any is timed, so a scene that cannot be packed fails
     # the run before anything is written, and in minutes, not after the others' timing
