@@ -288,7 +288,12 @@ bool visit(inout Scan s, int block, int key_index, vec2 base_xy, vec2 e_xy) {
     int internal_mask = int(header.y);
     // A negative count: the texel before the header holds the faces shaded with the base
     // surface's material (realtime/packing.py).
-    int surface_mask = header.x < 0.0 ? int(fetch_data(points - 2).x) : 0;
+    // Fetched before the header is known, so the fetches of a visit wait on one another twice
+    // (the block, then the header and the profile's first points) instead of three times.
+    vec4 before_header = fetch_data(points - 2);
+    vec2 p0 = profile_point(points, 0);
+    vec2 p1 = profile_point(points, 1);
+    int surface_mask = header.x < 0.0 ? int(before_header.x) : 0;
     int material = int(cap0.w);
     int groove = int(cap1.w);
 
@@ -316,8 +321,6 @@ bool visit(inout Scan s, int block, int key_index, vec2 base_xy, vec2 e_xy) {
     if (k_d > 0.0) floor_of_spans = max(lo, -(d_b - header.z) / k_d);
     else if (k_d < 0.0) floor_of_spans = max(lo, -(header.w - d_b) / -k_d);
     if (lo <= hi && !beside && !above_the_scan(s, floor_of_spans)) {
-        vec2 p0 = profile_point(points, 0);
-        vec2 p1 = profile_point(points, 1);
         // The material of the wall at p0.x (and wall1 at p1.x): a vertical face's there,
         // else the groove's (the edge of the internal range). Collinear vertical faces share
         // one (scenes/loader.py). The first point has no face before it.
