@@ -11,6 +11,7 @@
                         [--max-total N] [--dense N] [--no-generated]
     groovebench shader-ab SOURCE [SOURCE ...] [--scene SCENE.toml ...] [--out DIR] [--size WxH] [--frames N]
                           [--warmup N] [--rounds N] [--max-total N] [--no-generated]
+    groovebench alu-rate [--out DIR] [--size WxH] [--iterations N] [--frames N] [--warmup N] [--rounds N]
     groovebench meshspeed [--out DIR] [--size WxH] [--frames N] [--warmup N] [--max-total N]
                           [--shadow-map N] [--csg-budget S]
     groovebench baselines update [SCENE.toml ...] [--baseline-dir DIR] [--technique NAME[:KEY=VALUE...][,NAME...]]
@@ -337,6 +338,15 @@ def build_parser() -> argparse.ArgumentParser:
                            help="a scene file, after the generated scenes of costs (every view, first light); "
                                 "repeatable")
     _add_timed_rounds(shader_ab, "source", "out/shader_ab", frames=20, no_generated="time the scene files only")
+    alu_rate = sub.add_parser("alu-rate", help="the device's arithmetic rate in a fragment shader and in a compute "
+                                               "shader (the same FMA kernel): what a fragment-heavy shader can do here")
+    alu_rate.add_argument("--out", type=_out_folder, default="out/alu_rate", metavar="DIR")
+    alu_rate.add_argument("--size", type=_size, default=(1920, 1080), metavar="WxH")
+    alu_rate.add_argument("--iterations", type=_count(1, 1 << 16), default=256, metavar="N",
+                          help="the kernel's loop count n (it is also run 2n times)")
+    alu_rate.add_argument("--frames", type=_count(1), default=10, help="timed frames per kernel and round (median)")
+    alu_rate.add_argument("--warmup", type=_count(0), default=3, help="untimed frames first, per kernel and round")
+    alu_rate.add_argument("--rounds", type=_count(1), default=3, help="interleaved rounds of every kernel")
     meshspeed = sub.add_parser("meshspeed", help="the paper's speed claim: groove shader vs rasterised true mesh vs "
                                                  "plain on 10 to 10,000 random grooves (frame time, memory, CSG build)")
     meshspeed.add_argument("--out", type=_out_folder, default="out/mesh_speed", metavar="DIR")
@@ -590,6 +600,16 @@ def _check_shader_ab(args, command: str):
     return run
 
 
+def _check_alu_rate(args, command: str):
+    from groovebench.studies.alu_rate import run_alu_rate
+
+    def run() -> int:
+        page = run_alu_rate(args.out, args.size, args.iterations, args.frames, args.warmup, args.rounds, command)
+        print(page.read_text())
+        return EXIT_PASSED
+    return run
+
+
 def _check_meshspeed(args, command: str):
     from groovebench.studies.mesh_speed import run_mesh_speed
     from groovebench.studies.costs import TOTALS
@@ -737,7 +757,7 @@ def _check_corpus(args, command: str):
 
 
 CHECKS = {"compare": _check_compare, "corpus": _check_corpus, "bench": _check_bench, "costs": _check_costs,
-          "profile": _check_profile, "shader-ab": _check_shader_ab, "meshspeed": _check_meshspeed, "reproduce": _check_reproduce, "sweep": _check_sweep, "matrix": _check_matrix,
+          "profile": _check_profile, "shader-ab": _check_shader_ab, "alu-rate": _check_alu_rate, "meshspeed": _check_meshspeed, "reproduce": _check_reproduce, "sweep": _check_sweep, "matrix": _check_matrix,
           "baselines": _check_baselines,
           "mutate": _check_mutate, "fuzz": lambda args, command: (lambda: args.run(args, command))}
 """Per command: ``check(args, command)`` validates every option and scene file, writing nothing,
