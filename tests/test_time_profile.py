@@ -11,8 +11,9 @@ import numpy as np
 import pytest
 
 from groovebench.studies.costs import star_scene
-from groovebench.studies.time_profile import (PARTS, STAGES, count_work, lockstep, parts, prepare_stages,
-                                              stage_program_bytes, summarise, time_stages)
+from groovebench.studies.time_profile import (PARTS, STAGES, count_work, lockstep, met_bits, parts, popcount,
+                                              prepare_stages, span_lockstep, stage_program_bytes, summarise,
+                                              time_stages)
 from tests.conftest import catalogue_scene
 
 SIZE = (64, 48)
@@ -173,6 +174,50 @@ def test_lockstep_of_a_known_image():
     # a size that is no whole number of tiles is padded with pixels that are no hit
     w = lockstep({k: v[:3, :7] for k, v in counts.items()})
     assert w["tile_max_mean"] == 1.0 and w["divergence"] == pytest.approx(1.0)
+
+
+def test_met_bits_are_the_elements_met_by_place_in_the_cell_list(gl_context):
+    scene = star_scene(16, SIZE)
+    programs = prepare_stages(scene, gl_context)
+    view, light = scene.views[0], scene.lights[0]
+    c = count_work(programs["count"], view, light)
+    bits = met_bits(programs["count_bits"], view, light)
+    hit = c["hit"]
+    assert c["elements_met"][hit].max() >= 2  # several elements met in some cells
+    # as many bits as elements met, every one at a place the pixel's cell has
+    assert np.array_equal(popcount(bits)[hit], c["elements_met"][hit].astype(int))
+    places = c["cell_elements"][hit].astype(np.uint64)
+    assert np.all((bits[hit] >> places) == 0)
+    # the bits program changes no output but the normal target it writes them in
+    counted, full = programs["count_bits"].render(view, light), programs["full"].render(view, light)
+    for key in ("hit", "lit", "groove"):
+        assert np.array_equal(getattr(counted, key), getattr(full, key)), key
+
+
+def test_popcount_of_known_words():
+    words = np.array([[0, 1, 0xFFFFFFFFFFFFFFFF], [1 << 63, 0b1011, (1 << 40) | (1 << 3)]], dtype=np.uint64)
+    assert popcount(words).tolist() == [[0, 1, 64], [1, 3, 2]]
+
+
+def test_span_lockstep_of_a_known_image():
+    # tile 1 (4x8, every pixel hit): pixel (r, c) met the place c % 4 only, so the tile's union is
+    # 4 places, its most one element; tile 2: no hit, whatever its bits
+    bits = np.zeros((4, 16), np.uint64)
+    for r in range(4):
+        for col in range(8):
+            bits[r, col] = np.uint64(1) << np.uint64(col % 4)
+    bits[0, 0] |= np.uint64(1 << 50)  # one pixel met a second element, at place 50
+    bits[:, 8:] = np.uint64(0xFF)
+    hit = np.zeros((4, 16), bool)
+    hit[:, :8] = True
+    w = span_lockstep({"hit": hit, "met_bits": bits})
+    assert w["pixel_mean"] == pytest.approx(33 / 32)
+    assert w["list_order"] == 5.0  # places 0-3 and 50
+    assert w["own_order"] == 2.0
+    # padding to whole tiles adds no hit and no bit
+    w = span_lockstep({"hit": hit[:3, :7], "met_bits": bits[:3, :7]})
+    assert w["list_order"] == 5.0 and w["own_order"] == 2.0
+    assert span_lockstep({"hit": np.zeros((4, 8), bool), "met_bits": np.zeros((4, 8), np.uint64)})["own_order"] is None
 
 
 def test_summarise_groups_and_percentiles():

@@ -70,7 +70,8 @@ TARGETS = {**{f"star_{n}": ("overhead", 2.0) for n in (1, 2, 4)}, "star_16": ("o
 
 
 def prepare_stages(scene: Scene, ctx=None) -> dict[str, PreparedScene]:
-    """The programs of ``STAGES`` and the counting one (``"count"``) over ``scene``, packed once;
+    """The programs of ``STAGES`` and the counting ones (``"count"``; ``"count_bits"``, which also
+    writes the eye ray's met elements as bits: ``met_bits``) over ``scene``, packed once;
     ``"walk"`` and ``"walk_count"``: the deployed and counting programs of ``grooves:lists=walk``
     (paper 3.2's grid walk), timed beside them."""
     technique = GrooveShader(ctx or create_context())
@@ -84,6 +85,7 @@ def prepare_stages(scene: Scene, ctx=None) -> dict[str, PreparedScene]:
     full = variant({})
     return {"plain": full.plain, "lookup": variant({"TIME_STAGE": 1}), "first_pass": variant({"TIME_STAGE": 2}),
             "eye_ray": variant({"TIME_STAGE": 3}), "full": full, "count": variant({"COUNT_WORK": 1}),
+            "count_bits": variant({"COUNT_WORK": 2}),
             "walk": variant({}, "walk"), "walk_count": variant({"COUNT_WORK": 1}, "walk")}
 
 
@@ -114,6 +116,41 @@ def count_work(program: PreparedScene, view: Camera, light: Light) -> dict[str, 
     out = {name: images[image][..., channel] for name, (image, channel) in COUNTERS.items()}
     out["hit"] = frame.hit
     return out
+
+
+def met_bits(program: PreparedScene, view: Camera, light: Light) -> np.ndarray:
+    """The elements the eye ray's first pass met, bit k the cell list's k-th, as uint64 (image
+    shape), drawn by the bits program of ``prepare_stages`` (``"count_bits"``, COUNT_WORK 2,
+    which writes them in its normal target: 22, 22 and 20 bits a channel)."""
+    parts = np.rint(program.render(view, light).normal[..., :3]).astype(np.uint64)
+    return parts[..., 0] | (parts[..., 1] << np.uint64(22)) | (parts[..., 2] << np.uint64(44))
+
+
+def popcount(bits: np.ndarray) -> np.ndarray:
+    """Set bits of each uint64 (numpy 1.26 has no bitwise_count)."""
+    as_bytes = np.ascontiguousarray(bits, dtype=np.uint64).view(np.uint8).reshape(*bits.shape, 8)
+    return np.unpackbits(as_bytes, axis=-1).sum(axis=-1)
+
+
+def span_lockstep(counts: dict[str, np.ndarray], tile: tuple[int, int] = WARP_TILE) -> dict:
+    """Elements whose spans the eye ray's first pass forms, per hit pixel (mean), against what a
+    SIMD machine running ``tile``-sized tiles in lockstep forms: walking each pixel's list in one
+    order, the union over the tile's pixels of the places met (``list_order``: every lane waits
+    while any lane forms the k-th element's spans); each pixel taking its own in turn, the most
+    any pixel of the tile met (``own_order``). Means over the tiles with a hit pixel."""
+    hit = counts["hit"]
+    if not hit.any():
+        return {"tile": list(tile), "pixel_mean": None, "list_order": None, "own_order": None}
+    bits = np.where(hit, counts["met_bits"], np.uint64(0))
+    rows, cols = tile
+    h, w = hit.shape
+    ph, pw = -h % rows, -w % cols  # pad to whole tiles; padding is no hit
+    tiles = np.pad(bits, ((0, ph), (0, pw))).reshape((h + ph) // rows, rows, (w + pw) // cols, cols)
+    tile_hit = np.pad(hit, ((0, ph), (0, pw))).reshape(tiles.shape).any(axis=(1, 3))
+    union = np.bitwise_or.reduce(np.bitwise_or.reduce(tiles, axis=3), axis=1)
+    most = popcount(tiles).max(axis=(1, 3))
+    return {"tile": list(tile), "pixel_mean": float(popcount(bits[hit]).mean()),
+            "list_order": float(popcount(union)[tile_hit].mean()), "own_order": float(most[tile_hit].mean())}
 
 
 def summarise(counts: dict[str, np.ndarray], dense: int) -> dict[str, dict]:
@@ -216,6 +253,7 @@ def profile_scene(scene: Scene, frames: int, warmup: int, rounds: int, dense: in
         stage_ms = timed["stage_ms"]
         part_ms = parts(stage_ms)
         counts = count_work(programs["count"], view, light)
+        counts["met_bits"] = met_bits(programs["count_bits"], view, light)
         record = {
             "scene": scene.name, "view": view.name, "light": light.name, "grooves": len(scene.grooves),
             "width": view.resolution[0], "height": view.resolution[1],
@@ -226,6 +264,7 @@ def profile_scene(scene: Scene, frames: int, warmup: int, rounds: int, dense: in
             "parts_share": {k: v / stage_ms["full"] for k, v in part_ms.items()},
             "overhead_ratio": stage_ms["full"] / stage_ms["plain"],
             "dense": dense, "counters": summarise(counts, dense), "lockstep": lockstep(counts),
+            "span_lockstep": span_lockstep(counts),
             "prepare_s": prepare_s, "program_bytes": sizes,
             "walk": {
                 "frame_ms": stage_ms["walk"], "against_reach": stage_ms["walk"] / stage_ms["full"],
@@ -344,6 +383,21 @@ def profile_markdown(records: list[dict], meta: dict) -> str:
         lines.append(f"| {r['scene']} | {r['view']} | " + (" | ".join(
             ["-"] * 3) if w["divergence"] is None else
             f"{w['pixel_mean']:.2f} | {w['tile_max_mean']:.2f} | {w['divergence']:.2f}") + " |")
+    lines += ["", f"## Lockstep: elements whose spans the eye ray's first pass forms, per {WARP_TILE[0]}x"
+              f"{WARP_TILE[1]} tile", "",
+              "Per hit pixel, the elements its first pass met (their spans formed). A tile in lockstep that walks "
+              "each pixel's list in one order forms the spans of the union of the places its pixels met (list "
+              "order: every lane waits while any lane forms its k-th element's); one whose pixels each take their "
+              "own in turn forms as many as its pixel that met most (own order). Means over tiles with a hit pixel.",
+              "", "| scene | view | per hit pixel | tile, list order | tile, own order | list / own |",
+              "|---|---|---:|---:|---:|---:|"]
+    for r in records:
+        w = r.get("span_lockstep")
+        if w is None or w["pixel_mean"] is None:
+            continue
+        ratio = "-" if not w["own_order"] else f"{w['list_order'] / w['own_order']:.2f}"
+        lines.append(f"| {r['scene']} | {r['view']} | {w['pixel_mean']:.2f} | {w['list_order']:.2f} | "
+                     f"{w['own_order']:.2f} | {ratio} |")
     lines += ["", "## Reach lists against the grid walk (paper 3.2)", "",
               "The kept packing lists in each cell every element within its reach, so one lookup at the base point "
               "gathers what a pixel's rays can meet. The paper's alternative, `grooves:lists=walk`, lists footprints "

@@ -11,7 +11,8 @@
 // elements met), 3 and the eye ray's whole search, no shadow ray; 4 (the default) is the whole
 // shader. What a cut stage computed is folded into a test no pixel passes, so the compiler keeps
 // it and the stage's image is that of its result (the base surface, stages 1-2; unshadowed, 3).
-// COUNT_WORK writes per-pixel work counts in place of radiance and position (at the end of main).
+// COUNT_WORK writes per-pixel work counts in place of radiance and position (at the end of main);
+// COUNT_WORK 2 also the eye ray's met elements as bits in place of the normal.
 #define TIME_STAGE_LOOKUP 1
 #define TIME_STAGE_FIRST_PASS 2
 #define TIME_STAGE_EYE_RAY 3
@@ -130,6 +131,10 @@ void main() {
 #endif
 #ifdef COUNT_WORK
     vec3 eye_work = vec3(g_scans, g_spans, elements_met());
+    // The elements the eye ray's first pass met (its spans formed), by place in the cell's list:
+    // 64 bits as three floats of 22, 22 and 20 bits, each exact in float32.
+    vec3 eye_met = vec3(float(g_met.x & 0x3FFFFFu), float((g_met.x >> 22u) | ((g_met.y & 0xFFFu) << 10u)),
+                        float(g_met.y >> 12u));
     vec2 light_work = vec2(0.0);
     int cell_elements = g_elements;
 #endif
@@ -168,8 +173,14 @@ void main() {
     // The AOV targets' radiance: (eye ray passes, light ray passes, elements in the cell);
     // position: (elements the eye ray met, spans it formed, spans the light ray formed), counts
     // over the cell of the pixel's base point. The light ray's are 0 where none is cast.
+    // COUNT_WORK 2 writes the elements the eye ray met as bits (eye_met) in place of the normal.
+#if COUNT_WORK == 2
+    write_outputs(vec3(eye_work.x, light_work.x, cell_elements), eye_met, lit,
+                  vec3(eye_work.z, eye_work.y, light_work.y), groove);
+#else
     write_outputs(vec3(eye_work.x, light_work.x, cell_elements), n, lit,
                   vec3(eye_work.z, eye_work.y, light_work.y), groove);
+#endif
 #elif defined(OUTPUT_BASE_POINT)
     write_outputs(radiance, n, lit, base_world, groove);
 #else
