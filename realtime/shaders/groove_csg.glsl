@@ -280,33 +280,28 @@ bool above_the_scan(Scan s, float floor_of_spans) {
 bool visit(inout Scan s, int block, int key_index, vec2 base_xy, vec2 e_xy) {
     int cursor = 3 * block;
     vec4 line = fetch_data(cursor);
-    int points = int(line.w);
-    vec4 header = fetch_data(points - 1);
-    float d_b = dot(line.xy, base_xy) + line.z;
-    float k_d = dot(line.xy, e_xy);
-    // Only heights within the scene's band can hold a candidate surface, so the spans start
-    // there; a slightly wider band never binds where a candidate lies.
-    float lo = u_height_band.x, hi = u_height_band.y;
-    // Most elements of a dense cell lie beside the ray's whole stretch through the band: culled
-    // here on the line and the header, before the caps and the profile are read. d is monotonic
-    // in t, rounding included, so a stretch beside the footprint has every part of it beside
-    // too: the test below, on the stretch the caps clip, would say the same.
-    float band_d_lo = d_b + lo * k_d, band_d_hi = d_b + hi * k_d;
-    if (max(band_d_lo, band_d_hi) < header.z || min(band_d_lo, band_d_hi) > header.w) return false;
     vec4 cap0 = fetch_data(cursor + 1);
     vec4 cap1 = fetch_data(cursor + 2);
+    int points = int(line.w);
+    vec4 header = fetch_data(points - 1);
     int n_points = int(abs(header.x));
     int internal_mask = int(header.y);
     // A negative count: the texel before the header holds the faces shaded with the base
-    // surface's material (realtime/packing.py). Fetched with the caps, before it is known to
-    // be needed, so a visit that is not culled waits on its fetches three times: the block's
-    // first texel, the header, then the caps and the profile together.
+    // surface's material (realtime/packing.py).
+    // Fetched before the header is known, so the fetches of a visit wait on one another twice
+    // (the block, then the header and the profile's first points) instead of three times.
     vec4 before_header = fetch_data(points - 2);
     vec2 p0 = profile_point(points, 0);
     vec2 p1 = profile_point(points, 1);
     int surface_mask = header.x < 0.0 ? int(before_header.x) : 0;
     int material = int(cap0.w);
     int groove = int(cap1.w);
+
+    float d_b = dot(line.xy, base_xy) + line.z;
+    float k_d = dot(line.xy, e_xy);
+    // Only heights within the scene's band can hold a candidate surface, so the spans start
+    // there; a slightly wider band never binds where a candidate lies.
+    float lo = u_height_band.x, hi = u_height_band.y;
     vec3 g_lo = vec3(0.0), g_hi = vec3(0.0);
     int m_lo = material, m_hi = material;
     clip(dot(cap0.xy, base_xy) + cap0.z, dot(cap0.xy, e_xy), vec3(cap0.xy, 0.0), material,
