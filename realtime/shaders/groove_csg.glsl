@@ -184,13 +184,9 @@ int take_lowest(inout uvec2 mask) {
     return int(floatBitsToUint(float(bit)) >> 23u) - 127 + (in_low ? 0 : 32);
 }
 
-void set_bit(inout uvec2 mask, int k) {
-    if (k < 32) mask.x |= 1u << uint(k);
-    else mask.y |= 1u << uint(k - 32);
-}
-
 void mark_met(int k) {
-    set_bit(g_met, k);
+    if (k < 32) g_met.x |= 1u << uint(k);
+    else g_met.y |= 1u << uint(k - 32);
 }
 
 // Intersect [lo, hi] with {t : g0 + g1 t >= 0}. grad is the constraint's gradient in groove
@@ -279,41 +275,33 @@ bool above_the_scan(Scan s, float floor_of_spans) {
     return floor_of_spans >= s.upper && floor_of_spans - s.eps > s.query;
 }
 
-// One element's spans along the ray (base_xy, e_xy) handed to the scan (with form_spans; without,
-// the scan is left as it was); whether the ray's stretch through the band meets its footprint,
-// and in has_spans whether the element has spans for the scan. key_index: its place in the tie
-// rule's order.
-bool visit(inout Scan s, int block, int key_index, vec2 base_xy, vec2 e_xy, bool form_spans, out bool has_spans) {
+// One element's spans along the ray (base_xy, e_xy) handed to the scan; whether the ray's
+// stretch through the band meets its footprint. key_index: its place in the tie rule's order.
+bool visit(inout Scan s, int block, int key_index, vec2 base_xy, vec2 e_xy) {
     int cursor = 3 * block;
     vec4 line = fetch_data(cursor);
-    int points = int(line.w);
-    vec4 header = fetch_data(points - 1);
-    float d_b = dot(line.xy, base_xy) + line.z;
-    float k_d = dot(line.xy, e_xy);
-    // Only heights within the scene's band can hold a candidate surface, so the spans start
-    // there; a slightly wider band never binds where a candidate lies.
-    float lo = u_height_band.x, hi = u_height_band.y;
-    // Most elements of a dense cell lie beside the ray's whole stretch through the band: culled
-    // here on the line and the header, before the caps and the profile are read. d is monotonic
-    // in t, rounding included, so a stretch beside the footprint has every part of it beside
-    // too: the test below, on the stretch the caps clip, would say the same.
-    float band_d_lo = d_b + lo * k_d, band_d_hi = d_b + hi * k_d;
-    has_spans = false;
-    if (max(band_d_lo, band_d_hi) < header.z || min(band_d_lo, band_d_hi) > header.w) return false;
     vec4 cap0 = fetch_data(cursor + 1);
     vec4 cap1 = fetch_data(cursor + 2);
+    int points = int(line.w);
+    vec4 header = fetch_data(points - 1);
     int n_points = int(abs(header.x));
     int internal_mask = int(header.y);
     // A negative count: the texel before the header holds the faces shaded with the base
-    // surface's material (realtime/packing.py). Fetched with the caps, before it is known to
-    // be needed, so a visit that is not culled waits on its fetches three times: the block's
-    // first texel, the header, then the caps and the profile together.
+    // surface's material (realtime/packing.py).
+    // Fetched before the header is known, so the fetches of a visit wait on one another twice
+    // (the block, then the header and the profile's first points) instead of three times.
     vec4 before_header = fetch_data(points - 2);
     vec2 p0 = profile_point(points, 0);
     vec2 p1 = profile_point(points, 1);
     int surface_mask = header.x < 0.0 ? int(before_header.x) : 0;
     int material = int(cap0.w);
     int groove = int(cap1.w);
+
+    float d_b = dot(line.xy, base_xy) + line.z;
+    float k_d = dot(line.xy, e_xy);
+    // Only heights within the scene's band can hold a candidate surface, so the spans start
+    // there; a slightly wider band never binds where a candidate lies.
+    float lo = u_height_band.x, hi = u_height_band.y;
     vec3 g_lo = vec3(0.0), g_hi = vec3(0.0);
     int m_lo = material, m_hi = material;
     clip(dot(cap0.xy, base_xy) + cap0.z, dot(cap0.xy, e_xy), vec3(cap0.xy, 0.0), material,
@@ -332,8 +320,7 @@ bool visit(inout Scan s, int block, int key_index, vec2 base_xy, vec2 e_xy, bool
     float floor_of_spans = lo;
     if (k_d > 0.0) floor_of_spans = max(lo, -(d_b - header.z) / k_d);
     else if (k_d < 0.0) floor_of_spans = max(lo, -(header.w - d_b) / -k_d);
-    has_spans = lo <= hi && !beside && !above_the_scan(s, floor_of_spans);
-    if (form_spans && has_spans) {
+    if (lo <= hi && !beside && !above_the_scan(s, floor_of_spans)) {
         // The material of the wall at p0.x (and wall1 at p1.x): a vertical face's there,
         // else the groove's (the edge of the internal range). Collinear vertical faces share
         // one (scenes/loader.py). The first point has no face before it.
@@ -415,27 +402,11 @@ void scan(inout Scan s) {
     // The elements to visit, a bit each: the whole list on the first pass, then those met. Each
     // turn takes the lowest bit, so a later pass turns as often as it has elements to visit, not
     // as often as the cell has elements (lanes of a SIMD group turn as often as their longest).
-    uvec2 todo = g_met;
-    bool unused;
-    if (g_first_scan) {
-        // The first pass reads the whole list before it forms any span, and keeps the elements
-        // with spans for the scan: then each lane forms its own elements' spans in turn, so a
-        // SIMD group forms different lanes' elements at once, where one walk of the list would
-        // form them element after element, every lane waiting for any lane's.
-        todo = uvec2(0u);
-        uvec2 listed = elements_mask(g_elements);
-        for (int turn = 0; turn < MAX_CELL_ELEMENTS; ++turn) {
-            if (listed == uvec2(0u)) break;
-            int k = take_lowest(listed);
-            bool has_spans;
-            if (visit(s, cell_block(k), k, base_xy, e_xy, false, has_spans)) mark_met(k);
-            if (has_spans) set_bit(todo, k);
-        }
-    }
+    uvec2 todo = g_first_scan ? elements_mask(g_elements) : g_met;
     for (int turn = 0; turn < MAX_CELL_ELEMENTS; ++turn) {
         if (todo == uvec2(0u)) break;
         int k = take_lowest(todo);
-        visit(s, cell_block(k), k, base_xy, e_xy, true, unused);
+        if (visit(s, cell_block(k), k, base_xy, e_xy) && g_first_scan) mark_met(k);
     }
     end_scan(s);
 }
@@ -489,8 +460,7 @@ void scan(inout Scan s) {
                 prev_block = p < prev_count ? list_block(prev_count, prev_offset, p) : NO_BLOCK;
             }
             if (prev_block == block) continue;  // the cell before visited it
-            bool unused;
-            bool meets = visit(s, block, block, base_xy, g_e_xy, true, unused);
+            bool meets = visit(s, block, block, base_xy, g_e_xy);
             if (g_first_scan && meets && walked < 64) mark_met(walked);
             ++entry;
         }
