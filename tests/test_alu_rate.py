@@ -81,3 +81,22 @@ def test_cli_refuses_bad_options_writing_nothing(tmp_path, option, value, says):
     done = _cli("--out", str(out), option, value)
     assert done.returncode == 2 and says in done.stderr, done.stderr
     assert not out.exists()
+
+
+def test_a_context_without_compute_shaders_times_the_fragment_stage_alone():
+    # a driver that offers GL 3.3 only, made by lowering the version the kernels read; in a
+    # process of its own, as the suite's context is another
+    script = """
+import json
+from groovebench.studies.alu_rate import alu_context, measure
+from realtime.harness import Harness
+ctx = alu_context()
+ctx.version_code = 330
+print(json.dumps([r.__dict__ for r in measure(Harness(ctx), 32, 24, 4, 1, 0, 1)]))
+"""
+    done = subprocess.run([sys.executable, "-c", script], cwd=ROOT, capture_output=True, text=True, check=False)
+    assert done.returncode == 0, done.stderr
+    fragment, compute = json.loads(done.stdout.strip().splitlines()[-1])
+    assert fragment["stage"] == "fragment" and fragment["max_error"] <= KERNEL_TOLERANCE
+    assert compute == {"stage": "compute", "iterations": 4, "base_ms": None, "doubled_ms": None, "gfma_s": None,
+                       "max_error": None, "note": "the context is GL 330: compute shaders need 4.3"}

@@ -199,20 +199,17 @@ def alu_context() -> moderngl.Context:
     raise GLError("no headless OpenGL 3.3 context over EGL for the ALU kernels")
 
 
-def measure(ctx: moderngl.Context, width: int, height: int, iterations: int, frames: int, warmup: int,
+def measure(harness: Harness, width: int, height: int, iterations: int, frames: int, warmup: int,
             rounds: int) -> list[StageRate]:
     """Each stage's rate at this size: the kernel at ``iterations`` and twice as many, timed in
     ``rounds`` interleaved rounds (deployed target for the fragment stage), medians compared."""
-    harness = Harness.for_context(ctx)
+    ctx = harness.ctx
     kernels = AluKernels(ctx)
     stages = ["fragment"] + (["compute"] if kernels.compute is not None else [])
     errors = {stage: check_kernel(kernels, stage, iterations) for stage in stages}
-    draws = {}
-    for stage in stages:
-        for n in (iterations, 2 * iterations):
-            draws[(stage, n)] = (lambda w, h, fbo, stage=stage, n=n: kernels.draw(stage, n, w, h, fbo))
-    named = {f"{stage}:{n}": draw for (stage, n), draw in draws.items()}
-    medians = harness.median_frame_ms(named, width, height, warmup, frames, rounds, rotate=True)
+    draws = {f"{stage}:{n}": (lambda w, h, fbo, stage=stage, n=n: kernels.draw(stage, n, w, h, fbo))
+             for stage in stages for n in (iterations, 2 * iterations)}
+    medians = harness.median_frame_ms(draws, width, height, warmup, frames, rounds, rotate=True)
     check_errors(ctx, "timing the ALU kernels")
     rates = []
     for stage in stages:
@@ -224,7 +221,7 @@ def measure(ctx: moderngl.Context, width: int, height: int, iterations: int, fra
         rates.append(StageRate(stage, iterations, base, doubled, gfma, errors[stage], note))
     if kernels.compute is None:
         rates.append(StageRate("compute", iterations, None, None, None,
-                               f"the context is GL {ctx.version_code}: compute shaders need 4.3"))
+                               note=f"the context is GL {ctx.version_code}: compute shaders need 4.3"))
     return rates
 
 
@@ -233,23 +230,23 @@ def run_alu_rate(out: Path, size: tuple[int, int], iterations: int, frames: int,
     """Measure and write ``alu_rate.json`` and ``alu_rate.md`` into ``out``; the Markdown's path."""
     width, height = size
     ctx = alu_context()
+    harness = Harness.for_context(ctx)
     started = time.perf_counter()
-    rates = measure(ctx, width, height, iterations, frames, warmup, rounds)
+    rates = measure(harness, width, height, iterations, frames, warmup, rounds)
     by_stage = {r.stage: r for r in rates}
     fragment, compute = by_stage["fragment"], by_stage["compute"]
     ratio = (compute.gfma_s / fragment.gfma_s) if compute.gfma_s and fragment.gfma_s else None
-    software = Harness.for_context(ctx).software
     record = {
         "command": command, "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
         "machine": f"{platform.node()} ({platform.machine()})", "gl_renderer": renderer_string(ctx),
-        "timing_method": Harness.for_context(ctx).timing_method, "width": width, "height": height,
+        "timing_method": harness.timing_method, "width": width, "height": height,
         "frames": frames, "warmup": warmup, "rounds": rounds, "fmas_per_iteration": FMAS_PER_ITERATION,
         "stages": [asdict(r) for r in rates], "compute_over_fragment": ratio,
         "ms_per_kfma_pixel": (width * height * 1e3 / (fragment.gfma_s * 1e9) * 1e3) if fragment.gfma_s else None,
         "elapsed_s": time.perf_counter() - started,
     }
     out.mkdir(parents=True, exist_ok=True)
-    write_reports(out, {"alu_rate.json": record, "alu_rate.md": _markdown(record, software)}, 1, 1)
+    write_reports(out, {"alu_rate.json": record, "alu_rate.md": _markdown(record, harness.software)}, 1, 1)
     return out / "alu_rate.md"
 
 
