@@ -184,13 +184,9 @@ int take_lowest(inout uvec2 mask) {
     return int(floatBitsToUint(float(bit)) >> 23u) - 127 + (in_low ? 0 : 32);
 }
 
-void set_bit(inout uvec2 mask, int k) {
-    if (k < 32) mask.x |= 1u << uint(k);
-    else mask.y |= 1u << uint(k - 32);
-}
-
 void mark_met(int k) {
-    set_bit(g_met, k);
+    if (k < 32) g_met.x |= 1u << uint(k);
+    else g_met.y |= 1u << uint(k - 32);
 }
 
 // Intersect [lo, hi] with {t : g0 + g1 t >= 0}. grad is the constraint's gradient in groove
@@ -279,41 +275,21 @@ bool above_the_scan(Scan s, float floor_of_spans) {
     return floor_of_spans >= s.upper && floor_of_spans - s.eps > s.query;
 }
 
-// Whether the ray's stretch through the height band passes beside the footprint of the element
-// of this line and profile header by more than any rounding: then so does every part of it, as
-// visit computes them, wherever a compiler rounds either differently (fused or not), so the
-// element has no span and is not met. An element near the edge is left to visit.
-bool surely_beside(vec4 line, vec4 header, vec2 base_xy, vec2 e_xy) {
-    float d_b = dot(line.xy, base_xy) + line.z;
-    float k_d = dot(line.xy, e_xy);
-    float lo = u_height_band.x, hi = u_height_band.y;
-    float d_lo = d_b + lo * k_d, d_hi = d_b + hi * k_d;
-    // Rounding bounds scale with the operands' magnitudes, not the results' (d_b may be a small
-    // difference of terms near 1): some 1e-6 of them between any two roundings, so 1e-5 is ample.
-    float scale = abs(line.x * base_xy.x) + abs(line.y * base_xy.y) + abs(line.z)
-                + (abs(line.x * e_xy.x) + abs(line.y * e_xy.y)) * max(abs(lo), abs(hi));
-    float slack = 1e-5 * scale;
-    return max(d_lo, d_hi) < header.z - slack || min(d_lo, d_hi) > header.w + slack;
-}
-
 // One element's spans along the ray (base_xy, e_xy) handed to the scan; whether the ray's
 // stretch through the band meets its footprint. key_index: its place in the tie rule's order.
 bool visit(inout Scan s, int block, int key_index, vec2 base_xy, vec2 e_xy) {
     int cursor = 3 * block;
     vec4 line = fetch_data(cursor);
-    int points = int(line.w);
-    vec4 header = fetch_data(points - 1);
-    // Most elements of a dense cell lie beside the ray's stretch: culled on two fetches, before
-    // the caps and the profile are read.
-    if (surely_beside(line, header, base_xy, e_xy)) return false;
     vec4 cap0 = fetch_data(cursor + 1);
     vec4 cap1 = fetch_data(cursor + 2);
+    int points = int(line.w);
+    vec4 header = fetch_data(points - 1);
     int n_points = int(abs(header.x));
     int internal_mask = int(header.y);
     // A negative count: the texel before the header holds the faces shaded with the base
-    // surface's material (realtime/packing.py). Fetched with the caps before it is known to be
-    // needed, so a visit not culled waits on its fetches three times: the block's first texel,
-    // the header, then the caps and the profile together.
+    // surface's material (realtime/packing.py).
+    // Fetched before the header is known, so the fetches of a visit wait on one another twice
+    // (the block, then the header and the profile's first points) instead of three times.
     vec4 before_header = fetch_data(points - 2);
     vec2 p0 = profile_point(points, 0);
     vec2 p1 = profile_point(points, 1);
@@ -426,22 +402,7 @@ void scan(inout Scan s) {
     // The elements to visit, a bit each: the whole list on the first pass, then those met. Each
     // turn takes the lowest bit, so a later pass turns as often as it has elements to visit, not
     // as often as the cell has elements (lanes of a SIMD group turn as often as their longest).
-    uvec2 todo = g_met;
-    if (g_first_scan) {
-        // The first pass culls the whole list on two fetches an element (surely_beside), then
-        // visits the rest, each lane its own in turn: a SIMD group then visits different lanes'
-        // elements at once, where one walk of the list visits them element after element, every
-        // lane waiting while any lane visits its k-th. Only elements visit would not meet are
-        // culled, so the visits, in the same order, are the ones that count.
-        todo = uvec2(0u);
-        uvec2 listed = elements_mask(g_elements);
-        for (int turn = 0; turn < MAX_CELL_ELEMENTS; ++turn) {
-            if (listed == uvec2(0u)) break;
-            int k = take_lowest(listed);
-            vec4 line = fetch_data(3 * cell_block(k));
-            if (!surely_beside(line, fetch_data(int(line.w) - 1), base_xy, e_xy)) set_bit(todo, k);
-        }
-    }
+    uvec2 todo = g_first_scan ? elements_mask(g_elements) : g_met;
     for (int turn = 0; turn < MAX_CELL_ELEMENTS; ++turn) {
         if (todo == uvec2(0u)) break;
         int k = take_lowest(todo);
