@@ -342,8 +342,9 @@ def build_parser() -> argparse.ArgumentParser:
                                                "shader (the same FMA kernel): what a fragment-heavy shader can do here")
     alu_rate.add_argument("--out", type=_out_folder, default="out/alu_rate", metavar="DIR")
     alu_rate.add_argument("--size", type=_size, default=(1920, 1080), metavar="WxH")
-    alu_rate.add_argument("--iterations", type=_count(1, 1 << 16), default=256, metavar="N",
-                          help="the kernel's loop count n (it is also run 2n times)")
+    alu_rate.add_argument("--iterations", type=_count(1, 4096), default=256, metavar="N",
+                          help="the kernel's loop count n (it is also run 2n times; at most 4096, within which "
+                               "its output is checked against the closed form)")
     alu_rate.add_argument("--frames", type=_count(1), default=10, help="timed frames per kernel and round (median)")
     alu_rate.add_argument("--warmup", type=_count(0), default=3, help="untimed frames first, per kernel and round")
     alu_rate.add_argument("--rounds", type=_count(1), default=3, help="interleaved rounds of every kernel")

@@ -24,11 +24,13 @@ def _cli(*args: str) -> subprocess.CompletedProcess:
 
 
 def _chains_by_loop(width: int, height: int, iterations: int) -> np.ndarray:
-    # the kernel's loop as written in GLSL, in float64
+    # the kernel's loop as written in GLSL, in float64 (no rounding to speak of)
     px, py = np.meshgrid(np.arange(width, dtype=np.float64), np.arange(height, dtype=np.float64))
     x = np.stack([px * 1e-4, py * 1e-4, np.full_like(px, 0.25), np.full_like(px, 0.5)], axis=-1)
     chains = [x, x[..., [1, 2, 3, 0]], x[..., [2, 3, 0, 1]], x[..., [3, 0, 1, 2]]]
-    a, b = np.array(CHAIN_A), np.array(CHAIN_B)
+    # the constants as the shader gets them
+    a = np.array(CHAIN_A, np.float32).astype(np.float64)
+    b = np.array(CHAIN_B, np.float32).astype(np.float64)
     for _ in range(iterations):
         chains = [c * a + b for c in chains]
     return sum(chains) / 4.0
@@ -43,6 +45,28 @@ def test_the_closed_form_is_the_loop_and_one_iteration_shows(iterations):
     # the tolerance, up to the counts checked and timed by default
     for other in (iterations - 1, iterations + 1):
         assert np.min(np.abs(closed - expected_chains(9, 5, other))) > 2 * KERNEL_TOLERANCE
+
+
+def _chains_in_float32(iterations: int, fused: bool) -> np.ndarray:
+    # the kernel as a GPU runs it: float32 throughout, each step a rounded product and a rounded
+    # sum, or one fused multiply-add (exact in float64 for float32 operands, then rounded)
+    px, py = np.meshgrid(np.arange(9, dtype=np.float32), np.arange(5, dtype=np.float32))
+    x = np.stack([px * np.float32(1e-4), py * np.float32(1e-4), np.full_like(px, 0.25), np.full_like(px, 0.5)],
+                 axis=-1).astype(np.float32)
+    chains = [x, x[..., [1, 2, 3, 0]], x[..., [2, 3, 0, 1]], x[..., [3, 0, 1, 2]]]
+    a, b = np.array(CHAIN_A, np.float32), np.array(CHAIN_B, np.float32)
+    for _ in range(iterations):
+        chains = [((c.astype(np.float64) * a + b).astype(np.float32) if fused else (c * a).astype(np.float32) + b)
+                  for c in chains]
+    return ((chains[0] + chains[1] + chains[2] + chains[3]) * np.float32(0.25)).astype(np.float32)
+
+
+@pytest.mark.parametrize("fused, bound", [(False, 5e-5), (True, 5e-7)])
+def test_a_float32_kernel_stays_within_the_tolerance_up_to_the_largest_count(fused, bound):
+    # the CLI takes n up to 4096 and also runs 2n: the check must not fail a correct device there
+    for n in (64, 8192):
+        error = np.max(np.abs(_chains_in_float32(n, fused) - expected_chains(9, 5, n)))
+        assert error <= bound < KERNEL_TOLERANCE, (n, error)
 
 
 def test_the_rate_is_the_extra_fmas_over_the_time_they_add():
@@ -74,6 +98,7 @@ def test_cli_checks_both_kernels_and_writes_the_report(tmp_path):
 
 
 @pytest.mark.parametrize("option, value, says", [("--iterations", "0", "at least 1"),
+                                                 ("--iterations", "4097", "at most 4096"),
                                                  ("--size", "0x48", "--size"),
                                                  ("--rounds", "x", "integer")])
 def test_cli_refuses_bad_options_writing_nothing(tmp_path, option, value, says):

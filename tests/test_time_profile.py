@@ -177,17 +177,21 @@ def test_lockstep_of_a_known_image():
 
 
 def test_met_bits_are_the_elements_met_by_place_in_the_cell_list(gl_context):
-    scene = star_scene(16, SIZE)
+    # 64 grooves through one point: cells of up to 64 elements, so every bit of the three
+    # channels (22, 22 and 20 bits) is used somewhere
+    scene = star_scene(64, SIZE)
     programs = prepare_stages(scene, gl_context)
     view, light = scene.views[0], scene.lights[0]
     c = count_work(programs["count"], view, light)
     bits = met_bits(programs["count_bits"], view, light)
     hit = c["hit"]
-    assert c["elements_met"][hit].max() >= 2  # several elements met in some cells
+    assert c["elements_met"][hit].max() == 64
+    assert np.any((bits[hit] >> np.uint64(44)) != 0)  # the third channel's bits
     # as many bits as elements met, every one at a place the pixel's cell has
     assert np.array_equal(popcount(bits)[hit], c["elements_met"][hit].astype(int))
     places = c["cell_elements"][hit].astype(np.uint64)
-    assert np.all((bits[hit] >> places) == 0)
+    short = places < 64  # a shift by 64 is undefined; a full list has no place beyond it
+    assert short.sum() > 0 and np.all((bits[hit][short] >> places[short]) == 0)
     # the bits program changes no output but the normal target it writes them in
     counted, full = programs["count_bits"].render(view, light), programs["full"].render(view, light)
     for key in ("hit", "lit", "groove"):

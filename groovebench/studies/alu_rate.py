@@ -31,9 +31,13 @@ CHAIN_A = (0.9990, 0.9993, 0.9995, 0.9997)
 CHAIN_B = (0.0010, 0.0007, 0.0005, 0.0003)
 #: Local size of the compute kernel (a common warp-friendly tile).
 LOCAL_SIZE = 8
-#: Largest difference allowed between a stage's output and the closed form. float32 rounding
-#: stays under 1e-6 (llvmpipe: 4e-7), as the chains contract (|a| < 1); one iteration more or
-#: fewer moves every pixel's output by 2e-4 or more up to 512 iterations (tests/test_alu_rate.py).
+#: Largest difference allowed between a stage's output and the closed form. A float32 loop
+#: stays within 5e-5 of it up to 8,192 iterations (2 x the CLI's largest n) with a rounded
+#: product and sum, within 5e-7 with fused multiply-adds (tests/test_alu_rate.py: the chains
+#: contract, |a| < 1, but unfused rounding settles beside the fixed point); one iteration more or fewer moves
+#: every pixel's output by 2e-4 or more up to 512 iterations, so the small counts checked
+#: (``CHECK_ITERATIONS``) catch a kernel that skips or folds work, and the timed counts, where
+#: the chains have converged further, catch one that computes something else.
 KERNEL_TOLERANCE = 1e-4
 #: The corner of the image the kernels' outputs are checked on before they are timed, and the
 #: loop counts checked besides the timed ones: small counts, where an iteration lost shows.
@@ -87,7 +91,9 @@ void main() {{
 def expected_chains(width: int, height: int, iterations: int) -> np.ndarray:
     """The kernel's output, (height, width, 4) float64, from the closed form of x = a x + b:
     x_n = c + (x_0 - c) a^n with c = b / (1 - a); row 0 at the bottom (GL's order)."""
-    a, b = np.array(CHAIN_A), np.array(CHAIN_B)
+    # the constants as the shader gets them, rounded to float32: their fixed point c is not 1
+    a = np.array(CHAIN_A, dtype=np.float32).astype(np.float64)
+    b = np.array(CHAIN_B, dtype=np.float32).astype(np.float64)
     c, an = b / (1.0 - a), a ** iterations
     px, py = np.meshgrid(np.arange(width, dtype=np.float64), np.arange(height, dtype=np.float64))
     x0 = np.stack([px * 1e-4, py * 1e-4, np.full_like(px, 0.25), np.full_like(px, 0.5)], axis=-1)
