@@ -129,6 +129,9 @@ def test_cli_writes_the_tables_and_refuses_bad_sources_writing_nothing(tmp_path)
     assert "partial" not in page and data["scenes_done"] == data["scenes"] == 1
     assert not list(out.glob("*.partial.*"))  # written after each scene, gone once complete
     assert data["here"]["commit"] and len(data["here"]["sha256"]) == 64
+    # a copy of the shaders hashes as this tree's: a folder timed can be matched to its revision
+    assert data["sources"][0]["sha256"] == data["here"]["sha256"]
+    assert f"(folder, sha256 {data['here']['sha256'][:12]})" in page
     broken = _copy_of_the_shaders(tmp_path, "broken", lambda text: text.replace("void main() {", "void main() { oops;", 1))
     for bad, says in (("no-such-revision", "not a revision"), (str(tmp_path), "lacks grooves.frag.glsl"),
                       (str(broken), "does not build")):

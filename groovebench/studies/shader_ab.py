@@ -163,19 +163,25 @@ def ab_scene(scene: Scene, sources: list[ShaderSource], frames: int, warmup: int
     return time_sources(scene, prepare_sources(scene, sources, ctx), frames, warmup, rounds)
 
 
-def _here_revision() -> dict:
-    """This tree's shaders: HEAD's commit, whether realtime/shaders differs from it, and a hash
-    of its files (what was timed, committed or not)."""
+def shaders_sha256(folder: Path) -> str:
+    """A hash of a folder's ``.glsl`` files, names and bytes: the same for a revision's shaders
+    extracted and for a folder copied from them, so a folder timed can be matched to a revision."""
     import hashlib
 
     digest = hashlib.sha256()
-    for path in sorted(SHADER_DIR.glob("*.glsl")):
+    for path in sorted(Path(folder).glob("*.glsl")):
         digest.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+    return digest.hexdigest()
+
+
+def _here_revision() -> dict:
+    """This tree's shaders: HEAD's commit, whether realtime/shaders differs from it, and a hash
+    of its files (what was timed, committed or not)."""
     head = _git("rev-parse", "HEAD")
     status = _git("status", "--porcelain", "--", _SHADERS_IN_REPO)
     return {"folder": str(SHADER_DIR), "commit": head.strip() if head else None,
             "uncommitted_changes": None if status is None else bool(status.strip()),
-            "sha256": digest.hexdigest()}
+            "sha256": shaders_sha256(SHADER_DIR)}
 
 
 def run_shader_ab(scenes: list[Scene], checked: list[tuple[str, str | None]], out: Path, size, frames: int, warmup: int, rounds: int,
@@ -197,8 +203,8 @@ def run_shader_ab(scenes: list[Scene], checked: list[tuple[str, str | None]], ou
             print(f"built {sized.name} for {len(sources) + 1} shader sources", file=sys.stderr, flush=True)
         meta = {"command": command, "date": time.strftime("%Y-%m-%d %H:%M %Z"),
                 "machine": f"{platform.node()} ({platform.machine()})", "here": _here_revision(),
-                "sources": [{"name": s.name, "commit": s.commit, "folder": None if s.commit else str(s.folder)}
-                            for s in sources], "scenes": len(scenes)}
+                "sources": [{"name": s.name, "commit": s.commit, "folder": None if s.commit else str(s.folder),
+                             "sha256": shaders_sha256(s.folder)} for s in sources], "scenes": len(scenes)}
         out.mkdir(parents=True, exist_ok=True)
         page = out / "shader_ab.md"
         for i, (scene, programs) in enumerate(prepared, 1):
@@ -232,7 +238,8 @@ def shader_ab_markdown(records: list[dict], meta: dict) -> str:
         f"colour target with depth), median of {first['frames']} frames after {first['warmup']} warm-up in "
         f"{first['rounds']} interleaved round(s); image {first['width']}x{first['height']}",
         f"- here: this tree's shaders ({_describe_here(meta['here'])}); against: " + ", ".join(
-            f"`{s['name']}`" + (f" ({s['commit'][:12]})" if s["commit"] else " (folder)") for s in meta["sources"]),
+            f"`{s['name']}` (" + (s["commit"][:12] if s["commit"] else "folder") +
+            (f", sha256 {s['sha256'][:12]}" if s.get("sha256") else "") + ")" for s in meta["sources"]),
         "- ratio: the source's frame over this tree's (below 1: the source is faster); px differ: pixels whose "
         "deployed colour is not this tree's (0: the same image)", "",
         "| scene | view | plain ms | here ms | " + " | ".join(f"`{n}` ms | ratio | px differ" for n in names) + " |",
