@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
-from .results import frame_timing_of
+from ._atomic import atomic_open
+from .results import frame_timing_of, write_json
 
 # (header, record key or a function of the record, formatter)
 
@@ -157,10 +159,6 @@ def markdown_summary(records, title: str = "Groovebench", command: str | None = 
 
 def write_markdown_summary(path, records, **kwargs):
     """``markdown_summary`` written atomically to ``path``."""
-    from pathlib import Path
-
-    from ._atomic import atomic_open
-
     with atomic_open(Path(path), "w") as fp:
         fp.write(markdown_summary(records, **kwargs))
     return Path(path)
@@ -187,8 +185,6 @@ def partial_name(name: str, partial: bool) -> str:
 def remove_partials(folder, names) -> None:
     """Remove the partial reports (``partial_name``) of ``names`` in ``folder`` once the complete
     ones are written."""
-    from pathlib import Path
-
     for name in names:
         (Path(folder) / partial_name(name, True)).unlink(missing_ok=True)
 
@@ -198,11 +194,6 @@ def write_reports(folder, files: dict, done: int, total: int) -> None:
     any other as JSON. Until ``done`` of ``total`` scenes are in, under their partial names
     (``partial_name``), beside the last complete report; then under their own, and the partial
     files are removed."""
-    from pathlib import Path
-
-    from ._atomic import atomic_open
-    from .results import write_json
-
     partial = done < total
     for name, content in files.items():
         path = Path(folder) / partial_name(name, partial)

@@ -142,11 +142,7 @@ def span_lockstep(counts: dict[str, np.ndarray], tile: tuple[int, int] = WARP_TI
     if not hit.any():
         return {"tile": list(tile), "pixel_mean": None, "list_order": None, "own_order": None}
     bits = np.where(hit, counts["met_bits"], np.uint64(0))
-    rows, cols = tile
-    h, w = hit.shape
-    ph, pw = -h % rows, -w % cols  # pad to whole tiles; padding is no hit
-    tiles = np.pad(bits, ((0, ph), (0, pw))).reshape((h + ph) // rows, rows, (w + pw) // cols, cols)
-    tile_hit = np.pad(hit, ((0, ph), (0, pw))).reshape(tiles.shape).any(axis=(1, 3))
+    tiles, tile_hit = _tiled(bits, hit, tile)
     union = np.bitwise_or.reduce(np.bitwise_or.reduce(tiles, axis=3), axis=1)
     most = popcount(tiles).max(axis=(1, 3))
     return {"tile": list(tile), "pixel_mean": float(popcount(bits[hit]).mean()),
@@ -171,17 +167,24 @@ def summarise(counts: dict[str, np.ndarray], dense: int) -> dict[str, dict]:
     return out
 
 
+def _tiled(values: np.ndarray, hit: np.ndarray, tile: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """``values`` (image shape, 0 where no hit) as (tile rows, rows, tile columns, columns),
+    padded to whole tiles with zeros, and per tile whether it holds a hit pixel (padding is none)."""
+    rows, cols = tile
+    h, w = hit.shape
+    ph, pw = -h % rows, -w % cols
+    tiles = np.pad(values, ((0, ph), (0, pw))).reshape((h + ph) // rows, rows, (w + pw) // cols, cols)
+    tile_hit = np.pad(hit, ((0, ph), (0, pw))).reshape(tiles.shape).any(axis=(1, 3))
+    return tiles, tile_hit
+
+
 def lockstep(counts: dict[str, np.ndarray], tile: tuple[int, int] = WARP_TILE) -> dict:
     """Passes (eye + light ray) per hit pixel, mean, against the mean over ``tile``-sized tiles
     with a hit pixel of the tile's most: what a SIMD machine that runs a tile in lockstep pays.
     ``divergence``: their ratio (1: every pixel of a tile takes as many)."""
     hit = counts["hit"]
     passes = np.where(hit, counts["eye_passes"] + counts["light_passes"], 0.0)
-    rows, cols = tile
-    h, w = hit.shape
-    ph, pw = -h % rows, -w % cols  # pad to whole tiles; padding is no hit
-    tiles = np.pad(passes, ((0, ph), (0, pw))).reshape((h + ph) // rows, rows, (w + pw) // cols, cols)
-    tile_hit = np.pad(hit, ((0, ph), (0, pw))).reshape(tiles.shape).any(axis=(1, 3))
+    tiles, tile_hit = _tiled(passes, hit, tile)
     if not hit.any():
         return {"tile": list(tile), "pixel_mean": None, "tile_max_mean": None, "divergence": None}
     pixel_mean = float(passes[hit].mean())
