@@ -236,12 +236,10 @@ def _fmt(value) -> str:
     return "null" if value is None else (("inf" if value > 0 else "-inf") if math.isinf(value) else f"{value:.6g}")
 
 
-#: Frame timing is repeated up to this many times when an overhead ratio looks regressed (and
-#: always 3 times when a baseline is made); the lowest ratio counts. Load from elsewhere only
-#: ever raises the ratio, so a spike does not repeat five times, and a slower shader does.
-TIMING_ATTEMPTS = 5
+#: Frame timing is repeated this many times when a baseline is made; the lowest ratio counts
+#: (load from elsewhere only ever raises a ratio).
 BASELINE_TIMING_ATTEMPTS = 3
-#: Per overhead ratio, the timing fields measured with it (``measure_frame_times``): a try
+#: Per overhead ratio, the timing fields measured with it (``groovebench.timing``): a try
 #: replaces them together when its ratio is lower, the deployed and the AOV ones apart.
 _TIMING_KEYS = {"overhead_ratio": ("frame_ms", "plain_frame_ms", "frame_timing", "timing_method", "timed_frames"),
                 "aov_overhead_ratio": ("aov_frame_ms", "aov_plain_frame_ms")}
@@ -262,31 +260,34 @@ def settle_timing(record: dict, remeasure, attempts: int = BASELINE_TIMING_ATTEM
         _keep_fastest(record, remeasure())
 
 
-def judge(scene: Scene, record: dict, baseline_dir=DEFAULT_DIR, nodeid: str | None = None,
-          remeasure=None, attempts: int = TIMING_ATTEMPTS) -> list[str]:
+def judge(scene: Scene, record: dict, baseline_dir=DEFAULT_DIR, nodeid: str | None = None) -> list[str]:
     """Compare ``record`` with its baseline; fills ``record["baseline"]`` (per figure: baseline,
     value, limit, tolerance, regressed) and returns the failure messages (also in
-    ``record["regressions"]``). ``remeasure()``: times the frames again (the timing fields of
-    ``groovebench.compare.measure_frame_times``), done while an overhead ratio (deployed or AOV)
-    looks regressed, up to ``attempts`` timings in all."""
+    ``record["regressions"]``). Accuracy figures fail past their tolerance. Speed (the overhead
+    ratios, ``OVERHEAD_RATIOS``) is reported, never gated: a ratio past
+    ``regression_overhead_factor`` x its baseline is marked ``slower`` in its row and said in the
+    notes, since an unmodified shader on a loaded machine reached 1.56x and a verdict must not
+    depend on what else the machine runs; a record not timed (``--frames 0``, or accuracy tests)
+    is simply not compared on speed."""
     messages = _judge(scene, record, baseline_dir, nodeid)
-    while remeasure is not None and any(_regressed(record, r) for r in OVERHEAD_RATIOS) \
-            and len(record.get("overhead_ratio_tries", [None])) < attempts:
-        _keep_fastest(record, remeasure())
-        messages = _judge(scene, record, baseline_dir, nodeid)
     for ratio in OVERHEAD_RATIOS:
         tries = [t for t in record.get(f"{ratio}_tries") or [] if t is not None]
         if len(tries) > 1:
             record["baseline"]["notes"].append(
                 f"{ratio} timed {len(tries)} times ({', '.join(f'{t:.3g}' for t in tries)}); the lowest counts")
         row = ((record.get("baseline") or {}).get("figures") or {}).get(ratio)
-        if row and row["limit"] is not None and not row["regressed"]:
-            note = _tol(scene, "regression_overhead_note_factor")
-            if row["value"] > note * row["baseline"]:
-                record["baseline"]["notes"].append(
-                    f"{ratio} {row['value']:.3g} is {row['value'] / row['baseline']:.2f}x its baseline "
-                    f"{row['baseline']:.3g}: over {note:g}x, recorded; it fails past {row['tolerance']} (load alone "
-                    "reaches about 1.6x)")
+        if not row or row["limit"] is None or row["value"] is None:
+            continue
+        note = _tol(scene, "regression_overhead_note_factor")
+        if row.get("slower"):
+            record["baseline"]["notes"].append(
+                f"{ratio} {row['value']:.3g} is {row['value'] / row['baseline']:.2f}x its baseline "
+                f"{row['baseline']:.3g}, past {row['tolerance']}: slower (speed is reported, not gated; load "
+                "alone reached 1.56x)")
+        elif row["value"] > note * row["baseline"]:
+            record["baseline"]["notes"].append(
+                f"{ratio} {row['value']:.3g} is {row['value'] / row['baseline']:.2f}x its baseline "
+                f"{row['baseline']:.3g}: over {note:g}x, recorded")
     return messages
 
 
@@ -342,6 +343,12 @@ def _judge(scene: Scene, record: dict, baseline_dir, nodeid) -> list[str]:
             continue  # not measured when the baseline was made (e.g. no AOVs)
         row = {"baseline": base, "value": value, "limit": None, "tolerance": "", "regressed": False}
         info["figures"][figure] = row
+        if figure in OVERHEAD_RATIOS:
+            rule = _rule(figure, base, record, scene) if value is not None else None
+            if rule is not None:
+                row["limit"], row["tolerance"] = rule[0], rule[2]
+                row["slower"] = rule[1](value)
+            continue  # speed is reported, not gated (judge)
         if value is None:
             row["regressed"], row["tolerance"] = True, "must be measured"
             messages.append(f"{figure}: not measured in this run, baseline {_fmt(base)}")
@@ -463,21 +470,22 @@ def render_records(scene: Scene, prepared, out_dir: Path, progress=None) -> list
     from dataclasses import replace
 
     from groovebench.compare import compare_view
-
-    from groovebench.compare import measure_frame_times, timing_size
+    from groovebench.timing import measure_frame_times, time_records, timing_size
 
     settings = baseline_settings()
     records = []
     for mode in MODES:
         for view in scene.views:
             for light in scene.lights:
-                record = compare_view(scene, prepared, view, light, replace(settings, mode=mode), out_dir)
-                if record.get("speed_case"):  # the only ratio judged (groovebench.compare)
-                    settle_timing(record, lambda: measure_frame_times(prepared, view, light, settings,
-                                                                      timing_size(scene, view, light)))
-                records.append(record)
+                records.append(compare_view(scene, prepared, view, light, replace(settings, mode=mode), out_dir))
                 if progress:
-                    progress(record)
+                    progress(records[-1])
+    # the timing stage: the speed case only, its ratio the one compared (``_rule``), 3 tries
+    speed = [r for r in records if r.get("speed_case")]
+    time_records(scene, {prepared.technique_facts.name: prepared}, speed, settings)
+    for record in speed:
+        view, light = scene.view(record["view"]), scene.light(record["light"])
+        settle_timing(record, lambda: measure_frame_times(prepared, view, light, settings, timing_size(scene, view)))
     return records
 
 

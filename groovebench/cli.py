@@ -41,6 +41,7 @@ after writing what finished (run it again to resume).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
@@ -59,8 +60,10 @@ from scenes.loader import SceneError, check_unique_names, load_scene
 from scenes.model import Camera, Light, Scene
 
 EXIT_PASSED, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
-#: ``corpus run`` stopped by Ctrl-C or SIGTERM (the shell's 128 + SIGINT); a rerun resumes.
+#: A run stopped by Ctrl-C (the shell's 128 + SIGINT) or SIGTERM (128 + SIGTERM), after writing
+#: what finished (the report says it is incomplete; ``corpus run`` resumes from it).
 EXIT_INTERRUPTED = 130
+EXIT_TERMINATED = 143
 #: Where an internal error's traceback goes, in the command's output folder.
 ERROR_LOG = "groovebench-error.log"
 
@@ -86,8 +89,43 @@ class OptionError(GroovebenchError, ValueError):
         super().__init__(f"option {option}: {problem}")
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (a job's time limit, ``kill``), raised where the run is, so that it ends as Ctrl-C
+    does: what finished is written, the report says why it is incomplete, exit 143."""
+
+    signal_name = "SIGTERM"
+
+
+def _on_sigterm(signum, frame):
+    raise Terminated()
+
+
+class _Formatter(argparse.RawDescriptionHelpFormatter):
+    """Every option's help ends with its default (argparse's own formatter says it only where a
+    help text asks)."""
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        if "default" in text or not action.option_strings or action.default is argparse.SUPPRESS \
+                or isinstance(action, (argparse._HelpAction, argparse._VersionAction)):
+            return text
+        default = action.default
+        if isinstance(default, bool) or default is None:
+            shown = "off" if default is False else "none"
+        elif isinstance(default, (tuple, list)):
+            shown = ",".join(getattr(d, "label", str(d)) for d in default) if default else "none"
+        else:
+            shown = "%(default)s"
+        return f"{text} (default: {shown})".strip()
+
+
 class _Parser(argparse.ArgumentParser):
-    """argparse, with its errors worded as ours: ``groovebench: option --x: PROBLEM`` (exit 2)."""
+    """argparse, with its errors worded as ours: ``groovebench: option --x: PROBLEM`` (exit 2),
+    and every option's default in its help (``_Formatter``)."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", _Formatter)
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str):
         self.print_usage(sys.stderr)
@@ -285,8 +323,11 @@ def _command(argv) -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from groovebench import __version__
+
     parser = _Parser(prog="groovebench", description=__doc__.split("\n\n")[0])
-    sub = parser.add_subparsers(dest="command", required=True)
+    parser.add_argument("--version", action="version", version=f"groovebench {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     compare = sub.add_parser("compare", help="render scenes on both sides, compare, write a report")
     compare.add_argument("scenes", nargs="+", type=Path, metavar="SCENE.toml")
     compare.add_argument("--mode", choices=("center", "area"), default="center")
@@ -296,7 +337,9 @@ def build_parser() -> argparse.ArgumentParser:
                          help=f"reference samples per pixel in area mode (a square, at most {MAX_SPP}; default 64)")
     compare.add_argument("--k", type=_count(1, MAX_K), default=None,
                          help="real-time k x k samples per pixel in area mode (default 4)")
-    compare.add_argument("--frames", type=_count(1), default=30, help="timed frames per view (after 5 warm-up frames)")
+    compare.add_argument("--frames", type=_count(0), default=30,
+                         help="timed frames per view and technique in the timing stage, after 5 warm-up frames "
+                              "(0: accuracy alone, the records say 'not timed')")
     _add_technique(compare)
     _add_cluster(compare)
     bench = sub.add_parser("bench", help="frame times (groove vs plain shader; deployed and AOV "
@@ -429,22 +472,79 @@ def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
     out = _output_folder(args)
+    previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
-        run = CHECKS[args.command](args, _command(argv))
-    except GroovebenchError as exc:
-        print(f"groovebench: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except Exception as exc:  # a defect in the checks themselves
-        return _internal_error(exc, out, argv, args.command)
+        try:
+            run = CHECKS[args.command](args, _command(argv))
+        except GroovebenchError as exc:
+            print(f"groovebench: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        except KeyboardInterrupt as exc:
+            return _stopped(exc, None)
+        except Exception as exc:  # a defect in the checks themselves
+            return _internal_error(exc, out, argv, args.command)
+        try:
+            with _one_run_at_a_time(out, _command(argv)):
+                # Checked: from here on the run writes. A log of an earlier run's crash would mislead.
+                (out / ERROR_LOG).unlink(missing_ok=True)
+                return run()
+        except GroovebenchError as exc:  # e.g. a CSG that cannot be built, found while rendering
+            print(f"groovebench: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        except KeyboardInterrupt as exc:
+            return _stopped(exc, out)
+        except Exception as exc:
+            return _internal_error(exc, out, argv, args.command)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _stopped(exc: KeyboardInterrupt, out: Path | None) -> int:
+    """Ctrl-C or SIGTERM: one line, no traceback; 130 or 143."""
+    name = getattr(exc, "signal_name", "SIGINT (Ctrl-C)")
+    where = f"; what finished is in {out} (its report says it is incomplete)" if out is not None and out.exists() else ""
+    print(f"groovebench: stopped by {name}{where}", file=sys.stderr)
+    return EXIT_TERMINATED if isinstance(exc, Terminated) else EXIT_INTERRUPTED
+
+
+class OutputInUseError(GroovebenchError):
+    """Another run holds the output folder's lock."""
+
+
+@contextlib.contextmanager
+def _one_run_at_a_time(out: Path, command: str):
+    """Hold an exclusive flock on the output folder itself for the run: a second run into the same
+    folder is refused (``OutputInUseError``, exit 2) naming the holder, before it writes
+    anything. Nothing is created for it (the baselines folder is committed), and the lock dies
+    with its process, so a killed run never leaves the folder locked."""
+    import fcntl
+
+    out.mkdir(parents=True, exist_ok=True)
+    fd = os.open(out, os.O_RDONLY | os.O_DIRECTORY)
     try:
-        # Checked: from here on the run writes. A log of an earlier run's crash would mislead.
-        (out / ERROR_LOG).unlink(missing_ok=True)
-        return run()
-    except GroovebenchError as exc:  # e.g. a CSG that cannot be built, found while rendering
-        print(f"groovebench: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except Exception as exc:
-        return _internal_error(exc, out, argv, args.command)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise OutputInUseError(f"option --out: {out} is in use by another groovebench run "
+                                   f"({_lock_holder(out)}); wait for it or choose another folder") from None
+        yield
+    finally:
+        os.close(fd)
+
+
+def _lock_holder(folder: Path) -> str:
+    """Who holds the flock of ``folder``: 'pid N: COMMAND' from /proc/locks, where it can be read."""
+    try:
+        inode = os.stat(folder).st_ino
+        for line in Path("/proc/locks").read_text().splitlines():
+            fields = line.split()
+            if len(fields) > 5 and fields[1] == "FLOCK" and fields[5].rsplit(":", 1)[-1] == str(inode):
+                pid = fields[4]
+                cmdline = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+                return f"pid {pid}: {cmdline.strip()}"
+    except OSError:
+        pass
+    return "another process"
 
 
 def _output_folder(args) -> Path:
@@ -504,12 +604,31 @@ def _check_compare(args, command: str):
                     raise SceneError(scene.source, "views", f"view {view.name!r} under light {light.name!r} and "
                                      f"{folders[folder]} would write to one folder, {folder}: rename one")
                 folders[folder] = f"view {view.name!r} under light {light.name!r}"
+    _refuse_overwriting_inputs(scenes, args.out)
     address, workers = _cluster_options(args)
     # a scene file's [technique.NAME] keys and packing limits are input errors too
     prepared = [prepare_techniques(scene, args.technique) for scene in scenes]
     if args.cluster is not None:
         return lambda: _compare_cluster(args, scenes, settings, command, address, workers)
     return lambda: _compare(args, scenes, prepared, settings, command)
+
+
+def _refuse_overwriting_inputs(scenes, out: Path) -> None:
+    """No input is ever overwritten: a scene file (or the mesh it names) that lies where the run
+    writes (the report's files, the error log, a scene's image folder) is the scene's error."""
+    from groovebench.comparison_run import REPORT_FILES
+
+    root = Path(os.path.realpath(out))
+    written = {root / name for name in (*REPORT_FILES, ERROR_LOG)}
+    folders = {root / scene.name for scene in scenes}
+    for scene in scenes:
+        for field, path in (("file", scene.source), ("surface.mesh", getattr(scene.surface, "file", None))):
+            if not path or path == "<memory>":
+                continue
+            real = Path(os.path.realpath(path))
+            if real in written or any(folder == real or folder in real.parents for folder in folders):
+                raise SceneError(scene.source, field, f"{path} lies where this run writes its report in {out} "
+                                                      "(it would be overwritten): choose another --out")
 
 
 def _check_bench(args, command: str):
@@ -675,8 +794,8 @@ def _check_baselines(args, command: str):
     def progress(record):
         from reports.table import format_number
 
-        print(f"{record['scene']} {baselines.entry_key(record)}: rel_rmse {record['rel_rmse']:.3g} "
-              f"overhead {record['overhead_ratio']:.3g}x deployed, {format_number(record['aov_overhead_ratio'], '.3g')}x AOV "
+        # its speed case is timed after the scene's accuracy (groovebench.timing), said by its own line
+        print(f"{record['scene']} {baselines.entry_key(record)}: rel_rmse {format_number(record['rel_rmse'], '.3g')} "
               f"({time.perf_counter() - start:.0f} s)", file=sys.stderr, flush=True)
 
     def run() -> int:
@@ -737,18 +856,15 @@ def _check_corpus(args, command: str):
     # corpus of 1,000 scenes would pack twice): a packing limit there is that scene's failing record.
 
     def run() -> int:
-        def stop(signum, frame):
-            raise KeyboardInterrupt
-
-        # a SIGTERM (a job's time limit) stops the run as Ctrl-C does: what finished is written
-        signal.signal(signal.SIGTERM, stop)
+        _share_timing_lock(args.out)
         try:
             facts = corpus.run_corpus(scenes, args.out, args.technique, settings, args.cases, address, workers,
                                       command, progress=_progress)
-        except KeyboardInterrupt:
-            print(f"groovebench: interrupted; the scenes that finished are in {args.out / 'records'}: run the same "
-                  "command again to resume", file=sys.stderr)
-            return EXIT_INTERRUPTED
+        except KeyboardInterrupt as exc:
+            # SIGTERM (a job's time limit) arrives as Terminated (main): what finished is written
+            print(f"groovebench: stopped by {getattr(exc, 'signal_name', 'SIGINT (Ctrl-C)')}; the scenes that "
+                  f"finished are in {args.out / 'records'}: run the same command again to resume", file=sys.stderr)
+            return EXIT_TERMINATED if isinstance(exc, Terminated) else EXIT_INTERRUPTED
         print((args.out / "corpus.md").read_text())
         print(f"report: {args.out / 'corpus.html'}; cards: {args.out / 'index.html'}; records: "
               f"{args.out / 'results.json'}; run: {facts.get('comparisons_per_min', '-')} comparisons/min")
@@ -769,43 +885,24 @@ def _progress(line: str) -> None:
     print(line, file=sys.stderr, flush=True)
 
 
-def _compare(args, scenes, prepared, settings, command: str) -> int:
-    from groovebench.techniques_pipeline import compare_techniques
-    from reports.html import write_html_report
-    from reports.results import write_json
-    from reports.table import format_number, format_table
+def _share_timing_lock(out: Path) -> None:
+    """A run of several processes (Dask workers) shares one timing lock, in its output folder
+    (``groovebench.cpu_lock``); a lone process needs none, and a pytest session has its own."""
+    from groovebench import cpu_lock
 
-    total = sum(len(s.views) * len(s.lights) for s in scenes) * len(args.technique)
-    out = args.out
-    out.mkdir(parents=True, exist_ok=True)
-    # The report is rewritten (each file atomically) after every comparison, so an interrupted
-    # run leaves a consistent report of what it finished, and an earlier run's report stays
-    # whole until this run's first comparison replaces it.
-    records, done, start = [], 0, time.perf_counter()
-    for scene, ready in zip(scenes, prepared):
-        for view in scene.views:
-            for light in scene.lights:
-                t0 = time.perf_counter()
-                # every technique of this case against one reference, judged on the same pixels
-                case = compare_techniques(scene, ready, view, light, settings, out)
-                records += case
-                write_json(out / "results.json", records)
-                write_html_report(records, out, title="Groovebench comparison", command=command)
-                for record in case:
-                    done += 1
-                    agreement = "" if record["facet_agreement"] is None else \
-                        f" facets {100 * record['facet_agreement']:.2f}% shadows {100 * record['shadow_agreement']:.2f}%"
-                    print(f"[{done}/{total}] {scene.name} {view.name} {light.name} {settings.mode} "
-                          f"{record['technique']}: rel_rmse {format_number(record['rel_rmse'], '.2e')}{agreement} "
-                          f"frame {record['frame_ms']:.2f} ms deployed ({format_number(record['aov_frame_ms'], '.2f')} "
-                          f"with AOVs) memory {record['memory_kb']:.1f} KB"
-                          f"{'' if record['passed'] is not None else ' (not judged)'} ({time.perf_counter() - t0:.1f} s)",
-                          file=sys.stderr, flush=True)
-                    for failure in record["failures"] if record["judged_pixels"] == 0 else []:
-                        print(f"  {failure}", file=sys.stderr, flush=True)
-    page = out / "index.html"
+    os.environ.setdefault(cpu_lock.ENV, str(Path(out).resolve() / ".groovebench-timing.lock"))
+
+
+def _compare(args, scenes, prepared, settings, command: str) -> int:
+    from groovebench.comparison_run import run_comparisons, summary_line
+    from reports.table import format_table
+
+    start = time.perf_counter()
+    records = run_comparisons(scenes, prepared, settings, args.out, command, progress=_progress)
     print(format_table(records))
-    print(f"{len(records)} comparisons in {time.perf_counter() - start:.0f} s; report: {page}; records: {out / 'results.json'}")
+    timed = "accuracy alone (--frames 0: not timed)" if settings.timing_frames == 0 else "timed"
+    print(f"{len(records)} comparisons in {time.perf_counter() - start:.0f} s, {timed}: {summary_line(records)}; "
+          f"report: {args.out / 'index.html'}; records: {args.out / 'results.json'}")
     return EXIT_PASSED if all(r["passed"] is not False for r in records) else EXIT_FAILED
 
 
@@ -819,6 +916,7 @@ def _compare_cluster(args, scenes, settings, command: str, address, workers) -> 
 
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
+    _share_timing_lock(out)
     order = {s.name: i for i, s in enumerate(scenes)}
     jobs = [cluster.Job(str(s.source), s.name, tuple(args.technique), settings, str(out.resolve())) for s in scenes]
     results, start = {}, time.perf_counter()

@@ -111,6 +111,7 @@ def compare_scene_file(job: Job) -> list[dict]:
     """Run in a worker: every case of ``job`` for every technique, judged
     (``techniques_pipeline.verdict``); returns the records (images written under ``out_dir``)."""
     from groovebench.techniques_pipeline import compare_techniques, prepare_techniques
+    from groovebench.timing import time_records
     from scenes.loader import load_scene
 
     # one comparison at a time per process: the GL context and the cpu_lock state are the process's
@@ -123,6 +124,7 @@ def compare_scene_file(job: Job) -> list[dict]:
         records = []
         for view, light in case_pairs(scene, job.cases):
             records += compare_techniques(scene, prepared, view, light, job.settings, Path(job.out_dir))
+        time_records(scene, prepared, records, job.settings)  # the scene's timing stage
         for record in records:
             record["task_s"] = time.perf_counter() - start
             record["worker_pid"] = os.getpid()

@@ -16,6 +16,7 @@ import numpy as np
 
 import metrics
 from groovebench import cpu_lock
+from groovebench.timing import NOT_TIMED, is_speed_case, timing_size
 from groovebench.judge_mask import judge_pixels
 from groovebench.refcache import cached_reference, scene_content_hash
 from metrics.maps import MISMATCH_COLOURS, diff_x16, error_map_rgb, magma_rgb, mismatch_classes_rgb, preview_srgb
@@ -81,6 +82,12 @@ class Settings:
     timing_budget_ms: float = 200.0
     #: Time the AOV programs too (the ``aov_`` figures), in the same rounds as the deployed ones.
     aov_timing: bool = True
+    #: ... but no round past the first once this many seconds of timing have passed: on a GPU a
+    #: sub-millisecond frame never fills ``timing_budget_ms``, and 16 x ``timing_rounds`` rounds
+    #: of both programs took most of a comparison's 69 s on an H100 (each round paid a warm-up
+    #: then); on llvmpipe a 480x360 groove frame takes 20-100 ms, and four rounds of four
+    #: programs took 6-10 s a scene.
+    timing_wall_s: float = 1.0
 
     def __post_init__(self):
         if self.mode not in ("center", "area"):
@@ -103,73 +110,16 @@ def reference_frame(scene: Scene, view: Camera, light: Light, settings: Settings
     return cached_reference(scene, view, light, settings.mode, settings.spp, settings.seed, render)
 
 
-#: Speed is judged on one case per scene (its first view under its first light), timed at this
-#: size: at the comparisons' 160x120 a llvmpipe frame is mostly fixed per-frame cost and the
-#: overhead ratio varied 0.5-1.6x between processes; at 480x360 fragment work dominates.
-SPEED_SIZE = (480, 360)
-
-
-def is_speed_case(scene: Scene, view: Camera, light: Light, mode: str = "center") -> bool:
-    return mode == "center" and view.name == scene.views[0].name and light.name == scene.lights[0].name
-
-
-def timing_size(scene: Scene, view: Camera, light: Light, mode: str = "center") -> tuple[int, int]:
-    """Where frames are timed: ``SPEED_SIZE`` for the speed case, else the view's own size."""
-    return SPEED_SIZE if is_speed_case(scene, view, light, mode) else tuple(view.resolution)
-
-
-def measure_frame_times(prepared: PreparedScene, view: Camera, light: Light, settings: Settings,
-                        size: tuple[int, int] | None = None) -> dict:
-    """Frame times of the technique and the plain technique in interleaved rounds, with no other
-    Groovebench work running on the machine (``groovebench.cpu_lock``). Each round times the
-    deployed programs (``realtime.technique.FRAME_TIMINGS``: one sRGB8 colour target and depth,
-    what a renderer ships) and then, with ``settings.aov_timing``, the AOV programs the comparison
-    reads back. ``frame_ms`` and ``plain_frame_ms``: medians of all deployed frames, ms;
-    ``overhead_ratio``: fastest deployed technique frame over fastest deployed plain frame, since
-    load from other processes only ever adds time; ``frame_timing``: "deployed"; the ``aov_``
-    figures the same of the AOV programs (None when not timed)."""
-    if size is not None:
-        view = replace(view, resolution=tuple(size))
-    rounds = max(1, settings.timing_rounds)
-    per_round = max(1, -(-settings.timing_frames // rounds))
-    timings = ("deployed", "aov") if settings.aov_timing else ("deployed",)
-    samples = {(t, key): [] for t in timings for key in ("technique", "plain")}
-    method = ""
-    with cpu_lock.exclusively():
-        i = 0
-        while i < rounds or (sum(samples["deployed", "technique"]) < settings.timing_budget_ms and i < 16 * rounds):
-            warmup = settings.timing_warmup if i == 0 else 1
-            i += 1
-            for timing in timings:
-                times = prepared.frame_times(view, light, warmup, per_round, timing)
-                for key in ("technique", "plain"):
-                    samples[timing, key] += times[key].samples_ms
-                method = times["technique"].method
-    out = {"frame_timing": "deployed", "timing_method": method, "timed_frames": len(samples["deployed", "technique"])}
-    for timing, prefix in (("deployed", ""), ("aov", "aov_")):
-        technique, plain = samples.get((timing, "technique")), samples.get((timing, "plain"))
-        out.update({f"{prefix}frame_ms": float(np.median(technique)) if technique else None,
-                    f"{prefix}plain_frame_ms": float(np.median(plain)) if plain else None,
-                    f"{prefix}overhead_ratio": min(technique) / min(plain) if technique else None})
-    return out
-
-
 def compare_view(scene: Scene, prepared: PreparedScene, view: Camera, light: Light, settings: Settings,
                  out_dir: Path, reference: Frame | None = None) -> dict:
-    """One view under one light, in three steps: render both sides (and time the technique),
-    judge (every figure of the record), write (images, and the record's image paths). Returns
-    the result record. ``reference``: the reference frame when the caller rendered it already."""
+    """One view under one light, in three steps: render both sides, judge (every figure of the
+    record), write (images, and the record's image paths). Returns the result record, its timing
+    fields ``NOT_TIMED`` (timing is its own stage, ``groovebench.timing.time_records``).
+    ``reference``: the reference frame when the caller rendered it already."""
     with cpu_lock.shared():
         rendered = render_case(scene, prepared, view, light, settings, reference)
         judged = judge_case(rendered, prepared, settings)
         return write_case(rendered, judged, settings, out_dir)
-
-
-#: ``measure_frame_times``' figures of a comparison run with ``timing_frames = 0``: not timed, so it
-#: never waits for the machine-wide timing lock (``groovebench.cpu_lock``) that frame timing takes
-#: exclusively (a corpus measures accuracy; ``groovebench corpus run --frames N`` times N frames).
-NOT_TIMED = {"frame_ms": None, "plain_frame_ms": None, "overhead_ratio": None, "timing_method": "not timed",
-             "timed_frames": 0}
 
 
 @dataclass(frozen=True)
@@ -181,8 +131,6 @@ class Rendered:
     light: Light
     reference: Frame
     realtime: Frame
-    #: ``measure_frame_times``' figures
-    times: dict
 
 
 @dataclass(frozen=True)
@@ -199,16 +147,14 @@ class Judged:
 
 def render_case(scene: Scene, prepared: PreparedScene, view: Camera, light: Light, settings: Settings,
                 reference: Frame | None = None) -> Rendered:
-    """Render the reference (cached, or the one given) and the technique, and time the technique
-    against the plain one (``measure_frame_times``), at ``settings.size`` where it is set."""
+    """Render the reference (cached, or the one given) and the technique, at ``settings.size``
+    where it is set."""
     if settings.size is not None:
         scene = scene.with_resolution(*settings.size)
         view = scene.view(view.name)
     reference = reference if reference is not None else reference_frame(scene, view, light, settings)
     realtime = prepared.render(view, light, settings.mode, settings.k)
-    times = NOT_TIMED if settings.timing_frames == 0 else \
-        measure_frame_times(prepared, view, light, settings, timing_size(scene, view, light, settings.mode))
-    return Rendered(scene, view, light, reference, realtime, times)
+    return Rendered(scene, view, light, reference, realtime)
 
 
 def judge_case(rendered: Rendered, prepared: PreparedScene, settings: Settings) -> Judged:
@@ -264,9 +210,9 @@ def judge_case(rendered: Rendered, prepared: PreparedScene, settings: Settings) 
         "within_validity": None if empty or judged.valid is None else bool(judged.valid[mask].all()),
         "validity_fraction": None if empty or judged.valid is None else float(judged.valid[mask].mean()),
         "max_angle_deg": max_angle,
-        **rendered.times,
+        **NOT_TIMED,
         "speed_case": is_speed_case(scene, view, light, settings.mode),
-        "timing_size": "x".join(map(str, timing_size(scene, view, light, settings.mode))),
+        "timing_size": "x".join(map(str, timing_size(scene, view))),
         "gl_renderer": prepared.facts["gl_renderer"],
         "mitsuba_variant": reference.info.get("mitsuba_variant", ""),
         "mitsuba_version": reference.info.get("mitsuba_version", ""),

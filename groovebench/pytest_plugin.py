@@ -72,6 +72,11 @@ def pytest_configure(config):
         records = report_dir_of(config) / _RECORDS
         shutil.rmtree(records, ignore_errors=True)
         records.mkdir(parents=True, exist_ok=True)
+        from groovebench import cpu_lock
+
+        # this session's lock (its workers and the CLI runs its tests start inherit it): another
+        # session on the host times and renders without waiting for this one
+        os.environ[cpu_lock.ENV] = str(records / "timing.lock")
         config._groovebench_outcomes = {}
 
 
@@ -122,8 +127,8 @@ def pytest_sessionstart(session):
 
 @pytest.fixture(autouse=True)
 def _cpu_lock_shared(request):
-    """Every test holds the machine-wide CPU lock shared, so frame timing (which takes it
-    exclusively) never runs beside another test's work. A test that waits on a Groovebench
+    """Every test holds the session's CPU lock shared (``groovebench.cpu_lock``), so frame timing
+    (which takes it exclusively) never runs beside another test's work. A test that waits on a Groovebench
     subprocess is marked ``cpu_lock_free``: holding the lock, it would block that process's timing."""
     if request.node.get_closest_marker("cpu_lock_free"):
         yield
@@ -148,19 +153,16 @@ class Baselines:
     def __init__(self, folder: Path, update: bool):
         self.dir, self.update = folder, update
 
-    def judge(self, scene, record: dict, nodeid: str, remeasure=None) -> list[str]:
-        """Failure messages of ``record`` against its baseline (none while updating).
-        ``remeasure()`` times the frames again (``groovebench.baselines.judge``)."""
+    def judge(self, scene, record: dict, nodeid: str) -> list[str]:
+        """Failure messages of ``record`` against its baseline (none while updating)."""
         from groovebench import baselines
 
         if self.update:
-            if remeasure is not None:  # as `groovebench baselines update` does
-                baselines.settle_timing(record, remeasure)
             record["baseline"] = {"status": "updating", "key": baselines.entry_key(record),
                                   "file": str(baselines.paths(self.dir, scene.name)[0])}
             record["regressions"] = []
             return []
-        return baselines.judge(scene, record, self.dir, nodeid, remeasure)
+        return baselines.judge(scene, record, self.dir, nodeid)
 
 
 @pytest.fixture(scope="session")

@@ -43,13 +43,18 @@ AOV_LAYOUT = ("radiance, a: hit", "normal, w: lit", "position, w: groove + 1")
 #: The define under which a technique's fragment program is its deployed variant: one colour
 #: output (linear radiance, a = 1), which the deployed target stores sRGB-encoded.
 DEPLOYED_DEFINE = "DEPLOYED"
-#: Seconds of warm-up on a GPU at least before a call's first key is timed, whatever the
-#: warm-up count (0 included). On an H200 the plain shader's deployed frame, timed first right
-#: after 12-15 s of packing on the CPU with 5 warm-up frames of about 1 ms, came out at medians of
-#: 5.39 and 6.79 ms against 1.18 ms timed after other frames (reports/gpu/README.md): most likely
-#: a GPU still at its idle clocks. Half a second is hundreds of such frames, once per call.
-#: Software rasterisers time wall clock on the CPU: none needed.
+#: Seconds of warm-up on a GPU before its first timed frame, whatever the warm-up count (0
+#: included): once per context, and again after it sat idle for ``GPU_IDLE_S``. On an H200 the
+#: plain shader's deployed frame, timed first right after 12-15 s of packing on the CPU with 5
+#: warm-up frames of about 1 ms, came out at medians of 5.39 and 6.79 ms against 1.18 ms timed
+#: after other frames (reports/gpu/README.md): most likely a GPU still at its idle clocks. Half a
+#: second is hundreds of such frames. Paid once per call, it was 128 warm-ups (64 s of 69) of a
+#: one-view comparison on an H100. Software rasterisers time wall clock on the CPU: none needed.
 GPU_WARMUP_S = 0.5
+#: Seconds without a timed frame after which the GPU is warmed up again (its clocks may have
+#: dropped): the idle gap that slowed the H200's first frames above was 12-15 s; a comparison's
+#: reference render between two timings takes about 2 s on a GPU.
+GPU_IDLE_S = 5.0
 #: GL enums moderngl has no name for: the deployed colour target's internal format, and the
 #: switch that makes the hardware sRGB-encode what is written to it (off, it stores the linear
 #: value as it is).
@@ -129,6 +134,11 @@ class Harness:
         self._framebuffers: dict[tuple[str, int, int], moderngl.Framebuffer] = {}
         #: GL name of a target's first colour attachment -> what the target holds (FRAME_TIMINGS)
         self._outputs: dict[int, str] = {}
+        #: perf_counter of the last timed frame's end (None: never timed), for GPU_IDLE_S
+        self._last_timed: float | None = None
+        #: warm-ups paid (``time_frames``): once per context, and after each idle spell
+        self.gpu_warmups = 0
+        self._uniforms: dict[tuple, tuple[Scene, dict]] = {}
         # Only the deployed target is sRGB: the AOV targets are float and the switch leaves them be.
         ctx.enable_direct(GL_FRAMEBUFFER_SRGB)
 
@@ -189,9 +199,20 @@ class Harness:
         return self.ctx.vertex_array(program, [(mesh.vbo, *VERTEX_FORMAT)], index_buffer=mesh.ibo,
                                      index_element_size=4, skip_errors=True)
 
+    def common_uniforms(self, scene: Scene, view: Camera, light: Light, width: int, height: int) -> dict:
+        """Uniforms every technique's program may read: camera, surface linearisation, light;
+        computed once per (scene, view, light, size), not per frame (0.5 ms of numpy a frame)."""
+        key = (id(scene), view, light, width, height)
+        cached = self._uniforms.get(key)
+        if cached is None or cached[0] is not scene:  # an id may be reused by another scene
+            if len(self._uniforms) > 256:
+                self._uniforms.clear()
+            cached = self._uniforms[key] = (scene, self.uniforms_of(scene, view, light, width, height))
+        return cached[1]
+
     @staticmethod
-    def common_uniforms(scene: Scene, view: Camera, light: Light, width: int, height: int) -> dict:
-        """Uniforms every technique's program may read: camera, surface linearisation, light."""
+    def uniforms_of(scene: Scene, view: Camera, light: Light, width: int, height: int) -> dict:
+        """``common_uniforms``, computed."""
         point = isinstance(light, PointLight)
         return {
             "u_view_proj": view_projection(replace(view, resolution=(width, height))).T.astype("f4").tobytes(),
@@ -285,7 +306,8 @@ class Harness:
     def time_frames(self, draws: dict[str, Callable[[int, int, moderngl.Framebuffer], None]], width: int,
                     height: int, warmup: int, frames: int, frame_timing: str = "deployed") -> dict[str, FrameTimes]:
         """Per key, ``frames`` frame times after ``warmup`` untimed ones (on a GPU, the first key's
-        warm-up lasts ``GPU_WARMUP_S`` at least), keys one after another
+        warm-up lasts ``GPU_WARMUP_S`` at least where the context has not timed a frame in the
+        last ``GPU_IDLE_S``), keys one after another
         in the dict's order, drawn into the target ``frame_timing`` names (``FRAME_TIMINGS``:
         the deployed one unless told); GPU timer queries, or wall time around ``glFinish`` in
         software."""
@@ -306,13 +328,18 @@ class Harness:
         results = {}
         # The keys follow each other with no pause: once the first has warmed the GPU up, the
         # others find it busy.
-        warm_until = time.perf_counter() + (0.0 if self.software else GPU_WARMUP_S)
+        now = time.perf_counter()
+        idle = self._last_timed is None or now - self._last_timed > GPU_IDLE_S
+        warm_until = now + (GPU_WARMUP_S if idle and not self.software else 0.0)
+        if idle and not self.software:
+            self.gpu_warmups += 1
         for key, draw in draws.items():
             done = 0
             while done < warmup or time.perf_counter() < warm_until:
                 frame_ms(draw)
                 done += 1
             samples = [frame_ms(draw) for _ in range(frames)]
+            self._last_timed = time.perf_counter()
             results[key] = FrameTimes.from_samples(samples, self.timing_method, self.renderer, width, height,
                                                    frame_timing)
         return results

@@ -344,9 +344,12 @@ def _overview(members: list[tuple[int, dict]]) -> str:
             f'<tbody>{"".join(rows)}</tbody></table>')
 
 
-def write_html_report(records: list[dict], out_dir, title, command=None, tests: dict | None = None) -> Path:
+def write_html_report(records: list[dict], out_dir, title, command=None, tests: dict | None = None,
+                      incomplete: str | None = None) -> Path:
     """Write ``out_dir/index.html`` (atomically; ``out_dir`` is created) and return its path.
-    ``tests``: the run's test outcome counts (e.g. {"passed": 70, "failed": 2}), if known."""
+    ``tests``: the run's test outcome counts (e.g. {"passed": 70, "failed": 2}), if known;
+    ``incomplete``: why the records are not the whole run ("incomplete: 74 of 120 ..."), shown
+    first, in red, and in the page's title."""
     if records is None or not isinstance(records, (list, tuple)):
         raise ValueError(f"records: expected a list of dicts, got {type(records).__name__}")
     for i, r in enumerate(records):
@@ -372,6 +375,9 @@ def write_html_report(records: list[dict], out_dir, title, command=None, tests: 
         summary.insert(0, ("tests", ", ".join(f"{_e(n)} {_e(k)}" for k, n in tests.items() if n)))
     if command:
         summary.insert(0, ("command", f"<code>{_e(command)}</code>"))
+    if incomplete:
+        summary.insert(0, ("status", f'<b class="incomplete" style="color:#c62828">{_e(incomplete)}</b>'))
+        title = f"{title} ({incomplete})"
     rows = "".join(f"<tr><th>{_e(k)}</th><td>{v}</td></tr>" for k, v in summary)
     groups = _groups(list(records))
     body = "\n".join(f'<div class="case{" multi" if len(members) > 1 else ""}">'

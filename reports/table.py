@@ -52,6 +52,7 @@ COLUMNS = (
     ("timing", frame_timing_of, _text),
     ("aov_ms", "aov_frame_ms", _num(".3f")),
     ("memory_kb", "memory_kb", _num(".1f")),
+    ("verdict", lambda r: {True: "passed", False: "FAILED", None: "not judged"}.get(r.get("passed"), "-"), _text),
 )
 _NUMERIC = {"spp", "k*k", "rel_rmse", "psnr", "flip", "facet%", "shadow%", "frame_ms", "overhead", "aov_ms",
             "memory_kb"}

@@ -11,7 +11,7 @@ their baselines go into the JUnit XML as properties (``--junitxml``).
 import pytest
 
 from groovebench.baselines import FIGURES, baseline_settings
-from groovebench.compare import Settings, check_record, compare_view, measure_frame_times, timing_size
+from groovebench.compare import Settings, check_record, compare_view
 from tests.conftest import ROOT, catalogue_paths, catalogue_scene
 from scenes import load_scene
 
@@ -37,8 +37,7 @@ def _compare(prepare, report_dir, record_result, name, view, light, settings=Non
     record = compare_view(scene, prepared, cam, lamp, settings, report_dir)
     record["failures"] = record["failures"] or check_record(scene, record)  # kept: nothing judged
     if judge is not None:
-        record["failures"] += judge(scene, record, lambda: measure_frame_times(prepared, cam, lamp, settings,
-                                                                                  timing_size(scene, cam, lamp)))
+        record["failures"] += judge(scene, record)
     record["passed"] = not record["failures"]
     record_result(record)
     return scene, record
@@ -59,7 +58,7 @@ def _properties(record_property, record):
 
 
 def _judge(baselines, request):
-    return lambda scene, record, remeasure: baselines.judge(scene, record, request.node.nodeid, remeasure)
+    return lambda scene, record: baselines.judge(scene, record, request.node.nodeid)
 
 
 def _explain(record, report_dir):

@@ -13,6 +13,8 @@ from pathlib import Path
 
 import pytest
 
+from reports.results import read_results
+
 from tests.conftest import ROOT
 
 # The runs time frames, which takes the machine-wide CPU lock exclusively: a test holding it
@@ -265,7 +267,7 @@ def finished(tmp_path_factory):
 def test_a_run_that_meets_its_bounds_exits_0_with_its_report(finished):
     scene, out, proc = finished
     assert proc.returncode == 0, proc.stderr[-3000:]
-    records = json.loads((out / "results.json").read_text())
+    records = read_results(out / "results.json")
     assert [(r["view"], r["light"]) for r in records] == [("oblique", "key"), ("oblique", "low_sun")]
     assert all(r["passed"] for r in records)
     for record in records:
@@ -314,7 +316,7 @@ def test_a_crash_mid_run_keeps_the_finished_records_in_the_report(finished, tmp_
     proc = groovebench("compare", scene, "--out", out, "--frames", "1", crash_at=2)
     assert proc.returncode == 3, proc.stderr[-3000:]
     assert "rendering the reference of tiny oblique/low_sun" in _one_error_line(proc)
-    records = json.loads((out / "results.json").read_text())
+    records = read_results(out / "results.json")
     assert [(r["view"], r["light"]) for r in records] == [("oblique", "key")]
     assert "oblique" in (out / "index.html").read_text()
     for image in records[0]["images"].values():

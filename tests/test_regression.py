@@ -67,7 +67,6 @@ RULES = [
     pytest.param("groove_agreement", 1.0 - 3 / 10000, 1.0 - 4 / 10000, id="groove-3-pixels"),
     pytest.param("height_agreement", 0.9995 - 3 / 10000, 0.9995 - 4 / 10000, id="height-3-pixels"),
     pytest.param("shadow_agreement", 1.0 - 3 / 10000, 1.0 - 4 / 10000, id="shadow-3-pixels"),
-    pytest.param("overhead_ratio", 6.0 * 1.2, 6.0 * 2.0, id="overhead-1.2x-passes-2x-fails"),
 ]
 
 
@@ -94,26 +93,26 @@ def test_an_improvement_is_not_a_regression(stored, v_groove):
     assert B.judge(v_groove, better, stored) == []
 
 
-def test_load_alone_cannot_fail_the_speed_judgement_but_a_twice_slower_shader_does(stored, v_groove):
-    """Issue 10 item 7: an unmodified shader on a loaded machine measured 1.56x its baseline ratio
-    (circle oblique key, 68.5 against 44) and failed the old 1.5x limit. That is recorded as a
-    note now; a shader twice as slow still fails, also when re-timing keeps finding it slow."""
+def test_speed_is_reported_never_gated(stored, v_groove):
+    """Issue 25: an unmodified shader on a loaded machine measured 1.56x its baseline ratio and
+    failed; a verdict must not depend on what else the machine runs. A ratio over the note factor
+    is noted, one past regression_overhead_factor is marked slower and noted, neither fails; a
+    record not timed (accuracy alone) is not compared on speed."""
     loaded = _record(v_groove, overhead_ratio=6.0 * 1.56)
     assert B.judge(v_groove, loaded, stored) == []
     assert any("1.56x its baseline" in n and "recorded" in n for n in loaded["baseline"]["notes"])
     quiet = _record(v_groove, overhead_ratio=6.0 * 1.1)
     assert B.judge(v_groove, quiet, stored) == [] and not any("its baseline" in n for n in quiet["baseline"]["notes"])
-    slow = _record(v_groove, overhead_ratio=12.0)
-    retimed = []
-
-    def remeasure():
-        retimed.append(1)
-        return {"frame_ms": 2.0, "plain_frame_ms": 1.0, "overhead_ratio": 12.0 + 0.1 * len(retimed),
-                "timing_method": "wall-clock-finish", "timed_frames": 12}
-
-    messages = B.judge(v_groove, slow, stored, remeasure=remeasure)
-    assert messages and messages[0].startswith("overhead_ratio regressed: 12 against baseline 6")
-    assert len(retimed) == B.TIMING_ATTEMPTS - 1
+    slow = _record(v_groove, overhead_ratio=12.0, aov_overhead_ratio=9.0)
+    assert B.judge(v_groove, slow, stored) == []
+    rows = slow["baseline"]["figures"]
+    assert rows["overhead_ratio"]["slower"] and rows["aov_overhead_ratio"]["slower"]
+    assert not rows["overhead_ratio"]["regressed"]
+    assert any(n.startswith("overhead_ratio 12 is 2.00x its baseline 6") and "not gated" in n
+               for n in slow["baseline"]["notes"])
+    untimed = _record(v_groove, overhead_ratio=None, aov_overhead_ratio=None)
+    assert B.judge(v_groove, untimed, stored) == []
+    assert untimed["baseline"]["figures"]["overhead_ratio"]["limit"] is None
 
 
 def test_a_scene_file_override_changes_the_verdict(tmp_path, stored, v_groove):
@@ -122,11 +121,15 @@ def test_a_scene_file_override_changes_the_verdict(tmp_path, stored, v_groove):
     loose_file = tmp_path / "v_groove.toml"
     loose_file.write_text(text)
     loose = load_scene(loose_file)
-    assert B.judge(v_groove, _record(v_groove, overhead_ratio=12.0), stored)  # 2x: fails by default
-    assert B.judge(loose, _record(loose, overhead_ratio=12.0), stored) == []  # 3x allowed here
-    rec = _record(loose, overhead_ratio=20.0)
-    assert "overhead_ratio regressed" in B.judge(loose, rec, stored)[0]
-    assert rec["baseline"]["figures"]["overhead_ratio"]["tolerance"] == "<= baseline x 3 = 18"
+    def slower(scene, ratio):
+        rec = _record(scene, overhead_ratio=ratio)
+        assert B.judge(scene, rec, stored) == []  # speed is never gated
+        return rec["baseline"]["figures"]["overhead_ratio"]
+
+    assert slower(v_groove, 12.0)["slower"]  # 2x: slower by default
+    assert not slower(loose, 12.0)["slower"]  # 3x allowed here
+    row = slower(loose, 20.0)
+    assert row["slower"] and row["tolerance"] == "<= baseline x 3 = 18"
 
 
 @pytest.mark.parametrize("case", ["no-file", "no-entry"])
@@ -344,7 +347,7 @@ PERTURBATION = {"PROFILE_OFFSET": -3e-5}  # 1 % of the V groove's 3 mm depth: su
 
 def _run_scene(gl_context, scene, report_dir, extra_defines):
     """What test_accuracy does for each case of ``scene``, with the shader built with ``extra_defines``."""
-    from groovebench.compare import check_record, compare_view, measure_frame_times, timing_size
+    from groovebench.compare import check_record, compare_view
     from realtime.groove_shader import GrooveShader
 
     prepared = GrooveShader(gl_context, extra_defines=extra_defines).prepare(scene)
@@ -353,9 +356,7 @@ def _run_scene(gl_context, scene, report_dir, extra_defines):
     for view in scene.views:
         for light in scene.lights:
             rec = compare_view(scene, prepared, view, light, settings, report_dir)
-            retime = lambda: measure_frame_times(prepared, view, light, settings,  # noqa: E731
-                                                 timing_size(scene, view, light))
-            rec["failures"] = check_record(scene, rec) + B.judge(scene, rec, B.DEFAULT_DIR, "tests/x.py::case", retime)
+            rec["failures"] = check_record(scene, rec) + B.judge(scene, rec, B.DEFAULT_DIR, "tests/x.py::case")
             rec["passed"] = not rec["failures"]
             records.append(rec)
     return records
@@ -399,24 +400,16 @@ def test_a_perturbed_shader_fails_against_the_committed_baselines_and_the_restor
                 if not n.startswith(("overhead_ratio", "aov_overhead_ratio", "baseline format 2"))] == []
 
 
-def test_both_overhead_ratios_are_judged_by_the_same_rule(v_groove, stored):
+def test_both_overhead_ratios_are_marked_by_the_same_rule(v_groove, stored):
     """Format 3 keeps the deployed ratio (overhead_ratio) and the AOV one (aov_overhead_ratio);
-    each fails past regression_overhead_factor x its own baseline, and is re-timed while it does."""
-    assert B.judge(v_groove, _record(v_groove, aov_overhead_ratio=4.0 * 1.8), stored) == []
-    messages = B.judge(v_groove, _record(v_groove, aov_overhead_ratio=4.0 * 2.0), stored)
-    assert messages and messages[0].startswith("aov_overhead_ratio regressed: 8 against baseline 4")
-    slow = _record(v_groove, aov_overhead_ratio=8.0)
-    retimed = []
-
-    def remeasure():
-        retimed.append(1)
-        return {"frame_ms": 2.0, "plain_frame_ms": 1.0, "overhead_ratio": 6.5, "frame_timing": "deployed",
-                "aov_frame_ms": 4.0, "aov_plain_frame_ms": 1.0, "aov_overhead_ratio": 4.0 if len(retimed) == 2 else 9.0}
-
-    assert B.judge(v_groove, slow, stored, remeasure=remeasure) == []  # the second re-timing was fast
-    assert len(retimed) == 2 and slow["aov_overhead_ratio"] == 4.0 and slow["aov_frame_ms"] == 4.0
-    assert slow["overhead_ratio"] == 6.0  # the deployed ratio keeps its fastest try, apart from the AOV one
-    assert any(n.startswith("aov_overhead_ratio timed 3 times") for n in slow["baseline"]["notes"])
+    each is marked slower past regression_overhead_factor x its own baseline, apart."""
+    near = _record(v_groove, aov_overhead_ratio=4.0 * 1.8)
+    B.judge(v_groove, near, stored)
+    assert not near["baseline"]["figures"]["aov_overhead_ratio"]["slower"]
+    past = _record(v_groove, aov_overhead_ratio=4.0 * 2.0)
+    assert B.judge(v_groove, past, stored) == []
+    figures = past["baseline"]["figures"]
+    assert figures["aov_overhead_ratio"]["slower"] and not figures["overhead_ratio"]["slower"]
 
 
 def test_a_format_2_baselines_ratio_is_judged_as_the_aov_programs(tmp_path, v_groove):
@@ -436,8 +429,8 @@ def test_a_format_2_baselines_ratio_is_judged_as_the_aov_programs(tmp_path, v_gr
     assert "overhead_ratio" not in fast_deployed["baseline"]["figures"]
     assert any(n.startswith("baseline format 2: its overhead_ratio timed the AOV programs")
                for n in fast_deployed["baseline"]["notes"])
-    messages = B.judge(v_groove, _record(v_groove, aov_overhead_ratio=13.0), tmp_path)
-    assert messages and messages[0].startswith("aov_overhead_ratio regressed: 13 against baseline 6")
+    slow = _record(v_groove, aov_overhead_ratio=13.0)
+    assert B.judge(v_groove, slow, tmp_path) == [] and slow["baseline"]["figures"]["aov_overhead_ratio"]["slower"]
     # an update over it writes format 3, the migrated entries kept where the run is the same
     B.update_scene(tmp_path, v_groove, recs[:1], "test")
     again = json.loads(path.read_text())
@@ -445,8 +438,12 @@ def test_a_format_2_baselines_ratio_is_judged_as_the_aov_programs(tmp_path, v_gr
     assert again["entries"]["grooves/grazing-key-center"]["figures"]["aov_overhead_ratio"] == 6.0
 
 
-def test_speed_is_judged_only_on_the_speed_case(v_groove, stored):
+def test_speed_is_compared_only_on_the_speed_case(v_groove, stored):
     """Other cases are timed at the comparison's small size, where llvmpipe's per-frame cost
-    makes the ratio too noisy to judge: recorded, not judged."""
-    assert B.judge(v_groove, _record(v_groove, view="grazing", overhead_ratio=60.0), stored) == []
-    assert any("overhead_ratio regressed" in m for m in B.judge(v_groove, _record(v_groove, overhead_ratio=60.0), stored))
+    makes the ratio too noisy to compare: recorded, not compared."""
+    grazing = _record(v_groove, view="grazing", overhead_ratio=60.0)
+    B.judge(v_groove, grazing, stored)
+    assert grazing["baseline"]["figures"]["overhead_ratio"]["limit"] is None
+    oblique = _record(v_groove, overhead_ratio=60.0)
+    B.judge(v_groove, oblique, stored)
+    assert oblique["baseline"]["figures"]["overhead_ratio"]["slower"]

@@ -9,11 +9,14 @@ from dataclasses import replace
 
 import pytest
 
+from reports.results import read_results
+
 from groovebench import baselines as B
 from groovebench.compare import Settings
 from groovebench.judge_mask import judge_pixels
 from groovebench.compare import record_fields
 from groovebench.techniques_pipeline import METHOD_UNDER_TEST, NOT_REPRESENTED, compare_techniques
+from groovebench.timing import time_records
 from realtime.registry import known
 from scenes.camera import base_points
 from tests.conftest import ROOT, catalogue_scene
@@ -148,7 +151,7 @@ def three(tmp_path_factory):
 def test_compare_of_three_techniques_gives_one_report_of_all_three(three):
     out, proc = three
     assert proc.returncode == 0, proc.stderr[-3000:]  # the method passes; the peers are not judged
-    records = json.loads((out / "results.json").read_text())
+    records = read_results(out / "results.json")
     scene = catalogue_scene("v_groove")
     cases = {(v.name, lt.name) for v in scene.views for lt in scene.lights}
     assert len(records) == 3 * len(cases)
@@ -194,7 +197,7 @@ def test_the_overview_sorts_by_the_clicked_header_in_a_browser(three):
     dom = _run(["--dump-dom", (out / "probe.html").as_uri()]).stdout
     up = [float(v) for v in re.search(r'data-up="([^"]*)"', dom).group(1).split()]
     down = [float(v) for v in re.search(r'data-down="([^"]*)"', dom).group(1).split()]
-    records = json.loads((out / "results.json").read_text())
+    records = read_results(out / "results.json")
     assert up == sorted(r["rel_rmse"] for r in records) and down == up[::-1]
 
 
@@ -235,7 +238,7 @@ class _TimedByProgram:
 def test_records_time_the_deployed_programs_and_the_aov_ones_beside_them():
     """frame_ms, plain_frame_ms and overhead_ratio are the deployed programs' (frame_timing says
     so); the aov_ figures the AOV programs', timed in the same interleaved rounds."""
-    from groovebench.compare import measure_frame_times
+    from groovebench.timing import measure_frame_times
     from groovebench.studies.bench import timed_rounds
 
     scene = catalogue_scene("v_groove").with_resolution(16, 12)
@@ -260,8 +263,12 @@ def test_records_time_the_deployed_programs_and_the_aov_ones_beside_them():
 def test_a_comparisons_record_names_its_frame_timing(tmp_path, prepare_technique):
     scene = catalogue_scene("v_groove").with_resolution(48, 36)
     view, light = scene.views[0], scene.lights[0]
-    [record] = compare_techniques(scene, {"plain": prepare_technique("plain", scene)}, view, light, FAST, tmp_path)
-    assert record["frame_timing"] == "deployed"
+    prepared = {"plain": prepare_technique("plain", scene)}
+    [record] = compare_techniques(scene, prepared, view, light, FAST, tmp_path)
+    # accuracy needs no timing: the judge's path times nothing, and says so
+    assert record["timing_method"] == "not timed" and record["frame_ms"] is None and record["passed"] is None
+    assert time_records(scene, prepared, [record], FAST) == 1
+    assert record["frame_timing"] == "deployed" and record["timing_light"] == light.name
     assert record["frame_ms"] > 0 and record["aov_frame_ms"] > 0 and record["aov_overhead_ratio"] > 0
 
 

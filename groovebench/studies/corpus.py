@@ -521,10 +521,10 @@ _HEADER = re.compile(r"^# Groovebench corpus scene, generator version (\d+) .*?:
 
 def corpus_settings(mode: str = "center", size=RESOLUTION, frames: int = 0) -> "Settings":
     """The corpus's comparison settings. ``frames`` 0 (the default): frames are not timed
-    (``groovebench.compare.NOT_TIMED``): frame timing takes the machine-wide timing lock
-    exclusively, so each worker's timing waits for every other comparison on the machine to end
-    (on this shared machine a 2 s comparison waited 40 s for it), and the corpus measures accuracy.
-    ``frames`` N: N frames in one round, no warm-up, no time budget."""
+    (``groovebench.timing.NOT_TIMED``): the corpus measures accuracy, and frame timing takes the
+    run's timing lock exclusively (``groovebench.cpu_lock``), so each worker's timing waits for the
+    other workers' comparisons to end. ``frames`` N: each scene's timing stage times N frames in
+    one round, no warm-up, no time budget."""
     from groovebench.compare import Settings
 
     return Settings(mode=mode, size=size, timing_frames=frames, timing_warmup=0, timing_rounds=1,

@@ -36,6 +36,7 @@ from pathlib import Path
 
 from groovebench.compare import Settings, check_record
 from groovebench.techniques_pipeline import compare_techniques, prepare_techniques
+from groovebench.timing import time_records
 from realtime.registry import TechniqueSpec, known, parameters
 from scenes.errors import GroovebenchError
 from scenes.loader import load_scene
@@ -221,6 +222,7 @@ def run_matrix(out: Path, size=DEFAULT_SIZE, technique_names=None, feature_names
         prepared = prepared_by_scene[f.scene]
         t0 = time.perf_counter()
         case = compare_techniques(scene, prepared, scene.view(f.view), scene.light(f.light), settings, cases)
+        time_records(scene, prepared, case, settings)  # the cost beside the accuracy, each technique once
         zero = next(r for r in case if r["technique"] == ZERO_TECHNIQUE)
         for record in case:
             record["matrix_feature"] = f.name

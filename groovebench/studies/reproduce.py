@@ -23,7 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-from groovebench.compare import Settings, measure_frame_times
+from groovebench.compare import Settings
+from groovebench.timing import measure_frame_times
 from groovebench.techniques_pipeline import DEFAULT_TECHNIQUES, METHOD_UNDER_TEST, compare_techniques
 from groovebench.studies.paper import TABLE1, paper_arithmetic
 from realtime.technique import FRAME_TIMINGS
@@ -74,7 +75,7 @@ def run_reproduce(out: Path, only: str | None = None, size: tuple[int, int] | No
     gpu_rows = _read_gpu_table(gpu_table) if gpu_table else {}
     out.mkdir(parents=True, exist_ok=True)
     compare_dir = out / "compare"
-    # compare_view times its own speed case; reproduce times every panel itself at fps_size
+    # accuracy at size (compare_view times nothing); reproduce times every panel itself at fps_size
     settings = Settings(mode="center", size=size, timing_frames=1, timing_rounds=1, timing_warmup=1,
                         timing_budget_ms=0.0)
     timing = Settings(timing_frames=frames, timing_warmup=warmup)

@@ -1,0 +1,121 @@
+"""A run of comparisons into one output folder: the accuracy of every case, then each scene's
+timing stage, with the report rewritten as it goes and saying, until the last write, that it is
+incomplete.
+
+``results.json`` holds ``{"run": RUN, "records": [...]}``: ``RUN`` says ``state`` ("running",
+"complete", "interrupted" or "failed"), ``done`` of ``total`` comparisons, ``timed`` (whether the
+timing stage has filled every record), the ``reason`` a run stopped early and the command.
+``index.html`` shows the same at its top. A run killed outright (SIGKILL, a power cut) leaves
+the last "running" state: "incomplete: N of M", never a report that reads finished.
+
+Used by ``groovebench compare`` and by the Python API (``groovebench.api.compare_scene``).
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from groovebench.techniques_pipeline import compare_techniques
+from groovebench.timing import time_records
+from realtime.technique import PreparedScene
+from reports.html import write_html_report
+from reports.results import write_json
+from reports.table import format_number
+from scenes.model import Scene
+
+#: The report's file names in the output folder (the folders of images are the scenes' names).
+REPORT_FILES = ("results.json", "index.html")
+
+
+def run_state(state: str, done: int, total: int, timed: bool, command: str, reason: str | None = None) -> dict:
+    """``results.json``'s "run" object; ``complete`` is true only for a finished run."""
+    return {"state": state, "complete": state == "complete", "done": done, "total": total, "timed": timed,
+            "reason": reason, "command": command}
+
+
+def incomplete_text(run: dict) -> str | None:
+    """'incomplete: N of M comparisons (why)' for a run that did not finish, else None."""
+    if run.get("complete"):
+        return None
+    why = {"running": "still running, or stopped without a word (killed)",
+           "interrupted": run.get("reason") or "interrupted",
+           "failed": run.get("reason") or "stopped by an error"}.get(run.get("state"), run.get("reason") or "")
+    return f"incomplete: {run.get('done')} of {run.get('total')} comparisons ({why})"
+
+
+def write_report(out: Path, records: list[dict], run: dict, title: str = "Groovebench comparison") -> None:
+    write_json(out / "results.json", {"run": run, "records": records})
+    write_html_report(records, out, title=title, command=run.get("command"), incomplete=incomplete_text(run))
+
+
+def _eta(elapsed: float, done: int, total: int) -> str:
+    if not done or done >= total:
+        return ""
+    left = elapsed / done * (total - done)
+    return f", about {left:.0f} s left" if left < 120 else f", about {left / 60:.1f} min left"
+
+
+def run_comparisons(scenes: list[Scene], prepared: list[dict[str, PreparedScene]], settings, out: Path,
+                    command: str = "", progress=None) -> list[dict]:
+    """Every view under every light of each scene for each of its prepared techniques
+    (``prepared[i]``, ``{label: PreparedScene}``, of ``scenes[i]``), judged; then, per scene, the
+    timing stage (``groovebench.timing.time_records``; none with ``settings.timing_frames == 0``).
+    The report in ``out`` is rewritten (atomically) after every case and every timing stage, so
+    an interrupted run leaves a consistent report of what it finished, saying it is incomplete
+    and why (``run_state``); an exception (KeyboardInterrupt included) is re-raised after that
+    last write. ``progress(line)`` hears of every comparison, with an estimate of what is left."""
+    say = progress or (lambda line: None)
+    total = sum(len(s.views) * len(s.lights) * len(ready) for s, ready in zip(scenes, prepared))
+    timing = settings.timing_frames > 0
+    out.mkdir(parents=True, exist_ok=True)
+    records: list[dict] = []
+    start = time.perf_counter()
+    try:
+        for scene, ready in zip(scenes, prepared):
+            own: list[dict] = []
+            for view in scene.views:
+                for light in scene.lights:
+                    t0 = time.perf_counter()
+                    # every technique of this case against one reference, judged on the same pixels
+                    case = compare_techniques(scene, ready, view, light, settings, out)
+                    records += case
+                    own += case
+                    write_report(out, records, run_state("running", len(records), total, False, command))
+                    for record in case:
+                        say(_line(record, len(records) - len(case) + case.index(record) + 1, total,
+                                  time.perf_counter() - t0, _eta(time.perf_counter() - start, len(records), total)))
+            time_records(scene, ready, own, settings, say)
+            write_report(out, records, run_state("running", len(records), total, False, command))
+    # before this run's first comparison an earlier run's report stays as it was, whole
+    except KeyboardInterrupt as exc:
+        if records:
+            reason = f"interrupted by {getattr(exc, 'signal_name', 'SIGINT (Ctrl-C)')}"
+            write_report(out, records, run_state("interrupted", len(records), total, False, command, reason))
+        raise
+    except BaseException as exc:
+        if records:
+            reason = f"stopped by an error: {type(exc).__name__}: {(str(exc).splitlines() or [''])[0]}"
+            write_report(out, records, run_state("failed", len(records), total, False, command, reason))
+        raise
+    write_report(out, records, run_state("complete", len(records), total, timing, command))
+    return records
+
+
+def _line(record: dict, n: int, total: int, seconds: float, eta: str) -> str:
+    agreement = "" if record["facet_agreement"] is None else \
+        f" facets {100 * record['facet_agreement']:.2f}% shadows {100 * record['shadow_agreement']:.2f}%"
+    verdict = {True: "passed", False: "FAILED", None: "not judged"}[record["passed"]]
+    line = (f"[{n}/{total}] {record['scene']} {record['view']} {record['light']} {record['mode']} "
+            f"{record['technique']}: rel_rmse {format_number(record['rel_rmse'], '.2e')}{agreement} "
+            f"memory {record['memory_kb']:.1f} KB: {verdict} ({seconds:.1f} s{eta})")
+    if record["judged_pixels"] == 0 or record["passed"] is False:
+        line += "".join(f"\n  {failure}" for failure in record["failures"])
+    return line
+
+
+def summary_line(records: list[dict]) -> str:
+    """'N passed, M failed, K not judged'."""
+    passed = sum(r.get("passed") is True for r in records)
+    failed = sum(r.get("passed") is False for r in records)
+    return f"{passed} passed, {failed} failed, {len(records) - passed - failed} not judged"
