@@ -1,0 +1,139 @@
+"""A run as a CI sees it: Ctrl-C and SIGTERM end with 130 / 143 and no traceback after writing
+a report that says it is incomplete, a killed run's report says so too, one run at a time per
+output folder, no input overwritten by an output, accuracy alone with --frames 0, the closing
+line and verdict column, --version, every option's default in --help, and the Python API."""
+
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from reports.results import read_results
+from tests.conftest import CATALOGUE, ROOT
+
+pytestmark = pytest.mark.cpu_lock_free  # the runs are subprocesses of this tree
+SCENE = str(CATALOGUE / "v_groove.toml")
+
+
+def _start(out, *extra):
+    return subprocess.Popen([sys.executable, "-m", "groovebench", "compare", SCENE, "--size", "32x24", "--out",
+                             str(out), *extra], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _after_first_record(proc):
+    """Read stderr until the first comparison's line; returns what was read."""
+    lines = []
+    while True:
+        line = proc.stderr.readline()
+        assert line, f"the run ended before its first comparison: {''.join(lines)}"
+        lines.append(line)
+        if line.startswith("[1/"):
+            return lines
+
+
+@pytest.mark.parametrize("signum, status, name", [(signal.SIGINT, 130, "SIGINT"), (signal.SIGTERM, 143, "SIGTERM")])
+def test_a_signal_ends_the_run_with_its_status_and_an_incomplete_report(tmp_path, signum, status, name):
+    out = tmp_path / "out"
+    proc = _start(out, "--frames", "0")
+    _after_first_record(proc)
+    proc.send_signal(signum)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == status, err
+    assert "Traceback" not in err and f"stopped by {name}" in err
+    data = json.loads((out / "results.json").read_text())
+    run = data["run"]
+    assert run["state"] == "interrupted" and not run["complete"] and name in run["reason"]
+    assert 1 <= run["done"] == len(data["records"]) < run["total"] == 4
+    page = (out / "index.html").read_text()
+    assert f"incomplete: {run['done']} of 4 comparisons (interrupted by {name}" in page
+
+
+def test_a_killed_run_leaves_a_report_that_says_it_is_incomplete(tmp_path):
+    out = tmp_path / "out"
+    proc = _start(out, "--frames", "0")
+    _after_first_record(proc)
+    proc.kill()
+    proc.wait(timeout=60)
+    run = json.loads((out / "results.json").read_text())["run"]
+    assert run["state"] == "running" and not run["complete"]
+    assert "incomplete: " in (out / "index.html").read_text()
+
+
+def test_one_run_at_a_time_per_output_folder(tmp_path):
+    out = tmp_path / "out"
+    # the whole catalogue, so that the first run is still going when the second asks
+    first = subprocess.Popen([sys.executable, "-m", "groovebench", "compare", *map(str, sorted(CATALOGUE.glob("*.toml"))),
+                              "--size", "32x24", "--out", str(out), "--frames", "0"],
+                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _after_first_record(first)
+    try:
+        second = subprocess.run([sys.executable, "-m", "groovebench", "compare", SCENE, "--size", "32x24",
+                                 "--out", str(out)], cwd=ROOT, capture_output=True, text=True, timeout=300)
+        assert first.poll() is None, "the first run ended before the second asked: the test proves nothing"
+        assert second.returncode == 2, second.stderr
+        assert f"option --out: {out} is in use by another groovebench run (pid {first.pid}:" in second.stderr
+    finally:
+        first.kill()
+        first.communicate(timeout=60)
+
+
+def test_an_input_is_never_overwritten_by_the_report(tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    scene = out / "results.json"
+    scene.write_text((CATALOGUE / "v_groove.toml").read_text())
+    before = scene.read_bytes()
+    proc = subprocess.run([sys.executable, "-m", "groovebench", "compare", str(scene), "--size", "32x24", "--out",
+                           str(out)], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2 and f"{scene}: file: " in proc.stderr and "overwritten" in proc.stderr
+    assert scene.read_bytes() == before and sorted(p.name for p in out.iterdir()) == ["results.json"]
+
+
+def test_frames_zero_judges_accuracy_alone_and_the_closing_line_counts_verdicts(tmp_path):
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, "-m", "groovebench", "compare", SCENE, "--size", "32x24", "--out",
+                           str(out), "--frames", "0", "--technique", "grooves,plain"],
+                          cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    data = json.loads((out / "results.json").read_text())
+    assert data["run"]["complete"] and not data["run"]["timed"]
+    assert all(r["timing_method"] == "not timed" and r["frame_ms"] is None for r in data["records"])
+    assert "accuracy alone (--frames 0: not timed): 4 passed, 0 failed, 4 not judged" in proc.stdout
+    header = proc.stdout.splitlines()[0].split()
+    assert header[-1] == "verdict"
+    assert sum(line.rstrip().endswith("not judged") for line in proc.stdout.splitlines()) == 4
+    assert "about" in proc.stderr and "left)" in proc.stderr  # the estimate of what is left
+
+
+def test_version_and_every_option_default_in_help():
+    from groovebench import __version__
+    from groovebench.cli import build_parser
+
+    version = subprocess.run([sys.executable, "-m", "groovebench", "--version"], cwd=ROOT, capture_output=True,
+                             text=True, timeout=60)
+    assert version.returncode == 0 and version.stdout.strip() == f"groovebench {__version__}"
+    parser = build_parser()
+    commands = parser._subparsers._group_actions[0].choices
+    for name, sub in commands.items():
+        nested = [a for a in sub._actions if a.__class__.__name__ == "_SubParsersAction"]
+        for command in [c for a in nested for c in a.choices.values()] or [sub]:
+            text = command.format_help()
+            for action in command._actions:
+                if action.option_strings and action.dest != "help":
+                    help_text = command._get_formatter()._get_help_string(action) or ""
+                    assert "default" in help_text, f"{name} {action.option_strings[0]}: no default in --help"
+            assert "(default:" in text
+
+
+def test_the_python_api_compares_a_scene(tmp_path):
+    import groovebench
+
+    lines = []
+    records = groovebench.compare_scene(SCENE, techniques=("grooves", "plain"), size=(32, 24), progress=lines.append)
+    assert [(r["technique"], r["passed"]) for r in records] == [("grooves", True), ("plain", None)] * 4
+    assert all(r["width"] == 32 and r["frame_ms"] is None for r in records) and len(lines) == 8
+    timed = groovebench.compare_scene(SCENE, techniques=("plain",), size=(32, 24), frames=2, out=tmp_path)
+    assert all(r["frame_ms"] > 0 for r in timed) and (tmp_path / "index.html").exists()
