@@ -31,11 +31,24 @@ pom's linear steps can step over one narrower than a step. Policarpo's relaxed c
 hold surface as long as a ray through its apex crosses it once) are wider than these; they are
 not baked, for want of a bound that holds under filtering.
 
-The bake's cost is bounded: offsets from A in order of distance, each one vectorised over every
-texel, up to ``max_cone_ratio x band height`` away (no farther cell can narrow a cone below the
-cap) and stopping once every cone is settled (a cell at distance ``d`` can only narrow a cone
-wider than ``d / (top - lowest_A)``): at most ``pi (max_cone_ratio x band x resolution)^2``
-offsets of ``resolution^2`` texels each.
+The bake (``bake_cones``) is an exact branch and bound over two quadtrees (after Valasek & Ban,
+"Quick cone map generation on the GPU", EG 2022 short, whose conservative max-mip search this
+makes exact): texel blocks carry the lowest and highest ``lowest_A`` inside them, cell nodes a
+max mip of ``max_q``. For a (block, node) pair, the distance between their boxes over the node's
+highest cell less the block's lowest ``lowest_A`` is no more than any texel's ratio to any cell
+of the pair (a lower bound); the boxes' farthest distance over the node's highest cell less the
+block's highest ``lowest_A`` is at least some cell's ratio for every texel of the block, unless
+the node reaches into a texel's own neighbourhood (an upper bound). A pair whose lower bound
+exceeds the block's best upper bound (or reaches ``max_cone_ratio``) holds no texel's minimum and
+is dropped; the rest split their block or their node in four, alternately, down to (texel, cell)
+pairs, whose lower bound is the brute force's very quotient: the cones are the brute force's,
+bit for bit (every operation of both bounds rounds monotonically, so a dropped cell's quotient is
+never below the minimum). A clamped axis needs only the cells from two beyond its first texel to
+one beyond its last (a cell farther out repeats one of those, farther away); a wrapped axis takes
+every copy within ``max_cone_ratio x band`` of the tile. Cost: ``search_cones``' count of
+pairs visited, about 40 to 60 per texel at 256 to 1024 texels on reports/cpu/relief_bake.md's
+scene (where the brute force visited the texels x every offset within the widest cone's reach,
+growing as ``resolution^4``).
 
 Memory: pom's maps plus the cone map's texels x 8 B (RG32F: lowest height, ratio), no mip levels.
 """
@@ -57,8 +70,6 @@ from scenes.model import Scene
 
 #: Bytes per texel of the cone map: two floats (RG32F).
 CONE_TEXEL_BYTES = 8
-#: Offsets processed between two checks of whether every cone is settled.
-_SETTLE_EVERY = 64
 
 
 def _pad(a: np.ndarray, width: int, repeat: tuple[bool, bool]) -> np.ndarray:
@@ -84,45 +95,134 @@ def lowest_heights(heights: np.ndarray, repeat: tuple[bool, bool]) -> np.ndarray
     return np.min(values, axis=0)
 
 
-def cone_offsets(reach: float) -> list[tuple[float, int, int]]:
-    """(distance in texels, dy, dx) of every cell beyond a texel's own bilinear neighbourhood no
-    farther than ``reach`` texels from its square, nearest first. Cell (iv + dy, iu + dx) spans
-    the texel-centre samples iv + dy .. iv + dy + 1 (and likewise in u): texel coordinates
-    [iu + dx + 1/2, iu + dx + 3/2] against the square's [iu, iu + 1]."""
-    r = int(math.ceil(reach)) + 2
-    out = []
-    for dy in range(-r - 1, r + 1):
-        for dx in range(-r - 1, r + 1):
-            if dx in (-1, 0) and dy in (-1, 0):
-                continue  # the four cells that overlap the square: the relaxed neighbourhood
+#: Pairs (block, node) split per batch: bounds the memory of one level's children (4 x this many
+#: pairs of four int64 and a few float64 arrays, about 200 MB).
+_BATCH = 1 << 18
+#: Cells within this many texels of a texel's square seed its cone exactly before the search
+#: (the offsets' ring is 24 cells): the nearest cells bound most cones near grooves, and a tight
+#: seed prunes the search's first levels (1.5 visited 30% fewer pairs than no seed at 256 texels).
+_SEED_REACH = 1.5
+_QUAD = np.arange(4)
+
+
+def _pool(a: np.ndarray, reduce) -> np.ndarray:
+    """(n/2, n/2): ``reduce`` over each 2 x 2 square of ``a``."""
+    return reduce(reduce(a[0::2, 0::2], a[1::2, 0::2]), reduce(a[0::2, 1::2], a[1::2, 1::2]))
+
+
+def search_cones(heights: np.ndarray, repeat: tuple[bool, bool], max_cone_ratio: float,
+                 lowest: np.ndarray) -> tuple[np.ndarray, int]:
+    """(n, n) float64 cone ratios of ``heights`` (the module's docstring: the brute force's
+    minimum, found by branch and bound) given each texel's ``lowest`` height, and the count of
+    (texel block, cell node) pairs bounded, the seed's (texel, cell) pairs included: the bake's
+    cost."""
+    n = heights.shape[0]
+    cap = float(max_cone_ratio)
+    h = heights.astype(np.float64)
+    wraps = (repeat[1], repeat[0])  # per array axis (v, u)
+    # cell t of an axis is cell j = t - shift (samples j, j + 1): a clamped axis starts at j = -2
+    shift = tuple(0 if w else 2 for w in wraps)
+    sigma = tuple(0.5 - s for s in shift)  # cell t spans texel coordinates [t + sigma, t + sigma + 1]
+    clamped_cells = max(8, 1 << (n + 2).bit_length())  # j = -2 .. n, then no cell (-inf), a power of two
+    p = h
+    for axis, w in enumerate(wraps):
+        if w:
+            p = np.concatenate([p, np.take(p, [0], axis=axis)], axis=axis)
+        else:
+            p = np.pad(p, [(2, 2) if a == axis else (0, 0) for a in range(2)], mode="edge")
+    cells = np.maximum(np.maximum(p[:-1, :-1], p[1:, :-1]), np.maximum(p[:-1, 1:], p[1:, 1:]))
+    for axis, w in enumerate(wraps):
+        if not w:
+            cells = np.pad(cells, [(0, clamped_cells - cells.shape[axis]) if a == axis else (0, 0) for a in range(2)],
+                           constant_values=-np.inf)
+    top = n.bit_length() - 1
+    mips, low_min, low_max = [cells], [lowest], [lowest]
+    for _ in range(top):
+        mips.append(_pool(mips[-1], np.maximum))
+        low_min.append(_pool(low_min[-1], np.minimum))
+        low_max.append(_pool(low_max[-1], np.maximum))
+    best = np.full((n, n), cap)
+    if float(h.max()) <= float(lowest.min()):
+        return best, 0  # no cell rises above any texel: every cone is the cap
+    iv, iu = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+    visits = 0
+    r = int(_SEED_REACH) + 2
+    for dy in range(-r, r + 1):
+        for dx in range(-r, r + 1):
             gap_x, gap_y = max(0.0, dx - 0.5, -dx - 1.5), max(0.0, dy - 0.5, -dy - 1.5)
-            d = math.hypot(gap_x, gap_y)
-            if d <= reach:
-                out.append((d, dy, dx))
-    return sorted(out)
+            d = math.sqrt(gap_x * gap_x + gap_y * gap_y)
+            if (dx in (-1, 0) and dy in (-1, 0)) or d > _SEED_REACH:
+                continue
+            ty, tx = iv + dy + shift[0], iu + dx + shift[1]
+            rise = cells[ty % n if wraps[0] else ty, tx % n if wraps[1] else tx] - lowest
+            with np.errstate(divide="ignore", invalid="ignore"):
+                np.minimum(best, np.where(rise > 0.0, (d / n) / rise, np.inf), out=best)
+            visits += n * n
+    # bound[level][block]: at least the answer of every texel of the block; bound[0] is ``best``
+    bound = [best]
+    for _ in range(top):
+        bound.append(_pool(bound[-1], np.maximum))
+    bound = [b.ravel() for b in bound]
+    reach = cap * (float(h.max()) - float(lowest.min())) * n  # texels: no farther cell narrows a cone
+    k = int(math.ceil(reach / n)) + 2
+    nodes = [np.arange(-k, k + 1) if wraps[a] else np.arange(clamped_cells // n) for a in range(2)]
+    cy, cx = (a.ravel() for a in np.meshgrid(*nodes, indexing="ij"))
+    pending = [(top, top, np.zeros_like(cy), np.zeros_like(cx), cy, cx)]
+    while pending:
+        block_level, node_level, by, bx, cy, cx = pending.pop()
+        visits += len(by)
+        sb, sc = 1 << block_level, 1 << node_level
+        m = mips[node_level]
+        oy, ox = cy * sc - by * sb, cx * sc - bx * sb  # the node's first cell t less the block's first texel
+        gy = np.maximum(0.0, np.maximum(oy + (sigma[0] - sb), -oy - (sc + sigma[0])))
+        gx = np.maximum(0.0, np.maximum(ox + (sigma[1] - sb), -ox - (sc + sigma[1])))
+        top_cell = m.ravel()[(cy % m.shape[0] if wraps[0] else cy) * m.shape[1] + (cx % m.shape[1] if wraps[1] else cx)]
+        block = by * (n >> block_level) + bx
+        low = low_min[block_level].ravel()[block]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            lower = (np.sqrt(gy * gy + gx * gx) / n) / (top_cell - low)
+        lower[~(top_cell > low)] = np.inf
+        b = bound[block_level]
+        ey, ex = oy - shift[0], ox - shift[1]  # the node's first cell j less the block's first texel
+        if block_level == node_level == 0:
+            lower[(ey >= -1) & (ey <= 0) & (ex >= -1) & (ex <= 0)] = np.inf  # the texel's own cells
+            useful = lower < b[block]
+            np.minimum.at(b, block[useful], lower[useful])
+            continue
+        hy = np.maximum(oy + (sc + sigma[0]), sb - sigma[0] - oy)
+        hx = np.maximum(ox + (sc + sigma[1]), sb - sigma[1] - ox)
+        apart = (ey > sb - 1) | (ey + sc < 0) | (ex > sb - 1) | (ex + sc < 0)  # no texel's own cell in the node
+        rise = top_cell - low_max[block_level].ravel()[block]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            upper = (np.sqrt(hy * hy + hx * hx) / n) / rise
+        useful = apart & (rise > 0.0) & (upper < b[block])
+        np.minimum.at(b, block[useful], upper[useful])
+        keep = (lower <= b[block]) & (lower < cap)
+        by, bx, cy, cx = by[keep], bx[keep], cy[keep], cx[keep]
+        split_block = block_level >= node_level and block_level > 0
+        if split_block:  # a block's bound holds for its four children
+            side = n >> block_level
+            child = bound[block_level - 1].reshape(2 * side, 2 * side)
+            np.minimum(child, np.repeat(np.repeat(b.reshape(side, side), 2, 0), 2, 1), out=child)
+        for start in range(0, len(by), _BATCH):
+            b_y, b_x, c_y, c_x = (a[start:start + _BATCH, None] for a in (by, bx, cy, cx))
+            if split_block:
+                b_y, b_x = 2 * b_y + (_QUAD >> 1), 2 * b_x + (_QUAD & 1)
+                c_y, c_x = (np.broadcast_to(a, b_y.shape) for a in (c_y, c_x))
+                pending.append((block_level - 1, node_level, *(a.ravel() for a in (b_y, b_x, c_y, c_x))))
+            else:
+                c_y, c_x = 2 * c_y + (_QUAD >> 1), 2 * c_x + (_QUAD & 1)
+                b_y, b_x = (np.broadcast_to(a, c_y.shape) for a in (b_y, b_x))
+                pending.append((block_level, node_level - 1, *(a.ravel() for a in (b_y, b_x, c_y, c_x))))
+    return best, visits
 
 
 def bake_cones(heights: np.ndarray, repeat: tuple[bool, bool], max_cone_ratio: float) -> np.ndarray:
     """(n, n, 2) float32: per texel (row iv, column iu) of the height map ``heights`` (groove
     units), the lowest height of the bilinear surface over the texel and the cone ratio (the
     module's docstring), horizontal groove units per unit of height."""
-    n = heights.shape[0]
     lowest = lowest_heights(heights, repeat)
-    top = float(heights.max())
-    ratio = np.full((n, n), float(max_cone_ratio))
-    headroom = top - lowest  # a texel whose lowest point is the top: every ray there is on the surface
-    if headroom.max() > 0.0:
-        reach = max_cone_ratio * headroom.max() * n  # texels
-        offsets = cone_offsets(reach)
-        width = int(math.ceil(reach)) + 4
-        p = _pad(heights.astype(np.float64), width, repeat)
-        cell_max = np.maximum(np.maximum(p[:-1, :-1], p[1:, :-1]), np.maximum(p[:-1, 1:], p[1:, 1:]))
-        with np.errstate(divide="ignore", invalid="ignore"):
-            for count, (d, dy, dx) in enumerate(offsets):
-                if count % _SETTLE_EVERY == 0 and d / n >= float((ratio * headroom).max()):
-                    break  # every cone settled: a cell this far narrows none (ratio <= d / headroom)
-                rise = cell_max[width + dy:width + dy + n, width + dx:width + dx + n] - lowest
-                np.minimum(ratio, np.where(rise > 0.0, (d / n) / rise, np.inf), out=ratio)
+    ratio, _ = search_cones(heights, repeat, max_cone_ratio, lowest)
     return np.stack([lowest, ratio], axis=-1).astype(np.float32)
 
 

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from realtime.registry import create
-from realtime.relief import bake_cones
+from realtime.relief import bake_cones, lowest_heights, search_cones
 from scenes.camera import base_points
 from scenes.geometry import height_field
 from scenes.model import Camera
@@ -147,6 +147,80 @@ def test_the_cone_map_holds_no_surface_beyond_a_texels_neighbourhood(repeat):
     assert (baked[:, 1] <= widest * (1 + 1e-6)).all(), "a cone wider than the surface allows"
     assert (baked[:, 1] < 8.0).sum() >= 10  # the trench narrows many cones: the check sees something
     assert np.median(baked[:, 1] / np.minimum(widest, 8.0)) >= 0.5
+
+
+def _brute_force_bake(heights, repeat, max_cone_ratio):
+    """The bake as it was before the search (commit 0b99d67), the oracle the search must equal:
+    every cell offset beyond the texel's neighbourhood in order of distance, each vectorised over
+    every texel, up to the widest cone's reach."""
+    n = heights.shape[0]
+    lowest = lowest_heights(heights, repeat)
+    ratio = np.full((n, n), float(max_cone_ratio))
+    headroom = float(heights.max()) - lowest
+    if headroom.max() > 0.0:
+        reach = max_cone_ratio * headroom.max() * n
+        r = int(math.ceil(reach)) + 2
+        offsets = sorted((math.hypot(max(0.0, dx - 0.5, -dx - 1.5), max(0.0, dy - 0.5, -dy - 1.5)), dy, dx)
+                         for dy in range(-r - 1, r + 1) for dx in range(-r - 1, r + 1)
+                         if not (dx in (-1, 0) and dy in (-1, 0)))
+        width = r + 2
+        mode = ("wrap" if repeat[1] else "edge", "wrap" if repeat[0] else "edge")
+        p = np.pad(np.pad(heights.astype(np.float64), ((width, width), (0, 0)), mode=mode[0]),
+                   ((0, 0), (width, width)), mode=mode[1])
+        cell_max = np.maximum(np.maximum(p[:-1, :-1], p[1:, :-1]), np.maximum(p[:-1, 1:], p[1:, 1:]))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            for d, dy, dx in offsets:
+                if d > reach:
+                    break
+                rise = cell_max[width + dy:width + dy + n, width + dx:width + dx + n] - lowest
+                np.minimum(ratio, np.where(rise > 0.0, (d / n) / rise, np.inf), out=ratio)
+    return np.stack([lowest, ratio], axis=-1).astype(np.float32)
+
+
+def _lipped(n, depth=0.05, lip=0.02):
+    """A lipped groove along u (a trench, a raised row either side) and a lipped ring, on a map of
+    zeros: cones narrowed by lips near and far."""
+    v, u = np.meshgrid((np.arange(n) + 0.5) / n, (np.arange(n) + 0.5) / n, indexing="ij")
+    heights = np.zeros((n, n))
+    for distance in (np.abs(v - 0.3), np.abs(np.hypot(u - 0.65, v - 0.65) - 0.2)):
+        heights = np.where(distance < 0.04, -depth, np.where(distance < 0.08, np.maximum(heights, lip), heights))
+    return heights.astype(np.float32)
+
+
+_MAPS = {
+    "random": lambda rng, n: (rng.random((n, n)) * 0.06 - 0.03).astype(np.float32),
+    "rough band": lambda rng, n: (rng.random((n, n)) * 0.3 - 0.2).astype(np.float32),  # cones reach past the tile
+    "grooves": lambda rng, n: np.where(np.arange(n)[:, None] % 5 < 2, -0.04, 0.0).repeat(n, 1).astype(np.float32),
+    "lips": lambda rng, n: _lipped(n),
+    "flat": lambda rng, n: np.zeros((n, n), np.float32),
+    "one spike": lambda rng, n: np.where(np.arange(n * n).reshape(n, n) == n + 1, 0.01, 0.0).astype(np.float32),
+}
+
+
+@pytest.mark.parametrize("kind", sorted(_MAPS))
+@pytest.mark.parametrize("repeat", [(False, False), (True, True), (True, False), (False, True)])
+def test_the_search_bakes_the_brute_forces_cones_bit_for_bit(kind, repeat):
+    """Wrapped and clamped edges, every side from 2 to 32 texels, two caps: the branch and bound's
+    cones are the brute force's exactly (the same minimum over the same cells)."""
+    rng = np.random.default_rng(len(kind))
+    for n in (2, 4, 8, 16, 32):
+        heights = _MAPS[kind](rng, n)
+        for cap in (8.0, 0.5):
+            assert np.array_equal(bake_cones(heights, repeat, cap), _brute_force_bake(heights, repeat, cap)), (n, cap)
+
+
+def test_the_searchs_cost_grows_as_texels_times_a_slowly_growing_factor():
+    """Pairs bounded per texel on the lipped map (a band of 0.021): 39, 41, 56, 63 at 32 to 256
+    texels a side, growing by at most 1.5x per doubling (the quadtrees gain a level), where the
+    brute force's offsets per texel grow 4x (the widest cone's reach in texels doubles: 5,800 of
+    them at 256)."""
+    per_texel = []
+    for n in (32, 64, 128, 256):
+        heights = _lipped(n, depth=0.015, lip=0.006)
+        _, visits = search_cones(heights, (False, False), 8.0, lowest_heights(heights, (False, False)))
+        per_texel.append(visits / n**2)
+    growth = [b / a for a, b in zip(per_texel, per_texel[1:])]
+    assert max(growth) <= 1.5 and per_texel[-1] <= 80, (per_texel, growth)
 
 
 RIDGE = ((-0.002, 0.0), (0.0, 0.004), (0.002, 0.0))  # a raised ridge, 4 mm high, 4 mm wide
