@@ -27,8 +27,9 @@ from dataclasses import replace
 from pathlib import Path
 
 from groovebench.compare import check_record, compare_view, reference_frame
-from realtime.registry import TechniqueSpec, UnknownTechniqueError, base_name, check_values, create
+from realtime.registry import TechniqueSpec, base_name, check_values, create, known
 from realtime.technique import PreparedScene
+from scenes.errors import GroovebenchError
 from scenes.loader import SceneError
 from scenes.model import Camera, Light, Scene
 
@@ -67,11 +68,22 @@ def scene_parameters(scene: Scene, spec: TechniqueSpec) -> dict:
     """The parameters ``spec``'s technique is built with for ``scene``: the scene file's
     ``[technique.NAME]`` table, overridden key by key by the spec's. A key of the file's table the
     technique does not take, or a value not of its type (``realtime.registry.check_values``), is
-    the file's error: ``SceneError`` ``FILE: technique.NAME: ...``."""
+    the file's error: ``SceneError`` ``FILE: technique.NAME.KEY: ...``; so is a value the
+    technique's constructor refuses (out of range), and a table whose NAME is not registered
+    (``FILE: technique.NAME: ...``, listing the known ones)."""
+    for name in scene.technique_params:
+        if name not in known():
+            raise SceneError(scene.source, f"technique.{name}", f"unknown technique; known: {', '.join(known())}")
     from_file = dict(scene.technique_params.get(spec.name, {}))
+    for key, value in from_file.items():
+        try:
+            check_values(spec.name, {key: value})
+            create(spec.name, **{key: value})
+        except GroovebenchError as exc:
+            raise SceneError(scene.source, f"technique.{spec.name}.{key}", str(exc)) from None
     try:
-        check_values(spec.name, from_file)
-    except UnknownTechniqueError as exc:
+        create(spec.name, **from_file)  # the parameters together (min_steps <= max_steps)
+    except GroovebenchError as exc:
         raise SceneError(scene.source, f"technique.{spec.name}", str(exc)) from None
     return {**from_file, **spec.kwargs}
 

@@ -16,6 +16,7 @@ techniques are listed in ``realtime.techniques``, which imports their modules; `
 from __future__ import annotations
 
 import importlib
+import math
 import inspect
 import re
 from dataclasses import dataclass
@@ -106,6 +107,9 @@ Value = int | float | bool | str
 _VALUE = re.compile(r"[A-Za-z0-9_.+-]{1,64}")
 _KEY = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,63}")
 _INT = re.compile(r"[-+]?[0-9]{1,18}")
+#: The largest integer a parameter takes (from code, a command line or a scene file): 18 digits,
+#: as ``_INT`` reads; a larger one has no use and overflows a float.
+MAX_INTEGER = 10**18 - 1
 _FLOAT = re.compile(r"[-+]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][-+]?[0-9]{1,3})?")
 
 
@@ -179,6 +183,11 @@ def check_values(name: str, params) -> None:
         if not fits:
             raise TechniqueParameterError(f"technique '{name}': parameter {key}: expected {kind.__name__} "
                                           f"(its default is {default!r}), got {value!r}")
+        if kind in (int, float) and not isinstance(value, bool) and not (
+                abs(value) <= MAX_INTEGER if isinstance(value, int) else math.isfinite(value)):
+            size = f"an integer of {len(str(abs(value)))} digits" if isinstance(value, int) else repr(value)
+            raise TechniqueParameterError(f"technique '{name}': parameter {key}: expected a finite {kind.__name__} "
+                                          f"of at most 18 digits, got {size}")
 
 
 def parse_spec(text: str) -> TechniqueSpec:

@@ -66,8 +66,14 @@ from realtime.harness import Harness
 from realtime.height_pass import HeightMapError, HeightMapPass, check_count, check_march, check_resolution
 from realtime.registry import register
 from realtime.technique import Technique, TechniqueFacts
+from scenes.loader import brief
 from scenes.model import Scene
 
+#: The widest cone a bake may be asked for: the search's cost grows with it (its first level holds
+#: (2 x ratio x band + 5)^2 nodes on a wrapped map, and pairs near the cap reach farther): 64, 8x
+#: the default, took 1.65 s at 256 and 4.3 s at 512 texels on reports/cpu/relief_bake.md's scene
+#: (113 and 142 pairs per texel, against 42 and 50 at 8); 1e6 enumerated ~4e13 offsets.
+MAX_CONE_RATIO = 64.0
 #: Bytes per texel of the cone map: two floats (RG32F).
 CONE_TEXEL_BYTES = 8
 
@@ -239,8 +245,10 @@ class ReliefMapping(Technique):
         check_resolution("relief", resolution)
         check_count("relief", "cone_steps", cone_steps)
         check_march("relief", min_steps, max_steps, refine_steps, edge_samples)
-        if not isinstance(max_cone_ratio, (int, float)) or not 0.0 < max_cone_ratio < math.inf:
-            raise HeightMapError(f"relief: max_cone_ratio: must be a finite number > 0, got {max_cone_ratio!r}")
+        if (not isinstance(max_cone_ratio, (int, float)) or isinstance(max_cone_ratio, bool)
+                or not 0.0 < max_cone_ratio <= MAX_CONE_RATIO):
+            raise HeightMapError(f"relief: max_cone_ratio: must be a number in (0, {MAX_CONE_RATIO:g}] (the bake's "
+                                 f"cost grows with it), got {brief(max_cone_ratio)}")
         self.ctx = ctx or create_context()
         self.resolution, self.edge_samples, self.max_cone_ratio = resolution, edge_samples, float(max_cone_ratio)
         self.cone_steps, self.refine_steps, self.min_steps, self.max_steps = cone_steps, refine_steps, min_steps, max_steps

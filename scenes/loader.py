@@ -625,6 +625,9 @@ def _tolerances(r: _Reader, data: Any) -> dict[str, Tolerance]:
     return out
 
 
+#: The largest integer a technique parameter takes from a file: a command line's (18 digits,
+#: ``realtime.registry``); a larger one has no use and overflows a float.
+MAX_PARAMETER_INTEGER = 10**18 - 1
 #: A technique parameter's key: an identifier (it is a constructor's keyword argument).
 _PARAMETER_KEY = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,63}")
 
@@ -652,6 +655,9 @@ def _technique_params(r: _Reader, data: Any):
                 value = r.number(value, f)
             elif not isinstance(value, (bool, int)):
                 r.fail(f, f"expected a number, true/false or a string, got {brief(value)}")
+            elif not isinstance(value, bool) and abs(value) > MAX_PARAMETER_INTEGER:
+                r.fail(f, f"an integer of {len(str(abs(value)))} digits (at most {len(str(MAX_PARAMETER_INTEGER))}, "
+                          "as on a command line)")
             params[key] = value
         out[t_name] = MappingProxyType(params)
     return MappingProxyType(out)

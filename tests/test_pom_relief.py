@@ -275,6 +275,8 @@ def test_memory_counts_every_texture(gl, prepare_technique, name):
     ("pom", {"refine_steps": -1}, "refine_steps"), ("pom", {"edge_samples": 0}, "edge_samples"),
     ("relief", {"resolution": 3}, "resolution"), ("relief", {"cone_steps": 0}, "cone_steps"),
     ("relief", {"max_cone_ratio": 0.0}, "max_cone_ratio"), ("relief", {"max_cone_ratio": math.inf}, "max_cone_ratio"),
+    ("relief", {"max_cone_ratio": 1e6}, "max_cone_ratio"), ("relief", {"max_cone_ratio": 10**400}, "max_cone_ratio"),
+    ("relief", {"max_cone_ratio": 64.5}, "max_cone_ratio"),
     ("relief", {"max_steps": 2.5}, "max_steps"),
     # from a command line or a scene file: sizes bounded before anything is allocated
     ("pom", {"resolution": 2**40}, "resolution"), ("relief", {"cone_steps": 10**9}, "cone_steps"),

@@ -117,7 +117,7 @@ def test_a_key_the_technique_does_not_take_is_the_scene_files_error(tmp_path):
     scene = load_scene(path)  # the loader cannot know the techniques (scenes/ sits below realtime/)
     with pytest.raises(SceneError) as exc:
         scene_parameters(scene, TechniqueSpec("normal_map"))
-    assert exc.value.field == "technique.normal_map" and "unknown parameter(s) resolutoin" in exc.value.problem
+    assert exc.value.field == "technique.normal_map.resolutoin" and "unknown parameter(s) resolutoin" in exc.value.problem
     proc = groovebench("compare", path, "--technique", "normal_map", "--out", tmp_path / "out")
     assert_refused(proc, str(path), "technique.normal_map", "resolutoin")
 
@@ -190,7 +190,7 @@ def test_a_scene_files_value_of_the_wrong_type_is_the_files_error(tmp_path):
     scene = load_scene(_with_table(tmp_path, '[technique.normal_map]\nresolution = "64"\n'))
     with pytest.raises(SceneError) as exc:
         scene_parameters(scene, TechniqueSpec("normal_map"))
-    assert exc.value.field == "technique.normal_map" and "expected int" in exc.value.problem
+    assert exc.value.field == "technique.normal_map.resolution" and "expected int" in exc.value.problem
 
 
 @pytest.mark.parametrize("params, fragment", [
@@ -207,3 +207,51 @@ def test_the_normal_maps_parameters_are_bounded(params, fragment, gl_context):
     with pytest.raises(NormalMapError) as exc:
         create("normal_map", **params)
     assert fragment in str(exc.value)
+
+
+DIGITS_401 = "9" * 401
+
+
+@pytest.mark.parametrize("table, field, fragment", [
+    (f"[technique.relief]\nmax_cone_ratio = {DIGITS_401}\n", "technique.relief.max_cone_ratio", "integer of 401 digits"),
+    (f"[technique.mesh]\nslope_bias = {DIGITS_401}\n", "technique.mesh.slope_bias", "integer of 401 digits"),
+])
+def test_an_integer_too_long_is_the_loaders_error(tmp_path, table, field, fragment):
+    with pytest.raises(SceneError) as exc:
+        load_scene(_with_table(tmp_path, table))
+    assert exc.value.field == field and fragment in exc.value.problem
+
+
+@pytest.mark.parametrize("table, field, fragment", [
+    ("[technique.bogus]\nx = 1\n", "technique.bogus", "unknown technique; known: "),
+    ("[technique.relief]\nmax_cone_ratio = 1e6\n", "technique.relief.max_cone_ratio", "must be a number in (0, 64]"),
+    ("[technique.relief]\ncone_steps = 0\n", "technique.relief.cone_steps", "cone_steps: must be an integer"),
+    ('[technique.relief]\nmax_cone_ratio = "8"\n', "technique.relief.max_cone_ratio", "expected float"),
+    ("[technique.relief]\nmin_steps = 32\nmax_steps = 16\n", "technique.relief", "max_steps: must be >= min_steps"),
+])
+def test_a_scene_files_bad_technique_table_names_file_table_and_key(tmp_path, table, field, fragment, gl_context):
+    path = _with_table(tmp_path, table)
+    with pytest.raises(SceneError) as exc:
+        scene_parameters(load_scene(path), TechniqueSpec("relief"))
+    assert str(exc.value).startswith(f"{path}: {field}: ") and fragment in exc.value.problem
+    if "bogus" in table:
+        assert "normal_map" in exc.value.problem and "relief" in exc.value.problem
+
+
+def test_the_registry_refuses_an_integer_too_long_from_code_or_text():
+    from realtime.registry import TechniqueParameterError, check_values
+
+    with pytest.raises(TechniqueParameterError, match="parameter max_cone_ratio: expected a finite float of at most 18"):
+        check_values("relief", {"max_cone_ratio": 10**400})
+    with pytest.raises(TechniqueParameterError, match="parameter slope_bias: expected a finite float"):
+        check_values("mesh", {"slope_bias": -10**19})
+    with pytest.raises(UnknownTechniqueError, match="relief': parameter max_cone_ratio: value"):
+        parse_specs(f"relief:max_cone_ratio={DIGITS_401}")
+
+
+def test_the_cli_refuses_a_401_digit_parameter_with_exit_2(tmp_path):
+    proc = groovebench("compare", V_GROOVE, "--technique", f"relief:max_cone_ratio={DIGITS_401}", "--out", tmp_path / "out")
+    assert_refused(proc, "option --technique", "max_cone_ratio")
+    path = _with_table(tmp_path, f"[technique.relief]\nmax_cone_ratio = {DIGITS_401}\n")
+    proc = groovebench("compare", path, "--technique", "relief", "--out", tmp_path / "out")
+    assert_refused(proc, str(path), "technique.relief.max_cone_ratio", "401 digits")
