@@ -51,10 +51,11 @@ DEPLOYED_DEFINE = "DEPLOYED"
 #: second is hundreds of such frames. Paid once per call, it was 128 warm-ups (64 s of 69) of a
 #: one-view comparison on an H100. Software rasterisers time wall clock on the CPU: none needed.
 GPU_WARMUP_S = 0.5
-#: Seconds without a timed frame after which the GPU is warmed up again (its clocks may have
-#: dropped): the idle gap that slowed the H200's first frames above was 12-15 s; a comparison's
-#: reference render between two timings takes about 2 s on a GPU.
-GPU_IDLE_S = 5.0
+#: Seconds without a timed frame after which the GPU is warmed up again (its clocks drop): on an
+#: H100 (reports/gpu/suite_speed.md, idle probe) the first frames after 1 s idle were as fast as
+#: busy ones (plain 1.183 ms, groove shader 3.662 ms at 1920x1080), after 2 s 2.7x and 4.9x
+#: slower (3.188 and 17.907 ms), after 5-20 s 5.7x (6.79 and 21.0 ms).
+GPU_IDLE_S = 1.0
 #: GL enums moderngl has no name for: the deployed colour target's internal format, and the
 #: switch that makes the hardware sRGB-encode what is written to it (off, it stores the linear
 #: value as it is).
