@@ -99,8 +99,9 @@ LIMITS: dict[str, Limit] = {
                        "irradiance: at 1e-4 m the radiance is 1e14, far inside float32's 3.4e38; 1e300 "
                        "is infinite there"),
     # --- mesh files
-    "MAX_MESH_FILE_BYTES": Limit(16 * 2**20, "bytes", "a mesh file with a glTF's external buffers: the "
-                                 "house's walls are 2 KB; trimesh holds some ten times the file in memory, "
+    "MAX_MESH_FILE_BYTES": Limit(16 * 2**20, "bytes", "a mesh file with every file it refers to "
+                                 "(mtllib, map_Kd, TextureFile, glTF buffers and images, data: URIs "
+                                 "decoded): the house's walls are 2 KB; trimesh holds some ten times the file in memory, "
                                  "and an archive can unpack to 1,000 times its size (archives are refused "
                                  "by extension)"),
     "MAX_MESH_TRIANGLES": Limit(200_000, "triangles", "the chart checks bin triangles, but the reference "

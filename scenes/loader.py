@@ -503,8 +503,8 @@ def _surface(r: _Reader, s: Any, materials: dict):
         file = _mesh_path(r, s["file"])
         try:
             mesh = MeshSurface.load(file, height_scale=height_scale, material=material, tiles=tiles, thickness=thickness)
-        except MeshError as exc:
-            r.fail("surface.file", str(exc))
+        except MeshError as exc:  # a file the mesh refers to is named in the field: surface.file -> mtllib
+            r.fail(" -> ".join(["surface.file"] + [exc.reference] * bool(exc.reference)), f"{exc.file}: {exc.problem}")
         if thickness * height_scale >= mesh.bend_radius:
             # as on a sphere: the slab's underside, offset against the normals, would fold over itself
             r.fail("surface.thickness", f"the slab ({thickness * height_scale:g} m) must be thinner than the radius "

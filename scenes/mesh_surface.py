@@ -15,11 +15,8 @@ same normals. Anything else is a ``MeshError`` naming the file and the triangles
 from __future__ import annotations
 
 import hashlib
-import json
+import io
 import math
-import os
-import reprlib
-import stat
 from dataclasses import dataclass, field
 from functools import cached_property
 from pathlib import Path as FsPath
@@ -27,8 +24,8 @@ from typing import Literal
 
 import numpy as np
 
-from scenes.errors import GroovebenchError
-from scenes.limits import MAX_MESH_FILE_BYTES, MAX_MESH_TRIANGLES, MESH_SUFFIXES
+from scenes.limits import MAX_MESH_TRIANGLES
+from scenes.mesh_files import MeshError, MeshFiles, brief, read_mesh_files
 from scenes.parametric import Parametric
 
 #: Triangles of less area than this (uv: of the unit square; space: of the squared bounding box
@@ -52,67 +49,21 @@ SAME_MAP_TOL = 1e-12
 CHUNK_PAIRS = 500_000
 
 
-class MeshError(GroovebenchError, ValueError):
-    """A mesh file that cannot be a surface. ``str()`` reads ``FILE: PROBLEM``."""
+class _CheckedResolver:
+    """trimesh's resolver for a mesh read by ``read_mesh_files``: it serves the files that were
+    checked and read there, by the names the mesh writes, and nothing else (so trimesh opens no
+    file itself; a name the walk did not find is missing to trimesh, as an absent file is)."""
 
-    def __init__(self, file: str, problem: str):
-        self.file, self.problem = file, problem
-        super().__init__(f"{file}: {problem}")
+    def __init__(self, files: MeshFiles):
+        self.references = files.references
 
-
-_brief = reprlib.Repr()
-_brief.maxstring = 200
-
-
-def brief(text: str) -> str:
-    """``text`` cut to 200 characters: a reader's message may quote a whole file."""
-    return _brief.repr(text)[1:-1]
-
-
-def _check_file(file: str) -> str:
-    """The lower-case suffix of ``file`` once it is known to be an accepted format
-    (``MESH_SUFFIXES``), a regular file (not a FIFO, a device or a directory) and at most
-    MAX_MESH_FILE_BYTES; a glTF's external buffers and images are held to the same (they must
-    lie in the mesh's folder). Checked before trimesh reads a byte."""
-    suffix = FsPath(file).suffix.lower()
-    if suffix not in MESH_SUFFIXES:
-        raise MeshError(file, f"not one of the accepted formats ({', '.join(MESH_SUFFIXES)})")
-    size = _regular_size(file, file)
-    if suffix == ".gltf":
-        folder = FsPath(file).parent.resolve()
+    def get(self, name: str) -> bytes:
         try:
-            document = json.loads(FsPath(file).read_bytes())
-        except (ValueError, RecursionError) as exc:
-            raise MeshError(file, f"not a readable glTF ({type(exc).__name__})") from None
-        if not isinstance(document, dict):
-            raise MeshError(file, "not a readable glTF (not a JSON object)")
-        for key in ("buffers", "images"):
-            entries = document.get(key, [])
-            for i, entry in enumerate(entries if isinstance(entries, list) else []):
-                uri = entry.get("uri") if isinstance(entry, dict) else None
-                if not isinstance(uri, str) or uri.startswith("data:"):
-                    continue  # embedded: counted in the file's own size
-                target = (folder / uri).resolve()
-                if FsPath(uri).is_absolute() or not target.is_relative_to(folder):
-                    raise MeshError(file, f"{key}[{i}].uri {brief(uri)} lies outside the mesh's folder")
-                size += _regular_size(file, target)
-        if size > MAX_MESH_FILE_BYTES:
-            raise MeshError(file, f"with its buffers is {size:,} bytes (MAX_MESH_FILE_BYTES = {MAX_MESH_FILE_BYTES:,})")
-    return suffix
+            return self.references[name.strip()]
+        except KeyError:
+            raise FileNotFoundError(name) from None
 
-
-def _regular_size(file: str, path) -> int:
-    try:
-        info = os.stat(path)
-    except FileNotFoundError:
-        raise MeshError(file, "no such file" if str(path) == file else f"{path}: no such file") from None
-    except (OSError, ValueError) as exc:  # a name too long, a NUL byte, a loop of symlinks
-        raise MeshError(file, f"cannot be read ({getattr(exc, 'strerror', None) or type(exc).__name__})") from None
-    if not stat.S_ISREG(info.st_mode):
-        raise MeshError(file, "is not a regular file (a directory, a FIFO or a device)")
-    if info.st_size > MAX_MESH_FILE_BYTES:
-        raise MeshError(file, f"is {info.st_size:,} bytes (MAX_MESH_FILE_BYTES = {MAX_MESH_FILE_BYTES:,})")
-    return info.st_size
+    __getitem__ = get
 
 
 def _readonly(a: np.ndarray, dtype) -> np.ndarray:
@@ -165,10 +116,12 @@ class MeshSurface(Parametric):
         import trimesh
 
         file = str(file)
-        suffix = _check_file(file)
+        files = read_mesh_files(file)
         try:
-            # the format from the extension, never sniffed: an archive named .obj is read as OBJ and fails
-            scene = trimesh.load_scene(file, file_type=suffix[1:], process=False)
+            # the format from the extension, never sniffed: an archive named .obj is read as OBJ and
+            # fails; the bytes and references already checked, so trimesh opens no file
+            scene = trimesh.load_scene(io.BytesIO(files.data), file_type=files.suffix[1:], process=False,
+                                       resolver=_CheckedResolver(files))
         except Exception as exc:  # trimesh raises anything from ValueError to KeyError on bad files
             raise MeshError(file, f"not a readable mesh ({type(exc).__name__}: {brief(str(exc))})") from None
         nodes = scene.graph.nodes_geometry

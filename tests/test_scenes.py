@@ -747,14 +747,15 @@ def test_gltf_buffer_outside_the_mesh_folder_is_refused(tmp_path):
                                          '"byteLength": 4}]}')
     with pytest.raises(SceneError) as info:
         load_scene(_mesh_scene(tmp_path, "walls.gltf"))
-    assert "buffers[0].uri ../secret.bin lies outside the mesh's folder" in info.value.problem
+    assert info.value.field == "surface.file -> buffers[0].uri"
+    assert info.value.problem == f"{tmp_path / 'walls.gltf'}: ../secret.bin lies outside the mesh's folder"
 
 
 def test_mesh_file_over_the_size_limit_is_refused_before_reading(tmp_path, monkeypatch):
-    import scenes.mesh_surface as mesh_surface
+    import scenes.mesh_files as mesh_files
 
     (tmp_path / "big.obj").write_bytes(b"#" * 2000)
-    monkeypatch.setattr(mesh_surface, "MAX_MESH_FILE_BYTES", 1000)
+    monkeypatch.setattr(mesh_files, "MAX_MESH_FILE_BYTES", 1000)
     with pytest.raises(SceneError) as info:
         load_scene(_mesh_scene(tmp_path, "big.obj"))
     assert "is 2,000 bytes (MAX_MESH_FILE_BYTES = 1,000)" in info.value.problem
