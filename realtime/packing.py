@@ -43,7 +43,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from scenes.geometry import Element, cell_reach, footprint_corners, groove_elements, periodic_copies
+from scenes.geometry import Element, cell_entry_bound, cell_reach, footprint_corners, groove_elements, periodic_copies
+from scenes.limits import LIMITS, MAX_CELL_ENTRIES
 from scenes.model import Profile, Scene
 from scenes.errors import GroovebenchError
 
@@ -196,9 +197,17 @@ def pack_scene(scene: Scene, list_reach: float | None = None) -> PackedScene:
     (``WALK_MARGIN``), and a cell listing none but with some within its reach holds
     ``WALK_NEAR``. ``cell_reach`` is the cells' reach either way: what the rays of a pixel
     judged valid may cross."""
-    elements = periodic_copies(scene, groove_elements(scene))
+    base = groove_elements(scene)
+    elements = periodic_copies(scene, base)
     reaches = cell_reach(scene)
     reach = float(reaches[..., 0].max(initial=0.0))
+    # the loader counted the footprints alone; the lists also hold what lies within the reach
+    widest = np.maximum(reaches[..., 1:].max(axis=(0, 1), initial=0.0), list_reach or 0.0)
+    entries = cell_entry_bound(scene, np.array([footprint_corners(e) for e in base]).reshape(-1, 4, 2), widest)
+    if entries > MAX_CELL_ENTRIES:
+        raise PackingError(f"{scene.source}: grid: the grooves' footprints widened by the cells' reach cover "
+                           f"{entries:,} grid cells in all (MAX_CELL_ENTRIES = {MAX_CELL_ENTRIES:,}: "
+                           f"{LIMITS['MAX_CELL_ENTRIES'].reason}); lower grid.max_angle_deg or grid.resolution")
     near = cell_lists(scene, elements, reaches)
     lists = near if list_reach is None else cell_lists(scene, elements, list_reach)
     nu, nv = scene.grid.resolution

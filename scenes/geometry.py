@@ -221,6 +221,32 @@ def _check_caps_do_not_cross(index: int, groove: str, e: Element) -> None:
             )
 
 
+def pattern_steps(scene: Scene) -> list[tuple[int, int]]:
+    """The pattern periods ``(du, dv)`` that ``periodic_copies`` copies every element by, in its order."""
+    steps_u = (-1, 0, 1) if scene.surface.tiles[0] > 1 or scene.surface.wraps[0] else (0,)
+    steps_v = (-1, 0, 1) if scene.surface.tiles[1] > 1 or scene.surface.wraps[1] else (0,)
+    return [(du, dv) for du in steps_u for dv in steps_v]
+
+
+def cell_entry_bound(scene: Scene, quads: np.ndarray, widest=(0.0, 0.0)) -> int:
+    """How many (cell, element) pairs the packing's ``cell_lists`` tests: for every element and
+    each of its periodic copies, the grid cells its footprint's bounding box, widened by
+    ``widest`` (groove units along u, v: the cells' largest reach extents), meets. It bounds the
+    cells' lists summed (they are the pairs that pass), and the packing's work and memory grow
+    with it; counted from ``quads`` (E, 4, 2), the footprint corners of ``groove_elements``
+    (a copy's box is the element's shifted by whole periods), in time linear in E."""
+    nu, nv = scene.grid.resolution
+    if len(quads) == 0:
+        return 0
+    total = 0
+    for step in pattern_steps(scene):
+        lo = np.floor((quads.min(axis=1) + step - widest) * (nu, nv))
+        hi = np.floor((quads.max(axis=1) + step + widest) * (nu, nv))
+        span = np.minimum(hi, (nu - 1, nv - 1)) - np.maximum(lo, 0) + 1
+        total += int(np.prod(np.maximum(span, 0), axis=1).sum())
+    return total
+
+
 def periodic_copies(scene: Scene, elements: list[Element]) -> list[Element]:
     """The elements plus their copies one pattern period away, where the pattern repeats (tiles)
     or the surface meets itself (a sphere's u): a groove near a tile's edge reaches across it.
@@ -229,18 +255,15 @@ def periodic_copies(scene: Scene, elements: list[Element]) -> list[Element]:
     over these copies (a groove that runs past its tile's edge also runs into the next tile).
     """
 
-    steps_u = (-1, 0, 1) if scene.surface.tiles[0] > 1 or scene.surface.wraps[0] else (0,)
-    steps_v = (-1, 0, 1) if scene.surface.tiles[1] > 1 or scene.surface.wraps[1] else (0,)
     out = []
-    for du in steps_u:
-        for dv in steps_v:
-            for e in elements:
-                if (du, dv) == (0, 0):
-                    out.append(e)
-                    continue
-                shift = lambda q: (q[0], q[1], q[2] - q[0] * du - q[1] * dv)  # noqa: E731
-                out.append(replace(e, start=(e.start[0] + du, e.start[1] + dv), end=(e.end[0] + du, e.end[1] + dv),
-                                    line=shift(e.line), cap_start=shift(e.cap_start), cap_end=shift(e.cap_end)))
+    for du, dv in pattern_steps(scene):
+        for e in elements:
+            if (du, dv) == (0, 0):
+                out.append(e)
+                continue
+            shift = lambda q: (q[0], q[1], q[2] - q[0] * du - q[1] * dv)  # noqa: E731
+            out.append(replace(e, start=(e.start[0] + du, e.start[1] + dv), end=(e.end[0] + du, e.end[1] + dv),
+                                line=shift(e.line), cap_start=shift(e.cap_start), cap_end=shift(e.cap_end)))
     return out
 
 

@@ -53,9 +53,17 @@ LIMITS: dict[str, Limit] = {
                             "per-cell element lists; Table 1's densest grid is 150 x 150"),
     "MAX_TILES": Limit(1024, "tiles (n x m)", "the reference sweeps one solid per groove per tile (plus a "
                        "ring around them); the house uses 17 x 3"),
-    "MAX_TILED_ELEMENTS": Limit(200_000, "elements x pattern copies", "the reference CSG unites "
-                                "(n + 2)(m + 2) copies of every element: past this it runs for hours "
-                                "(the house needs 95 x 40 = 3,800)"),
+    "MAX_TILED_ELEMENTS": Limit(5_000, "elements x pattern copies", "the reference CSG unites "
+                                "(n + 2)(m + 2) copies of every element, in time and memory that grow "
+                                "faster than the count: 4,500 took 24 s and 1.1 GB, 9,680 115 s and "
+                                "2.6 GB, 199,988 crashed manifold3d at 5.2 GB (2 cores); this keeps the "
+                                "CSG within 60 s and 1.5 GB (the house needs 95 x 40 = 3,800)"),
+    "MAX_CELL_ENTRIES": Limit(4_000_000, "(cell, element) pairs", "the packing builds every cell's "
+                              "list before it judges one, at 8-9 us and some 30 bytes a pair (0.94 "
+                              "million: 8 s; 7.4 million: 58 s, 214 MB; 2 cores): this keeps it within "
+                              "40 s. Counted from the footprints' boxes, at load without the cells' "
+                              "reach and again with it before packing; 64 elements in each of Table 1's "
+                              "150 x 150 cells would be 1.4 million"),
     # --- counts
     "MAX_MATERIALS": Limit(256, "materials", "each is two texels of the data texture and one Mitsuba BSDF"),
     "MAX_PROFILES": Limit(256, "profiles", "each is a block of the data texture"),
@@ -126,6 +134,7 @@ MAX_GRID_SIDE = int(LIMITS["MAX_GRID_SIDE"].value)
 MAX_GRID_CELLS = int(LIMITS["MAX_GRID_CELLS"].value)
 MAX_TILES = int(LIMITS["MAX_TILES"].value)
 MAX_TILED_ELEMENTS = int(LIMITS["MAX_TILED_ELEMENTS"].value)
+MAX_CELL_ENTRIES = int(LIMITS["MAX_CELL_ENTRIES"].value)
 MAX_MATERIALS = int(LIMITS["MAX_MATERIALS"].value)
 MAX_PROFILES = int(LIMITS["MAX_PROFILES"].value)
 MAX_GROOVES = int(LIMITS["MAX_GROOVES"].value)

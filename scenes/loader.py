@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from scenes import limits as L
-from scenes.geometry import GeometryError, footprint_corners, groove_elements
+from scenes.geometry import GeometryError, cell_entry_bound, footprint_corners, groove_elements
 from scenes.mesh_surface import MeshError, MeshSurface
 from scenes.surfaces import Cylinder, Sphere
 from scenes.model import (
@@ -311,7 +311,9 @@ def scene_from_dict(data: dict, source: str = "<memory>", default_name: str = "s
         elements = groove_elements(scene)
     except GeometryError as exc:
         r.fail(f"grooves[{exc.groove}].path", str(exc))
-    _check_inside(r, scene, elements)
+    quads = np.array([footprint_corners(e) for e in elements]).reshape(-1, 4, 2)
+    _check_inside(r, scene, elements, quads)
+    _check_cell_entries(r, scene, quads)
     _check_slab(r, scene)
     return scene
 
@@ -330,7 +332,21 @@ def _check_counts(r: _Reader, grooves, surface) -> None:
                                 f"(MAX_TILED_ELEMENTS = {L.MAX_TILED_ELEMENTS:,})")
 
 
-def _check_inside(r: _Reader, scene: Scene, elements) -> None:
+def _check_cell_entries(r: _Reader, scene: Scene, quads: np.ndarray) -> None:
+    """The grid's cells may list at most MAX_CELL_ENTRIES (cell, element) pairs in all, counted
+    from the footprints alone (``cell_entry_bound``), before anything is packed: the packing
+    builds every list before any one list's length is judged, in time and memory that grow
+    with them. The packing counts again with the cells' reach added, before it lists a thing."""
+    entries = cell_entry_bound(scene, quads)
+    if entries > L.MAX_CELL_ENTRIES:
+        nu, nv = scene.grid.resolution
+        r.fail("grid.resolution", f"the grooves' footprints cover {entries:,} grid cells in all, counted over every "
+                                  f"element and its periodic copies on the {nu} x {nv} grid (MAX_CELL_ENTRIES = "
+                                  f"{L.MAX_CELL_ENTRIES:,}: {L.LIMITS['MAX_CELL_ENTRIES'].reason}); lower "
+                                  "grid.resolution or groove fewer, shorter, narrower grooves")
+
+
+def _check_inside(r: _Reader, scene: Scene, elements, quads: np.ndarray) -> None:
     # A groove whose footprint misses the surface's uv domain adds nothing (and its material may
     # then have no geometry at all). Along an axis where the pattern repeats, copies one period
     # away reach in, so only the non-repeating axes are checked.
@@ -338,11 +354,11 @@ def _check_inside(r: _Reader, scene: Scene, elements) -> None:
     repeats = [s.tiles[k] > 1 or s.wraps[k] for k in range(2)]
     if all(repeats):
         return
+    of_groove = np.array([e.groove for e in elements])
     for gi, g in enumerate(scene.grooves):
-        corners = [footprint_corners(e) for e in elements if e.groove == gi]
-        if not corners:
+        corners = quads[of_groove == gi].reshape(-1, 2)
+        if not len(corners):
             continue
-        corners = np.concatenate(corners)
         lo, hi = corners.min(axis=0), corners.max(axis=0)
         for k, axis in enumerate("uv"):
             if not repeats[k] and (hi[k] <= 0.0 or lo[k] >= 1.0):
