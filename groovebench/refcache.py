@@ -1,14 +1,22 @@
 """Content hashes of scenes, and the on-disk cache of reference renders keyed by them.
 
-A reference render is a pure function of the scene's content, the view and light, the sampling
-(mode, spp, seed, resolution), the Mitsuba/drjit build and variant, the versions of the libraries
-that build the true mesh, and the code that renders it.
-All of these go into the key, so a cached frame is reused exactly when a new render would give
-the same pixels, and an unchanged scene is never rendered twice.
+A reference render is a pure function of the scene's content, the view and light (their content,
+resolution included), the sampling (mode; spp and seed in area mode: the real-time side's k does
+not reach the reference), the Mitsuba/drjit build and variant, the versions of the libraries
+that build the true mesh, and the code that renders it. All of these go into the key, so a
+cached frame is reused exactly when a new render would give the same pixels, and an unchanged
+scene is never rendered twice.
 
-Where: ``$GROOVEBENCH_CACHE/reference/<hash>.npz``, default ``~/.cache/groovebench/reference``;
-``GROOVEBENCH_CACHE=off`` turns the cache off. Entries are written atomically (a killed run
-leaves no half-written entry) and an unreadable entry is treated as absent and rewritten.
+Where: ``$GROOVEBENCH_CACHE/reference/<key>.npz``, default ``~/.cache/groovebench/reference``;
+``GROOVEBENCH_CACHE=off`` turns the cache off. An entry is used only once verified: it names its
+own key, the SHA-256 it stores matches its arrays and facts, every array has the shape and a
+dtype of a frame of this view, the radiance and normals are finite (positions where hit). Sizes
+are checked before anything is inflated: the file's, each member's declared size and each
+array's declared shape and dtype, so a small entry that would inflate to gigabytes costs nothing.
+An entry that fails any check is a miss: one ``ReferenceCacheWarning`` names the file and what
+is wrong, and the new render replaces it atomically (a killed run leaves no half-written entry).
+A cache folder that cannot be used (a regular file, read-only) is one warning and an uncached
+render. The cache never yields a wrong frame and never raises.
 """
 
 from __future__ import annotations
@@ -19,16 +27,18 @@ import importlib.metadata
 import json
 import os
 import warnings
+import zipfile
 from pathlib import Path
 
 import numpy as np
 
+from groovebench import strict_json
 from reports._atomic import atomic_open
 from scenes.frames import Frame
 from scenes.model import Camera, Light, Scene
 
 #: Bump when the entry layout or the meaning of a key part changes.
-CACHE_FORMAT = 1
+CACHE_FORMAT = 2
 CACHE_ENV = "GROOVEBENCH_CACHE"
 _ROOT = Path(__file__).resolve().parent.parent
 #: Fields that do not change a single pixel of the reference: the file name, prose, the accuracy
@@ -111,18 +121,20 @@ def cache_dir() -> Path | None:
 
 
 def reference_key(scene: Scene, view: Camera, light: Light, mode: str, spp: int, seed: int) -> str:
+    """SHA-256 (hex) of everything that determines the reference frame (the module's list)."""
     from reference.mitsuba_scene import versions
 
     parts = {
         "format": CACHE_FORMAT,
         "scene": scene_content_hash(scene),
-        "view": view.name,
-        "light": light.name,
+        # by content, not name: a view resized for --size, or a light built in code under a
+        # scene light's name, is another render
+        "view": _canonical(view),
+        "light": _canonical(light),
         "mode": mode,
         # center mode is one ray per pixel centre: spp and seed do not apply
         "spp": spp if mode == "area" else 1,
         "seed": seed if mode == "area" else 0,
-        "resolution": list(view.resolution),
         "versions": versions(),
         "mesh_versions": mesh_library_versions(),
         "code": reference_code_hash(),
@@ -130,43 +142,169 @@ def reference_key(scene: Scene, view: Camera, light: Light, mode: str, spp: int,
     return hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()
 
 
-def load(key: str) -> Frame | None:
-    folder = cache_dir()
-    if folder is None:
-        return None
-    path = folder / f"{key}.npz"
-    if not path.is_file():
-        return None
+class ReferenceCacheWarning(UserWarning):
+    """A cache entry or folder that could not be used: the render was made (and stored) anew."""
+
+
+#: Per array of an entry: its shape after (height, width), and the dtypes a render gives it.
+_ARRAYS = {"radiance": ((3,), ("<f4",)), "hit": ((), ("|b1",)), "position": ((3,), ("<f4", "<f8")),
+           "normal": ((3,), ("<f4", "<f8")), "lit": ((), ("|b1",)), "groove": ((), ("<i4",))}
+#: The facts beside the arrays (key, samples, timings, info, digest) are a few hundred bytes.
+_META_BYTES = 1 << 16
+#: An .npy header (magic, version, length, dict) is 128 bytes; numpy pads it to 64-byte steps.
+_HEADER_BYTES = 1024
+_META_KEYS = {"format", "key", "samples", "timings", "info", "arrays", "sha256"}
+
+
+class _Unusable(Exception):
+    """What is wrong with an entry (its message)."""
+
+
+def _digest(key: str, samples: int, timings: dict, info: dict, arrays: dict[str, np.ndarray]) -> str:
+    facts = json.dumps({"key": key, "samples": samples, "timings": timings, "info": info}, sort_keys=True)
+    digest = hashlib.sha256(facts.encode())
+    for name in sorted(arrays):
+        a = np.ascontiguousarray(arrays[name])
+        digest.update(f"\0{name}\0{a.dtype.str}\0{a.shape}\0".encode() + a.tobytes())
+    return digest.hexdigest()
+
+
+def _frame_problem(arrays: dict[str, np.ndarray], size: tuple[int, int]) -> str | None:
+    """Why ``arrays`` are not a frame of a view of ``size`` (width, height), or None."""
+    width, height = size
+    if set(arrays) not in ({"radiance"}, set(_ARRAYS)):
+        return f"arrays {sorted(arrays)}: expected radiance alone or with all of {sorted(_ARRAYS)[1:]}"
+    for name, a in arrays.items():
+        tail, dtypes = _ARRAYS[name]
+        if a.shape != (height, width, *tail) or a.dtype.str not in dtypes:
+            return f"{name}: {a.dtype.str} {a.shape}, expected {' or '.join(dtypes)} {(height, width, *tail)}"
+    if not np.isfinite(arrays["radiance"]).all():
+        return "radiance: not finite everywhere"
+    if "normal" in arrays and not (np.isfinite(arrays["normal"]).all()
+                                   and np.isfinite(arrays["position"][arrays["hit"]]).all()):
+        return "normal or position (where hit): not finite everywhere"
+    return None
+
+
+def _read_member(zf: zipfile.ZipFile, name: str, shape: tuple, dtypes: tuple[str, ...]) -> np.ndarray:
+    """The array of member ``name``, its sizes and header checked before its data is inflated."""
     try:
-        with np.load(path, allow_pickle=False) as data:
-            meta = json.loads(str(data["meta"]))
-            arrays = {k: data[k] for k in ("radiance", *_AOVS) if k in data.files}
-    except Exception as exc:  # a damaged entry is a miss, never a wrong frame
-        warnings.warn(f"{path}: unreadable reference cache entry ({exc}); rendering again")
-        return None
-    return Frame(samples=int(meta["samples"]), timings=meta["timings"], info={**meta["info"], "cached": "true"},
-                 **arrays)
+        info = zf.getinfo(f"{name}.npy")
+    except KeyError:
+        raise _Unusable(f"{name}: missing") from None
+    nbytes = int(np.prod(shape)) * max(np.dtype(d).itemsize for d in dtypes)
+    if info.file_size > _HEADER_BYTES + nbytes or info.compress_size > 2 * (_HEADER_BYTES + nbytes):
+        raise _Unusable(f"{name}: {info.file_size} bytes inflated ({info.compress_size} stored), "
+                        f"at most {_HEADER_BYTES + nbytes} for {shape}")
+    with zf.open(info) as fp:
+        version = np.lib.format.read_magic(fp)
+        if version == (1, 0):
+            got_shape, fortran, dtype = np.lib.format.read_array_header_1_0(fp, max_header_size=_HEADER_BYTES)
+        elif version == (2, 0):
+            got_shape, fortran, dtype = np.lib.format.read_array_header_2_0(fp, max_header_size=_HEADER_BYTES)
+        else:
+            raise _Unusable(f"{name}: .npy version {version}")
+        if got_shape != shape or fortran or dtype.str not in dtypes:
+            raise _Unusable(f"{name}: declared {dtype.str} {got_shape}{' (Fortran order)' if fortran else ''}, "
+                            f"expected {' or '.join(dtypes)} {shape}")
+        data = fp.read(int(np.prod(shape)) * dtype.itemsize)
+        if len(data) != int(np.prod(shape)) * dtype.itemsize or fp.read(1):
+            raise _Unusable(f"{name}: data of {len(data)} bytes or more, expected {int(np.prod(shape)) * dtype.itemsize}")
+    return np.frombuffer(data, dtype=dtype).reshape(shape).copy()
 
 
-def store(key: str, frame: Frame) -> None:
-    folder = cache_dir()
-    if folder is None:
-        return
-    folder.mkdir(parents=True, exist_ok=True)
+def _read(path: Path, key: str, size: tuple[int, int]) -> Frame:
+    """The verified frame of entry ``path`` (``_Unusable`` saying why not)."""
+    width, height = size
+    limit = _META_BYTES + len(_ARRAYS) * _HEADER_BYTES + height * width * sum(
+        int(np.prod(tail or (1,))) * max(np.dtype(d).itemsize for d in dtypes) for tail, dtypes in _ARRAYS.values())
+    if path.stat().st_size > 2 * limit:
+        raise _Unusable(f"{path.stat().st_size} bytes, at most {2 * limit} for a {width}x{height} frame")
+    with zipfile.ZipFile(path) as zf:
+        members = set(zf.namelist())
+        names = {"radiance"} if members == {"meta.npy", "radiance.npy"} else set(_ARRAYS)
+        if members != {"meta.npy", *(f"{n}.npy" for n in names)}:
+            raise _Unusable(f"members {sorted(members)}: expected meta.npy and the arrays of a frame")
+        info = zf.getinfo("meta.npy")
+        if info.file_size > _HEADER_BYTES + _META_BYTES:
+            raise _Unusable(f"meta: {info.file_size} bytes inflated, at most {_HEADER_BYTES + _META_BYTES}")
+        with zf.open(info) as fp:
+            version = np.lib.format.read_magic(fp)
+            if version != (1, 0):
+                raise _Unusable(f"meta: .npy version {version}")
+            shape, _, dtype = np.lib.format.read_array_header_1_0(fp, max_header_size=_HEADER_BYTES)
+            if dtype.str != "|u1" or len(shape) != 1 or shape[0] > _META_BYTES:
+                raise _Unusable(f"meta: declared {dtype.str} {shape}, expected |u1 bytes, at most {_META_BYTES}")
+            meta = strict_json.loads(fp.read(shape[0]), "meta")
+        if not isinstance(meta, dict) or set(meta) != _META_KEYS:
+            raise _Unusable(f"meta: keys {sorted(meta) if isinstance(meta, dict) else meta!r}, "
+                            f"expected {sorted(_META_KEYS)}")
+        if meta["format"] != CACHE_FORMAT or meta["key"] != key:
+            raise _Unusable(f"meta: format {meta['format']!r}, key {meta['key']!r}: another entry's")
+        if sorted(names) != meta["arrays"]:
+            raise _Unusable(f"meta: arrays {meta['arrays']!r}, the file holds {sorted(names)}")
+        samples, timings, info = meta["samples"], meta["timings"], meta["info"]
+        if not (isinstance(samples, int) and samples >= 1 and isinstance(timings, dict) and isinstance(info, dict)
+                and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in timings.values())
+                and all(isinstance(v, str) for v in info.values())):
+            raise _Unusable("meta: samples, timings or info of the wrong type")
+        arrays = {n: _read_member(zf, n, (height, width, *_ARRAYS[n][0]), _ARRAYS[n][1]) for n in sorted(names)}
+    if _digest(key, samples, timings, info, arrays) != meta["sha256"]:
+        raise _Unusable("sha256 of its arrays and facts does not match the one it stores (changed since written)")
+    problem = _frame_problem(arrays, size)
+    if problem:
+        raise _Unusable(problem)
+    return Frame(samples=samples, timings=timings, info={**info, "cached": "true"}, **arrays)
+
+
+def _load(path: Path, key: str, size: tuple[int, int]) -> tuple[Frame | None, str | None]:
+    """(the entry's frame or None, what is wrong with it or None); an absent entry is (None, None)."""
+    if not path.is_file():
+        return None, None
+    try:
+        return _read(path, key, size), None
+    except (_Unusable, strict_json.StrictJSONError) as exc:
+        return None, f"{path}: {exc}"
+    except Exception as exc:  # a damaged zip, npy header or file: a miss, never a wrong frame
+        return None, f"{path}: unreadable ({type(exc).__name__}: {exc})"
+
+
+def _store(folder: Path, key: str, frame: Frame) -> str | None:
+    """Write ``frame`` as entry ``key``; what kept it from being written, or None."""
     arrays = {"radiance": frame.radiance}
     if frame.has_aovs:
         arrays.update({k: getattr(frame, k) for k in _AOVS})
-    meta = json.dumps({"samples": frame.samples, "timings": frame.timings,
-                       "info": {k: str(v) for k, v in frame.info.items()}})
-    with atomic_open(folder / f"{key}.npz", "wb") as fp:
-        np.savez_compressed(fp, meta=np.array(meta), **arrays)
+    arrays = {k: np.ascontiguousarray(v) for k, v in arrays.items()}
+    height, width = frame.radiance.shape[:2]
+    problem = _frame_problem(arrays, (width, height))
+    if problem:
+        return f"{folder}: not cached, the render is not a frame the cache can verify ({problem})"
+    info = {k: str(v) for k, v in frame.info.items()}
+    timings = {k: float(v) for k, v in frame.timings.items()}
+    meta = {"format": CACHE_FORMAT, "key": key, "samples": int(frame.samples), "timings": timings, "info": info,
+            "arrays": sorted(arrays), "sha256": _digest(key, int(frame.samples), timings, info, arrays)}
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with atomic_open(folder / f"{key}.npz", "wb") as fp:
+            np.savez_compressed(fp, meta=np.frombuffer(json.dumps(meta).encode(), np.uint8),
+                                **arrays)
+    except OSError as exc:  # a regular file, read-only, full
+        return f"{folder}: cache folder unusable, rendered without it ({type(exc).__name__}: {exc})"
+    return None
 
 
 def cached_reference(scene: Scene, view: Camera, light: Light, mode: str, spp: int, seed: int, render) -> Frame:
-    """``render()``'s frame, from the cache when an identical render was made before."""
+    """``render()``'s frame, from the cache when an identical render was made before and its
+    entry verifies; otherwise rendered and stored (at most one ``ReferenceCacheWarning``)."""
+    folder = cache_dir()
+    if folder is None:
+        return render()
     key = reference_key(scene, view, light, mode, spp, seed)
-    frame = load(key)
-    if frame is None:
-        frame = render()
-        store(key, frame)
+    frame, problem = _load(folder / f"{key}.npz", key, tuple(view.resolution))
+    if frame is not None:
+        return frame
+    frame = render()
+    problems = [p for p in (problem, _store(folder, key, frame)) if p]
+    if problems:
+        warnings.warn("reference cache: " + "; then ".join(problems), ReferenceCacheWarning, stacklevel=2)
     return frame
