@@ -33,6 +33,7 @@ import platform
 import shlex
 from pathlib import Path
 
+from groovebench import strict_json
 from reports._atomic import atomic_open, inside
 from scenes.model import Scene
 from scenes.errors import GroovebenchError
@@ -136,37 +137,61 @@ def _sha256(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
+#: Bounds of a baselines file (``groovebench.strict_json``): a committed one is about 6 KB.
+MAX_FILE_BYTES = 1 << 20
+_TOP_KEYS = {"format", "scene", "entries"}
+_ENTRY_KEYS = {"figures", *SETTINGS_KEYS}
+
+
+def _read(path: Path):
+    try:
+        return strict_json.load(path, MAX_FILE_BYTES)
+    except strict_json.StrictJSONError as exc:
+        raise BaselineError(str(exc)) from None
+
+
+def _check_entry(where: str, entry, figures: tuple[str, ...]) -> None:
+    if not isinstance(entry, dict) or not isinstance(entry.get("figures"), dict):
+        raise BaselineError(f"{where}: expected an object with a 'figures' object")
+    unknown = sorted(set(entry) - _ENTRY_KEYS) + [f"figures.{f}" for f in sorted(set(entry["figures"]) - set(figures))]
+    if unknown:
+        raise BaselineError(f"{where}.{unknown[0]}: not a field of a baseline entry")
+    for fig in figures:
+        if fig not in entry["figures"]:
+            raise BaselineError(f"{where}.figures: '{fig}' is missing")
+        value = entry["figures"][fig]
+        # strict_json has refused NaN, Infinity and overflowing numbers already
+        if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float))):
+            raise BaselineError(f"{where}.figures.{fig}: expected a number or null, got {value!r}")
+    for name in SETTINGS_KEYS:
+        value = entry.get(name)
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise BaselineError(f"{where}.{name}: expected a positive integer, got {value!r}")
+
+
 def load(baseline_dir, scene_name: str) -> dict | None:
     """``{"entries": {...}, "provenance": {...}, "notes": [...], "format": N}`` (entries of an
-    older format migrated to this one's figures), or None when the scene has no baseline file. Raises BaselineError for a file that exists but is not a valid baseline."""
+    older format migrated to this one's figures), or None when the scene has no baseline file.
+    Raises BaselineError (``FILE: FIELD: PROBLEM``) for a file that exists but is not a valid
+    baseline: not strict JSON (``groovebench.strict_json``: no NaN or Infinity, bounded size,
+    depth and number length, UTF-8), or an entry with an unknown key, a missing figure or a
+    figure that is not a finite number."""
     entries_path, prov_path = paths(baseline_dir, scene_name)
     if not entries_path.is_file():
         return None
-    raw = entries_path.read_bytes()
-    try:
-        data = json.loads(raw)
-    except json.JSONDecodeError as exc:
-        raise BaselineError(f"{entries_path}: not valid JSON ({exc})") from None
+    data = _read(entries_path)
     if not isinstance(data, dict) or not isinstance(data.get("entries"), dict):
-        raise BaselineError(f"{entries_path}: expected an object with an 'entries' object")
+        raise BaselineError(f"{entries_path}: (document): expected an object with an 'entries' object")
+    unknown = sorted(set(data) - _TOP_KEYS)
+    if unknown:
+        raise BaselineError(f"{entries_path}: {unknown[0]}: not a field of a baselines file")
     if data.get("scene") != scene_name:
         raise BaselineError(f"{entries_path}: field 'scene' is {data.get('scene')!r}, expected {scene_name!r}")
     version = data.get("format", 1)
-    if version not in (1, 2, FORMAT):
+    if isinstance(version, bool) or version not in (1, 2, FORMAT):
         raise BaselineError(f"{entries_path}: field 'format' is {version!r}, expected 1, 2 or {FORMAT}")
     for key, entry in data["entries"].items():
-        where = f"{entries_path}: entries.{key}"
-        if not isinstance(entry, dict) or not isinstance(entry.get("figures"), dict):
-            raise BaselineError(f"{where}: expected an object with a 'figures' object")
-        for fig in FIGURES if version == FORMAT else _FIGURES_BEFORE_3:
-            if fig not in entry["figures"]:
-                raise BaselineError(f"{where}.figures: '{fig}' is missing")
-            value = entry["figures"][fig]
-            if value is not None and (isinstance(value, bool) or not isinstance(value, (int, float))):
-                raise BaselineError(f"{where}.figures.{fig}: expected a number or null, got {value!r}")
-        for name in SETTINGS_KEYS:
-            if not isinstance(entry.get(name), int):
-                raise BaselineError(f"{where}.{name}: expected an integer, got {entry.get(name)!r}")
+        _check_entry(f"{entries_path}: entries.{key}", entry, FIGURES if version == FORMAT else _FIGURES_BEFORE_3)
     if version == 1:
         data["entries"] = {f"{_FORMAT_1_TECHNIQUE}/{key}": entry for key, entry in data["entries"].items()}
     notes, provenance = [], {}
@@ -177,13 +202,10 @@ def load(baseline_dir, scene_name: str) -> dict | None:
     if not prov_path.is_file():
         notes.append(f"{_display(prov_path)} is missing: how these baselines were made is unknown")
     else:
-        try:
-            provenance = json.loads(prov_path.read_text())
-        except json.JSONDecodeError as exc:
-            raise BaselineError(f"{prov_path}: not valid JSON ({exc})") from None
+        provenance = _read(prov_path)
         if not isinstance(provenance, dict):
-            raise BaselineError(f"{prov_path}: expected an object")
-        if provenance.get("entries_sha256") != _sha256(raw):
+            raise BaselineError(f"{prov_path}: (document): expected an object")
+        if provenance.get("entries_sha256") != _sha256(entries_path.read_bytes()):
             notes.append(f"{_display(prov_path)} does not describe {_display(entries_path)} (edited by hand?): "
                          "make baselines with the update command only")
     return {"entries": data["entries"], "provenance": provenance, "notes": notes, "format": version}
@@ -233,7 +255,9 @@ def _number(figure: str, value):
 
 
 def _fmt(value) -> str:
-    return "null" if value is None else (("inf" if value > 0 else "-inf") if math.isinf(value) else f"{value:.6g}")
+    if value is None or math.isnan(value):
+        return "null" if value is None else "nan"
+    return ("inf" if value > 0 else "-inf") if math.isinf(value) else f"{value:.6g}"
 
 
 #: Frame timing is repeated up to this many times when an overhead ratio looks regressed (and
@@ -305,7 +329,7 @@ def _judge(scene: Scene, record: dict, baseline_dir, nodeid) -> list[str]:
         stored = load(baseline_dir, scene.name)
     except BaselineError as exc:
         info["status"] = "invalid"
-        messages.append(f"baseline file unusable: {exc}; rewrite it with: {accept[-1]}")
+        messages.append(f"baseline file unusable: {exc}; remove it, then rewrite it with: {accept[-1]}")
         record["regressions"] = messages
         return messages
     entry = None if stored is None else stored["entries"].get(key)
@@ -345,6 +369,12 @@ def _judge(scene: Scene, record: dict, baseline_dir, nodeid) -> list[str]:
         if value is None:
             row["regressed"], row["tolerance"] = True, "must be measured"
             messages.append(f"{figure}: not measured in this run, baseline {_fmt(base)}")
+            continue
+        # Every limit is a comparison, and one with NaN is false: a NaN on either side (a
+        # baseline file read by another tool, a figure that failed to compute) would pass.
+        if math.isnan(base) or math.isnan(value):
+            row["regressed"], row["tolerance"] = True, "must be a number on both sides"
+            messages.append(f"{figure}: {_fmt(value)} against baseline {_fmt(base)}: not a number, not judged as passing")
             continue
         rule = _rule(figure, base, record, scene)
         if rule is None:
@@ -483,14 +513,27 @@ def render_records(scene: Scene, prepared, out_dir: Path, progress=None) -> list
 
 def check_scenes(scenes: list[Scene], baseline_dir) -> None:
     """Refuse (``BaselineError``, ``OutputPathError``) scenes whose baselines cannot be written
-    side by side: two of one name (one baseline file), or a name that would leave ``baseline_dir``."""
+    side by side: two of one name (one baseline file), or a name that would leave ``baseline_dir``;
+    and a scene whose existing baselines file is unusable (``load``), before anything renders:
+    its entries of other techniques and views would be lost, so it is the user's to mend or remove."""
     first: dict[str, Scene] = {}
     for scene in scenes:
         if scene.name in first:
             raise BaselineError(f"{scene.source}: name: scene name {scene.name!r} is also the name of "
                                 f"{first[scene.name].source} (each scene names its own baseline file)")
         first[scene.name] = scene
-        paths(baseline_dir, scene.name)
+        try:
+            load(baseline_dir, scene.name)
+        except BaselineError as exc:
+            raise BaselineError(f"{exc} (mend or remove the file; the update then writes it anew)") from None
+
+
+def check_folder(baseline_dir) -> None:
+    """Read every baselines file in ``baseline_dir`` (``load``): the first unusable one raises
+    ``BaselineError``, so a test run judging against them stops before it renders anything."""
+    for path in sorted(Path(baseline_dir).glob("*.json")):
+        if not path.stem.endswith(PROVENANCE_SUFFIX):
+            load(baseline_dir, path.stem)
 
 
 def update_from_scenes(scenes: list[Scene], baseline_dir=DEFAULT_DIR, command: str = "", progress=None,

@@ -165,7 +165,16 @@ class Baselines:
 
 @pytest.fixture(scope="session")
 def baselines(pytestconfig) -> Baselines:
-    return Baselines(baseline_dir_of(pytestconfig), pytestconfig.getoption("--update-baselines"))
+    """The run's baselines, every file of the folder read and checked first
+    (``groovebench.baselines.check_folder``): an unusable one is an error of each test that
+    judges against them, naming the file and key, before the test renders anything. While
+    updating they are not read (an unusable file is replaced whole)."""
+    from groovebench import baselines
+
+    folder, update = baseline_dir_of(pytestconfig), pytestconfig.getoption("--update-baselines")
+    if not update:
+        baselines.check_folder(folder)
+    return Baselines(folder, update)
 
 
 @pytest.fixture
