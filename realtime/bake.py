@@ -22,8 +22,14 @@ from scenes.errors import GroovebenchError
 from scenes.geometry import element_footprint, footprint_corners, groove_elements, height_field, periodic_copies
 from scenes.model import Scene
 
-#: Texel rows of samples evaluated at once while baking: bounds the memory of one batch.
-_BAKE_ROWS = 64
+#: Height samples evaluated at once while baking (whole rows of them, at least one): bounds the
+#: memory of one batch, about 20 arrays of 8 B a sample (a batch of 64 rows at 4096 texels and 64
+#: edge samples, 16.7M samples, peaked at 2.3 GB); the batches' results are the same.
+_BAKE_POINTS = 1 << 18
+
+
+def _rows_per_batch(samples_per_row: int) -> int:
+    return max(1, _BAKE_POINTS // samples_per_row)
 
 
 class BakeError(GroovebenchError, ValueError):
@@ -51,8 +57,9 @@ def _edge_means(scene: Scene, elements, fixed: np.ndarray, resolution: int, edge
     along = (np.arange(resolution * edge_samples) + 0.5) / (resolution * edge_samples)
     boxes = [(footprint_corners(e).min(axis=0), footprint_corners(e).max(axis=0), e) for e in elements]
     out = np.zeros((len(fixed), resolution))
-    for start in range(0, len(fixed), _BAKE_ROWS):
-        rows = fixed[start:start + _BAKE_ROWS]
+    step = _rows_per_batch(len(along))
+    for start in range(0, len(fixed), step):
+        rows = fixed[start:start + step]
         a, b = np.meshgrid(rows, along, indexing="ij")
         uv = np.stack([a, b] if fixed_is_u else [b, a], axis=-1).reshape(-1, 2)
         heights = _near_heights(scene, boxes, uv)
@@ -100,8 +107,8 @@ def top_materials(scene: Scene, uv: np.ndarray) -> np.ndarray:
         wins = inside & (p > added)  # strictly higher: the base and lower indices keep ties
         added, added_mat = np.where(wins, p, added), np.where(wins, material, added_mat)
         internal = np.zeros(len(uv), dtype=bool)
-        for lo, hi in e.profile.internal_spans():
-            internal |= (d >= lo) & (d <= hi)
+        for start, end in e.profile.internal_spans():  # not lo, hi: those bound the points
+            internal |= (d >= start) & (d <= end)
         wins = inside & internal & (p < subtracted)
         subtracted, subtracted_mat = np.where(wins, p, subtracted), np.where(wins, material, subtracted_mat)
     return np.where(subtracted <= added, subtracted_mat, added_mat)
@@ -115,7 +122,7 @@ def bake_materials(scene: Scene, resolution: int) -> np.ndarray:
     u, v = np.meshgrid(centres, centres)
     out = np.empty(resolution * resolution, dtype=np.uint8)
     flat = np.stack([u, v], -1).reshape(-1, 2)
-    step = _BAKE_ROWS * resolution
+    step = _rows_per_batch(resolution) * resolution
     for start in range(0, len(flat), step):
         out[start:start + step] = top_materials(scene, flat[start:start + step])
     return out.reshape(resolution, resolution)
@@ -143,7 +150,8 @@ def bake_heights(scene: Scene, resolution: int) -> np.ndarray:
     boxes = [(footprint_corners(e).min(axis=0), footprint_corners(e).max(axis=0), e) for e in elements]
     centres = (np.arange(resolution) + 0.5) / resolution
     out = np.empty((resolution, resolution))
-    for start in range(0, resolution, _BAKE_ROWS):
-        v, u = np.meshgrid(centres[start:start + _BAKE_ROWS], centres, indexing="ij")
+    step = _rows_per_batch(resolution)
+    for start in range(0, resolution, step):
+        v, u = np.meshgrid(centres[start:start + step], centres, indexing="ij")
         out[start:start + len(v)] = _near_heights(scene, boxes, np.stack([u, v], -1).reshape(-1, 2)).reshape(v.shape)
     return out.astype(np.float32)

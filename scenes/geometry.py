@@ -264,16 +264,25 @@ def height_field(scene: Scene, uv: np.ndarray, elements: list[Element] | None = 
     elements = groove_elements(scene) if elements is None else elements
     added = np.zeros(len(uv))
     subtracted = np.full(len(uv), np.inf)
+    u, v = uv[:, 0], uv[:, 1]
     for e in elements:
-        d, inside = element_footprint(e, uv)
-        if not inside.any():
+        # element_footprint's arithmetic, each test on the points that passed the one before, and
+        # the profile read only inside: the same values, 7x faster on star8 (a groove covers a
+        # strip of the tile)
+        a, b, c = e.line
+        d = u * a + v * b + c
+        at = np.flatnonzero((d >= e.profile.d_min) & (d <= e.profile.d_max))
+        for cap in (e.cap_start, e.cap_end):
+            at = at[u[at] * cap[0] + v[at] * cap[1] + cap[2] >= 0.0]
+        if not len(at):
             continue
+        d = d[at]
         p = e.profile.height_at(d)
-        added = np.where(inside, np.maximum(added, p), added)
-        internal = np.zeros(len(uv), dtype=bool)
+        added[at] = np.maximum(added[at], p)
+        internal = np.zeros(len(at), dtype=bool)
         for lo, hi in e.profile.internal_spans():
             internal |= (d >= lo) & (d <= hi)
-        subtracted = np.where(inside & internal, np.minimum(subtracted, p), subtracted)
+        subtracted[at[internal]] = np.minimum(subtracted[at[internal]], p[internal])
     return np.minimum(added, subtracted)
 
 
