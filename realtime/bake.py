@@ -36,6 +36,47 @@ class BakeError(GroovebenchError, ValueError):
     """A scene a map cannot hold (more materials than a material map's texel can index)."""
 
 
+#: Parameter limits of the maps' bakes (parameters come from command lines and scene files, input
+#: from anyone), shared by normal_map, pom and relief; reports/cpu/prepare_maxima.md measures them
+#: on scenes/catalogue/star8.toml, the catalogue's slowest to bake, on 2 shared cores. 4096 texels
+#: a side baked in 47 s at 1 edge sample, 1.4 GB: no margin to the 60 s budget; 2048 at 4 edge
+#: samples in 12 s, 240 MB. 64 samples per texel edge put the normal bake's error far below float16's.
+MAX_RESOLUTION, MAX_EDGE_SAMPLES = 2048, 64
+#: Height evaluations a second of the bakes: 33.6M in 7.0 to 8.75 s on star8 (2048 x 4, 1024 x 16,
+#: 512 x 64 edge samples), the same rate at every size (a batch is 2^18 samples).
+BAKE_EVALUATIONS_PER_S = 4e6
+#: Seconds a technique's preparation may take by its cost model: the 60 s budget over a margin of
+#: 1.5 (the rates were measured with two bakes sharing the 2 cores).
+PREPARE_BUDGET_S = 40.0
+
+
+def bake_evaluations(resolution: int, edge_samples: int) -> int:
+    """Height evaluations of the three maps' bakes: the height map's texel centres, the material
+    map's counted 3x (a material sample measured 2.5x a height sample: 2.32 s against 0.92 s at
+    2048) and the normal bake's ``edge_samples`` on each of 2 x (resolution + 1) x resolution
+    texel edges."""
+    return 4 * resolution**2 + 2 * resolution * (resolution + 1) * edge_samples
+
+
+def check_bake(error: type[GroovebenchError], technique: str, resolution: int, edge_samples: int,
+               other_s: float = 0.0, other: str = "") -> None:
+    """``error`` unless the maps' bakes (``bake_evaluations`` at ``BAKE_EVALUATIONS_PER_S``) and a
+    technique's own bake (``other_s`` seconds by its model, ``other`` naming it) fit
+    ``PREPARE_BUDGET_S``; ``resolution`` and ``edge_samples`` are within their maxima already."""
+    seconds = bake_evaluations(resolution, edge_samples) / BAKE_EVALUATIONS_PER_S + other_s
+    if seconds <= PREPARE_BUDGET_S:
+        return
+    spare = (PREPARE_BUDGET_S - other_s) * BAKE_EVALUATIONS_PER_S - 4 * resolution**2
+    most = int(spare // (2 * resolution * (resolution + 1)))
+    model = (f"{bake_evaluations(resolution, edge_samples)} height evaluations at {BAKE_EVALUATIONS_PER_S:.0e} a "
+             f"second{other} are about {seconds:.0f} s, over the {PREPARE_BUDGET_S:g} s a preparation may take "
+             f"(reports/cpu/prepare_maxima.md)")
+    if most < 1:
+        raise error(f"{technique}: resolution: {resolution} is too large: {model}; got {resolution}")
+    raise error(f"{technique}: edge_samples: must be at most {most} at resolution {resolution}: {model}; "
+                f"got {edge_samples}")
+
+
 def mip_sizes(resolution: int) -> list[int]:
     """Side lengths of every mip level, ``resolution`` down to 1."""
     return [resolution >> level for level in range(int(math.log2(resolution)) + 1)]

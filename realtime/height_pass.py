@@ -27,7 +27,7 @@ import time
 import moderngl
 import numpy as np
 
-from realtime.bake import bake_heights, bake_levels, bake_materials
+from realtime.bake import MAX_EDGE_SAMPLES, MAX_RESOLUTION, bake_heights, bake_levels, bake_materials
 from realtime.gl import check_errors
 from realtime.harness import Harness, SurfacePass
 from realtime.plain import PreparedPlain
@@ -46,9 +46,10 @@ class HeightMapError(GroovebenchError, ValueError):
 
 
 #: Parameter limits (parameters come from command lines and scene files, input from anyone): the
-#: normal map's texel limit (realtime.normal_map.MAX_RESOLUTION, whose bake it shares), and at
-#: most this many steps of any loop a fragment runs (a GPU watchdog kills far shorter frames).
-MAX_RESOLUTION, MAX_COUNT = 4096, 1024
+#: bakes' (realtime.bake: MAX_RESOLUTION, MAX_EDGE_SAMPLES and ``check_bake``'s budget of their
+#: product), and at most this many steps of any loop a fragment runs (a GPU watchdog kills far
+#: shorter frames).
+MAX_COUNT = 1024
 
 
 def check_resolution(technique: str, resolution) -> None:
@@ -58,9 +59,9 @@ def check_resolution(technique: str, resolution) -> None:
                              f"(texels per tile side), got {resolution!r}")
 
 
-def check_count(technique: str, name: str, value, minimum: int = 1) -> None:
-    if not isinstance(value, int) or isinstance(value, bool) or not minimum <= value <= MAX_COUNT:
-        raise HeightMapError(f"{technique}: {name}: must be an integer from {minimum} to {MAX_COUNT}, got {value!r}")
+def check_count(technique: str, name: str, value, minimum: int = 1, maximum: int = MAX_COUNT) -> None:
+    if not isinstance(value, int) or isinstance(value, bool) or not minimum <= value <= maximum:
+        raise HeightMapError(f"{technique}: {name}: must be an integer from {minimum} to {maximum}, got {value!r}")
 
 
 def check_march(technique: str, min_steps, max_steps, refine_steps, edge_samples) -> None:
@@ -71,7 +72,7 @@ def check_march(technique: str, min_steps, max_steps, refine_steps, edge_samples
     if max_steps < min_steps:
         raise HeightMapError(f"{technique}: max_steps: must be >= min_steps ({min_steps}), got {max_steps}")
     check_count(technique, "refine_steps", refine_steps, minimum=0)
-    check_count(technique, "edge_samples", edge_samples)
+    check_count(technique, "edge_samples", edge_samples, maximum=MAX_EDGE_SAMPLES)
 
 
 def normal_mip_texels(resolution: int) -> int:

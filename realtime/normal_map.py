@@ -37,6 +37,7 @@ import numpy as np
 # The bakes live in realtime/bake.py (pom and relief sample them too); imported here by name, so
 # ``realtime.normal_map.bake_levels`` and friends stay where callers found them.
 from realtime.bake import bake_gradient, bake_levels, bake_materials, mip_sizes, top_materials  # noqa: F401
+from realtime.bake import MAX_EDGE_SAMPLES, MAX_RESOLUTION, check_bake
 from realtime.gl import check_errors, create_context
 from realtime.harness import Harness, SurfacePass
 from realtime.plain import PreparedPlain
@@ -62,11 +63,10 @@ def memory_bytes(resolution: int) -> int:
     return sum(side * side for side in mip_sizes(resolution)) * TEXEL_BYTES + resolution**2 * MATERIAL_TEXEL_BYTES
 
 
-#: Parameter limits (parameters come from command lines and scene files, input from anyone):
-#: 4096 texels a side bake in about a minute here and take 128 MiB of RGB16F with mips (16x the
-#: default's); 64 samples per texel edge put the bake's error far below float16's; GL
-#: implementations clamp anisotropic filtering at 16.
-MAX_RESOLUTION, MAX_EDGE_SAMPLES, MAX_ANISOTROPY = 4096, 64, 16.0
+#: Parameter limits (parameters come from command lines and scene files, input from anyone): the
+#: bakes' (``realtime.bake.MAX_RESOLUTION``, ``MAX_EDGE_SAMPLES`` and ``check_bake``'s budget of
+#: their product); GL implementations clamp anisotropic filtering at 16.
+MAX_ANISOTROPY = 16.0
 
 
 @register("normal_map")
@@ -83,6 +83,7 @@ class NormalMap(Technique):
             raise NormalMapError(f"normal_map: edge_samples: must be in [1, {MAX_EDGE_SAMPLES}], got {edge_samples}")
         if not 1.0 <= anisotropy <= MAX_ANISOTROPY:
             raise NormalMapError(f"normal_map: anisotropy: must be in [1, {MAX_ANISOTROPY:g}], got {anisotropy}")
+        check_bake(NormalMapError, "normal_map", resolution, edge_samples)
         self.ctx = ctx or create_context()
         self.resolution, self.edge_samples, self.anisotropy = resolution, edge_samples, anisotropy
 

@@ -26,9 +26,10 @@ from __future__ import annotations
 
 import moderngl
 
+from realtime.bake import check_bake
 from realtime.gl import create_context
 from realtime.harness import Harness
-from realtime.height_pass import HeightMapPass, check_march, check_resolution
+from realtime.height_pass import HeightMapError, HeightMapPass, check_march, check_resolution
 from realtime.registry import register
 from realtime.technique import Technique, TechniqueFacts
 from scenes.model import Scene
@@ -44,6 +45,7 @@ class ParallaxOcclusionMapping(Technique):
         bracketed hit; ``edge_samples``: height samples per texel edge of the normal map's bake."""
         check_resolution("pom", resolution)
         check_march("pom", min_steps, max_steps, refine_steps, edge_samples)
+        check_bake(HeightMapError, "pom", resolution, edge_samples)
         self.ctx = ctx or create_context()
         self.resolution, self.edge_samples = resolution, edge_samples
         self.min_steps, self.max_steps, self.refine_steps = min_steps, max_steps, refine_steps

@@ -61,6 +61,7 @@ import time
 import moderngl
 import numpy as np
 
+from realtime.bake import check_bake
 from realtime.gl import create_context
 from realtime.harness import Harness
 from realtime.height_pass import HeightMapError, HeightMapPass, check_count, check_march, check_resolution
@@ -74,6 +75,11 @@ from scenes.model import Scene
 #: the default, took 1.65 s at 256 and 4.3 s at 512 texels on reports/cpu/relief_bake.md's scene
 #: (113 and 142 pairs per texel, against 42 and 50 at 8); 1e6 enumerated ~4e13 offsets.
 MAX_CONE_RATIO = 64.0
+#: The cone bake's seconds a texel, ``a + b x max_cone_ratio``, through its times on
+#: reports/cpu/relief_bake/lipped_deep.toml at 1024 texels on 2 shared cores: 9.0 s at 8
+#: (reports/cpu/relief_bake.md), 34.6 s and 562 MB at 64 (reports/cpu/prepare_maxima.md); 2048 at
+#: 8 took 39.7 s and 951 MB (the model: 36 s).
+CONE_S_PER_TEXEL = (5.1e-6, 0.44e-6)
 #: Bytes per texel of the cone map: two floats (RG32F).
 CONE_TEXEL_BYTES = 8
 
@@ -223,6 +229,11 @@ def search_cones(heights: np.ndarray, repeat: tuple[bool, bool], max_cone_ratio:
     return best, visits
 
 
+def cone_bake_seconds(resolution: int, max_cone_ratio: float) -> float:
+    """The cone bake's seconds by ``CONE_S_PER_TEXEL``'s model."""
+    return resolution**2 * (CONE_S_PER_TEXEL[0] + CONE_S_PER_TEXEL[1] * max_cone_ratio)
+
+
 def bake_cones(heights: np.ndarray, repeat: tuple[bool, bool], max_cone_ratio: float) -> np.ndarray:
     """(n, n, 2) float32: per texel (row iv, column iu) of the height map ``heights`` (groove
     units), the lowest height of the bilinear surface over the texel and the cone ratio (the
@@ -249,6 +260,9 @@ class ReliefMapping(Technique):
                 or not 0.0 < max_cone_ratio <= MAX_CONE_RATIO):
             raise HeightMapError(f"relief: max_cone_ratio: must be a number in (0, {MAX_CONE_RATIO:g}] (the bake's "
                                  f"cost grows with it), got {brief(max_cone_ratio)}")
+        cone_s = cone_bake_seconds(resolution, max_cone_ratio)
+        check_bake(HeightMapError, "relief", resolution, edge_samples, cone_s,
+                   f" and the cone bake's {cone_s:.0f} s at max_cone_ratio {max_cone_ratio:g}")
         self.ctx = ctx or create_context()
         self.resolution, self.edge_samples, self.max_cone_ratio = resolution, edge_samples, float(max_cone_ratio)
         self.cone_steps, self.refine_steps, self.min_steps, self.max_steps = cone_steps, refine_steps, min_steps, max_steps

@@ -47,3 +47,42 @@ def test_the_cheaper_bakes_bake_the_old_maps_bit_for_bit(name, monkeypatch):
     monkeypatch.setattr(bake, "_BAKE_POINTS", 100)  # one row a batch, fewer elements near each
     assert all(np.array_equal(a, b) for a, b in zip(new, [bake.bake_heights(scene, 32), *bake.bake_levels(
         scene, 32, 3), bake.bake_materials(scene, 32)]))
+
+
+def _seconds(resolution, edge_samples, cone_s=0.0):
+    return bake.bake_evaluations(resolution, edge_samples) / bake.BAKE_EVALUATIONS_PER_S + cone_s
+
+
+def _refused(name, fragment, **params):
+    from realtime.registry import create
+    from scenes.errors import GroovebenchError
+
+    with pytest.raises(GroovebenchError) as exc:
+        create(name, object(), **params)
+    assert str(exc.value).startswith(f"{name}: ") and fragment in str(exc.value), str(exc.value)
+
+
+@pytest.mark.parametrize("name", ["normal_map", "pom"])
+def test_the_maps_bakes_at_their_maxima_fit_the_budget_and_one_step_more_is_refused(name):
+    """At 2048 texels, 17 edge samples: 42 s by the model is refused, 40 s taken; 64 edge samples
+    up to 512 texels; 4096 texels and 65 edge samples refused outright."""
+    assert bake.MAX_RESOLUTION == 2048 and bake.MAX_EDGE_SAMPLES == 64
+    assert _seconds(2048, 17) <= bake.PREPARE_BUDGET_S < _seconds(2048, 18)
+    assert _seconds(512, 64) <= bake.PREPARE_BUDGET_S
+    assert bake.PREPARE_BUDGET_S * 1.5 <= 60.0
+    _refused(name, "edge_samples: must be at most 17 at resolution 2048", resolution=2048, edge_samples=18)
+    _refused(name, "resolution: must be a power of two", resolution=4096)
+    _refused(name, "edge_samples: must be", edge_samples=65)
+
+
+def test_relief_at_its_maxima_fits_the_budget_and_one_step_more_is_refused():
+    """The cone bake's model at 1024 texels and max_cone_ratio 64 (35 s) leaves 7 edge samples;
+    2048 texels at the default ratio are refused."""
+    from realtime.relief import MAX_CONE_RATIO, cone_bake_seconds
+
+    cone_s = cone_bake_seconds(1024, MAX_CONE_RATIO)
+    assert _seconds(1024, 7, cone_s) <= bake.PREPARE_BUDGET_S < _seconds(1024, 8, cone_s)
+    assert _seconds(2048, 1, cone_bake_seconds(2048, 8.0)) > bake.PREPARE_BUDGET_S
+    _refused("relief", "edge_samples: must be at most 7 at resolution 1024", max_cone_ratio=64.0, edge_samples=8)
+    _refused("relief", "resolution: 2048 is too large", resolution=2048)
+    _refused("relief", "max_cone_ratio: must be a number in (0, 64]", max_cone_ratio=65.0)

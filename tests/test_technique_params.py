@@ -147,7 +147,7 @@ def test_a_value_the_technique_refuses_exits_2_before_anything_is_written_or_del
     before = snapshot(out)
     for command in (["bench", V_GROOVE], ["costs"]):
         proc = groovebench(*command, "--technique", "normal_map:resolution=100", "--out", out)
-        assert_refused(proc, "normal_map: resolution: must be a power of two up to 4096, got 100")
+        assert_refused(proc, "normal_map: resolution: must be a power of two up to 2048, got 100")
         assert snapshot(out) == before
 
 
@@ -194,7 +194,7 @@ def test_a_scene_files_value_of_the_wrong_type_is_the_files_error(tmp_path):
 
 
 @pytest.mark.parametrize("params, fragment", [
-    ({"resolution": 8192}, "resolution: must be a power of two up to 4096"),
+    ({"resolution": 4096}, "resolution: must be a power of two up to 2048"),
     ({"edge_samples": 65}, "edge_samples: must be in [1, 64]"),
     ({"anisotropy": 17.0}, "anisotropy: must be in [1, 16]"),
 ])
