@@ -22,12 +22,59 @@ from scenes.errors import GroovebenchError
 from scenes.geometry import element_footprint, footprint_corners, groove_elements, height_field, periodic_copies
 from scenes.model import Scene
 
-#: Texel rows of samples evaluated at once while baking: bounds the memory of one batch.
-_BAKE_ROWS = 64
+#: Height samples evaluated at once while baking (whole rows of them, at least one): bounds the
+#: memory of one batch, about 20 arrays of 8 B a sample (a batch of 64 rows at 4096 texels and 64
+#: edge samples, 16.7M samples, peaked at 2.3 GB); the batches' results are the same.
+_BAKE_POINTS = 1 << 18
+
+
+def _rows_per_batch(samples_per_row: int) -> int:
+    return max(1, _BAKE_POINTS // samples_per_row)
 
 
 class BakeError(GroovebenchError, ValueError):
     """A scene a map cannot hold (more materials than a material map's texel can index)."""
+
+
+#: Parameter limits of the maps' bakes (parameters come from command lines and scene files, input
+#: from anyone), shared by normal_map, pom and relief; reports/cpu/prepare_maxima.md measures them
+#: on scenes/catalogue/star8.toml, the catalogue's slowest to bake, on 2 shared cores. 4096 texels
+#: a side baked in 47 s at 1 edge sample, 1.4 GB: no margin to the 60 s budget; 2048 at 4 edge
+#: samples in 12 s, 240 MB. 64 samples per texel edge put the normal bake's error far below float16's.
+MAX_RESOLUTION, MAX_EDGE_SAMPLES = 2048, 64
+#: Height evaluations a second of the bakes: 33.6M in 7.0 to 8.75 s on star8 (2048 x 4, 1024 x 16,
+#: 512 x 64 edge samples), the same rate at every size (a batch is 2^18 samples).
+BAKE_EVALUATIONS_PER_S = 4e6
+#: Seconds a technique's preparation may take by its cost model: the 60 s budget over a margin of
+#: 1.5 (the rates were measured with two bakes sharing the 2 cores).
+PREPARE_BUDGET_S = 40.0
+
+
+def bake_evaluations(resolution: int, edge_samples: int) -> int:
+    """Height evaluations of the three maps' bakes: the height map's texel centres, the material
+    map's counted 3x (a material sample measured 2.5x a height sample: 2.32 s against 0.92 s at
+    2048) and the normal bake's ``edge_samples`` on each of 2 x (resolution + 1) x resolution
+    texel edges."""
+    return 4 * resolution**2 + 2 * resolution * (resolution + 1) * edge_samples
+
+
+def check_bake(error: type[GroovebenchError], technique: str, resolution: int, edge_samples: int,
+               other_s: float = 0.0, other: str = "") -> None:
+    """``error`` unless the maps' bakes (``bake_evaluations`` at ``BAKE_EVALUATIONS_PER_S``) and a
+    technique's own bake (``other_s`` seconds by its model, ``other`` naming it) fit
+    ``PREPARE_BUDGET_S``; ``resolution`` and ``edge_samples`` are within their maxima already."""
+    seconds = bake_evaluations(resolution, edge_samples) / BAKE_EVALUATIONS_PER_S + other_s
+    if seconds <= PREPARE_BUDGET_S:
+        return
+    spare = (PREPARE_BUDGET_S - other_s) * BAKE_EVALUATIONS_PER_S - 4 * resolution**2
+    most = int(spare // (2 * resolution * (resolution + 1)))
+    model = (f"{bake_evaluations(resolution, edge_samples)} height evaluations at {BAKE_EVALUATIONS_PER_S:.0e} a "
+             f"second{other} are about {seconds:.0f} s, over the {PREPARE_BUDGET_S:g} s a preparation may take "
+             f"(reports/cpu/prepare_maxima.md)")
+    if most < 1:
+        raise error(f"{technique}: resolution: {resolution} is too large: {model}; got {resolution}")
+    raise error(f"{technique}: edge_samples: must be at most {most} at resolution {resolution}: {model}; "
+                f"got {edge_samples}")
 
 
 def mip_sizes(resolution: int) -> list[int]:
@@ -51,8 +98,9 @@ def _edge_means(scene: Scene, elements, fixed: np.ndarray, resolution: int, edge
     along = (np.arange(resolution * edge_samples) + 0.5) / (resolution * edge_samples)
     boxes = [(footprint_corners(e).min(axis=0), footprint_corners(e).max(axis=0), e) for e in elements]
     out = np.zeros((len(fixed), resolution))
-    for start in range(0, len(fixed), _BAKE_ROWS):
-        rows = fixed[start:start + _BAKE_ROWS]
+    step = _rows_per_batch(len(along))
+    for start in range(0, len(fixed), step):
+        rows = fixed[start:start + step]
         a, b = np.meshgrid(rows, along, indexing="ij")
         uv = np.stack([a, b] if fixed_is_u else [b, a], axis=-1).reshape(-1, 2)
         heights = _near_heights(scene, boxes, uv)
@@ -100,8 +148,8 @@ def top_materials(scene: Scene, uv: np.ndarray) -> np.ndarray:
         wins = inside & (p > added)  # strictly higher: the base and lower indices keep ties
         added, added_mat = np.where(wins, p, added), np.where(wins, material, added_mat)
         internal = np.zeros(len(uv), dtype=bool)
-        for lo, hi in e.profile.internal_spans():
-            internal |= (d >= lo) & (d <= hi)
+        for start, end in e.profile.internal_spans():  # not lo, hi: those bound the points
+            internal |= (d >= start) & (d <= end)
         wins = inside & internal & (p < subtracted)
         subtracted, subtracted_mat = np.where(wins, p, subtracted), np.where(wins, material, subtracted_mat)
     return np.where(subtracted <= added, subtracted_mat, added_mat)
@@ -115,7 +163,7 @@ def bake_materials(scene: Scene, resolution: int) -> np.ndarray:
     u, v = np.meshgrid(centres, centres)
     out = np.empty(resolution * resolution, dtype=np.uint8)
     flat = np.stack([u, v], -1).reshape(-1, 2)
-    step = _BAKE_ROWS * resolution
+    step = _rows_per_batch(resolution) * resolution
     for start in range(0, len(flat), step):
         out[start:start + step] = top_materials(scene, flat[start:start + step])
     return out.reshape(resolution, resolution)
@@ -143,7 +191,8 @@ def bake_heights(scene: Scene, resolution: int) -> np.ndarray:
     boxes = [(footprint_corners(e).min(axis=0), footprint_corners(e).max(axis=0), e) for e in elements]
     centres = (np.arange(resolution) + 0.5) / resolution
     out = np.empty((resolution, resolution))
-    for start in range(0, resolution, _BAKE_ROWS):
-        v, u = np.meshgrid(centres[start:start + _BAKE_ROWS], centres, indexing="ij")
+    step = _rows_per_batch(resolution)
+    for start in range(0, resolution, step):
+        v, u = np.meshgrid(centres[start:start + step], centres, indexing="ij")
         out[start:start + len(v)] = _near_heights(scene, boxes, np.stack([u, v], -1).reshape(-1, 2)).reshape(v.shape)
     return out.astype(np.float32)
