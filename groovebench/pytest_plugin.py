@@ -210,7 +210,27 @@ def _collect(config) -> list[dict]:
     for path in sorted(folder.glob("*.jsonl")):
         with open(path) as f:
             records += [json.loads(line) for line in f if line.strip()]
-    return sorted(records, key=lambda r: (r.get("scene", ""), r.get("view", ""), r.get("light", ""), r.get("mode", "")))
+    return sorted(_merge_timings(records),
+                  key=lambda r: (r.get("scene", ""), r.get("view", ""), r.get("light", ""), r.get("mode", "")))
+
+
+def _merge_timings(records: list[dict]) -> list[dict]:
+    """Records of ``stage`` "timing" (tests/test_frame_times.py) give their timing figures to the
+    accuracy record of the same case; one whose case has no accuracy record in this run (a run
+    of the timing tests alone) is dropped: the report is of comparisons."""
+    from groovebench.timing import TIMING_KEYS
+
+    def case(r):
+        return tuple(r.get(k) for k in ("scene", "view", "light", "mode", "technique"))
+
+    timings = {case(r): r for r in records if r.get("stage") == "timing"}
+    out = [r for r in records if r.get("stage") != "timing"]
+    for r in out:
+        timed = timings.get(case(r))
+        if timed is not None:
+            r.update({k: timed[k] for k in TIMING_KEYS if k in timed})
+            r["speed_notes"] = timed.get("speed_notes") or []
+    return out
 
 
 def _update_baselines(config, records: list[dict], command: str) -> list[str]:
