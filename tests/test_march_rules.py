@@ -81,3 +81,68 @@ def test_pom_at_grazing_takes_max_steps_and_head_on_min_steps(gl, prepare_techni
     rule = lambda c: np.ceil(64 + (5 - 64) * c)  # noqa: E731
     fit, _, cos = _lattice_fit(scene, frame, cam.position, 0, rule)
     assert fit == 1.0 and (rule(cos) >= 45).sum() >= 20
+
+
+# --- world normals are covectors; a point light falls off as 1/r^2 on curved surfaces too -------
+
+def _stretched_v_groove():
+    """v_groove with height_scale 0.3: a groove-space height unit is 0.3 m, so groove space is
+    not world space up to a rotation and scale: a normal (a covector) maps by J^-T, a direction by
+    J, and the two differ (face slopes dz/dy 0.225 world vs 2.5 for the vector mapping)."""
+    from dataclasses import replace
+
+    base = catalogue_scene("v_groove").with_resolution(64, 48)
+    return replace(base, surface=replace(base.surface, height_scale=0.3))
+
+
+def test_every_technique_maps_the_facet_normal_as_a_covector(gl, prepare_technique, technique_name):
+    """The V's faces (groove-space gradient (0, -+0.75, 1)) seen by every technique on a plane with
+    height_scale 0.3: the world normal's |n_y / n_z| is 0.75 x 0.3 = 0.225 (the covector's J^-T
+    (0, -+0.75, 1) = (0, -+0.75, 1 / 0.3)), not 0.75 / 0.3 = 2.5 (J times it, a vector's mapping).
+    The groove shader's exact faces: every face pixel within 1 degree; the height-map and
+    normal-map techniques' filtered maps: none steeper, the 90th percentile within 5 %."""
+    scene = _stretched_v_groove()
+    if technique_name == "plain":
+        pytest.skip("the plain technique draws no grooves")
+    prepared = prepare_technique(technique_name, scene)
+    frame = prepared.render(scene.view("oblique"), scene.light("key"))
+    n = frame.normal[frame.hit].astype(np.float64)
+    face = np.abs(n[:, 1]) > 0.05
+    assert face.sum() >= 30, face.sum()
+    ratio = np.abs(n[face, 1] / n[face, 2])
+    want = 0.75 * 0.3
+    if technique_name == "grooves":
+        angle = np.degrees(np.abs(np.arctan(ratio) - np.arctan(want)))
+        assert angle.max() < 1.0, angle.max()
+    # filtered maps blend the two faces (and the base) near the V's bottom and edges: lower ratios;
+    # none is steeper than the face, and the steepest tenth are the face's
+    assert ratio.max() < 1.05 * want and np.percentile(ratio, 90) == pytest.approx(want, rel=0.05), \
+        np.percentile(ratio, [10, 50, 90, 100])
+
+
+def test_a_point_light_falls_off_as_the_inverse_square_on_a_curved_surface(gl, prepare, tmp_path):
+    """paper fig10_top (a cylinder), front view, its point light at (0.4, -0.1, 0.3) (about 0.5 from
+    the surface) and at 4x that position with 16x the intensity (about 2): the curved reference
+    (reference/render.py: trace_exact) and the groove shader agree within the bounds at both
+    distances (under a 1/r falloff on either side they would differ by 2x at one distance
+    and by 0.5x at the other; at distance 1 the two falloffs agree, so 1 alone proves nothing)."""
+    from dataclasses import replace
+
+    from groovebench.compare import Settings, check_record, judge_case, render_case
+    from scenes import load_scene
+    from scenes.model import PointLight
+    from tests.conftest import ROOT
+
+    scene = load_scene(ROOT / "scenes" / "paper" / "fig10_top.toml").with_resolution(64, 48)
+    key = scene.light("key")
+    assert isinstance(key, PointLight)
+    far = PointLight("far", tuple(4 * np.asarray(key.position)), tuple(16 * np.asarray(key.intensity)))
+    scene = replace(scene, lights=(key, far))
+    settings = Settings(size=(64, 48), timing_frames=0)
+    prepared = prepare(scene)
+    for light in (key, far):
+        rendered = render_case(scene, prepared, scene.view("front"), light, settings)
+        record = judge_case(rendered, prepared, settings).record
+        assert record["judged_pixels"] > 500
+        assert check_record(scene, record) == [], (light.name, check_record(scene, record))
+        assert record["rel_rmse"] < 0.05, (light.name, record["rel_rmse"])

@@ -26,7 +26,7 @@ from tests.conftest import ROOT
 def test_every_patch_applies_to_the_current_source(m):
     text = M.patched_text(m)
     assert text != (ROOT / m.file).read_text()
-    assert m.side in ("realtime", "reference", "shared") and m.why and m.tests
+    assert m.side in ("realtime", "reference", "shared", "judge") and m.why and m.tests
 
 
 @pytest.mark.parametrize("m", M.MUTATIONS, ids=lambda m: m.name)
