@@ -45,9 +45,10 @@ class Case:
     def rt(self):
         return self.rendered.realtime
 
-    def judge(self, realtime=None) -> dict:
-        """The record (with ``failures`` = check_record's) of the pair, the real-time frame replaced."""
+    def judge(self, realtime=None, reference=None) -> dict:
+        """The record (with ``failures`` = check_record's) of the pair, either frame replaced."""
         rendered = self.rendered if realtime is None else replace(self.rendered, realtime=realtime)
+        rendered = rendered if reference is None else replace(rendered, reference=reference)
         judged = judge_case(rendered, self.prepared, SETTINGS)
         record = dict(judged.record)
         record["failures"] = check_record(self.scene, record)
@@ -266,7 +267,8 @@ def flat(gl_context):
 def test_the_groove_free_parity_bounds(flat, star, star_record):
     """flat (no grooves) must match to float precision: radiance scaled by 1 + 3e-4 everywhere has
     no pixel over the 0.01 threshold and a max error under 1e-3 of the peak, yet fails rel_rmse
-    (<= 1e-4); one pixel 2e-3 of the peak off fails max_abs_error (<= 1e-3 of the peak), 0.5e-3 off nothing. The same changes on star4
+    (<= 1e-4); one pixel 2e-3 of the peak off fails max_abs_error (<= 1e-3 of the peak), 0.5e-3 off nothing,
+    at any brightness. The same changes on star4
     (grooves) fail nothing: parity is the groove-free scenes' rule."""
     base = flat.judge()
     assert base["failures"] == [] and base["rel_rmse"] < 1e-5
@@ -290,6 +292,13 @@ def test_the_groove_free_parity_bounds(flat, star, star_record):
             assert spike["failures"] == []
         radiance[y, x, 0] = ref.radiance[y, x, 0] + np.float32(0.5e-3 * peak)
         assert case.judge(replace(rt, radiance=radiance))["failures"] == []
+        # the bound is a fraction of the peak: the same frames 1000x as bright judge the same
+        bright = np.float32(1000.0)
+        for extra, fails in ((0.5e-3, False), (2e-3, True)):
+            radiance[y, x, 0] = ref.radiance[y, x, 0] + np.float32(extra * peak)
+            r = case.judge(replace(rt, radiance=radiance * bright), replace(ref, radiance=ref.radiance * bright))
+            names = [f.split(" =")[0] for f in r["failures"]]
+            assert ("max_abs_error" in names) is (fails and not grooved), (extra, r["failures"])
 
 
 def test_silhouette_coverage_bound(gl_context):
