@@ -367,7 +367,7 @@ def _judge(scene: Scene, record: dict, baseline_dir, nodeid) -> list[str]:
             continue  # not measured when the baseline was made (e.g. no AOVs)
         row = {"baseline": base, "value": value, "limit": None, "tolerance": "", "regressed": False}
         info["figures"][figure] = row
-        if figure in OVERHEAD_RATIOS:
+        if figure in OVERHEAD_RATIOS and not math.isnan(base) and (value is None or not math.isnan(value)):
             rule = _rule(figure, base, record, scene) if value is not None else None
             if rule is not None:
                 row["limit"], row["tolerance"] = rule[0], rule[2]

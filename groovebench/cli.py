@@ -519,6 +519,7 @@ def _one_run_at_a_time(out: Path, command: str):
     with its process, so a killed run never leaves the folder locked."""
     import fcntl
 
+    created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
     fd = os.open(out, os.O_RDONLY | os.O_DIRECTORY)
     try:
@@ -530,6 +531,9 @@ def _one_run_at_a_time(out: Path, command: str):
         yield
     finally:
         os.close(fd)
+        if created:  # a run refused or stopped before it wrote anything leaves no folder behind
+            with contextlib.suppress(OSError):
+                out.rmdir()
 
 
 def _lock_holder(folder: Path) -> str:

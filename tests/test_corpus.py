@@ -279,8 +279,10 @@ def test_compare_on_a_cluster_writes_the_same_report_as_compare(tmp_path):
     assert "cluster: local with 2 workers" in on.stderr
     plain = groovebench("compare", a, b, "--frames", "1", "--out", tmp_path / "plain")
     assert plain.returncode == 0, plain.stderr
-    got = json.loads((tmp_path / "on" / "results.json").read_text())
-    want = json.loads((tmp_path / "plain" / "results.json").read_text())
+    from reports.results import read_results
+
+    got = read_results(tmp_path / "on" / "results.json")
+    want = read_results(tmp_path / "plain" / "results.json")
     assert [(r["scene"], r["view"], r["light"]) for r in got] == [(r["scene"], r["view"], r["light"]) for r in want]
     for g, w in zip(got, want):
         for key in ("rel_rmse", "facet_agreement", "shadow_agreement", "flip", "passed"):

@@ -26,7 +26,9 @@ def test_the_speed_case_is_timed_once(prepare, report_dir, record_result, name):
     assert time_records(scene, {record["technique"]: prepared}, [record], settings) == 1
     for key in ("frame_ms", "plain_frame_ms", "overhead_ratio", "aov_frame_ms", "aov_overhead_ratio"):
         assert math.isfinite(record[key]) and record[key] > 0, key
-    assert record["timed_frames"] >= settings.timing_frames and record["timing_light"] == light.name
+    # one round at least (``timing_wall_s`` bounds the rest)
+    assert record["timed_frames"] >= -(-settings.timing_frames // settings.timing_rounds)
+    assert record["timing_light"] == light.name
     assert judge(scene, record) == [], "speed never fails against a baseline; accuracy is test_accuracy's"
     record_result({**{k: record[k] for k in TIMING_KEYS}, "stage": "timing", "scene": record["scene"],
                    "view": record["view"], "light": record["light"], "mode": record["mode"],

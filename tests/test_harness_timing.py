@@ -24,7 +24,7 @@ class _Query:
 def _stand_in(software: bool):
     ctx = SimpleNamespace(query=lambda time: _Query(), finish=lambda: None)
     return SimpleNamespace(software=software, ctx=ctx, framebuffer=lambda w, h, timing: None,
-                           timing_method="stand-in", renderer="stand-in")
+                           timing_method="stand-in", renderer="stand-in", _last_timed=None, gpu_warmups=0)
 
 
 def test_on_a_gpu_the_first_key_warms_up_for_the_floor_even_at_warmup_0(monkeypatch):

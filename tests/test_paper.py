@@ -98,7 +98,8 @@ def test_reproduce_writes_every_table1_row(reproduction):
     assert not list(out.glob("*.partial.*"))
     assert len(lines) == len(result["records"])  # one progress line per panel
     assert all("FPS deployed" in line for line in lines)
-    assert all(r["fps_frame_timing"] == "deployed" and r["frame_timing"] == "deployed" for r in result["records"])
+    # timed at --fps-size by reproduce itself; the records' own timing fields say not timed
+    assert all(r["fps_frame_timing"] == "deployed" and r["frame_timing"] is None for r in result["records"])
 
 
 def test_reproduce_writes_a_montage_per_figure(reproduction):

@@ -108,7 +108,7 @@ def test_failures_come_first_with_their_figures_baselines_and_accept_commands(re
     dom = _run(["--dump-dom", (folder / "index.html").as_uri()]).stdout
     sections = _sections(dom)
     assert [c.split()[1] for c in (s for s, _ in sections)] == ["fail", "fail", "pass", "pass"]
-    assert 'class="regressed" data-figure="rel_rmse"' in dom and 'class="regressed" data-figure="overhead_ratio"' in dom
+    assert 'class="regressed" data-figure="rel_rmse"' in dom and 'class="regressed" data-figure="overhead_ratio"' not in dom  # speed: reported, not gated
     assert "no baseline for square_groove grooves/oblique-key-center" in dom
     assert html.escape("groovebench baselines update scenes/catalogue/square_groove.toml") in dom
     assert html.escape("pytest 'tests/test_accuracy.py::test_center_mode_accuracy[v_groove-oblique-key]' --update-baselines", quote=False) in dom

@@ -282,18 +282,18 @@ TABLE_RECS = [
 
 def test_format_table_exact():
     expected = "\n".join([
-        "scene            view     light  mode    technique  spp  k*k  rel_rmse   psnr    flip  facet%  shadow%  frame_ms  overhead  timing    aov_ms  memory_kb",
-        "---------------  -------  -----  ------  ---------  ---  ---  --------  -----  ------  ------  -------  --------  --------  --------  ------  ---------",
-        "flat_v           top      key    center  grooves      1    1  1.23e-02    inf  0.0046   99.50   100.00     1.235      2.50  deployed   3.500       13.4",
-        "long_scene_name  grazing  rim    area    -           64   16  5.00e-01  12.35       -       -        -    10.000         -  aov            -          -",
+        "scene            view     light  mode    technique  spp  k*k  rel_rmse   psnr    flip  facet%  shadow%  frame_ms  overhead  timing    aov_ms  memory_kb  verdict",
+        "---------------  -------  -----  ------  ---------  ---  ---  --------  -----  ------  ------  -------  --------  --------  --------  ------  ---------  ----------",
+        "flat_v           top      key    center  grooves      1    1  1.23e-02    inf  0.0046   99.50   100.00     1.235      2.50  deployed   3.500       13.4  passed",
+        "long_scene_name  grazing  rim    area    -           64   16  5.00e-01  12.35       -       -        -    10.000         -  aov            -          -  not judged",
     ])
-    assert R.format_table(TABLE_RECS) == expected
+    assert R.format_table([{**TABLE_RECS[0], "passed": True}, TABLE_RECS[1]]) == expected
 
 
 def test_format_table_empty_and_bad():
     assert R.format_table([]).splitlines()[0].split() == ["scene", "view", "light", "mode", "technique", "spp", "k*k",
                                                           "rel_rmse", "psnr", "flip", "facet%", "shadow%", "frame_ms",
-                                                          "overhead", "timing", "aov_ms", "memory_kb"]
+                                                          "overhead", "timing", "aov_ms", "memory_kb", "verdict"]
     with pytest.raises(ValueError, match=r"records\[0\]"):
         R.format_table([3])
 
@@ -303,12 +303,12 @@ def test_markdown_table():
     lines = R.markdown_table(recs).splitlines()
     assert len(lines) == 2 + len(recs)
     assert lines[0] == ("| scene | view | light | mode | technique | spp | k*k | rel_rmse | psnr | flip | facet% | shadow% "
-                        "| frame_ms | overhead | timing | aov_ms | memory_kb |")
-    assert lines[1] == "|---|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|---:|"
+                        "| frame_ms | overhead | timing | aov_ms | memory_kb | verdict |")
+    assert lines[1] == "|---|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|---:|---|"
     assert lines[2] == ("| flat_v | top | key | center | grooves | 1 | 1 | 1.23e-02 | inf | 0.0046 | 99.50 | 100.00 | 1.235 "
-                        "| 2.50 | deployed | 3.500 | 13.4 |")
-    assert lines[3].endswith("| 10.000 | - | aov | - | - |")
-    assert lines[4].endswith("| - | - | - |")  # no frame time: no timing either
+                        "| 2.50 | deployed | 3.500 | 13.4 | not judged |")
+    assert lines[3].endswith("| 10.000 | - | aov | - | - | not judged |")
+    assert lines[4].endswith("| - | - | - | not judged |")  # no frame time: no timing either
     assert lines[4].startswith("| a\\|b | - |")
 
 

@@ -4,7 +4,7 @@ python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --upg
 export PYTHONUNBUFFERED=1 GROOVEBENCH_CACHE=/tmp/gbcache
 nvidia-smi --query-gpu=name,driver_version --format=csv
 git log --oneline | head -1
-timeout 120 python3 .devrun/idle_probe.py > $OUT/idle_probe.txt 2>&1
+timeout 120 python3 scripts/gpu_idle_probe.py > $OUT/idle_probe.txt 2>&1
 cat $OUT/idle_probe.txt
 ( time timeout 120 python3 -m groovebench compare scenes/catalogue/v_groove.toml --out /tmp/one ) > $OUT/one_cold.log 2>&1
 ( time timeout 120 python3 -m groovebench compare scenes/catalogue/v_groove.toml --out /tmp/one2 ) > $OUT/one_warm.log 2>&1

@@ -1,5 +1,5 @@
 """Times relief's cone bake on lipped_deep.toml at 256, 512, 1024 texels (reports/cpu/relief_bake.md):
-``PYTHONPATH=. python reports/cpu/relief_bake/time_bake.py`` from the repository root."""
+``PYTHONPATH=. python scripts/relief_bake_time.py`` from the repository root."""
 import time
 from scenes import load_scene
 from realtime.bake import bake_heights

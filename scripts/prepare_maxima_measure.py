@@ -1,6 +1,6 @@
 """Times one bake of one scene in this process and prints its seconds and the process's peak RSS.
 
-    PYTHONPATH=. python reports/cpu/prepare_maxima/measure.py SCENE STAGE RESOLUTION [EDGE_SAMPLES | MAX_CONE_RATIO]
+    PYTHONPATH=. python scripts/prepare_maxima_measure.py SCENE STAGE RESOLUTION [EDGE_SAMPLES | MAX_CONE_RATIO]
 
 STAGE: heights, gradient, materials, maps (the height pass's three bakes: heights, normal levels,
 materials) or cones (the cone bake alone, on the height map).
