@@ -82,9 +82,9 @@ def run_comparisons(scenes: list[Scene], prepared: list[dict[str, PreparedScene]
                     records += case
                     own += case
                     write_report(out, records, run_state("running", len(records), total, False, command))
-                    for record in case:
-                        say(_line(record, len(records) - len(case) + case.index(record) + 1, total,
-                                  time.perf_counter() - t0, _eta(time.perf_counter() - start, len(records), total)))
+                    for n, record in enumerate(case, len(records) - len(case) + 1):
+                        say(_line(record, n, total, time.perf_counter() - t0,
+                                  _eta(time.perf_counter() - start, len(records), total)))
             time_records(scene, ready, own, settings, say)
             write_report(out, records, run_state("running", len(records), total, False, command))
     # before this run's first comparison an earlier run's report stays as it was, whole

@@ -22,22 +22,10 @@ import pytest
 
 from groovebench import baselines as B
 from groovebench import strict_json
-from tests.conftest import CATALOGUE, ROOT, catalogue_scene
-from tests.test_regression import _record
+from tests.conftest import CATALOGUE, ROOT
+from tests.test_regression import _record, stored, v_groove  # noqa: F401 (the fixtures, shared)
 
 KEY = "grooves/oblique-key-center"
-
-
-@pytest.fixture
-def v_groove():
-    return catalogue_scene("v_groove")
-
-
-@pytest.fixture
-def stored(tmp_path, v_groove):
-    recs = [_record(v_groove, v.name, lt.name) for v in v_groove.views for lt in v_groove.lights]
-    B.update_scene(tmp_path, v_groove, recs, "test")
-    return tmp_path
 
 
 def _text(folder) -> str:
