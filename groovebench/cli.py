@@ -912,10 +912,10 @@ def _compare(args, scenes, prepared, settings, command: str) -> int:
 
 def _compare_cluster(args, scenes, settings, command: str, address, workers) -> int:
     """``compare --cluster``: one task per scene file on Dask (``groovebench.cluster``), the report
-    rewritten as each scene's records arrive."""
+    rewritten as each scene's records arrive, incomplete until the last (as ``compare``'s,
+    ``groovebench.comparison_run``)."""
     from groovebench import cluster
-    from reports.html import write_html_report
-    from reports.results import write_json
+    from groovebench.comparison_run import run_state, summary_line, write_report
     from reports.table import format_number, format_table
 
     out = args.out
@@ -923,7 +923,12 @@ def _compare_cluster(args, scenes, settings, command: str, address, workers) -> 
     _share_timing_lock(out)
     order = {s.name: i for i, s in enumerate(scenes)}
     jobs = [cluster.Job(str(s.source), s.name, tuple(args.technique), settings, str(out.resolve())) for s in scenes]
+    total = sum(len(s.views) * len(s.lights) for s in scenes) * len(args.technique)
     results, start = {}, time.perf_counter()
+
+    def ordered():
+        return [r for name in sorted(results, key=order.get) for r in results[name]]
+
     client = cluster.connect(address, workers)
     try:
         print(f"cluster: {address or 'local'} with {len(client.scheduler_info()['workers'])} workers; dashboard "
@@ -931,20 +936,27 @@ def _compare_cluster(args, scenes, settings, command: str, address, workers) -> 
 
         def on_records(job, records):
             results[job.name] = records
-            ordered = [r for name in sorted(results, key=order.get) for r in results[name]]
-            write_json(out / "results.json", ordered)
-            write_html_report(ordered, out, title="Groovebench comparison", command=command)
+            done = ordered()
+            write_report(out, done, run_state("running", len(done), total, False, command))
             for record in records:
                 print(f"[{len(results)}/{len(jobs)} scenes] {job.name} {record.get('view')} {record.get('light')} "
                       f"{record['technique']}: rel_rmse {format_number(record.get('rel_rmse'), '.2e')} "
                       f"passed {record['passed']}"
                       f"{' ' + record['failures'][0] if 'task_error' in record else ''}", file=sys.stderr, flush=True)
-        cluster.run_jobs(client, jobs, on_records)
+        try:
+            cluster.run_jobs(client, jobs, on_records)
+        except KeyboardInterrupt as exc:
+            if results:
+                reason = f"interrupted by {getattr(exc, 'signal_name', 'SIGINT (Ctrl-C)')}"
+                write_report(out, ordered(), run_state("interrupted", len(ordered()), total, False, command, reason))
+            raise
     finally:
         cluster.close(client)
-    records = [r for name in sorted(results, key=order.get) for r in results[name]]
+    records = ordered()
+    write_report(out, records, run_state("complete", len(records), total, settings.timing_frames > 0, command))
     print(format_table([r for r in records if "task_error" not in r]))
-    print(f"{len(records)} comparisons in {time.perf_counter() - start:.0f} s; report: {out / 'index.html'}")
+    print(f"{len(records)} comparisons in {time.perf_counter() - start:.0f} s: {summary_line(records)}; "
+          f"report: {out / 'index.html'}")
     return EXIT_PASSED if all(r["passed"] is not False for r in records) else EXIT_FAILED
 
 
