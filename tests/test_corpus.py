@@ -281,6 +281,8 @@ def test_compare_on_a_cluster_writes_the_same_report_as_compare(tmp_path):
     assert plain.returncode == 0, plain.stderr
     from reports.results import read_results
 
+    run = json.loads((tmp_path / "on" / "results.json").read_text())["run"]
+    assert run["state"] == "complete" and run["done"] == run["total"]  # as compare's, incomplete until the end
     got = read_results(tmp_path / "on" / "results.json")
     want = read_results(tmp_path / "plain" / "results.json")
     assert [(r["scene"], r["view"], r["light"]) for r in got] == [(r["scene"], r["view"], r["light"]) for r in want]
