@@ -53,11 +53,13 @@ LIMITS: dict[str, Limit] = {
                             "per-cell element lists; Table 1's densest grid is 150 x 150"),
     "MAX_TILES": Limit(1024, "tiles (n x m)", "the reference sweeps one solid per groove per tile (plus a "
                        "ring around them); the house uses 17 x 3"),
-    "MAX_TILED_ELEMENTS": Limit(5_000, "elements x pattern copies", "the reference CSG unites "
+    "MAX_TILED_ELEMENTS": Limit(10_000, "elements x pattern copies", "the reference CSG unites "
                                 "(n + 2)(m + 2) copies of every element, in time and memory that grow "
                                 "faster than the count: 4,500 took 24 s and 1.1 GB, 9,680 115 s and "
-                                "2.6 GB, 199,988 crashed manifold3d at 5.2 GB (2 cores); this keeps the "
-                                "CSG within 60 s and 1.5 GB (the house needs 95 x 40 = 3,800)"),
+                                "2.6 GB, 20,480 ran past 128 s at 5.3 GB, 199,988 crashed manifold3d at "
+                                "5.2 GB (2 cores); this keeps the CSG within about 2 minutes and 3 GB "
+                                "while 10,000 random scratches (the paper's speed claim) and the house "
+                                "(95 x 40 = 3,800) still load"),
     "MAX_CELL_ENTRIES": Limit(4_000_000, "(cell, element) pairs", "the packing builds every cell's "
                               "list before it judges one, at 8-9 us and some 30 bytes a pair (0.94 "
                               "million: 8 s; 7.4 million: 58 s, 214 MB; 2 cores): this keeps it within "

@@ -115,9 +115,10 @@ def test_the_packing_counts_with_the_reach_before_it_lists_anything(monkeypatch)
 
 
 def test_tiled_elements_just_over_the_limit_are_refused_and_the_house_is_inside():
-    """20 segments tiled n x n: 20 (n + 2)^2 elements; the limit stays under the measured 9,680
-    (115 s, 2.6 GB) and above the house's 3,800."""
-    assert 3_800 <= limits.MAX_TILED_ELEMENTS < 9_680
+    """20 segments tiled n x n: 20 (n + 2)^2 elements; the limit stays under the measured 20,480
+    (past 128 s at 5.3 GB; 9,680 took 115 s and 2.6 GB) and at or above 10,000 random scratches
+    and the house's 3,800."""
+    assert 10_000 <= limits.MAX_TILED_ELEMENTS < 20_480
     zigzag = [(-0.05 + 1.1 * k / 20, 0.5 + (0.1 if k % 2 else -0.1)) for k in range(21)]
 
     def load(n):
