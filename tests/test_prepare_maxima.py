@@ -86,3 +86,34 @@ def test_relief_at_its_maxima_fits_the_budget_and_one_step_more_is_refused():
     _refused("relief", "edge_samples: must be at most 7 at resolution 1024", max_cone_ratio=64.0, edge_samples=8)
     _refused("relief", "resolution: 2048 is too large", resolution=2048)
     _refused("relief", "max_cone_ratio: must be a number in (0, 64]", max_cone_ratio=65.0)
+
+
+def test_the_material_map_is_the_material_of_a_face_that_gives_the_true_height(tmp_path):
+    """Against the height oracle, not against another bake: at each point the material
+    ``top_materials`` picks is that of a face whose height there is ``height_field``'s H (the
+    base's where no groove face is at H). Before, the loop over a profile's internal spans reused
+    the points' bounds ``lo, hi`` as its variables, so every later element was culled against a
+    span's numbers: on this corpus scene 16,516 of 65,536 texels (256^2) had another groove's
+    material, and the peers' images that material."""
+    from groovebench.studies import corpus
+    from scenes.geometry import height_field, periodic_copies
+    from scenes.loader import load_scene
+
+    scene = load_scene(corpus.generate(1, 9137, tmp_path, "mixed", "plane")[0])
+    t = (np.arange(64) + 0.5) / 64
+    uv = np.stack(np.meshgrid(t, t), -1).reshape(-1, 2)
+    truth = height_field(scene, uv)
+    names = sorted(scene.materials)
+    base = names.index(scene.surface.material)
+    allowed = np.zeros((len(uv), len(names)), dtype=bool)
+    allowed[:, base] = np.isclose(truth, 0.0, atol=1e-12, rtol=0.0)
+    for e in periodic_copies(scene, groove_elements(scene)):
+        d, inside = element_footprint(e, uv)
+        at_h = inside & np.isclose(e.profile.height_at(d), truth, atol=1e-12, rtol=0.0)
+        face = np.clip(np.searchsorted(e.profile.d, d, side="right") - 1, 0, e.profile.face_count - 1)
+        material = np.where(np.isin(face, e.profile.surface_faces()), base, names.index(scene.grooves[e.groove].material))
+        allowed[np.nonzero(at_h)[0], material[at_h]] = True
+    picked = bake.top_materials(scene, uv)
+    assert len(set(picked.tolist())) > 1, "the scene must show more than one material"
+    wrong = ~allowed[np.arange(len(uv)), picked]
+    assert not wrong.any(), f"{wrong.sum()} of {len(uv)} points have a material no face at H has"
