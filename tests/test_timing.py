@@ -56,10 +56,13 @@ def test_frames_zero_times_nothing(tmp_path, prepare_technique):
     assert all(r["timing_method"] == "not timed" and r["frame_ms"] is None for r in records)
 
 
+@pytest.mark.cpu_lock_free
 def test_a_gpu_is_warmed_up_once_per_context_not_once_per_call(tmp_path, prepare_technique, monkeypatch):
     """On an H100, 128 warm-ups of 0.5 s were 64 s of a 69 s comparison. The harness is told it
     is a GPU (timer queries work on llvmpipe too) and counts its warm-ups: one for a whole
-    scene's timing stage, one more after the GPU sat idle past GPU_IDLE_S."""
+    scene's timing stage, one more after the GPU sat idle past GPU_IDLE_S. Out of the session's
+    lock: waiting there for the other worker's test is idle time, which rightly warms up again."""
+    monkeypatch.delenv(cpu_lock.ENV, raising=False)
     scene = catalogue_scene("v_groove")
     prepared = {name: prepare_technique(name, scene) for name in ("grooves", "plain")}
     records = _accuracy(scene, prepared, out=tmp_path)
