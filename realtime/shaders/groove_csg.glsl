@@ -275,21 +275,41 @@ bool above_the_scan(Scan s, float floor_of_spans) {
     return floor_of_spans >= s.upper && floor_of_spans - s.eps > s.query;
 }
 
+// Whether the ray's stretch through the height band passes beside the footprint of the element
+// of this line and profile header by more than any rounding: then so does every part of it, as
+// visit computes them, wherever a compiler rounds either differently (fused or not), so the
+// element has no span and is not met. An element near the edge is left to visit.
+bool surely_beside(vec4 line, vec4 header, vec2 base_xy, vec2 e_xy) {
+    float d_b = dot(line.xy, base_xy) + line.z;
+    float k_d = dot(line.xy, e_xy);
+    float lo = u_height_band.x, hi = u_height_band.y;
+    float d_lo = d_b + lo * k_d, d_hi = d_b + hi * k_d;
+    // Rounding bounds scale with the operands' magnitudes, not the results' (d_b may be a small
+    // difference of terms near 1): some 1e-6 of them between any two roundings, so 1e-5 is ample.
+    float scale = abs(line.x * base_xy.x) + abs(line.y * base_xy.y) + abs(line.z)
+                + (abs(line.x * e_xy.x) + abs(line.y * e_xy.y)) * max(abs(lo), abs(hi));
+    float slack = 1e-5 * scale;
+    return max(d_lo, d_hi) < header.z - slack || min(d_lo, d_hi) > header.w + slack;
+}
+
 // One element's spans along the ray (base_xy, e_xy) handed to the scan; whether the ray's
 // stretch through the band meets its footprint. key_index: its place in the tie rule's order.
 bool visit(inout Scan s, int block, int key_index, vec2 base_xy, vec2 e_xy) {
     int cursor = 3 * block;
     vec4 line = fetch_data(cursor);
-    vec4 cap0 = fetch_data(cursor + 1);
-    vec4 cap1 = fetch_data(cursor + 2);
     int points = int(line.w);
     vec4 header = fetch_data(points - 1);
+    // Most elements of a dense cell lie beside the ray's stretch: culled on two fetches, before
+    // the caps and the profile are read.
+    if (surely_beside(line, header, base_xy, e_xy)) return false;
+    vec4 cap0 = fetch_data(cursor + 1);
+    vec4 cap1 = fetch_data(cursor + 2);
     int n_points = int(abs(header.x));
     int internal_mask = int(header.y);
     // A negative count: the texel before the header holds the faces shaded with the base
-    // surface's material (realtime/packing.py).
-    // Fetched before the header is known, so the fetches of a visit wait on one another twice
-    // (the block, then the header and the profile's first points) instead of three times.
+    // surface's material (realtime/packing.py). Fetched with the caps before it is known to be
+    // needed, so a visit not culled waits on its fetches three times: the block's first texel,
+    // the header, then the caps and the profile together.
     vec4 before_header = fetch_data(points - 2);
     vec2 p0 = profile_point(points, 0);
     vec2 p1 = profile_point(points, 1);
