@@ -33,13 +33,16 @@ import platform
 import shlex
 from pathlib import Path
 
-from groovebench import strict_json
+from groovebench import data_files, strict_json
 from reports._atomic import atomic_open, inside
 from scenes.model import Scene
 from scenes.errors import GroovebenchError
 
-ROOT = Path(__file__).resolve().parent.parent
-DEFAULT_DIR = ROOT / "baselines"
+_CHECKOUT = data_files.checkout()
+#: The committed baselines, ``baselines/`` of the checkout groovebench runs from; None where it is
+#: installed (a wheel ships none: they are the checkout's record of its own figures), and then a
+#: folder must be given (``folder_or_default``).
+DEFAULT_DIR = _CHECKOUT / "baselines" if _CHECKOUT is not None else None
 FORMAT = 3
 #: Format 1's keys name no technique: they were all the paper's shader's.
 _FORMAT_1_TECHNIQUE = "grooves"
@@ -99,6 +102,19 @@ def paths(baseline_dir, scene_name: str) -> tuple[Path, Path]:
                             f"the provenance file of scene {scene_name[:-len(PROVENANCE_SUFFIX)]!r}")
     return (inside(baseline_dir, f"{scene_name}.json"),
             inside(baseline_dir, f"{scene_name}{PROVENANCE_SUFFIX}.json"))
+
+
+def folder_or_default(given) -> Path:
+    """``given`` (``--baseline-dir``), else ``DEFAULT_DIR``; ``BaselineError`` saying why there
+    is no default where groovebench is installed without a checkout."""
+    if given:
+        return Path(given)
+    if DEFAULT_DIR is None:
+        raise BaselineError(f"option --baseline-dir: not given, and there are no committed baselines to default to: "
+                            f"this groovebench is installed at {data_files.packages_root()}, not run from a "
+                            f"checkout of its repository (whose baselines/ is the default); give the folder of "
+                            f"the baselines to read, or an empty one to write them in")
+    return DEFAULT_DIR
 
 
 def _display(path: Path) -> str:
@@ -284,7 +300,7 @@ def settle_timing(record: dict, remeasure, attempts: int = BASELINE_TIMING_ATTEM
         _keep_fastest(record, remeasure())
 
 
-def judge(scene: Scene, record: dict, baseline_dir=DEFAULT_DIR, nodeid: str | None = None) -> list[str]:
+def judge(scene: Scene, record: dict, baseline_dir, nodeid: str | None = None) -> list[str]:
     """Compare ``record`` with its baseline; fills ``record["baseline"]`` (per figure: baseline,
     value, limit, tolerance, regressed) and returns the failure messages (also in
     ``record["regressions"]``). Accuracy figures fail past their tolerance. Speed (the overhead
@@ -421,7 +437,7 @@ def _provenance(scene: Scene, records: list[dict], command: str) -> dict:
 
     scene_file = Path(records[0].get("scene_file") or scene.source)
     try:
-        scene_file = scene_file.resolve().relative_to(ROOT)
+        scene_file = scene_file.resolve().relative_to(data_files.packages_root())
     except ValueError:
         pass
     return {
@@ -544,7 +560,7 @@ def check_folder(baseline_dir) -> None:
             load(baseline_dir, path.stem)
 
 
-def update_from_scenes(scenes: list[Scene], baseline_dir=DEFAULT_DIR, command: str = "", progress=None,
+def update_from_scenes(scenes: list[Scene], baseline_dir, command: str = "", progress=None,
                        techniques=(_FORMAT_1_TECHNIQUE,)) -> list[Path]:
     """Render every baseline case of each scene (loaded and validated by the caller) for each of
     ``techniques`` (registered names) and write its baselines (the CLI's update); a scene is

@@ -53,6 +53,7 @@ import time
 import traceback
 from pathlib import Path
 
+from groovebench import data_files
 from groovebench.studies.fuzz import add_fuzz_parser
 from scenes.errors import GroovebenchError
 from scenes.limits import image_size_problem
@@ -436,7 +437,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="default: every scene of scenes/catalogue")
     _add_technique(update)
     update.add_argument("--baseline-dir", type=_out_folder, default=None, metavar="DIR",
-                        help="default: baselines/ of the repository")
+                        help="default: baselines/ of the checkout groovebench runs from; installed, there is "
+                             "none and this must be given")
     corpus = sub.add_parser("corpus", help="seeded random scene corpora, compared on a Dask cluster, error distributions")
     corpus_sub = corpus.add_subparsers(dest="corpus_command", required=True)
     generate = corpus_sub.add_parser("generate", help="write N valid scene files drawn from the corpus's distributions")
@@ -471,7 +473,11 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
-    out = _output_folder(args)
+    try:
+        out = _output_folder(args)
+    except GroovebenchError as exc:  # baselines update without --baseline-dir where none is committed
+        print(f"groovebench: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         try:
@@ -555,9 +561,9 @@ def _output_folder(args) -> Path:
     if args.command == "fuzz":
         return args.out.parent  # fuzz's --out is its report file
     if args.command == "baselines":
-        from groovebench.baselines import DEFAULT_DIR
+        from groovebench.baselines import folder_or_default
 
-        return args.baseline_dir or DEFAULT_DIR
+        return folder_or_default(args.baseline_dir)
     return args.out
 
 
@@ -788,7 +794,7 @@ def _check_baselines(args, command: str):
     from groovebench import baselines
     from groovebench.techniques_pipeline import check_techniques_for
 
-    files = args.scenes or sorted((baselines.ROOT / "scenes" / "catalogue").glob("*.toml"))
+    files = args.scenes or data_files.catalogue_files()
     folder = _output_folder(args)
     scenes = _load_scenes(files)
     baselines.check_scenes(scenes, folder)
@@ -825,6 +831,7 @@ def _check_matrix(args, command: str):
 def _check_mutate(args, command: str):
     from groovebench.studies.mutations import mutation, run_command
 
+    data_files.require_checkout("mutate", "it patches a copy of the repository's source and runs its tests there")
     for name in args.only or []:
         mutation(name)  # an unknown name is a MutationError (a GroovebenchError): exit 2
     return lambda: run_command(args.only, args.out, args.full, args.list, command)
@@ -1009,7 +1016,7 @@ def where(tb, command: str) -> str:
         text += f" {reading}"
     if last is not None:
         filename = last[0]
-        root = str(Path(__file__).resolve().parent.parent) + os.sep
+        root = str(data_files.packages_root()) + os.sep
         text += f", at {filename[len(root):] if filename.startswith(root) else filename}:{last[1]} in {last[2]}"
     return text
 

@@ -34,6 +34,7 @@ import traceback
 from dataclasses import dataclass
 from pathlib import Path
 
+from groovebench import data_files
 from groovebench.compare import Settings
 from scenes.errors import GroovebenchError
 
@@ -41,8 +42,8 @@ from scenes.errors import GroovebenchError
 TASK_RETRIES = 1
 #: The folder of per-scene record files, inside the output folder.
 RECORDS = "records"
-_ROOT = Path(__file__).resolve().parent.parent
-#: What a record depends on besides the scene: the renderers, the metrics, the pipeline's judging.
+#: What a record depends on besides the scene: the renderers, the metrics, the pipeline's judging
+#: (paths below ``groovebench.data_files.packages_root``, the same installed or in a checkout).
 _CODE = ("scenes/*.py", "realtime/*.py", "realtime/shaders/*.glsl", "reference/*.py", "metrics/*.py",
          "groovebench/compare.py", "groovebench/judge_mask.py", "groovebench/techniques_pipeline.py",
          "groovebench/refcache.py", "groovebench/cluster.py")
@@ -69,10 +70,11 @@ class Job:
 
 def pipeline_code_hash() -> str:
     """SHA-256 of the sources a record depends on (``_CODE``)."""
+    root = data_files.packages_root()
     digest = hashlib.sha256()
     for pattern in _CODE:
-        for path in sorted(_ROOT.glob(pattern)):
-            digest.update(str(path.relative_to(_ROOT)).encode() + b"\0" + path.read_bytes() + b"\0")
+        for path in sorted(root.glob(pattern)):
+            digest.update(str(path.relative_to(root)).encode() + b"\0" + path.read_bytes() + b"\0")
     return digest.hexdigest()
 
 

@@ -53,10 +53,12 @@ def report_dir_of(config) -> Path:
 
 
 def baseline_dir_of(config) -> Path:
-    from groovebench.baselines import DEFAULT_DIR
+    from groovebench.baselines import BaselineError, folder_or_default
 
-    given = config.getoption("--baseline-dir")
-    return Path(given).resolve() if given else DEFAULT_DIR
+    try:
+        return folder_or_default(config.getoption("--baseline-dir")).resolve()
+    except BaselineError as exc:  # an installed groovebench's plugin, with no checkout's baselines/
+        raise pytest.UsageError(str(exc)) from None
 
 
 def _run_name() -> str:

@@ -7,8 +7,10 @@ that build the true mesh, and the code that renders it. All of these go into the
 cached frame is reused exactly when a new render would give the same pixels, and an unchanged
 scene is never rendered twice.
 
-Where: ``$GROOVEBENCH_CACHE/reference/<key>.npz``, default ``~/.cache/groovebench/reference``;
-``GROOVEBENCH_CACHE=off`` turns the cache off. An entry is used only once verified: it names its
+Where: ``$GROOVEBENCH_CACHE/reference/<key>.npz``, default the user's cache folder,
+``$XDG_CACHE_HOME/groovebench/reference`` (``~/.cache/groovebench/reference`` without
+``XDG_CACHE_HOME``), installed or in a checkout: never beside the code, which may be a read-only
+site-packages. ``GROOVEBENCH_CACHE=off`` turns the cache off. An entry is used only once verified: it names its
 own key, the SHA-256 it stores matches its arrays and facts, every array has the shape and a
 dtype of a frame of this view, the radiance and normals are finite (positions where hit). Sizes
 are checked before anything is inflated: the file's, each member's declared size and each
@@ -32,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from groovebench import strict_json
+from groovebench import data_files, strict_json
 from reports._atomic import atomic_open
 from scenes.frames import Frame
 from scenes.model import Camera, Light, Scene
@@ -40,7 +42,6 @@ from scenes.model import Camera, Light, Scene
 #: Bump when the entry layout or the meaning of a key part changes.
 CACHE_FORMAT = 2
 CACHE_ENV = "GROOVEBENCH_CACHE"
-_ROOT = Path(__file__).resolve().parent.parent
 #: Fields that do not change a single pixel of the reference: the file name, prose, the accuracy
 #: bounds, and the real-time techniques' parameters.
 _NOT_CONTENT = ("source", "description", "tolerances", "technique_params")
@@ -94,7 +95,7 @@ def reference_code_hash() -> str:
     must not be hidden by renders cached before it."""
     digest = hashlib.sha256()
     for folder in ("reference", "scenes"):
-        for path in sorted((_ROOT / folder).glob("*.py")):
+        for path in sorted(data_files.package_folder(folder).glob("*.py")):
             if path.name == "tolerances.py":  # bounds, not rendering
                 continue
             digest.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
@@ -116,8 +117,14 @@ def cache_dir() -> Path | None:
     value = os.environ.get(CACHE_ENV, "")
     if value.lower() in ("off", "0", "no", "false"):
         return None
-    base = Path(value).expanduser() if value else Path.home() / ".cache" / "groovebench"
+    base = Path(value).expanduser() if value else _user_cache() / "groovebench"
     return base / "reference"
+
+
+def _user_cache() -> Path:
+    # The XDG base directory spec: a relative XDG_CACHE_HOME is invalid and to be ignored.
+    xdg = Path(os.environ.get("XDG_CACHE_HOME", ""))
+    return xdg if xdg.is_absolute() else Path.home() / ".cache"
 
 
 def reference_key(scene: Scene, view: Camera, light: Light, mode: str, spp: int, seed: int) -> str:

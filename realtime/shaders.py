@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import importlib.resources
 import re
 from contextlib import contextmanager
 from pathlib import Path
 from scenes.errors import GroovebenchError
 
-SHADER_DIR = Path(__file__).parent / "shaders"
+#: ``realtime``'s package data (pyproject.toml), installed or in a checkout; a real folder, since
+#: pip installs a wheel unzipped. The renderers do not import the pipeline, so this module, not
+#: ``groovebench.data_files``, owns where the shaders are.
+SHADER_DIR = Path(importlib.resources.files(__package__)) / "shaders"
 _INCLUDE = re.compile(r'^\s*#include\s+"([^"]+)"\s*$', re.MULTILINE)
 
 

@@ -36,8 +36,13 @@ from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[2]
-SEED_FOLDERS = (ROOT / "scenes" / "catalogue", ROOT / "scenes" / "paper")
+from groovebench import data_files
+
+SEED_FOLDERS = (data_files.catalogue_folder(), data_files.paper_folder())
+_CHECKOUT = data_files.checkout()
+#: The committed report in a checkout; installed, a folder of the working directory as the other
+#: commands' outputs are (never site-packages).
+DEFAULT_OUT = _CHECKOUT / "reports" / "cpu" / "fuzz.md" if _CHECKOUT is not None else Path("out/fuzz/fuzz.md")
 FAMILIES = ("bytes", "tree", "text")
 FAMILY_WEIGHTS = (0.25, 0.6, 0.15)
 
@@ -315,11 +320,13 @@ def _serve_renders(width: int, height: int) -> None:
 
 class _Worker:
     def __init__(self, code: str):
+        # the worker imports the code this process runs, installed or in a checkout
+        root = data_files.packages_root()
         env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1",
-                   PYTHONPATH=os.pathsep.join([str(ROOT)] + [p for p in [os.environ.get("PYTHONPATH")] if p]))
+                   PYTHONPATH=os.pathsep.join([str(root)] + [p for p in [os.environ.get("PYTHONPATH")] if p]))
         self.code = code
         self.proc = subprocess.Popen([sys.executable, "-c", code], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                     stderr=subprocess.DEVNULL, env=env, cwd=ROOT)
+                                     stderr=subprocess.DEVNULL, env=env, cwd=root)
         self.maxrss_kb = 0
 
     def ask(self, path: str, timeout: float) -> dict:
@@ -500,7 +507,8 @@ def add_fuzz_parser(sub) -> None:
     fuzz.add_argument("--timeout", type=float, default=20.0, metavar="S", help="a load taking longer is a hang")
     fuzz.add_argument("--memory-mb", type=int, default=2048, help="address-space limit of a load worker")
     fuzz.add_argument("--render", type=int, default=10, metavar="N", help="accepted files rendered on both sides")
-    fuzz.add_argument("--out", type=Path, default=ROOT / "reports" / "cpu" / "fuzz.md", metavar="FILE.md")
+    fuzz.add_argument("--out", type=Path, default=DEFAULT_OUT, metavar="FILE.md",
+                      help="the report (in a checkout, its committed one; installed, out/fuzz/fuzz.md)")
     fuzz.set_defaults(run=run_command)
 
 

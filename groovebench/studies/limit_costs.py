@@ -19,9 +19,11 @@ import resource
 import sys
 import time
 from dataclasses import replace
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[2]
+from groovebench import data_files
+
+#: The catalogue scene every measurement starts from.
+V_GROOVE = data_files.catalogue_folder() / "v_groove.toml"
 
 
 def _peak_mib() -> float:
@@ -38,7 +40,7 @@ def pack(n_grooves: int, side: int) -> dict:
 
     import numpy as np
 
-    data = tomllib.loads((ROOT / "scenes" / "catalogue" / "v_groove.toml").read_text())
+    data = tomllib.loads(V_GROOVE.read_text())
     data["grid"]["resolution"] = [side, side]
     data["grooves"] = [dict(data["grooves"][0], name=f"g{i}", path=[[-0.1, (i + 0.5) / n_grooves], [1.1, (i + 0.5) / n_grooves]])
                        for i in range(n_grooves)]
@@ -46,7 +48,7 @@ def pack(n_grooves: int, side: int) -> dict:
 
     limits.MAX_CELL_ENTRIES = realtime.packing.MAX_CELL_ENTRIES = 2**62  # measured past the limit
     start = time.perf_counter()
-    scene = scene_from_dict(data, str(ROOT / "scenes" / "catalogue" / "v_groove.toml"))
+    scene = scene_from_dict(data, str(V_GROOVE))
     load_s = time.perf_counter() - start
     quads = np.array([footprint_corners(e) for e in groove_elements(scene)])
     entries = cell_entry_bound(scene, quads)
@@ -66,7 +68,7 @@ def csg(segments: int, n: int, m: int) -> dict:
     from scenes.csg import grooved_mesh
     from scenes.model import Path as GroovePath
 
-    scene = load_scene(ROOT / "scenes" / "catalogue" / "v_groove.toml")
+    scene = load_scene(V_GROOVE)
     # a zig-zag across the tile: segments of 1 / segments in u, +-0.1 in v
     points = tuple((-0.05 + 1.1 * k / segments, 0.5 + (0.1 if k % 2 else -0.1)) for k in range(segments + 1))
     groove = replace(scene.grooves[0], path=GroovePath(points, False))

@@ -34,6 +34,7 @@ import time
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+from groovebench import data_files
 from groovebench.compare import Settings, check_record
 from groovebench.techniques_pipeline import compare_techniques, prepare_techniques
 from groovebench.timing import time_records
@@ -42,8 +43,6 @@ from scenes.errors import GroovebenchError
 from scenes.loader import load_scene
 from scenes.model import Scene
 
-ROOT = Path(__file__).resolve().parents[2]
-
 
 class MatrixError(GroovebenchError, ValueError):
     """A matrix run that cannot be made: an unknown feature, or a feature's scene without its view."""
@@ -51,8 +50,9 @@ class MatrixError(GroovebenchError, ValueError):
 
 @dataclass(frozen=True)
 class Feature:
-    """One feature case: ``scene`` (a scene file, relative to the repository), its ``view`` and
-    ``light``, and why that case shows the feature."""
+    """One feature case: ``scene`` (a scene file shipped with the package, by its path in the
+    repository: ``groovebench.data_files.shipped``), its ``view`` and ``light``, and why that
+    case shows the feature."""
 
     name: str
     scene: str
@@ -137,7 +137,7 @@ def check_features(feature_names=None) -> dict[str, Scene]:
     """The chosen features' scenes, loaded and validated, by file (``MatrixError`` for a feature
     whose scene lacks its view or light)."""
     chosen = features(feature_names)
-    scenes = {f.scene: load_scene(ROOT / f.scene) for f in chosen}
+    scenes = {f.scene: load_scene(data_files.shipped(f.scene)) for f in chosen}
     for f in chosen:
         scene = scenes[f.scene]
         if f.view not in [v.name for v in scene.views] or f.light not in [lt.name for lt in scene.lights]:
@@ -268,7 +268,7 @@ def run_sweep(out: Path, size, names, progress=print) -> dict:
     from reports.results import write_json
 
     f = features([SWEEP_FEATURE])[0]
-    scene = load_scene(ROOT / f.scene)
+    scene = load_scene(data_files.shipped(f.scene))
     specs = [TechniqueSpec(n, (("resolution", r),)) for n in baked_techniques(names) for r in SWEEP_RESOLUTIONS]
     if "grooves" in names:
         specs.append(TechniqueSpec("grooves"))

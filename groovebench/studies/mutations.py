@@ -28,10 +28,13 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Callable
 
+from groovebench import data_files
 from reports._atomic import atomic_open
 from scenes.errors import GroovebenchError
 
-ROOT = Path(__file__).resolve().parents[2]
+#: The checkout the mutations patch a copy of; None where groovebench is installed, which has no
+#: tests to run (``groovebench mutate`` refuses first: ``data_files.require_checkout``).
+ROOT = data_files.checkout()
 
 #: What a copy of the tree holds: the packages, the tests and what they read (baselines, the
 #: pytest configuration). Outputs stay behind; the virtual environment is linked (copy_tree).

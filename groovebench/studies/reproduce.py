@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from groovebench import data_files
 from groovebench.compare import Settings
 from groovebench.timing import measure_frame_times
 from groovebench.techniques_pipeline import DEFAULT_TECHNIQUES, METHOD_UNDER_TEST, compare_techniques
@@ -34,7 +35,7 @@ from reports.table import format_number, partial_note, write_reports
 from scenes.loader import load_scene
 from scenes.errors import GroovebenchError
 
-PAPER_SCENES = Path(__file__).resolve().parents[2] / "scenes" / "paper"
+PAPER_SCENES = data_files.paper_folder()
 #: Montage columns: the compare step's images, in this order, with their captions.
 MONTAGE_COLUMNS = (("realtime_png", "real-time (GLSL)"), ("reference_png", "reference (Mitsuba, CSG mesh)"),
                    ("error_png", "error"), ("mismatch_png", "geometric mismatch"))

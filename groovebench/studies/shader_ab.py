@@ -21,6 +21,7 @@ from pathlib import Path
 import moderngl
 import numpy as np
 
+from groovebench import data_files
 from realtime.gl import check_errors, create_context, program_binary_size
 from realtime.groove_shader import PreparedGrooves
 from realtime.harness import Harness
@@ -33,7 +34,9 @@ from scenes.model import Scene
 #: The name of this tree's shaders in the tables: every ratio is against it.
 HERE = "here"
 _SHADERS_IN_REPO = "realtime/shaders"
-_REPO = Path(__file__).resolve().parents[2]
+#: The checkout whose history a revision's shaders come from; None where groovebench is
+#: installed: then only folders of shaders can be sources.
+_REPO = data_files.checkout()
 #: Names the tables use for other columns: a source so named would take their place.
 _RESERVED = (HERE, "plain")
 #: The files a folder must hold to build the groove shader (realtime/groove_shader.py).
@@ -70,6 +73,10 @@ def check_sources(specs: list[str]) -> list[tuple[str, str | None]]:
                 raise ShaderSourceSpecError(f"source {spec!r}: the folder lacks {', '.join(missing)}")
             checked.append((spec, None))
             continue
+        if _REPO is None:
+            raise ShaderSourceSpecError(f"source {spec!r}: no such folder, and a revision needs a checkout of "
+                                        f"groovebench's repository: this groovebench is installed at "
+                                        f"{data_files.packages_root()} (a folder of .glsl files still works)")
         commit = _git("rev-parse", "--verify", "--quiet", f"{spec}^{{commit}}")
         if commit is None:
             raise ShaderSourceSpecError(f"source {spec!r}: no such folder, and not a revision of the git "
@@ -98,6 +105,8 @@ def extract_sources(checked: list[tuple[str, str | None]], workdir: Path) -> lis
 
 
 def _git(*args: str, text: bool = True):
+    if _REPO is None:  # installed: no history to ask (and git -C would find whatever repository holds site-packages)
+        return None
     try:
         done = subprocess.run(["git", "-C", str(_REPO), *args], capture_output=True, text=text, check=False)
     except FileNotFoundError:
