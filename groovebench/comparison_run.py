@@ -26,6 +26,13 @@ from scenes.model import Scene
 
 #: The report's file names in the output folder (the folders of images are the scenes' names).
 REPORT_FILES = ("results.json", "index.html")
+#: While a run goes on, its report is rewritten after a case only once this many seconds have
+#: passed since the last write, and at least 4x as long as that write took: rewritten after
+#: every case, the whole report (it grows with the run) cost 14.8 s of a 45 s warm main job of
+#: 120 cases on 2 cores (144 writes, profiled); this way it stays a fifth of the run at most.
+#: The last write (finished, interrupted or failed) is always made; a run killed outright leaves
+#: the last "running" state, which says "incomplete" and holds the cases done by then.
+REPORT_INTERVAL_S = 2.0
 
 
 def run_state(state: str, done: int, total: int, timed: bool, command: str, reason: str | None = None) -> dict:
@@ -49,6 +56,25 @@ def write_report(out: Path, records: list[dict], run: dict, title: str = "Groove
     write_html_report(records, out, title=title, command=run.get("command"), incomplete=incomplete_text(run))
 
 
+class _ReportWriter:
+    """``write_report`` for a run: ``maybe`` writes the running state when ``REPORT_INTERVAL_S``
+    and 4x the last write's duration have passed, ``now`` always."""
+
+    def __init__(self, out: Path, command: str, total: int):
+        self.out, self.command, self.total = out, command, total
+        self.next_at = 0.0
+
+    def now(self, records: list[dict], state: str, timed: bool = False, reason: str | None = None) -> None:
+        t0 = time.perf_counter()
+        write_report(self.out, records, run_state(state, len(records), self.total, timed, self.command, reason))
+        end = time.perf_counter()
+        self.next_at = end + max(REPORT_INTERVAL_S, 4 * (end - t0))
+
+    def maybe(self, records: list[dict]) -> None:
+        if time.perf_counter() >= self.next_at:
+            self.now(records, "running")
+
+
 def _eta(elapsed: float, done: int, total: int) -> str:
     if not done or done >= total:
         return ""
@@ -61,15 +87,16 @@ def run_comparisons(scenes: list[Scene], prepared: list[dict[str, PreparedScene]
     """Every view under every light of each scene for each of its prepared techniques
     (``prepared[i]``, ``{label: PreparedScene}``, of ``scenes[i]``), judged; then, per scene, the
     timing stage (``groovebench.timing.time_records``; none with ``settings.timing_frames == 0``).
-    The report in ``out`` is rewritten (atomically) after every case and every timing stage, so
-    an interrupted run leaves a consistent report of what it finished, saying it is incomplete
-    and why (``run_state``); an exception (KeyboardInterrupt included) is re-raised after that
-    last write. ``progress(line)`` hears of every comparison, with an estimate of what is left."""
+    The report in ``out`` is rewritten (atomically) as cases and timing stages finish (at most
+    every ``REPORT_INTERVAL_S``), so an interrupted run leaves a consistent report of what it
+    finished, saying it is incomplete and why (``run_state``); an exception (KeyboardInterrupt
+    included) is re-raised after that last write. ``progress(line)`` hears of every comparison, with an estimate of what is left."""
     say = progress or (lambda line: None)
     total = sum(len(s.views) * len(s.lights) * len(ready) for s, ready in zip(scenes, prepared))
     timing = settings.timing_frames > 0
     out.mkdir(parents=True, exist_ok=True)
     records: list[dict] = []
+    report = _ReportWriter(out, command, total)
     start = time.perf_counter()
     try:
         for scene, ready in zip(scenes, prepared):
@@ -81,24 +108,24 @@ def run_comparisons(scenes: list[Scene], prepared: list[dict[str, PreparedScene]
                     case = compare_techniques(scene, ready, view, light, settings, out)
                     records += case
                     own += case
-                    write_report(out, records, run_state("running", len(records), total, False, command))
+                    report.maybe(records)
                     for n, record in enumerate(case, len(records) - len(case) + 1):
                         say(_line(record, n, total, time.perf_counter() - t0,
                                   _eta(time.perf_counter() - start, len(records), total)))
             time_records(scene, ready, own, settings, say)
-            write_report(out, records, run_state("running", len(records), total, False, command))
+            report.maybe(records)
     # before this run's first comparison an earlier run's report stays as it was, whole
     except KeyboardInterrupt as exc:
         if records:
             reason = f"interrupted by {getattr(exc, 'signal_name', 'SIGINT (Ctrl-C)')}"
-            write_report(out, records, run_state("interrupted", len(records), total, False, command, reason))
+            report.now(records, "interrupted", reason=reason)
         raise
     except BaseException as exc:
         if records:
             reason = f"stopped by an error: {type(exc).__name__}: {(str(exc).splitlines() or [''])[0]}"
-            write_report(out, records, run_state("failed", len(records), total, False, command, reason))
+            report.now(records, "failed", reason=reason)
         raise
-    write_report(out, records, run_state("complete", len(records), total, timing, command))
+    report.now(records, "complete", timed=timing)
     return records
 
 
