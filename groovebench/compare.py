@@ -88,6 +88,10 @@ class Settings:
     #: then); on llvmpipe a 480x360 groove frame takes 20-100 ms, and four rounds of four
     #: programs took 6-10 s a scene.
     timing_wall_s: float = 1.0
+    #: ... and 0.25 s on a software rasteriser, where frame times are CPU work and indicative
+    #: only: at 1 s the timing stage was 65 s of the 94 s warm main job on 2 cores (60 timings);
+    #: three frames of each program still make a median there (``timing.FIRST_ROUND_FRAMES``).
+    software_timing_wall_s: float = 0.25
 
     def __post_init__(self):
         if self.mode not in ("center", "area"):

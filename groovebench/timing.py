@@ -23,13 +23,22 @@ from dataclasses import replace
 import numpy as np
 
 from groovebench import cpu_lock
-from realtime.technique import PreparedScene
+from realtime.technique import TIMING_METHODS, PreparedScene
 from scenes.model import Camera, Light, Scene
 
 #: Speed is judged on one case per scene (its first view under its first light), timed at this
 #: size: at the comparisons' 160x120 a llvmpipe frame is mostly fixed per-frame cost and the
 #: overhead ratio varied 0.5-1.6x between processes; at 480x360 fragment work dominates.
 SPEED_SIZE = (480, 360)
+
+#: Frames of each program in a timing's first round: the fewest whose median one slow frame
+#: cannot move; later rounds take up to ``timing_frames / timing_rounds`` each, as many as fit
+#: the wall time left.
+FIRST_ROUND_FRAMES = 3
+#: The timing method of a software rasteriser (``realtime.harness``: wall clock around
+#: ``glFinish``): its frames are CPU work, indicative of no GPU, so a timing there stops after
+#: ``Settings.software_timing_wall_s``.
+SOFTWARE_TIMING_METHOD = TIMING_METHODS[1]
 
 #: The timing fields of a record no timing stage has filled (``--frames 0``, or a run stopped
 #: before its timing): accuracy alone, and it says so.
@@ -56,10 +65,11 @@ def measure_frame_times(prepared: PreparedScene, view: Camera, light: Light, set
     CPU work of this run beside them (``groovebench.cpu_lock``). Each round times the deployed
     programs (``realtime.technique.FRAME_TIMINGS``: one sRGB8 colour target and depth, what a
     renderer ships) and then, with ``settings.aov_timing``, the AOV programs the comparison reads
-    back. One round at least; then, while the timing has taken less than
-    ``settings.timing_wall_s`` of wall time, up to ``settings.timing_rounds`` rounds, and more (up
-    to 16x as many) while the technique's deployed frames add up to less than
-    ``settings.timing_budget_ms``: a timing costs about one round or ``timing_wall_s``, whichever
+    back. One round of ``FIRST_ROUND_FRAMES`` at least; then, while the timing has taken less than
+    ``settings.timing_wall_s`` of wall time (``software_timing_wall_s`` on a software
+    rasteriser), up to ``settings.timing_rounds`` rounds, and more (up to 16x as many) while the
+    technique's deployed frames add up to less than ``settings.timing_budget_ms``, each round as
+    long as fits the time left: a timing costs about its first round or its wall time, whichever
     is longer, whatever the frame time. ``frame_ms`` and
     ``plain_frame_ms``: medians of all deployed frames, ms; ``overhead_ratio``: fastest deployed
     technique frame over fastest deployed plain frame, since load from elsewhere only ever adds
@@ -71,18 +81,30 @@ def measure_frame_times(prepared: PreparedScene, view: Camera, light: Light, set
     timings = ("deployed", "aov") if settings.aov_timing else ("deployed",)
     samples = {(t, key): [] for t in timings for key in ("technique", "plain")}
     method = ""
+    wall = settings.timing_wall_s
+    frames = min(per_round, FIRST_ROUND_FRAMES)
     with cpu_lock.exclusively():
         start = time.perf_counter()
         i = 0
-        while i == 0 or (time.perf_counter() - start < settings.timing_wall_s and (
-                i < rounds or (sum(samples["deployed", "technique"]) < settings.timing_budget_ms and i < 16 * rounds))):
+        while True:
             warmup = settings.timing_warmup if i == 0 else 1
-            i += 1
+            round_start = time.perf_counter()
             for timing in timings:
-                times = prepared.frame_times(view, light, warmup, per_round, timing)
+                times = prepared.frame_times(view, light, warmup, frames, timing)
                 for key in ("technique", "plain"):
                     samples[timing, key] += times[key].samples_ms
                 method = times["technique"].method
+            i += 1
+            now = time.perf_counter()
+            if i == 1 and method == SOFTWARE_TIMING_METHOD:
+                wall = settings.software_timing_wall_s
+            more = i < rounds or (sum(samples["deployed", "technique"]) < settings.timing_budget_ms and i < 16 * rounds)
+            if not more or now - start >= wall:
+                break
+            # the next round fits what is left of the wall time (one frame of every program at
+            # least): a round of ``per_round`` frames of 100 ms each would overrun it by seconds
+            frame_set_s = (now - round_start) / (frames + warmup)
+            frames = max(1, min(per_round, int((wall - (now - start)) / frame_set_s)))
     out = {"frame_timing": "deployed", "timing_method": method, "timed_frames": len(samples["deployed", "technique"])}
     for timing, prefix in (("deployed", ""), ("aov", "aov_")):
         technique, plain = samples.get((timing, "technique")), samples.get((timing, "plain"))

@@ -56,6 +56,11 @@ GPU_WARMUP_S = 0.5
 #: busy ones (plain 1.183 ms, groove shader 3.662 ms at 1920x1080), after 2 s 2.7x and 4.9x
 #: slower (3.188 and 17.907 ms), after 5-20 s 5.7x (6.79 and 21.0 ms).
 GPU_IDLE_S = 1.0
+#: Warm-up frames at most on a software rasteriser, whatever the count asked: a CPU has no clocks
+#: to ramp, and only a program's first frame is slow (llvmpipe, 480x360, star8: the plain
+#: shader's first frame 16.8 ms, the next eleven 8.2-8.6 ms; the groove shader's first within
+#: the spread of the rest). Five warm-up frames of four programs were 0.4-2 s of a timing there.
+SOFTWARE_WARMUP_FRAMES = 1
 #: GL enums moderngl has no name for: the deployed colour target's internal format, and the
 #: switch that makes the hardware sRGB-encode what is written to it (off, it stores the linear
 #: value as it is).
@@ -334,6 +339,8 @@ class Harness:
         warm_until = now + (GPU_WARMUP_S if idle and not self.software else 0.0)
         if idle and not self.software:
             self.gpu_warmups += 1
+        if self.software:
+            warmup = min(warmup, SOFTWARE_WARMUP_FRAMES)
         for key, draw in draws.items():
             done = 0
             while done < warmup or time.perf_counter() < warm_until:

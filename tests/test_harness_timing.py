@@ -41,11 +41,12 @@ def test_on_a_gpu_the_first_key_warms_up_for_the_floor_even_at_warmup_0(monkeypa
     assert len(drawn["b"]) == 3
 
 
-def test_in_software_the_warm_up_is_the_count(monkeypatch):
+def test_in_software_the_warm_up_is_its_count_capped_and_no_floor(monkeypatch):
     monkeypatch.setattr(harness_module, "GPU_WARMUP_S", 10.0)
-    drawn = []
-    start = time.perf_counter()
-    times = Harness.time_frames(_stand_in(software=True), {"a": lambda w, h, fbo: drawn.append(1)}, 8, 8,
-                                warmup=2, frames=4)
-    assert len(drawn) == 6 and len(times["a"].samples_ms) == 4
-    assert time.perf_counter() - start < 5.0
+    for asked, paid in ((0, 0), (1, 1), (5, harness_module.SOFTWARE_WARMUP_FRAMES)):
+        drawn = []
+        start = time.perf_counter()
+        times = Harness.time_frames(_stand_in(software=True), {"a": lambda w, h, fbo: drawn.append(1)}, 8, 8,
+                                    warmup=asked, frames=4)
+        assert len(drawn) == paid + 4 and len(times["a"].samples_ms) == 4
+        assert time.perf_counter() - start < 5.0

@@ -16,7 +16,8 @@ import pytest
 from groovebench import cpu_lock
 from groovebench.compare import Settings
 from groovebench.techniques_pipeline import compare_techniques
-from groovebench.timing import NOT_TIMED, SPEED_SIZE, TIMING_KEYS, measure_frame_times, time_records, timing_size
+from groovebench.timing import (FIRST_ROUND_FRAMES, NOT_TIMED, SOFTWARE_TIMING_METHOD, SPEED_SIZE, TIMING_KEYS,
+                                measure_frame_times, time_records, timing_size)
 from realtime import harness as H
 from realtime.technique import FrameTimes
 from tests.conftest import ROOT, catalogue_scene
@@ -105,6 +106,52 @@ def test_a_timing_is_bounded_by_wall_time_when_the_frame_budget_is_out_of_reach(
     fake = _SlowFrames()
     measure_frame_times(fake, scene.views[0], scene.lights[0], replace(settings, timing_wall_s=0.0))
     assert fake.calls == 2  # one round at least, whatever the bound
+
+
+class _FramesOfCost:
+    """A prepared scene whose every frame (warm-up included) takes ``ms`` of wall time, timed by
+    ``method``; it counts the frames drawn."""
+
+    def __init__(self, ms: float, method: str):
+        self.ms, self.method, self.drawn = ms, method, 0
+
+    def frame_times(self, view, light, warmup, frames, frame_timing):
+        self.drawn += 2 * (warmup + frames)
+        time.sleep(2 * (warmup + frames) * self.ms / 1e3)
+        return {key: FrameTimes.from_samples([self.ms] * frames, self.method, "fake", 8, 8, frame_timing)
+                for key in ("technique", "plain")}
+
+
+def test_a_first_round_of_slow_frames_is_first_round_frames_long_not_a_full_round():
+    scene = catalogue_scene("v_groove")
+    # 30 frames in 4 rounds asks 8 a round; frames of 50 ms, a wall bound already spent after three
+    settings = Settings(timing_frames=30, timing_rounds=4, timing_warmup=0, timing_budget_ms=1e9, timing_wall_s=0.1)
+    fake = _FramesOfCost(50.0, "gpu-timer-query")
+    times = measure_frame_times(fake, scene.views[0], scene.lights[0], settings)
+    assert times["timed_frames"] == FIRST_ROUND_FRAMES
+
+
+def test_later_rounds_fit_the_wall_time_left():
+    scene = catalogue_scene("v_groove")
+    settings = Settings(timing_frames=400, timing_rounds=4, timing_warmup=0, timing_budget_ms=1e9, timing_wall_s=0.3)
+    fake = _FramesOfCost(5.0, "gpu-timer-query")
+    start = time.perf_counter()
+    times = measure_frame_times(fake, scene.views[0], scene.lights[0], settings)
+    # a frame set (one frame of each of the 4 programs, two timings x two keys) costs 20 ms: the
+    # first round is 3 sets (60 ms), the rest of 0.3 s holds about 12 more; a full round of 100
+    # would have taken 2 s. Slack for sleep's overshoot on a loaded machine.
+    assert FIRST_ROUND_FRAMES < times["timed_frames"] <= 0.3 / 0.02 + 4
+    assert time.perf_counter() - start < 0.3 + 0.5
+
+
+def test_on_a_software_rasteriser_a_timing_stops_at_its_own_wall_time():
+    scene = catalogue_scene("v_groove")
+    settings = Settings(timing_frames=400, timing_rounds=4, timing_warmup=0, timing_budget_ms=1e9,
+                        timing_wall_s=60.0, software_timing_wall_s=0.1)
+    fake = _FramesOfCost(5.0, SOFTWARE_TIMING_METHOD)
+    times = measure_frame_times(fake, scene.views[0], scene.lights[0], settings)
+    assert FIRST_ROUND_FRAMES <= times["timed_frames"] <= 0.1 / 0.02 + 4
+    assert times["timing_method"] == SOFTWARE_TIMING_METHOD
 
 
 _HOLDER = textwrap.dedent("""
