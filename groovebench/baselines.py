@@ -38,11 +38,11 @@ from reports._atomic import atomic_open, inside
 from scenes.model import Scene
 from scenes.errors import GroovebenchError
 
-_CHECKOUT = data_files.checkout()
-#: The committed baselines, ``baselines/`` of the checkout groovebench runs from; None where it is
-#: installed (a wheel ships none: they are the checkout's record of its own figures), and then a
-#: folder must be given (``folder_or_default``).
-DEFAULT_DIR = _CHECKOUT / "baselines" if _CHECKOUT is not None else None
+#: The committed baselines, read by default: ``baselines/`` of the checkout groovebench runs from,
+#: or where it is installed the copy its wheel ships (``groovebench.data_files``). Only a
+#: checkout's are written by default (``folder_or_default``): an installed copy's belong to the
+#: commit it was built from, in site-packages.
+DEFAULT_DIR = data_files.committed_baselines()
 FORMAT = 3
 #: Format 1's keys name no technique: they were all the paper's shader's.
 _FORMAT_1_TECHNIQUE = "grooves"
@@ -104,16 +104,20 @@ def paths(baseline_dir, scene_name: str) -> tuple[Path, Path]:
             inside(baseline_dir, f"{scene_name}{PROVENANCE_SUFFIX}.json"))
 
 
-def folder_or_default(given) -> Path:
-    """``given`` (``--baseline-dir``), else ``DEFAULT_DIR``; ``BaselineError`` saying why there
-    is no default where groovebench is installed without a checkout."""
+def folder_or_default(given, write: bool) -> Path:
+    """``given`` (``--baseline-dir``), else ``DEFAULT_DIR``; ``BaselineError`` where there is no
+    default: none shipped, or ``write`` (an update) where groovebench is installed, not run from
+    a checkout."""
     if given:
         return Path(given)
+    if write and data_files.checkout() is None:
+        raise BaselineError(f"option --baseline-dir: not given, and this groovebench is installed at "
+                            f"{data_files.packages_root()}, not run from a checkout of its repository: its "
+                            f"baselines are those it was built with, not to be rewritten; give a folder to "
+                            f"write baselines in")
     if DEFAULT_DIR is None:
-        raise BaselineError(f"option --baseline-dir: not given, and there are no committed baselines to default to: "
-                            f"this groovebench is installed at {data_files.packages_root()}, not run from a "
-                            f"checkout of its repository (whose baselines/ is the default); give the folder of "
-                            f"the baselines to read, or an empty one to write them in")
+        raise BaselineError(f"option --baseline-dir: not given, and there are no committed baselines at "
+                            f"{data_files.packages_root()} to default to; give the folder of the baselines")
     return DEFAULT_DIR
 
 

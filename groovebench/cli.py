@@ -24,6 +24,7 @@
                                 [--surface plane|sphere|mesh]
     groovebench corpus run DIR|SCENE.toml ... [--out DIR] [--cluster [ADDRESS]] [--workers N] [--size WxH]
                            [--cases first|all] [--frames N] [--technique NAME[:KEY=VALUE...][,NAME...]]
+    groovebench scenes [catalogue|paper ...]
     groovebench fuzz [--files N] [--seed S] [--workers 1|2] [--timeout S] [--memory-mb M] [--render N] [--out FILE.md]
 
 Every command checks all its options and reads and validates all its scene files before it
@@ -437,8 +438,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="default: every scene of scenes/catalogue")
     _add_technique(update)
     update.add_argument("--baseline-dir", type=_out_folder, default=None, metavar="DIR",
-                        help="default: baselines/ of the checkout groovebench runs from; installed, there is "
-                             "none and this must be given")
+                        help="default: baselines/ of the checkout groovebench runs from; installed, this "
+                             "must be given (the baselines it ships are its build's, not rewritten)")
     corpus = sub.add_parser("corpus", help="seeded random scene corpora, compared on a Dask cluster, error distributions")
     corpus_sub = corpus.add_subparsers(dest="corpus_command", required=True)
     generate = corpus_sub.add_parser("generate", help="write N valid scene files drawn from the corpus's distributions")
@@ -460,6 +461,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_technique(crun)
     _add_cluster(crun, required=True)
     add_fuzz_parser(sub)
+    data_files.add_scenes_parser(sub)
     mutate = sub.add_parser("mutate", help="the mutation check: plausible bugs, each of which some test must catch")
     mutate.add_argument("--only", action="append", default=None, metavar="NAME", help="this mutation only (repeatable)")
     mutate.add_argument("--out", type=_out_folder, default="out/mutations", metavar="DIR")
@@ -473,6 +475,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
+    if args.command == "scenes":  # writes nothing: no output folder to check or lock
+        return args.run(args)
     try:
         out = _output_folder(args)
     except GroovebenchError as exc:  # baselines update without --baseline-dir where none is committed
@@ -563,7 +567,7 @@ def _output_folder(args) -> Path:
     if args.command == "baselines":
         from groovebench.baselines import folder_or_default
 
-        return folder_or_default(args.baseline_dir)
+        return folder_or_default(args.baseline_dir, write=True)
     return args.out
 
 

@@ -56,8 +56,8 @@ def baseline_dir_of(config) -> Path:
     from groovebench.baselines import BaselineError, folder_or_default
 
     try:
-        return folder_or_default(config.getoption("--baseline-dir")).resolve()
-    except BaselineError as exc:  # an installed groovebench's plugin, with no checkout's baselines/
+        return folder_or_default(config.getoption("--baseline-dir"), config.getoption("--update-baselines")).resolve()
+    except BaselineError as exc:  # an installed groovebench's plugin updating, with no checkout's baselines/
         raise pytest.UsageError(str(exc)) from None
 
 
