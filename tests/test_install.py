@@ -148,3 +148,16 @@ def test_installed_copy_reads_its_shipped_baselines_and_never_rewrites_them(inst
     assert refused.returncode == 2
     assert refused.stderr.startswith("groovebench: option --baseline-dir: not given") and "Traceback" not in refused.stderr
     assert {p: p.stat().st_mtime_ns for p in folder.iterdir()} == before and list(tmp_path.iterdir()) == []
+
+
+def test_scenes_lists_the_checkouts_sets_and_refuses_an_unknown_one(capsys):
+    from groovebench.cli import main
+
+    assert main(["scenes", "paper", "catalogue"]) == 0
+    listed = [Path(line) for line in capsys.readouterr().out.splitlines()]
+    assert listed == sorted(ROOT.glob("scenes/paper/*.toml")) + sorted(ROOT.glob("scenes/catalogue/*.toml"))
+    with pytest.raises(SystemExit) as stop:
+        main(["scenes", "papers"])
+    captured = capsys.readouterr()
+    assert stop.value.code == 2 and captured.out == ""
+    assert "argument SET: 'papers': not a scene set; the sets are catalogue, paper" in captured.err
