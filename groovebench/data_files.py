@@ -28,8 +28,6 @@ from scenes.errors import GroovebenchError
 #: The project's name in pyproject.toml: what tells a checkout from a folder that holds other
 #: projects' packages too (site-packages).
 PROJECT = "groovebench"
-
-
 #: Where the wheel holds the checkout's ``baselines/`` (pyproject.toml's package-dir), by its path
 #: in the wheel: inside groovebench, since a top-level ``baselines`` would take another project's
 #: name. A folder of data without ``__init__.py``: found through ``groovebench``'s folder, as
