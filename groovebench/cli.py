@@ -42,7 +42,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import json
 import math
 import os
 import re
@@ -56,7 +55,7 @@ from pathlib import Path
 from groovebench.studies.fuzz import add_fuzz_parser
 from scenes.errors import GroovebenchError
 from scenes.limits import image_size_problem
-from scenes.loader import SceneError, check_unique_names, load_scene
+from scenes.loader import SceneError, check_unique_names, load_scene, read_scene
 from scenes.model import Camera, Light, Scene
 
 EXIT_PASSED, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
@@ -853,17 +852,27 @@ def _check_corpus(args, command: str):
                   f"{corpus.GENERATOR_VERSION}) to {args.out}")
             return EXIT_PASSED
         return run
+    from groovebench.techniques_pipeline import check_techniques_for
+    from reports.results import read_results
+
     address, workers = _cluster_options(args)
-    scenes = _load_scenes(_corpus_files(args.scenes))
+    # Every file is read and validated here, once: the workers run these scenes, and the header
+    # parameters come from these texts, whatever happens to the files during the run.
+    read = [read_scene(path) for path in _corpus_files(args.scenes)]
+    scenes = [scene for scene, _ in read]
+    check_unique_names(scenes)
+    texts = {scene.name: text for scene, text in read}
+    # the techniques' parameters, the command line's and each scene file's, are checked by building
+    # (not preparing) them; the packing runs in the workers only (a corpus of 1,000 scenes would
+    # pack twice): a packing limit there is that scene's failing record
+    check_techniques_for(scenes, args.technique)
     settings = corpus.corpus_settings(size=args.size, frames=args.frames)
-    # Every file is read and validated here; the techniques' packing runs in the workers only (a
-    # corpus of 1,000 scenes would pack twice): a packing limit there is that scene's failing record.
 
     def run() -> int:
         _share_timing_lock(args.out)
         try:
-            facts = corpus.run_corpus(scenes, args.out, args.technique, settings, args.cases, address, workers,
-                                      command, progress=_progress)
+            facts = corpus.run_corpus(scenes, texts, args.out, args.technique, settings, args.cases, address,
+                                      workers, command, progress=_progress)
         except KeyboardInterrupt as exc:
             # SIGTERM (a job's time limit) arrives as Terminated (main): what finished is written
             print(f"groovebench: stopped by {getattr(exc, 'signal_name', 'SIGINT (Ctrl-C)')}; the scenes that "
@@ -872,7 +881,7 @@ def _check_corpus(args, command: str):
         print((args.out / "corpus.md").read_text())
         print(f"report: {args.out / 'corpus.html'}; cards: {args.out / 'index.html'}; records: "
               f"{args.out / 'results.json'}; run: {facts.get('comparisons_per_min', '-')} comparisons/min")
-        records = json.loads((args.out / "results.json").read_text())
+        records = read_results(args.out / "results.json")
         return EXIT_PASSED if all(r.get("passed") is not False for r in records) else EXIT_FAILED
     return run
 
@@ -922,7 +931,7 @@ def _compare_cluster(args, scenes, settings, command: str, address, workers) -> 
     out.mkdir(parents=True, exist_ok=True)
     _share_timing_lock(out)
     order = {s.name: i for i, s in enumerate(scenes)}
-    jobs = [cluster.Job(str(s.source), s.name, tuple(args.technique), settings, str(out.resolve())) for s in scenes]
+    jobs = [cluster.Job(s, tuple(args.technique), settings, str(out.resolve())) for s in scenes]
     total = sum(len(s.views) * len(s.lights) for s in scenes) * len(args.technique)
     results, start = {}, time.perf_counter()
 

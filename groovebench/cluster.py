@@ -1,10 +1,12 @@
 """Comparisons spread over a Dask distributed cluster.
 
-One task is one scene file: a worker process loads it, prepares the techniques on its own GL
+One task is one scene: a worker process is sent the scene as the client validated it (pickled:
+the file is never read again, so what runs is what was validated, whatever has happened to the
+file since), prepares the techniques on its own GL
 context and Mitsuba variant (the variant chosen once per process: ``_init_process``), compares
 its cases with the pipeline's own code (``groovebench.techniques_pipeline.compare_techniques``:
 render, judge, write the images) and returns the records. The client writes each scene's records
-as they arrive (``records/SCENE.json``, atomically), so an interrupted run keeps what finished.
+as they arrive (``records/SCENE-KEY.json``, atomically), so an interrupted run keeps what finished.
 
 Failures. A task is submitted with ``retries=TASK_RETRIES``: when it raises, or its worker is
 lost, Dask runs it once more (a lost worker's tasks are rescheduled by the scheduler as well, up to
@@ -16,9 +18,14 @@ Sharing. Workers write images under the output folder and the reference cache
 code, written atomically), so workers on several hosts need both on a shared file system (or
 each host its own cache: entries are never wrong, only rendered twice).
 
-Resuming (``plan``). A scene's record file carries ``job_key``: the scene's content hash, the
-settings, the techniques, the cases and ``pipeline_code_hash``. A run skips a scene whose record
-file has the same key and no failing record, so a corpus run can be stopped and started again.
+Resuming (``read_done``). A scene's record file is named by, and carries, ``job_key``: the
+scene's content with its bounds and technique parameters (``refcache.scene_run_hash``), the
+settings, the techniques, the cases and ``pipeline_code_hash``; so a scene changed since an
+earlier run neither inherits nor overwrites that run's records. A run skips a scene whose record
+file has its key, no failing record, and one valid record (``reports.results.record_problem``)
+of this scene's content for each case and technique; any other file there is run again, and one
+that cannot be trusted (not a regular file, too large, not strict JSON, not such records) is
+named in a warning first (``UnusableRecordsError``).
 """
 
 from __future__ import annotations
@@ -34,8 +41,11 @@ import traceback
 from dataclasses import dataclass
 from pathlib import Path
 
+from groovebench import strict_json
 from groovebench.compare import Settings
 from scenes.errors import GroovebenchError
+from scenes.loader import SceneError, read_limited
+from scenes.model import Scene
 
 #: Dask reruns a failed task this many times before its failure is the record.
 TASK_RETRIES = 1
@@ -46,25 +56,39 @@ _ROOT = Path(__file__).resolve().parent.parent
 _CODE = ("scenes/*.py", "realtime/*.py", "realtime/shaders/*.glsl", "reference/*.py", "metrics/*.py",
          "groovebench/compare.py", "groovebench/judge_mask.py", "groovebench/techniques_pipeline.py",
          "groovebench/refcache.py", "groovebench/cluster.py")
+#: A scene's record file, at most: a record is a few KB, and a scene has at most 32 x 32 cases of
+#: a few techniques.
+MAX_RECORDS_BYTES = 64 * 2**20
 
 
 class ClusterError(GroovebenchError, RuntimeError):
     """A cluster that cannot be reached or started."""
 
 
-@dataclass(frozen=True)
+class UnusableRecordsError(GroovebenchError, ValueError):
+    """A record file of an earlier run that cannot be trusted: ``FILE: FIELD: PROBLEM``."""
+
+
+@dataclass(frozen=True, eq=False)
 class Job:
-    """One task: a scene file's cases (``cases``: 'all' view x light pairs, or 'first': its first
-    view under its first light) for ``techniques`` (registered names or
+    """One task: a validated scene's cases (``cases``: 'all' view x light pairs, or 'first': its
+    first view under its first light) for ``techniques`` (registered names or
     ``realtime.registry.TechniqueSpec``: a name with parameters), images under ``out_dir``."""
 
-    scene_file: str
-    name: str
+    scene: Scene
     techniques: tuple
     settings: Settings
     out_dir: str
     cases: str = "all"
     key: str = ""
+
+    @property
+    def name(self) -> str:
+        return self.scene.name
+
+    @property
+    def scene_file(self) -> str:
+        return self.scene.source
 
 
 def pipeline_code_hash() -> str:
@@ -77,11 +101,10 @@ def pipeline_code_hash() -> str:
 
 
 def job_key(scene, techniques, settings: Settings, cases: str, code: str) -> str:
-    from groovebench.refcache import scene_content_hash
-
+    from groovebench.refcache import scene_run_hash
     from groovebench.techniques_pipeline import specs
 
-    parts = {"scene": scene_content_hash(scene), "techniques": [t.label for t in specs(techniques)], "cases": cases,
+    parts = {"scene": scene_run_hash(scene), "techniques": [t.label for t in specs(techniques)], "cases": cases,
              "settings": dataclasses.asdict(settings), "code": code}
     return hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()
 
@@ -112,12 +135,11 @@ def compare_scene_file(job: Job) -> list[dict]:
     (``techniques_pipeline.verdict``); returns the records (images written under ``out_dir``)."""
     from groovebench.techniques_pipeline import compare_techniques, prepare_techniques
     from groovebench.timing import time_records
-    from scenes.loader import load_scene
 
     # one comparison at a time per process: the GL context and the cpu_lock state are the process's
     with _LOCK:
         start = time.perf_counter()
-        scene = load_scene(job.scene_file)
+        scene = job.scene
         _init_process()
         # built with the scene file's [technique.NAME] parameters and the job's, as compare does
         prepared = prepare_techniques(scene, job.techniques)
@@ -167,31 +189,69 @@ def close(client) -> None:
         cluster.close()
 
 
-def record_path(out_dir: Path, name: str) -> Path:
+def record_path(out_dir: Path, job: Job) -> Path:
+    """``records/SCENE-KEY.json``: named by the job's key (its first 16 hex digits; the file
+    holds the whole), so records of another content or settings lie beside, never in its place."""
     from reports._atomic import inside
 
-    return inside(out_dir, RECORDS, f"{name}.json")
+    return inside(out_dir, RECORDS, f"{job.name}-{job.key[:16]}.json")
 
 
 def read_done(out_dir: Path, job: Job) -> list[dict] | None:
-    """The records of ``job`` written by an earlier run with the same key and no task failure, else None."""
-    path = record_path(out_dir, job.name)
+    """The records of ``job`` written by an earlier run: None where there is no file or its scene
+    failed there (a failing record: it runs again); ``UnusableRecordsError`` where the file
+    cannot be trusted. It is checked as a regular file of at most ``MAX_RECORDS_BYTES`` before
+    it is opened (opening a FIFO blocks), read as strict JSON (``groovebench.strict_json``: no
+    NaN, depth bounded), and must hold ``job_key`` and exactly one valid record
+    (``reports.results.record_problem``) of this scene's content, mode, cases and techniques."""
+    from groovebench.refcache import scene_content_hash
+    from groovebench.techniques_pipeline import specs
+    from reports.results import record_problem
+
+    path = record_path(out_dir, job)
+    source = str(path)
+    if not os.path.lexists(path):
+        return None
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
+        data = strict_json.loads(read_limited(path, source, "(document)", MAX_RECORDS_BYTES, "MAX_RECORDS_BYTES"),
+                                 source)
+    except (SceneError, strict_json.StrictJSONError) as exc:
+        raise UnusableRecordsError(str(exc)) from None
+
+    def bad(field: str, problem: str):
+        return UnusableRecordsError(f"{source}: {field}: {problem}")
+
+    if not isinstance(data, dict) or not isinstance(data.get("records"), list):
+        raise bad("records", "missing, or not a list")
+    if data.get("job_key") != job.key:
+        raise bad("job_key", "is not this scene's key (its name says it is)")
+    records = data["records"]
+    if any(isinstance(r, dict) and "task_error" in r for r in records):
         return None
-    if not isinstance(data, dict) or data.get("job_key") != job.key:
-        return None
-    records = data.get("records")
-    if not isinstance(records, list) or any("task_error" in r for r in records):
-        return None
+    content = scene_content_hash(job.settings.sized(job.scene))
+    expected = {(label, view.name, light.name) for label in (t.label for t in specs(job.techniques))
+                for view, light in case_pairs(job.scene, job.cases)}
+    seen = set()
+    for i, record in enumerate(records):
+        problem = record_problem(record)
+        if problem:
+            raise bad(f"records[{i}].{problem.split(': ', 1)[0]}", problem.split(": ", 1)[1])
+        case = (record["technique"], record["view"], record["light"])
+        for key, want in (("scene", job.name), ("scene_hash", content), ("mode", job.settings.mode)):
+            if record[key] != want:
+                raise bad(f"records[{i}].{key}", f"is {record[key]!r}, not this run's {want!r}")
+        if case not in expected or case in seen:
+            raise bad(f"records[{i}]", f"{'/'.join(case)} is {'given twice' if case in seen else 'no case of this run'}")
+        seen.add(case)
+    if seen != expected:
+        raise bad("records", f"{len(expected - seen)} of this run's {len(expected)} cases missing")
     return records
 
 
 def write_done(out_dir: Path, job: Job, records: list[dict]) -> Path:
     from reports.results import write_json
 
-    path = record_path(out_dir, job.name)
+    path = record_path(out_dir, job)
     path.parent.mkdir(parents=True, exist_ok=True)
     return write_json(path, {"job_key": job.key, "scene_file": job.scene_file, "records": records})
 

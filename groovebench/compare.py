@@ -93,6 +93,11 @@ class Settings:
     #: three frames of each program still make a median there (``timing.FIRST_ROUND_FRAMES``).
     software_timing_wall_s: float = 0.25
 
+    def sized(self, scene: Scene) -> Scene:
+        """``scene`` at the size compared: its views at ``size`` where it is set. A record's
+        ``scene_hash`` is of this scene."""
+        return scene if self.size is None else scene.with_resolution(*self.size)
+
     def __post_init__(self):
         if self.mode not in ("center", "area"):
             raise ValueError(f"mode must be 'center' or 'area', got {self.mode!r}")
@@ -153,9 +158,8 @@ def render_case(scene: Scene, prepared: PreparedScene, view: Camera, light: Ligh
                 reference: Frame | None = None) -> Rendered:
     """Render the reference (cached, or the one given) and the technique, at ``settings.size``
     where it is set."""
-    if settings.size is not None:
-        scene = scene.with_resolution(*settings.size)
-        view = scene.view(view.name)
+    scene = settings.sized(scene)
+    view = scene.view(view.name)
     reference = reference if reference is not None else reference_frame(scene, view, light, settings)
     realtime = prepared.render(view, light, settings.mode, settings.k)
     return Rendered(scene, view, light, reference, realtime)

@@ -89,6 +89,15 @@ def scene_content_hash(scene: Scene) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
+def scene_run_hash(scene: Scene) -> str:
+    """SHA-256 (hex) of ``scene_content_hash`` and of what changes a record though no reference
+    pixel: the scene's bounds (its verdicts) and its ``[technique.NAME]`` parameters (the
+    real-time images). A corpus run's records are keyed by it (``groovebench.cluster.job_key``)."""
+    parts = {"content": scene_content_hash(scene), "tolerances": _canonical(scene.tolerances),
+             "technique_params": {name: dict(params) for name, params in scene.technique_params.items()}}
+    return hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()
+
+
 def reference_code_hash() -> str:
     """SHA-256 of the sources a reference render depends on (reference/, scenes/): a fix there
     must not be hidden by renders cached before it."""

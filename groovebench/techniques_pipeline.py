@@ -135,7 +135,7 @@ def compare_techniques(scene: Scene, prepared: dict[str, PreparedScene], view: C
     """One case (view, light, mode) for every prepared technique (``{name: PreparedScene}``), each
     judged (``verdict``): the reference is rendered once and shared, and every technique is judged
     on the same pixels (the judged mask is the scene's, ``groovebench.compare``)."""
-    sized = scene if settings.size is None else scene.with_resolution(*settings.size)
+    sized = settings.sized(scene)
     reference = reference_frame(sized, sized.view(view.name), sized.light(light.name), settings)
     records = []
     for ready in prepared.values():

@@ -145,11 +145,16 @@ def _save(fig, path: Path) -> None:
         fig.savefig(tmp, format="png", dpi=90)
 
 
-def write_corpus_report(records: list[dict], out_dir, command: str | None = None, facts: dict | None = None) -> Path:
-    """``corpus.md`` and ``corpus.html`` (with the plots) in ``out_dir``; returns corpus.html."""
+def write_corpus_report(records: list[dict], out_dir, command: str | None = None, facts: dict | None = None,
+                        incomplete: str | None = None) -> Path:
+    """``corpus.md`` and ``corpus.html`` (with the plots) in ``out_dir``; returns corpus.html.
+    ``incomplete``: why the records are not the whole run ("incomplete: 4 of 12 comparisons
+    (...)"), said first on both pages."""
     out = Path(out_dir)
     stats = summary(records)
     md = ["# Corpus: error distributions per technique", ""]
+    if incomplete:
+        md += [f"**{incomplete}**", ""]
     if command:
         md += [f"Command: `{command}`", ""]
     if facts:
@@ -215,6 +220,7 @@ def write_corpus_report(records: list[dict], out_dir, command: str | None = None
         fp.write("<!doctype html><meta charset='utf-8'><title>Groovebench corpus</title>"
                  "<style>body{font-family:sans-serif;max-width:1400px;margin:1em auto}td,th{padding:2px 8px;"
                  "border-bottom:1px solid #ddd}img{max-width:100%}</style><h1>Corpus: error distributions per "
-                 f"technique</h1>{'<p><code>' + html.escape(command) + '</code></p>' if command else ''}"
+                 f"technique</h1>{'<p><strong>' + html.escape(incomplete) + '</strong></p>' if incomplete else ''}"
+                 f"{'<p><code>' + html.escape(command) + '</code></p>' if command else ''}"
                  + "".join(body))
     return page

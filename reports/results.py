@@ -87,6 +87,60 @@ IMAGE_KEYS = ("realtime_png", "reference_png", "error_png", "flip_png", "mismatc
               "realtime_exr", "reference_exr")
 
 
+#: What a record read back must hold before a run trusts it in place of running its case again
+#: (``record_problem``): the key and the types its value may have.
+_TRUSTED_KEYS = {"scene": str, "view": str, "light": str, "mode": str, "technique": str, "scene_hash": str,
+                 "judged_pixels": int, "passed": (bool, type(None)), "failures": list}
+#: The headline figures: finite numbers wherever a pixel was judged (null when none was; the
+#: agreements null in area mode too), each within its range.
+_FIGURE_RANGES = {"rel_rmse": (0.0, math.inf), "flip": (0.0, 1.0), "facet_agreement": (0.0, 1.0),
+                  "shadow_agreement": (0.0, 1.0)}
+_AREA_NULL = ("facet_agreement", "shadow_agreement")
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def record_problem(record) -> str | None:
+    """Why ``record`` (read back from a file) is no record a comparison wrote, as
+    ``KEY: PROBLEM``; None when it is one: the keys of ``_TRUSTED_KEYS`` of their types, the
+    headline figures finite and in range where pixels were judged, and a verdict: passed True
+    with no failures, False with the failures saying why, or null (not judged) with its
+    ``verdict_note``."""
+    if not isinstance(record, dict):
+        return f"(record): is a {type(record).__name__}, not an object"
+    for key, types in _TRUSTED_KEYS.items():
+        if key not in record:
+            return f"{key}: missing"
+        value = record[key]
+        if not isinstance(value, types) or (types is int and isinstance(value, bool)):
+            return f"{key}: is {json.dumps(value)[:40]}, of the wrong type"
+    if record["mode"] not in ("center", "area"):
+        return f"mode: is {json.dumps(record['mode'])[:40]}, not center or area"
+    if record["judged_pixels"] < 0:
+        return "judged_pixels: is negative"
+    failures = record["failures"]
+    if not all(isinstance(f, str) for f in failures):
+        return "failures: holds something that is not a message"
+    passed = record["passed"]
+    if passed is True and failures:
+        return "passed: is true beside failures"
+    if passed is False and not failures:
+        return "passed: is false and no failure says why"
+    if passed is None and not (isinstance(record.get("verdict_note"), str) and record["verdict_note"]):
+        return "passed: is null (not judged) and no verdict_note says why"
+    if record["judged_pixels"] == 0:
+        return None if passed is False else "passed: no pixel was judged, so it cannot have passed or be a peer's"
+    for key, (lo, hi) in _FIGURE_RANGES.items():
+        value = record.get(key)
+        if value is None and record["mode"] == "area" and key in _AREA_NULL:
+            continue
+        if not (_is_number(value) and math.isfinite(value) and lo <= value <= hi):
+            return f"{key}: is {json.dumps(value)[:40]}, not a finite number in [{lo}, {hi}]"
+    return None
+
+
 def frame_timing_of(record: dict) -> str | None:
     """Which program a record's frame times timed: its ``frame_timing``, or ``"aov"`` for a timed
     record from before the field, when the AOV programs were the only ones timed; None for a

@@ -214,6 +214,13 @@ def _os_reason(exc: Exception) -> str:
 
 def load_scene(path: str | FsPath) -> Scene:
     """Read and validate one scene file."""
+    return read_scene(path)[0]
+
+
+def read_scene(path: str | FsPath) -> tuple[Scene, str]:
+    """Read and validate one scene file: the scene and the text it was parsed from, for a run
+    that reports the file's comments beside its records (``corpus run``) and must not read the
+    file again, which may have changed since it was validated."""
     path = FsPath(path)
     source = str(path)
     raw = read_limited(path, source, "<file>", L.MAX_SCENE_FILE_BYTES, "MAX_SCENE_FILE_BYTES")
@@ -227,7 +234,7 @@ def load_scene(path: str | FsPath) -> Scene:
         raise SceneError(source, "<file>", f"arrays or tables nest too deep (MAX_NESTING = {L.MAX_NESTING})") from None
     except ValueError as exc:  # TOMLDecodeError, or an integer of more than 4,300 digits
         raise SceneError(source, "<file>", f"not valid TOML: {exc}") from None
-    return scene_from_dict(data, source, default_name=path.stem)
+    return scene_from_dict(data, source, default_name=path.stem), text
 
 
 def check_unique_names(scenes) -> None:

@@ -373,6 +373,17 @@ class Scene:
     technique_params: Mapping[str, Mapping[str, int | float | bool | str]] = \
         field(default_factory=lambda: MappingProxyType({}))
 
+    # A Scene is pickled to cluster workers (groovebench.cluster: a task runs the scene as it was
+    # validated, never its file read again), and a mappingproxy does not pickle: the technique
+    # parameters travel as dicts and are made read-only again on arrival.
+    def __getstate__(self) -> dict:
+        return {**self.__dict__, "technique_params": {k: dict(v) for k, v in self.technique_params.items()}}
+
+    def __setstate__(self, state: dict) -> None:
+        params = MappingProxyType({k: MappingProxyType(v) for k, v in state["technique_params"].items()})
+        for key, value in {**state, "technique_params": params}.items():
+            object.__setattr__(self, key, value)
+
     @property
     def h_min(self) -> float:
         """Lowest groove height of the scene (<= 0), groove units."""

@@ -2,14 +2,20 @@
 reproducible files, valid under the loader and within the grid's validity, drawn from the stated
 distributions; a LocalCluster of 2 workers that gives the same records as the in-process
 pipeline, retries a failed or lost task, turns a twice-failed task into a failing record, and
-resumes without rerunning what it wrote."""
+resumes without rerunning what it wrote; a run that runs what it validated whatever happens to
+the files, keys records by content, trusts no record file it cannot validate, and loses nothing
+of a finished scene when a later one fails."""
 
 from __future__ import annotations
 
 import json
 import math
 import os
+import pickle
+import re
+import threading
 from collections import Counter
+from types import MappingProxyType
 from pathlib import Path
 
 import numpy as np
@@ -17,7 +23,7 @@ import pytest
 
 from groovebench.studies import corpus
 from scenes.camera import base_angles, base_points
-from scenes.loader import load_scene
+from scenes.loader import load_scene, read_scene
 from tests.test_cli import groovebench, snapshot, tiny
 
 # The workers time frames (the machine-wide CPU lock, exclusively): the test must not hold it shared.
@@ -156,22 +162,39 @@ def _die_once(job):
     return [{"scene": job.name, "technique": "none", "passed": None, "pid": os.getpid()}]
 
 
+def _read(files):
+    """The scenes of ``files`` as a run validates them, and their texts by name."""
+    read = [read_scene(p) for p in files]
+    return [scene for scene, _ in read], {scene.name: text for scene, text in read}
+
+
+def _job(scene, settings, out, cases="first"):
+    from groovebench import cluster
+
+    return cluster.Job(scene, ("grooves",), settings, str(Path(out).resolve()), cases,
+                       cluster.job_key(scene, ("grooves",), settings, cases, cluster.pipeline_code_hash()))
+
+
 def test_localcluster_of_2_workers_runs_a_tiny_corpus_as_the_pipeline_does(client, tmp_path, monkeypatch):
+    from groovebench import cluster
     from groovebench.techniques_pipeline import compare_techniques
     from realtime.registry import create
 
+    from reports.results import read_results
+
     files = corpus.generate(2, 7, tmp_path / "scenes", "mixed", "plane")
-    scenes = [load_scene(p) for p in files]
+    scenes, texts = _read(files)
     settings = corpus.corpus_settings(size=(32, 24))
     out = tmp_path / "out"
     lines = []
-    facts = corpus.run_corpus(scenes, out, ("grooves",), settings, "first", None, None, "test", lines.append,
+    facts = corpus.run_corpus(scenes, texts, out, ("grooves",), settings, "first", None, None, "test", lines.append,
                               client=client)
     assert facts["ran"] == 2 and facts["failed_tasks"] == 0 and facts["workers"] == 2
-    records = json.loads((out / "results.json").read_text())
+    records = read_results(out / "results.json")
+    assert json.loads((out / "results.json").read_text())["run"]["state"] == "complete"
     assert [r["scene"] for r in records] == [s.name for s in scenes]
     for scene in scenes:
-        stored = json.loads((out / "records" / f"{scene.name}.json").read_text())
+        stored = json.loads(cluster.record_path(out, _job(scene, settings, out)).read_text())
         assert stored["job_key"] and len(stored["records"]) == 1
     assert len({r["worker_pid"] for r in records}) >= 1 and all(r["corpus"]["grooves"] >= 1 for r in records)
     assert (out / "corpus.md").is_file() and (out / "corpus_plots" / "grooves_histograms.png").is_file()
@@ -190,7 +213,7 @@ def test_localcluster_of_2_workers_runs_a_tiny_corpus_as_the_pipeline_does(clien
     for key in ("rel_rmse", "facet_agreement", "shadow_agreement", "flip", "judged_pixels", "passed"):
         assert records[0][key] == here[key], key
     # resumed: nothing runs again; a changed scene runs again, alone
-    again = corpus.run_corpus(scenes, out, ("grooves",), settings, "first", None, None, "test", lines.append,
+    again = corpus.run_corpus(scenes, texts, out, ("grooves",), settings, "first", None, None, "test", lines.append,
                               client=client)
     assert again["ran"] == 0 and again["skipped"] == 2
     # prose is no content: a new description runs nothing; a new albedo runs that scene again
@@ -198,8 +221,8 @@ def test_localcluster_of_2_workers_runs_a_tiny_corpus_as_the_pipeline_does(clien
     text = files[1].read_text()
     assert "albedo = [0.55, 0.5, 0.45]" in text
     files[1].write_text(text.replace("albedo = [0.55, 0.5, 0.45]", "albedo = [0.5, 0.5, 0.45]", 1))
-    changed = [load_scene(p) for p in files]
-    third = corpus.run_corpus(changed, out, ("grooves",), settings, "first", None, None, "test", lines.append,
+    changed, texts = _read(files)
+    third = corpus.run_corpus(changed, texts, out, ("grooves",), settings, "first", None, None, "test", lines.append,
                               client=client)
     assert third["ran"] == 1 and third["skipped"] == 1
 
@@ -207,20 +230,22 @@ def test_localcluster_of_2_workers_runs_a_tiny_corpus_as_the_pipeline_does(clien
 def test_a_task_that_fails_twice_is_a_failing_record_and_a_lost_worker_is_retried(client, tmp_path):
     from groovebench import cluster
 
-    job = cluster.Job("x.toml", "x", ("grooves",), corpus.corpus_settings(size=(32, 24)), str(tmp_path), "first", "k" * 64)
+    x, y = (load_scene(corpus.generate(1, seed, tmp_path / str(seed))[0]) for seed in (3, 4))
+    job = cluster.Job(x, ("grooves",), corpus.corpus_settings(size=(32, 24)), str(tmp_path), "first", "k" * 64)
     got = []
     facts = cluster.run_jobs(client, [job], lambda j, records: got.append(records), task=_boom)
     assert facts["failed"] == 1
     [[record]] = got
-    assert record["passed"] is False and "boom in x" in record["task_error"]
-    assert record["failures"] == [f"task failed {cluster.TASK_RETRIES + 1} times: RuntimeError: boom in x"]
+    assert record["passed"] is False and "boom in c3_00000" in record["task_error"]
+    assert record["failures"] == [f"task failed {cluster.TASK_RETRIES + 1} times: RuntimeError: boom in c3_00000"]
+    assert record["scene_file"] == x.source
     assert len((tmp_path / "attempts").read_text().split()) == cluster.TASK_RETRIES + 1
     got.clear()
-    job = cluster.Job("y.toml", "y", ("grooves",), job.settings, str(tmp_path), "first", "j" * 64)
+    job = cluster.Job(y, ("grooves",), job.settings, str(tmp_path), "first", "j" * 64)
     facts = cluster.run_jobs(client, [job], lambda j, records: got.append(records), task=_die_once)
     assert facts["failed"] == 0
     [[record]] = got
-    assert record["scene"] == "y" and record["pid"] != int((tmp_path / "died").read_text())
+    assert record["scene"] == "c4_00000" and record["pid"] != int((tmp_path / "died").read_text())
 
 
 def test_workers_share_reference_renders_by_content_not_by_file(tmp_path):

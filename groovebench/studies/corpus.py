@@ -570,33 +570,58 @@ def case_angles(scene, view, light, size) -> dict:
     return {"view_deg": round(float(np.median(view_deg[hit])), 3), "light_deg": round(float(np.median(light_deg[hit])), 3)}
 
 
-def run_corpus(scenes, out: Path, techniques, settings, cases: str, address: str | None, workers: int | None,
-               command: str, progress=print, report_every_s: float = 60.0, client=None) -> dict:
-    """Compare every scene on a Dask cluster (``groovebench.cluster``), resuming: scenes whose
-    record file has this run's key are read, not run again. Writes ``records/SCENE.json`` as each
-    scene finishes, and ``results.json``, ``index.html`` (the cards), ``corpus.md``/``corpus.html``
-    (the distributions, ``reports.corpus``) and ``run.json`` (throughput) every ``report_every_s``
-    and at the end. Returns ``run.json``'s facts. ``client``: a Dask client to use (and leave
-    open) instead of connecting to ``address`` or starting a LocalCluster of ``workers``."""
+def run_corpus(scenes, texts: dict[str, str], out: Path, techniques, settings, cases: str, address: str | None,
+               workers: int | None, command: str, progress=print, report_every_s: float = 60.0, client=None) -> dict:
+    """Compare every scene on a Dask cluster (``groovebench.cluster``) as it was validated
+    (``scenes``; ``texts``: each scene's file text as read then, by name, for its header's
+    parameters: no file is read again), resuming: scenes whose record file has this run's key
+    and valid records are read, not run again (a file that cannot be trusted is named in a
+    warning through ``progress`` and its scene runs again). Writes ``records/SCENE-KEY.json``
+    as each scene finishes, before anything else is done with it, and ``results.json`` (``{"run":
+    ..., "records": [...]}``, the run's state as ``compare``'s), ``index.html`` (the cards),
+    ``corpus.md``/``corpus.html`` (the distributions, ``reports.corpus``) and ``run.json``
+    (throughput) every ``report_every_s`` and at the end; stopped (Ctrl-C, SIGTERM) or failed,
+    they are written with what finished and say so before the exception goes on. Returns
+    ``run.json``'s facts. ``client``: a Dask client to use (and leave open) instead of
+    connecting to ``address`` or starting a LocalCluster of ``workers``."""
     from groovebench import cluster
+    from groovebench.comparison_run import incomplete_text, run_state, write_report
     from groovebench.techniques_pipeline import specs
     from reports.corpus import write_corpus_report
-    from reports.html import write_html_report
     from reports.results import write_json
 
     out.mkdir(parents=True, exist_ok=True)
     code = cluster.pipeline_code_hash()
-    by_name = {s.name: s for s in scenes}
-    texts = {s.name: Path(s.source).read_text(encoding="utf-8") for s in scenes}
+    labels = [t.label for t in specs(techniques)]
+    total = len(labels) * sum(len(cluster.case_pairs(s, cases)) for s in scenes)
+
+    def annotated(scene, records):
+        """The records with the figures the distributions plot them against (``corpus``), from
+        the validated scene and its text; copies, so the record files hold what the workers
+        returned."""
+        params = scene_parameters(scene, texts[scene.name])
+        out_records = []
+        for record in records:
+            corpus_params = dict(params)
+            if record.get("view") is not None:
+                corpus_params.update(case_angles(scene, scene.view(record["view"]), scene.light(record["light"]),
+                                                 settings.size))
+            out_records.append({**record, "corpus": corpus_params})
+        return out_records
+
     jobs, done = [], {}
     for scene in scenes:
-        job = cluster.Job(str(scene.source), scene.name, tuple(techniques), settings, str(out.resolve()), cases,
+        job = cluster.Job(scene, tuple(techniques), settings, str(out.resolve()), cases,
                           cluster.job_key(scene, techniques, settings, cases, code))
-        records = cluster.read_done(out, job)
+        try:
+            records = cluster.read_done(out, job)
+        except cluster.UnusableRecordsError as exc:
+            progress(f"groovebench: warning: {exc}; running {scene.name} again")
+            records = None
         if records is None:
             jobs.append(job)
         else:
-            done[scene.name] = records
+            done[scene.name] = annotated(scene, records)
     progress(f"{len(scenes)} scenes: {len(done)} already done (same scene content, settings and code), "
              f"{len(jobs)} to run")
 
@@ -604,15 +629,15 @@ def run_corpus(scenes, out: Path, techniques, settings, cases: str, address: str
         return [r for s in scenes for r in done.get(s.name, [])]
 
     facts = {"command": command, "scenes": len(scenes), "skipped": len(done), "ran": len(jobs),
-             "cases": cases, "techniques": [t.label for t in specs(techniques)], "size": list(settings.size or ()),
-             "code": code}
+             "cases": cases, "techniques": labels, "size": list(settings.size or ()), "code": code}
 
-    def report(final: bool):
+    def report(state: str, reason: str | None = None):
         records = aggregate()
-        write_json(out / "results.json", records)
-        write_corpus_report(records, out, command=command, facts=facts)
-        if final:
-            write_html_report(records, out, title="Groovebench corpus: every comparison", command=command)
+        run = run_state(state, len(records), total, settings.timing_frames > 0, command, reason)
+        facts["state"] = state
+        write_json(out / "run.json", facts)
+        write_report(out, records, run, title="Groovebench corpus: every comparison")
+        write_corpus_report(records, out, command=command, facts=facts, incomplete=incomplete_text(run))
 
     if jobs:
         own = client is None
@@ -625,17 +650,10 @@ def run_corpus(scenes, out: Path, techniques, settings, cases: str, address: str
             task_s = []
 
             def on_records(job, records):
-                scene = by_name[job.name]
-                params = scene_parameters(scene, texts[job.name])
-                for record in records:
-                    record["corpus"] = dict(params)
-                    if record.get("view") is not None:
-                        record["corpus"].update(case_angles(scene, scene.view(record["view"]),
-                                                            scene.light(record["light"]), settings.size))
-                    if record.get("task_s") is not None:
-                        task_s.append(record["task_s"])
+                # written first: whatever goes wrong after, a finished scene is never run twice
                 cluster.write_done(out, job, records)
-                done[job.name] = records
+                done[job.name] = annotated(job.scene, records)
+                task_s.extend(r["task_s"] for r in records if r.get("task_s") is not None)
                 finished[0] += 1
                 elapsed = time.perf_counter() - start
                 rate = 60 * finished[0] / elapsed
@@ -644,7 +662,7 @@ def run_corpus(scenes, out: Path, techniques, settings, cases: str, address: str
                 progress(f"[{finished[0]}/{len(jobs)}] {job.name} {worst} ({elapsed:.0f} s, {rate:.1f} scenes/min, "
                          f"eta {(len(jobs) - finished[0]) * elapsed / finished[0]:.0f} s)")
                 if time.perf_counter() - last[0] > report_every_s:
-                    report(final=False)
+                    report("running")
                     last[0] = time.perf_counter()
 
             def tally(wall: float, failed: int):
@@ -658,20 +676,21 @@ def run_corpus(scenes, out: Path, techniques, settings, cases: str, address: str
 
             try:
                 timing = cluster.run_jobs(client, jobs, on_records)
-            except KeyboardInterrupt:
-                # stopped (Ctrl-C, or SIGTERM through the CLI): what finished is written and a
-                # rerun of the same command resumes from it
+            except BaseException as exc:
+                # stopped (Ctrl-C, or SIGTERM through the CLI: a rerun of the same command resumes)
+                # or failed (a defect: the CLI exits 3): what finished is written, saying so
                 tally(time.perf_counter() - start, sum(1 for j in jobs for r in done.get(j.name, []) if "task_error" in r))
-                facts["interrupted"] = True
-                write_json(out / "run.json", facts)
-                report(final=False)
+                stopped = isinstance(exc, KeyboardInterrupt)
+                facts["interrupted"] = stopped
+                report("interrupted" if stopped else "failed",
+                       f"interrupted by {getattr(exc, 'signal_name', 'SIGINT (Ctrl-C)')}" if stopped
+                       else f"{type(exc).__name__}: {exc}")
                 raise
             tally(timing["wall_s"], timing["failed"])
         finally:
             if own:
                 cluster.close(client)
-    write_json(out / "run.json", facts)
-    report(final=True)
+    report("complete")
     return facts
 
 
