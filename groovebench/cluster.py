@@ -235,7 +235,8 @@ def read_done(out_dir: Path, job: Job) -> list[dict] | None:
     for i, record in enumerate(records):
         problem = record_problem(record)
         if problem:
-            raise bad(f"records[{i}].{problem.split(': ', 1)[0]}", problem.split(": ", 1)[1])
+            key, why = problem.split(": ", 1)
+            raise bad(f"records[{i}]" if key == "(record)" else f"records[{i}].{key}", why)
         case = (record["technique"], record["view"], record["light"])
         for key, want in (("scene", job.name), ("scene_hash", content), ("mode", job.settings.mode)):
             if record[key] != want:

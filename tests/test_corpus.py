@@ -13,10 +13,11 @@ import math
 import os
 import pickle
 import re
-import threading
+import subprocess
+import sys
 from collections import Counter
-from types import MappingProxyType
 from pathlib import Path
+from types import MappingProxyType
 
 import numpy as np
 import pytest
@@ -24,6 +25,7 @@ import pytest
 from groovebench.studies import corpus
 from scenes.camera import base_angles, base_points
 from scenes.loader import load_scene, read_scene
+from tests.conftest import ROOT
 from tests.test_cli import groovebench, snapshot, tiny
 
 # The workers time frames (the machine-wide CPU lock, exclusively): the test must not hold it shared.
@@ -315,3 +317,141 @@ def test_compare_on_a_cluster_writes_the_same_report_as_compare(tmp_path):
         for key in ("rel_rmse", "facet_agreement", "shadow_agreement", "flip", "passed"):
             assert g[key] == w[key], key
     assert (tmp_path / "on" / "index.html").is_file()
+
+
+# --------------------------------------------------------------------------- what a run trusts
+
+
+def test_corpus_run_refuses_a_technique_parameter_before_any_scene_runs(tmp_path):
+    # a resolution that is no power of two: exit 2 with the registry's word, no cluster started
+    # and nothing written (it ran every scene to a failing record)
+    corpus.generate(1, 3, tmp_path / "scenes")
+    before = snapshot(tmp_path)
+    result = groovebench("corpus", "run", tmp_path / "scenes", "--out", tmp_path / "out", "--cluster",
+                         "--workers", "1", "--size", "32x24", "--cases", "first",
+                         "--technique", "normal_map:resolution=3")
+    assert result.returncode == 2, result.stderr[-2000:]
+    assert "resolution" in result.stderr and "Traceback" not in result.stderr
+    assert "cluster:" not in result.stderr
+    assert snapshot(tmp_path) == before
+
+
+#: Runs the CLI on argv[2:] with the scene files edited (argv[1]: JSON [[file, old, new], ...]) once
+#: they are validated, just before the corpus runs: a file changed between validation and run.
+CHANGING = """
+import json, sys
+from pathlib import Path
+from groovebench.studies import corpus
+real = corpus.run_corpus
+def run_corpus(*args, **kwargs):
+    for file, old, new in json.loads(sys.argv[1]):
+        text = Path(file).read_text()
+        assert old in text, (file, old)
+        Path(file).write_text(text.replace(old, new, 1))
+    return real(*args, **kwargs)
+corpus.run_corpus = run_corpus
+from groovebench.cli import main
+sys.exit(main(sys.argv[2:]))
+"""
+
+
+def _corpus_run(client, scenes: Path, out: Path, changes=()):
+    """``corpus run`` of ``scenes`` on the module's cluster (``changes``: through ``CHANGING``)."""
+    args = ["corpus", "run", scenes, "--out", out, "--cluster", client.scheduler.address, "--size", "32x24",
+            "--cases", "first"]
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "GROOVEBENCH_CACHE": "off"}
+    return subprocess.run([sys.executable, "-c", CHANGING, json.dumps([list(map(str, c)) for c in changes]),
+                           *map(str, args)], cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+
+
+def _records(out: Path) -> list[dict]:
+    from reports.results import read_results
+
+    return read_results(out / "results.json")
+
+
+def test_a_scene_file_changed_after_validation_runs_as_it_was_validated(client, tmp_path):
+    # the first light renamed in one file and its irradiance changed in the other after both were
+    # validated: the run runs what it validated (it exited 3, the finished scene's records lost;
+    # the new figures were stored under the old content's key), and a resume with the files as
+    # they are now runs both again under their new content
+    from groovebench.refcache import scene_content_hash
+
+    files = corpus.generate(2, 7, tmp_path / "scenes")
+    validated = {s.name: scene_content_hash(s.with_resolution(32, 24)) for s in map(load_scene, files)}
+    text = files[0].read_text()
+    irradiance = re.search(r"(irradiance|intensity) = \[[^]]*\]", text).group()
+    changes = [(files[0], irradiance, f"{irradiance.split('=')[0]}= [4.0, 0.5, 0.25]"),
+               (files[1], 'name = "light0"', 'name = "renamed"')]
+    out = tmp_path / "out"
+    first = _corpus_run(client, tmp_path / "scenes", out, changes)
+    assert first.returncode in (0, 1), first.stderr[-3000:]
+    records = _records(out)
+    assert {r["scene"]: r["scene_hash"] for r in records} == validated
+    assert [r["light"] for r in records] == ["light0", "light0"]
+    assert len(list((out / "records").iterdir())) == 2
+    again = _corpus_run(client, tmp_path / "scenes", out)
+    assert again.returncode in (0, 1), again.stderr[-3000:]
+    assert "0 already done" in again.stderr
+    now = {s.name: scene_content_hash(s.with_resolution(32, 24)) for s in map(load_scene, files)}
+    assert all(now[name] != validated[name] for name in now)
+    assert {r["scene"]: r["scene_hash"] for r in _records(out)} == now
+    assert [r["light"] for r in _records(out)] == ["light0", "renamed"]
+
+
+def _forged(path: Path) -> None:
+    # a records file of the run's own key holding a record with no figures
+    key = json.loads(path.read_text())["job_key"]
+    path.write_text(json.dumps({"job_key": key, "records": [{"scene": "c3_00000"}]}))
+
+
+def _deep(path: Path) -> None:
+    path.write_text("[" * 200_000 + "]" * 200_000)
+
+
+def _fifo(path: Path) -> None:
+    path.unlink()
+    os.mkfifo(path)
+
+
+@pytest.mark.parametrize("spoil, problem", [(_forged, "records[0].view: missing"),
+                                            (_deep, "nested deeper than 32 levels"),
+                                            (_fifo, "is not a regular file")])
+def test_a_records_file_that_cannot_be_trusted_is_run_again_with_a_warning(client, tmp_path, spoil, problem):
+    # forged records counted as passed with no figures, a 200,000-deep file exited 3 and a FIFO
+    # hung the run: each is now named in a warning and its scene runs again
+    corpus.generate(1, 3, tmp_path / "scenes")
+    out = tmp_path / "out"
+    first = _corpus_run(client, tmp_path / "scenes", out)
+    assert first.returncode in (0, 1), first.stderr[-3000:]
+    [path] = (out / "records").iterdir()
+    want = _records(out)
+    spoil(path)
+    again = _corpus_run(client, tmp_path / "scenes", out)
+    assert again.returncode in (0, 1), again.stderr[-3000:]
+    assert f"groovebench: warning: {path}: " in again.stderr and problem in again.stderr, again.stderr[-3000:]
+    assert "0 already done" in again.stderr
+    from reports.results import record_problem
+
+    got = _records(out)
+    assert [record_problem(r) for r in got] == [None]
+    for key in ("rel_rmse", "facet_agreement", "shadow_agreement", "flip", "passed"):
+        assert got[0][key] == want[0][key], key
+    assert record_problem(json.loads(path.read_text())["records"][0]) is None
+
+
+def test_a_scene_is_sent_to_a_worker_whole(tmp_path):
+    # a task carries the validated scene, pickled (its file is never read again): a mesh surface's
+    # arrays and the [technique.NAME] parameters arrive equal, the parameters read-only again
+    # (a mappingproxy does not pickle: the task could not be sent)
+    from groovebench.refcache import scene_run_hash
+
+    path = corpus.generate(1, 3, tmp_path, surface="mesh")[0]
+    path.write_text(path.read_text() + "\n[technique.normal_map]\nresolution = 128\n")
+    scene = load_scene(path)
+    assert dict(scene.technique_params["normal_map"]) == {"resolution": 128}
+    back = pickle.loads(pickle.dumps(scene))
+    assert back == scene and scene_run_hash(back) == scene_run_hash(scene)
+    assert isinstance(back.technique_params, MappingProxyType)
+    assert isinstance(back.technique_params["normal_map"], MappingProxyType)
+    assert np.array_equal(back.surface.positions, scene.surface.positions)
