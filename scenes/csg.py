@@ -217,10 +217,12 @@ def _build(scene: Scene) -> tuple[m3d.Manifold, dict[int, tuple[str, int, int]]]
     source_of = {slab.original_id(): (surface.material, -1, KIND_SLAB)}
     column = _box((0, 0, bottom - 1.0), (n, m, top + 1.0))
     additions, subtractions = [], []
-    elements = groove_elements(scene)
+    elements_of: dict[int, list[Element]] = {}
+    for e in groove_elements(scene):
+        elements_of.setdefault(e.groove, []).append(e)
     shifts = _pattern_shifts(surface)
     for gi, groove in enumerate(scene.grooves):
-        own = [e for e in elements if e.groove == gi]
+        own = elements_of.get(gi, [])
         profile = scene.profiles[groove.profile]
         points, offsets, closed = _section_frames(own)
         for polygon in addition_polygons(profile):
@@ -383,10 +385,24 @@ def surface_owners(scene: Scene, triangles: np.ndarray) -> SurfaceOwners:
             near = bins.within(corners.min(axis=0) - ON_FACE_TOL, corners.max(axis=0) + ON_FACE_TOL)
             if not len(near):
                 continue
-            tri, n, c_xy = triangles[near], normal[near], centroid[near, :2] - (dx, dy)
-            xy, h = tri[..., :2] - (dx, dy), tri[..., 2]
             la, lb, lc = e.line
-            d, d_c, n_d = xy @ (la, lb) + lc, c_xy @ (la, lb) + lc, n[:, :2] @ (la, lb)
+            # Every piece's test below asks for the centroid between the caps and within the
+            # profile's d range (on a face's plane: its d range; on a wall or a cap: its
+            # vertices there): the triangles outside the footprint are dropped first, so the
+            # tests per face run on the element's own few (the box of a slanted element holds
+            # its neighbours' triangles too).
+            c_xy = centroid[near, :2] - (dx, dy)
+            d_c = c_xy @ (la, lb) + lc
+            # (2 ON_FACE_TOL: the centroid's rounding against its vertices')
+            keep = (d_c >= profile.d_min - 2 * ON_FACE_TOL) & (d_c <= profile.d_max + 2 * ON_FACE_TOL)
+            for ca, cb, cc in (e.cap_start, e.cap_end):
+                keep &= c_xy @ (ca, cb) + cc >= -2 * ON_FACE_TOL
+            near, c_xy, d_c = near[keep], c_xy[keep], d_c[keep]
+            if not len(near):
+                continue
+            tri, n = triangles[near], normal[near]
+            xy, h = tri[..., :2] - (dx, dy), tri[..., 2]
+            d, n_d = xy @ (la, lb) + lc, n[:, :2] @ (la, lb)
             caps = []
             for ca, cb, cc in (e.cap_start, e.cap_end):
                 caps.append((xy @ (ca, cb) + cc, c_xy @ (ca, cb) + cc, n[:, :2] @ (ca, cb)))
@@ -469,6 +485,7 @@ def tie_cuts(scene: Scene, triangles: np.ndarray) -> list[tuple[np.ndarray, np.n
     # triangle of their class: the small ones (the refinement bounds most edges), and the larger
     # ones (wide flat stretches of the base the refinement left), binned apart.
     extent = np.max(np.ptp(triangles[..., :2], axis=1), axis=1)
+    diameter = np.max(np.linalg.norm(triangles[:, [1, 2, 0], :2] - triangles[..., :2], axis=2), axis=1)
     classes = []
     for members in (np.flatnonzero(extent <= TIE_SEARCH_REACH), np.flatnonzero(extent > TIE_SEARCH_REACH)):
         if len(members):
@@ -476,26 +493,12 @@ def tie_cuts(scene: Scene, triangles: np.ndarray) -> list[tuple[np.ndarray, np.n
             classes.append((members, reach, _Bins(centroid[members, :2], reach)))
     cuts: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
 
-    def crossing(tri_xy, on, a, b):
-        """Of the triangles ``on`` a plane, whether any crosses the segment a -> b's line within
-        its extent."""
-        if not on.any():
-            return False
-        t = b - a
-        length = float(np.hypot(*t))
-        t = t / length
-        side = (tri_xy[on] - a) @ np.array([-t[1], t[0]])
-        along = (tri_xy[on] - a) @ t
-        hit = ((side.min(axis=1) < -ON_FACE_TOL) & (side.max(axis=1) > ON_FACE_TOL)
-               & (along.max(axis=1) >= -ON_FACE_TOL) & (along.min(axis=1) <= length + ON_FACE_TOL))
-        return bool(hit.any())
-
-    def want(tri_xy, on, a, b, shift):
-        t = (b - a) / np.hypot(*(b - a))
-        a, b = a - TIE_CUT_OVERRUN * t, b + TIE_CUT_OVERRUN * t
-        if crossing(tri_xy, on, a, b):
-            key = tuple(np.round(np.concatenate([a + shift, b + shift]), 12))
-            cuts[key] = (a + shift, b + shift)
+    def ask(asks, on, a, b):
+        """Ask for a cut along a -> b (run past both ends by TIE_CUT_OVERRUN) if one of the
+        triangles ``on`` a plane crosses its line within its extent (``_crossing``)."""
+        if on.any():
+            t = (b - a) / np.hypot(*(b - a))
+            asks.append((on, a - TIE_CUT_OVERRUN * t, b + TIE_CUT_OVERRUN * t))
 
     for dx, dy in _pattern_shifts(scene.surface):
         shift = np.array([dx, dy], dtype=np.float64)
@@ -504,16 +507,30 @@ def tie_cuts(scene: Scene, triangles: np.ndarray) -> list[tuple[np.ndarray, np.n
             corners = footprint_corners(e) + shift
             lo, hi = corners.min(axis=0), corners.max(axis=0)
             near = np.concatenate([members[bins.within(lo - reach, hi + reach)] for members, reach, bins in classes])
+            la, lb, lc = e.line
+            # Every segment cut below lies in the footprint (within TIE_CUT_OVERRUN). A triangle
+            # that ``crossing`` accepts meets the segment's line at some point p, and its
+            # projection on that line reaches the segment (within ON_FACE_TOL): p is within the
+            # triangle's diameter of the segment. So triangles farther than their own diameter
+            # from the footprint's box in the element's frame (d across, s along) cannot ask
+            # for a cut, and are dropped before the tests per face (the box around a slanted
+            # element holds its neighbours' triangles too).
+            xy = triangles[near, :, :2] - shift
+            across, along = xy @ (la, lb) + lc, xy @ (lb, -la)
+            corner_s = (corners - shift) @ (lb, -la)
+            margin = diameter[near] + TIE_CUT_OVERRUN + 2 * ON_FACE_TOL
+            keep = ((across.max(axis=1) >= profile.d_min - margin) & (across.min(axis=1) <= profile.d_max + margin)
+                    & (along.max(axis=1) >= corner_s.min() - margin) & (along.min(axis=1) <= corner_s.max() + margin))
+            near, xy, d = near[keep], xy[keep], across[keep]
             if not len(near):
                 continue
-            tri, n = triangles[near], normal[near]
-            xy, h = tri[..., :2] - shift, tri[..., 2]
-            la, lb, lc = e.line
-            d, n_d = xy @ (la, lb) + lc, n[:, :2] @ (la, lb)
+            h, n = triangles[near, :, 2], normal[near]
+            n_d = n[:, :2] @ (la, lb)
             free = [cap for cap, is_free in ((e.cap_start, e.start_is_free), (e.cap_end, e.end_is_free)) if is_free]
             on_cap = [np.all(np.abs(xy @ cap[:2] + cap[2]) <= ON_FACE_TOL, axis=1) & (np.abs(n[:, :2] @ cap[:2]) > 0.5)
                       for cap in free]
             dp, hp = profile.d, profile.h
+            asks: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
             for j in range(profile.face_count):
                 d0, d1, h0, h1 = dp[j], dp[j + 1], hp[j], hp[j + 1]
                 if d1 == d0:
@@ -523,19 +540,43 @@ def tie_cuts(scene: Scene, triangles: np.ndarray) -> list[tuple[np.ndarray, np.n
                             & (n[:, 2] > 0))
                 for v in (d0, d1):
                     a, b = _point_at(e.line, e.cap_start, v), _point_at(e.line, e.cap_end, v)
-                    want(xy, on_plane, a, b, shift)
+                    ask(asks, on_plane, a, b)
                     if v in (profile.d_min, profile.d_max):
                         # a cap is the groove's across all its faces: only its outer edges can
                         # separate it from another groove's coplanar cap
                         for on in on_cap:
-                            want(xy, on, a, b, shift)
+                            ask(asks, on, a, b)
                 for cap in free:
-                    want(xy, on_plane, _point_at(e.line, cap, d0), _point_at(e.line, cap, d1), shift)
+                    ask(asks, on_plane, _point_at(e.line, cap, d0), _point_at(e.line, cap, d1))
                     for v in (d0, d1):
                         on_wall = np.all(np.abs(d - v) <= ON_FACE_TOL, axis=1) & (np.abs(n_d) > 0.5)
-                        want(xy, on_wall, _point_at(e.line, cap, v - TIE_CUT_OVERRUN),
-                             _point_at(e.line, cap, v + TIE_CUT_OVERRUN), shift)
+                        ask(asks, on_wall, _point_at(e.line, cap, v - TIE_CUT_OVERRUN),
+                            _point_at(e.line, cap, v + TIE_CUT_OVERRUN))
+            if not asks:
+                continue
+            on, a, b = (np.array(x) for x in zip(*asks))
+            on_any = on.any(axis=0)  # the triangles on some plane: few, of the element's own faces
+            # in the order asked: the cuts are applied in this order
+            for k in np.flatnonzero(_crossing(xy[on_any], on[:, on_any], a, b)):
+                key = tuple(np.round(np.concatenate([a[k] + shift, b[k] + shift]), 12))
+                cuts[key] = (a[k] + shift, b[k] + shift)
     return list(cuts.values())
+
+
+def _crossing(tri_xy: np.ndarray, on: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(S,): for each segment ``a[s] -> b[s]`` (S, 2), whether one of the triangles ``on[s]``
+    (S, N) of ``tri_xy`` (N, 3, 2) crosses its line within its extent (ON_FACE_TOL either way).
+    All segments of an element at once: a scene of 10,000 scratches asks 250,000 of them."""
+    t = b - a
+    length = np.hypot(t[:, 0], t[:, 1])
+    t = t / length[:, None]
+    rel = tri_xy[None] - a[:, None, None, :]  # (S, N, 3, 2)
+    side = rel @ np.stack([-t[:, 1], t[:, 0]], axis=1)[:, None, :, None]
+    along = rel @ t[:, None, :, None]
+    side, along = side[..., 0], along[..., 0]
+    hit = ((side.min(axis=2) < -ON_FACE_TOL) & (side.max(axis=2) > ON_FACE_TOL)
+           & (along.max(axis=2) >= -ON_FACE_TOL) & (along.min(axis=2) <= length[:, None] + ON_FACE_TOL))
+    return np.any(hit & on, axis=1)
 
 
 #: Groove units: tie cuts are applied in groups by the grid cell holding their midpoints, each
