@@ -34,7 +34,7 @@ def compare_scene(path, techniques: Iterable = ("grooves",), size: tuple[int, in
     from groovebench.compare import Settings
     from groovebench.comparison_run import run_comparisons
     from groovebench.techniques_pipeline import prepare_techniques
-    from realtime.registry import TechniqueSpec, parse_spec
+    from realtime.techniques import TechniqueSpec, parse_spec
     from scenes.loader import load_scene
 
     specs = [t if isinstance(t, TechniqueSpec) else parse_spec(str(t)) for t in techniques]

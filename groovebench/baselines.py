@@ -463,7 +463,7 @@ def update_scene(baseline_dir, scene: Scene, records: list[dict], command: str) 
     folder.mkdir(parents=True, exist_ok=True)
     entries_path, prov_path = paths(folder, scene.name)
     provenance = _provenance(scene, records, command)
-    from realtime.registry import base_name, known
+    from realtime.techniques import base_name, known
 
     valid = set(scene_keys(scene, techniques=known()))
 

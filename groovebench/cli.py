@@ -196,7 +196,7 @@ def _techniques(text: str) -> tuple:
     """``normal_map:resolution=256,grooves`` -> ``realtime.registry.TechniqueSpec`` objects
     (``parse_specs``: registered names, parameters the technique takes), each label once, in
     the order given."""
-    from realtime.registry import UnknownTechniqueError, parse_specs
+    from realtime.techniques import UnknownTechniqueError, parse_specs
 
     try:
         specs = parse_specs(text)
@@ -207,7 +207,7 @@ def _techniques(text: str) -> tuple:
 
 def _names(text: str) -> tuple[str, ...]:
     """``grooves,plain`` -> registered names (no parameters), each once, in the order given."""
-    from realtime.registry import UnknownTechniqueError, parse_names
+    from realtime.techniques import UnknownTechniqueError, parse_names
 
     try:
         return tuple(dict.fromkeys(parse_names(text)))

@@ -44,7 +44,7 @@ RECORDS = "records"
 _ROOT = Path(__file__).resolve().parent.parent
 #: What a record depends on besides the scene: the renderers, the metrics, the pipeline's judging.
 _CODE = ("scenes/*.py", "realtime/*.py", "realtime/shaders/*.glsl", "reference/*.py", "metrics/*.py",
-         "groovebench/compare.py", "groovebench/judge_mask.py", "groovebench/techniques_pipeline.py",
+         "groovebench/compare.py", "groovebench/judge.py", "groovebench/techniques_pipeline.py",
          "groovebench/refcache.py", "groovebench/cluster.py")
 
 

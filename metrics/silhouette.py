@@ -1,5 +1,5 @@
 """The silhouette band: pixels where the true geometry can change the outline and a technique
-that shades the base surface only cannot (DESIGN.md: reported apart from the interior)."""
+that shades the base surface only cannot (reported apart from the interior: docs/accuracy.md)."""
 
 from __future__ import annotations
 

@@ -123,7 +123,7 @@ def bake_gradient(scene: Scene, resolution: int, edge_samples: int = 4) -> np.nd
 
 def top_materials(scene: Scene, uv: np.ndarray) -> np.ndarray:
     """Index (in sorted material names) of the material of the top surface at each point ``uv``
-    (N, 2): the face that gives ``H`` there, with DESIGN.md's ties (subtraction beats addition,
+    (N, 2): the face that gives ``H`` there, with the ties of docs/geometry.md (subtraction beats addition,
     the base beats additions, the lowest groove index wins among equals); a face marked
     ``surface`` has the base surface's material."""
     names = sorted(scene.materials)
@@ -180,6 +180,27 @@ def bake_levels(scene: Scene, resolution: int, edge_samples: int = 4) -> list[np
             return levels
         side = gradient.shape[0] // 2
         gradient = gradient.reshape(side, 2, side, 2, 2).mean(axis=(1, 3))
+
+
+#: How a technique reads its normal map at the point it shades (its ``filter`` parameter):
+#:
+#: - "point": level 0 only, the texel whose square holds the point (nearest, ``texelFetch``): one
+#:   ray's point, as the center-mode truth is. A texel lying in one planar face holds that face's
+#:   normal exactly (the bake is the texel's mean normal), so only the texels a facet edge
+#:   crosses are off: a band one texel wide along each edge. Bilinear filtering of level 0 blends
+#:   the four texels around the point, a band two texels wide; the bilinear height map's gradient
+#:   is exact only where all four centres lie in one face, and on a wall's one-texel slope is the
+#:   slope's, a facet no true surface has. No mip chain is kept (nor counted).
+#: - "trilinear": the mip chain filtered over the pixel's footprint (the base point's screen
+#:   derivatives), as a game ships a normal map: an average over the pixel, judged in area mode
+#:   against the supersampled reference, not point by point.
+FILTERS = ("point", "trilinear")
+
+
+def filter_levels(levels: list[np.ndarray], filter_: str) -> list[np.ndarray]:
+    """The mip levels a technique reading its normal map with ``filter_`` (``FILTERS``) keeps:
+    every one for "trilinear", level 0 alone for "point"."""
+    return levels if filter_ == "trilinear" else levels[:1]
 
 
 def bake_heights(scene: Scene, resolution: int) -> np.ndarray:

@@ -32,6 +32,9 @@ LIST_KINDS = ("reach", "walk")
 class GrooveShader(Technique):
     """Bosch & Patow's shader; one GL context serves every scene prepared with it."""
 
+    #: The method under test: it represents what the scenes' bounds ask, and is judged by them.
+    not_represented = None
+
     def __init__(self, ctx: moderngl.Context | None = None, extra_defines: dict[str, object] | None = None,
                  lists: str = "reach"):
         """``extra_defines``: more ``#define NAME VALUE`` lines for the fragment programs, e.g.

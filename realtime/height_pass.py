@@ -8,8 +8,9 @@ Maps (realtime/bake.py), one pattern tile at ``resolution`` x ``resolution`` tex
   samples: a vertical wall becomes a slope one texel wide, an overhang of a lip protruding beyond
   the base (none is a height field) a slope, and a detail between two centres is lost. Nothing
   special-cases them: the records show what they cost.
-- the *normal map*: the normal map technique's (``bake_levels``), its mip chain, RGB16F, read
-  trilinearly at the hit with the base point's screen derivatives. The hit's normal comes from it
+- the *normal map*: the normal map technique's (``bake_levels``), RGB16F, read at the hit as the
+  technique's ``filter`` says (``realtime.bake.FILTERS``: level 0's texel, the default; or the mip
+  chain trilinearly with the base point's screen derivatives). The hit's normal comes from it
   rather than from the height map's gradient because it is baked from the oracle itself: a texel
   inside one planar face has that face's normal exactly, where the bilinear surface's gradient
   is only right at texel centres of faces wider than two texels, and on a wall's one-texel slope
@@ -17,7 +18,7 @@ Maps (realtime/bake.py), one pattern tile at ``resolution`` x ``resolution`` tex
 - the *material map*: the top face's material index at each texel's centre, R8UI, nearest.
 
 Memory is texels x bytes per texel of every texture (the paper's rule): height map x 4 B, normal
-map's texels of all mip levels x 6 B, material map x 1 B, plus a technique's own maps.
+map's texels of the mip levels kept x 6 B, material map x 1 B, plus a technique's own maps.
 """
 
 from __future__ import annotations
@@ -27,11 +28,11 @@ import time
 import moderngl
 import numpy as np
 
-from realtime.bake import MAX_EDGE_SAMPLES, MAX_RESOLUTION, bake_heights, bake_levels, bake_materials
+from realtime.bake import MAX_EDGE_SAMPLES, MAX_RESOLUTION, bake_heights, bake_levels, bake_materials, filter_levels
 from realtime.gl import check_errors
 from realtime.harness import Harness, SurfacePass
 from realtime.plain import PreparedPlain
-from realtime.shaders import load_source
+from realtime.shaders import filter_defines, load_source
 from scenes.errors import GroovebenchError
 from scenes.model import Camera, Light, Scene
 
@@ -75,8 +76,10 @@ def check_march(technique: str, min_steps, max_steps, refine_steps, edge_samples
     check_count(technique, "edge_samples", edge_samples, maximum=MAX_EDGE_SAMPLES)
 
 
-def normal_mip_texels(resolution: int) -> int:
-    return sum((resolution >> level) ** 2 for level in range(resolution.bit_length()))
+#: What the height-map techniques cannot represent (the pipeline's verdict note, ``groovebench.judge``).
+NOT_REPRESENTED = ("not represented by design: {name} intersects a height map of texel-centre samples, so vertical "
+                   "walls become slopes one texel wide, detail between texel centres is lost and there are no "
+                   "silhouettes")
 
 
 class HeightMapPass(SurfacePass):
@@ -84,12 +87,12 @@ class HeightMapPass(SurfacePass):
     a subclass appends its own maps to ``extra_textures`` (units 3, ...), then calls ``finish``
     with its program and uniforms."""
 
-    def __init__(self, harness: Harness, scene: Scene, resolution: int, edge_samples: int):
-        self.harness, self.scene = harness, scene
+    def __init__(self, harness: Harness, scene: Scene, resolution: int, edge_samples: int, filter_: str):
+        self.harness, self.scene, self.filter = harness, scene, filter_
         ctx = harness.ctx
         start = time.perf_counter()
         self.heights = bake_heights(scene, resolution)
-        self.levels = bake_levels(scene, resolution, edge_samples)
+        self.levels = filter_levels(bake_levels(scene, resolution, edge_samples), filter_)
         self.materials = bake_materials(scene, resolution)
         self.bake_s = time.perf_counter() - start
         surface = scene.surface
@@ -98,10 +101,13 @@ class HeightMapPass(SurfacePass):
         side = resolution
         self.height_texture = self._texture(ctx, self.heights, 1, "f4", moderngl.LINEAR)
         self.normal_texture = ctx.texture((side, side), 3, dtype="f2")
-        self.normal_texture.build_mipmaps()  # allocates every level; each is then overwritten with its bake
+        if filter_ == "trilinear":
+            self.normal_texture.build_mipmaps()  # allocates every level; each is then overwritten with its bake
+            self.normal_texture.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
+        else:  # read by texelFetch, which no filter setting touches
+            self.normal_texture.filter = (moderngl.NEAREST, moderngl.NEAREST)
         for level, normals in enumerate(self.levels):
             self.normal_texture.write(normals.astype(np.float16).tobytes(), level=level)
-        self.normal_texture.filter = (moderngl.LINEAR_MIPMAP_LINEAR, moderngl.LINEAR)
         self.normal_texture.repeat_x, self.normal_texture.repeat_y = self.repeat
         self.material_texture = self._texture(ctx, self.materials, 1, "u1", moderngl.NEAREST)
         rows = []
@@ -124,17 +130,17 @@ class HeightMapPass(SurfacePass):
     def base_memory_bytes(self) -> int:
         side = self.resolution
         return (side * side * (HEIGHT_TEXEL_BYTES + MATERIAL_TEXEL_BYTES)
-                + normal_mip_texels(side) * NORMAL_TEXEL_BYTES)
+                + sum(normals.shape[0] * normals.shape[1] for normals in self.levels) * NORMAL_TEXEL_BYTES)
 
     def base_memory_rule(self) -> str:
-        return (f"height map: texels x {HEIGHT_TEXEL_BYTES} B (R32F, no mip levels); normal map: texels of all "
-                f"{len(self.levels)} mip levels x {NORMAL_TEXEL_BYTES} B (RGB16F); material map: texels x "
+        return (f"height map: texels x {HEIGHT_TEXEL_BYTES} B (R32F, no mip levels); normal map: texels of "
+                f"{len(self.levels)} mip level(s) x {NORMAL_TEXEL_BYTES} B (RGB16F); material map: texels x "
                 f"{MATERIAL_TEXEL_BYTES} B (R8UI)")
 
     def finish(self, fragment: str, uniforms: dict) -> None:
         """Compiles ``fragment`` (a file of shaders/) and fixes the uniforms set at every draw."""
         ctx = self.harness.ctx
-        defines = {"MATERIALS": len(self.scene.materials)}
+        defines = {"MATERIALS": len(self.scene.materials), **filter_defines(self.filter)}
         self.programs = self.harness.surface_programs(lambda variant: ctx.program(
             vertex_shader=load_source("surface.vert.glsl"),
             fragment_shader=load_source(fragment, {**defines, **variant})), self.mesh)

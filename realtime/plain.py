@@ -36,6 +36,9 @@ def material_texels(scene: Scene) -> tuple[np.ndarray, dict[str, int]]:
 
 @register("plain")
 class Plain(Technique):
+    not_represented = ("not represented by design: the plain shader draws no grooves at all, it is the denominator "
+                       "of the overhead ratio")
+
     def __init__(self, ctx: moderngl.Context | None = None, extra_defines: dict[str, object] | None = None):
         """``extra_defines``: more ``#define NAME VALUE`` lines for the fragment program."""
         self.ctx = ctx or create_context()

@@ -139,6 +139,9 @@ def face_texels(mesh: GroovedMesh, material_index: np.ndarray) -> np.ndarray:
 
 @register("mesh")
 class RasterMesh(Technique):
+    not_represented = ("the true geometry rasterised; its shadows come from a shadow map, whose errors lie within a "
+                       "texel of shadow edges")
+
     def __init__(self, ctx: moderngl.Context | None = None, shadow_map: int = 2048, slope_bias: float = 1.5,
                  constant_bias: float = 2.0):
         """``shadow_map``: texels per side of the (square) shadow map; ``slope_bias`` and

@@ -8,14 +8,16 @@ Each technique lives in one module and registers its class once::
 ``create("normal_map", resolution=512)`` then builds it with those parameters; a
 ``TechniqueSpec`` (``parse_specs("normal_map:resolution=256,grooves")``, the ``--technique``
 option's form) names a technique with parameters, and its ``label`` (``normal_map[resolution=256]``)
-names what it builds in records, baseline keys and output folders. The built-in
-techniques are listed in ``realtime.techniques``, which imports their modules; ``create`` and
-``known`` import it first, so a caller never sees a half-filled registry.
+names what it builds in records, baseline keys and output folders.
+
+The registry imports no technique: each technique's module imports it (to register), so it sits
+below them. The built-ins are registered by importing ``realtime.techniques``, which imports their
+modules and re-exports these names: code outside ``realtime/`` reaches the registry through it,
+so it never sees a half-filled one (tests/test_layering.py checks both).
 """
 
 from __future__ import annotations
 
-import importlib
 import math
 import inspect
 import re
@@ -50,30 +52,32 @@ def register(name: str):
     return decorate
 
 
-def _load_builtins() -> None:
-    importlib.import_module("realtime.techniques")
-
-
 def known() -> list[str]:
     """The registered names, sorted."""
-    _load_builtins()
     return sorted(TECHNIQUES)
 
 
 def create(name: str, ctx: moderngl.Context | None = None, **params) -> Technique:
     """The technique registered as ``name``, built with ``params`` (its constructor's keyword
     arguments) on ``ctx`` (default: the process's one context, ``realtime.gl.create_context``)."""
-    _load_builtins()
     if name not in TECHNIQUES:
         raise UnknownTechniqueError(f"technique: unknown name '{name}'; known: {', '.join(sorted(TECHNIQUES))}")
     check_parameters(name, params)
+    check_choices(name, params)
     return TECHNIQUES[name](ctx, **params)
+
+
+def technique_class(name: str) -> type[Technique]:
+    """The class registered as ``name`` (a label's registered name: ``base_name``), whose
+    attributes declare what the technique is (``Technique.not_represented``, ``choices``)."""
+    if base_name(name) not in TECHNIQUES:
+        raise UnknownTechniqueError(f"technique: unknown name '{name}'; known: {', '.join(sorted(TECHNIQUES))}")
+    return TECHNIQUES[base_name(name)]
 
 
 def parameters(name: str) -> list[str]:
     """The parameters the technique registered as ``name`` takes (its constructor's keyword
     arguments, ``ctx`` aside), in order."""
-    _load_builtins()
     if name not in TECHNIQUES:
         raise UnknownTechniqueError(f"technique: unknown name '{name}'; known: {', '.join(sorted(TECHNIQUES))}")
     return [p for p in inspect.signature(TECHNIQUES[name].__init__).parameters if p not in ("self", "ctx")]
@@ -86,6 +90,16 @@ def check_parameters(name: str, params) -> None:
     if unknown:
         raise UnknownTechniqueError(f"technique '{name}': unknown parameter(s) {', '.join(unknown)}; "
                                     f"it takes: {', '.join(accepted) or 'none'}")
+
+
+def check_choices(name: str, params) -> None:
+    """``TechniqueParameterError`` for a value of a word parameter that is not one of the words
+    the technique lists for it (its class's ``choices``), from text and from code alike."""
+    choices = TECHNIQUES[name].choices
+    for key, value in params.items():
+        if key in choices and value not in choices[key]:
+            raise TechniqueParameterError(f"technique '{name}': parameter {key}: expected one of its words, got "
+                                          f"{value!r}; known: {', '.join(choices[key])}")
 
 
 def parse_names(text: str) -> list[str]:
@@ -188,6 +202,7 @@ def check_values(name: str, params) -> None:
             size = f"an integer of {len(str(abs(value)))} digits" if isinstance(value, int) else repr(value)
             raise TechniqueParameterError(f"technique '{name}': parameter {key}: expected a finite {kind.__name__} "
                                           f"of at most 18 digits, got {size}")
+    check_choices(name, params)
 
 
 def parse_spec(text: str) -> TechniqueSpec:

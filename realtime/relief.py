@@ -61,10 +61,11 @@ import time
 import moderngl
 import numpy as np
 
-from realtime.bake import check_bake
+from realtime.bake import FILTERS, check_bake
 from realtime.gl import create_context
 from realtime.harness import Harness
-from realtime.height_pass import HeightMapError, HeightMapPass, check_count, check_march, check_resolution
+from realtime.height_pass import (NOT_REPRESENTED, HeightMapError, HeightMapPass, check_count, check_march,
+                                  check_resolution)
 from realtime.registry import register
 from realtime.technique import Technique, TechniqueFacts
 from scenes.loader import brief
@@ -245,14 +246,19 @@ def bake_cones(heights: np.ndarray, repeat: tuple[bool, bool], max_cone_ratio: f
 
 @register("relief")
 class ReliefMapping(Technique):
+    choices = {"filter": FILTERS}
+    not_represented = (NOT_REPRESENTED.format(name="relief mapping")
+                       + ", and it stops where its cone steps run out")
+
     def __init__(self, ctx: moderngl.Context | None = None, resolution: int = 1024, cone_steps: int = 64,
                  refine_steps: int = 10, min_steps: int = 8, max_steps: int = 64, max_cone_ratio: float = 8.0,
-                 edge_samples: int = 4):
+                 edge_samples: int = 4, filter: str = "point"):
         """``resolution``: texels per tile side of every map (a power of two); ``cone_steps``:
         cone steps of the eye ray at most; ``refine_steps``: binary halvings of its bracketed hit;
         ``min_steps`` / ``max_steps``: linear steps of the light-ray march along the normal / at
         grazing; ``max_cone_ratio``: the widest cone baked (horizontal per vertical), which bounds
-        the bake's cost; ``edge_samples``: height samples per texel edge of the normal bake."""
+        the bake's cost; ``edge_samples``: height samples per texel edge of the normal bake;
+        ``filter``: how the normal map is read at the hit (``realtime.bake.FILTERS``)."""
         check_resolution("relief", resolution)
         check_count("relief", "cone_steps", cone_steps)
         check_march("relief", min_steps, max_steps, refine_steps, edge_samples)
@@ -266,6 +272,7 @@ class ReliefMapping(Technique):
         self.ctx = ctx or create_context()
         self.resolution, self.edge_samples, self.max_cone_ratio = resolution, edge_samples, float(max_cone_ratio)
         self.cone_steps, self.refine_steps, self.min_steps, self.max_steps = cone_steps, refine_steps, min_steps, max_steps
+        self.filter = filter
 
     def prepare(self, scene: Scene) -> "PreparedRelief":
         return PreparedRelief(Harness.for_context(self.ctx), scene, self)
@@ -273,7 +280,7 @@ class ReliefMapping(Technique):
 
 class PreparedRelief(HeightMapPass):
     def __init__(self, harness: Harness, scene: Scene, technique: ReliefMapping):
-        super().__init__(harness, scene, technique.resolution, technique.edge_samples)
+        super().__init__(harness, scene, technique.resolution, technique.edge_samples, technique.filter)
         start = time.perf_counter()
         self.cones = bake_cones(self.heights, self.repeat, technique.max_cone_ratio)
         cone_bake_s = time.perf_counter() - start
@@ -291,4 +298,5 @@ class PreparedRelief(HeightMapPass):
                     "cone_steps": technique.cone_steps, "refine_steps": technique.refine_steps,
                     "min_steps": technique.min_steps, "max_steps": technique.max_steps,
                     "max_cone_ratio": technique.max_cone_ratio, "edge_samples": technique.edge_samples,
+                    "filter": technique.filter, "filtered_normals": technique.filter == "trilinear",
                     "bake_s": self.bake_s + cone_bake_s, "cone_bake_s": cone_bake_s})

@@ -29,6 +29,12 @@ def sources_from(folder: Path):
         SHADER_DIR = before
 
 
+def filter_defines(filter_: str) -> dict[str, object]:
+    """The define that makes ``normal_read.glsl``'s ``normal_at`` read level 0's texel
+    (``realtime.bake.FILTERS``: "point"); none for "trilinear"."""
+    return {"NORMAL_FILTER_POINT": 1} if filter_ == "point" else {}
+
+
 def load_source(name: str, defines: dict[str, object] | None = None) -> str:
     """The source of ``shaders/NAME`` with includes expanded and ``defines`` after ``#version``."""
     return program_source(_expand(name, ()), defines, str(SHADER_DIR / name))

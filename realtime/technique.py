@@ -17,7 +17,7 @@ import numpy as np
 from scenes.frames import Frame
 from scenes.model import Camera, Light, Scene
 
-#: The two ways frames are timed (DESIGN.md): GPU timer queries on a real GPU, wall time around
+#: The two ways frames are timed (docs/design.md, the technique interface): GPU timer queries on a real GPU, wall time around
 #: ``glFinish`` on a software rasteriser, whose timer queries are meaningless.
 TIMING_METHODS = ("gpu-timer-query", "wall-clock-finish")
 #: What a timed frame writes: "deployed", the program as a renderer ships it (one 8-bit sRGB
@@ -125,6 +125,15 @@ class Technique(ABC):
     bound to a scene. ``name``: the name it is registered under."""
 
     name: str
+    #: Per word parameter, the words it takes (``realtime.registry.check_choices`` refuses others).
+    choices: dict[str, tuple[str, ...]] = {}
+    #: What the technique cannot represent by design, in words: why the scenes' absolute bounds
+    #: (which state what the paper's method must achieve) do not judge it, and its records are
+    #: reported with ``passed`` null and this as their ``verdict_note`` (``groovebench.judge.verdict``).
+    #: None: it declares it can represent everything the bounds ask, and is judged by them. A
+    #: technique that says nothing is a peer.
+    not_represented: str | None = ("a peer technique that declares nothing of what it can represent: reported, not "
+                                   "judged against the paper's bounds")
 
     @abstractmethod
     def prepare(self, scene: Scene) -> PreparedScene:

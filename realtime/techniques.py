@@ -1,4 +1,7 @@
-"""The built-in techniques, registered by importing their modules (``realtime.registry``).
+"""The built-in techniques, registered by importing their modules, and the registry's names
+(``realtime.registry``) for every caller outside ``realtime/``: importing them from here registers
+the built-ins first, so no caller sees a half-filled registry (the registry itself imports no
+technique: they import it).
 
     grooves     the paper's shader (realtime/groove_shader.py)
     mesh        the true CSG mesh rasterised, shadow-mapped (realtime/raster_mesh.py)
@@ -11,4 +14,7 @@ A new technique adds its module here, one import, and nothing else changes.
 """
 
 from realtime import groove_shader, normal_map, plain, pom, raster_mesh, relief  # noqa: F401  (imported to register)
-from realtime.registry import TECHNIQUES, create, known, parse_names, register  # noqa: F401
+from realtime.registry import (  # noqa: F401  (the registry's names, re-exported for callers)
+    MAX_INTEGER, TECHNIQUES, TechniqueParameterError, TechniqueSpec, UnknownTechniqueError, base_name, check_values,
+    create, format_value, known, parameters, parse_names, parse_spec, parse_specs, parse_value, register,
+    technique_class)

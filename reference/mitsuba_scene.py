@@ -106,7 +106,7 @@ def bsdf_dict(material: Material) -> dict:
     """``albedo/pi + specular D G1(wi) G1(wo) / (4 cos_i cos_o)``, F = 1, as a Mitsuba dict.
 
     ``blendbsdf`` is ``(1-w) f0 + w f1``: with ``w = 0.5`` and both reflectances doubled it is the
-    plain sum. ``roughconductor`` without ``material`` has F = 1 (DESIGN.md, Environment facts).
+    plain sum. ``roughconductor`` without ``material`` has F = 1 (docs/shading.md, "In Mitsuba").
     """
     albedo = [float(a) for a in material.albedo]
     specular = [float(s) for s in material.specular]

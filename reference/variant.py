@@ -1,7 +1,7 @@
 """Choosing a Mitsuba variant that really works on this machine.
 
 Mitsuba's ``llvm_ad_rgb`` crashes with LLVM 14/15 ("Cannot select fminimum") and works with
-LLVM 19, about 7x faster than ``scalar_rgb`` (DESIGN.md, Environment facts). drjit loads whatever
+LLVM 19, faster than ``scalar_rgb`` (README.md: ``scalar_rgb`` measured 1-15x slower). drjit loads whatever
 libLLVM it finds first, so we point ``DRJIT_LIBLLVM_PATH`` at LLVM 19 before mitsuba is imported.
 """
 

@@ -214,7 +214,7 @@ def _numbers(rec: dict) -> str:
         ("memory", _fmt(rec.get("memory_kb"), ".1f", unit=" KB")),
         # the technique's own facts, where it has them
         *[(label, _fmt(rec.get(key))) for label, key in (("grid res", "grid_res"), ("data res", "data_res"),
-                                                          ("map res", "map_res"), ("mip levels", "mip_levels"))
+                                                          ("map res", "resolution"), ("mip levels", "mip_levels"))
           if rec.get(key) is not None],
     ]
     head = "".join(f"<th>{_e(h)}</th>" for h, _ in cells)

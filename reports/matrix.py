@@ -4,9 +4,11 @@ figures), ``matrix.html`` (the same table, cells coloured by verdict, each linki
 comparison card) and ``sweep.png`` (error against memory of the texel-density sweep).
 
 The matrix dict: ``techniques`` (row order), ``features`` (column order; name, scene, view,
-light, reason), ``thresholds``, ``cells`` (one per technique x feature: ``technique``,
-``feature``, ``verdict``, ``why``, figures, ``card`` and ``images`` relative to the output
-folder), ``sweep`` (``points``: technique, label, resolution, memory_kb, rel_rmse, flip,
+light, reason), ``properties`` (name -> what is judged), ``thresholds`` (represented,
+approximated: value and reason), ``cells`` (one per technique x feature: ``technique``,
+``feature``, ``verdict``, ``why``, ``properties`` (per property ``agree``, ``judged``, ``changed``
+``{agree, judged}``, ``verdict``, ``why``), figures, ``area`` (a filtered technique's area-mode
+figures, else None), ``card`` and ``images`` relative to the output folder), ``sweep`` (``points``: technique, label, resolution, memory_kb, rel_rmse, flip,
 facet_agreement) or None, and the run's ``command``, ``date``, ``host``, ``size``,
 ``gl_renderer``.
 """
@@ -22,7 +24,7 @@ from .results import write_json
 #: Cell colours by verdict (background), as in the page's legend.
 COLOURS = {"represented": "#c8e6c9", "approximated": "#fff3b0", "not represented": "#f8c4c4"}
 #: A verdict's short form in the Markdown table.
-SHORT = {"represented": "yes", "approximated": "approx.", "not represented": "no"}
+SHORT = {"represented": "yes", "approximated": "approx.", "not represented": "no", "not judged": "n/j"}
 
 
 def _grid(matrix: dict) -> dict:
@@ -37,6 +39,25 @@ def _num(v, fmt=".3g") -> str:
     return "-" if v is None else format(v, fmt)
 
 
+def _property(entry: dict | None) -> str:
+    """One property of a cell: ``verdict: agree/judged (changed agree/judged)``; its verdict alone
+    where nothing of it is judged."""
+    if not entry:
+        return "-"
+    if not entry["judged"]:
+        return SHORT.get(entry["verdict"], entry["verdict"])
+    changed = entry["changed"]
+    return (f"{SHORT.get(entry['verdict'], entry['verdict'])}: {entry['agree']}/{entry['judged']} "
+            f"(changed {changed['agree']}/{changed['judged']})")
+
+
+def _area(area: dict | None) -> str:
+    if not area:
+        return "-"
+    return (f"rel_rmse {_num(area['rel_rmse'])}, {area['pixels_over_threshold']} of {area['judged_pixels']} over "
+            f"the area threshold" + ("" if not area["failures"] else f" ({len(area['failures'])} bound(s) missed)"))
+
+
 def markdown(matrix: dict) -> str:
     """``matrix.md``: the verdict table (rows techniques, columns features), then every cell's
     figures, the features with their reasons and the thresholds."""
@@ -46,7 +67,8 @@ def markdown(matrix: dict) -> str:
              f"- date: {matrix.get('date')}, host: {matrix.get('host')}, image size {matrix.get('size')}",
              f"- GL renderer: {matrix.get('gl_renderer')}", "",
              "Verdicts: **yes** = represented (within the scene's own bounds), **approx.** = approximated "
-             "(outside them, within the thresholds below), **no** = not represented.", "",
+             "(outside them, each of " + ", ".join(matrix.get("verdict_properties", [])) + " represented or "
+             "approximated: thresholds below), **no** = not represented.", "",
              "| technique | " + " | ".join(feats) + " |", "|---|" + "---|" * len(feats)]
     for t in matrix["techniques"]:
         row = [SHORT.get(grid[(t, f)]["verdict"], "?") if (t, f) in grid else "-" for f in feats]
@@ -62,10 +84,24 @@ def markdown(matrix: dict) -> str:
             lines.append(f"| {t} | {f} | {c['verdict']} | {_pct(c['facet_agreement'])} | {_pct(c['shadow_agreement'])} | "
                          f"{_num(c['rel_rmse'])} | {_num(c['flip'])} | {_num(c['frame_ms'])} ({c.get('timing_size')}) | "
                          f"{_num(c['overhead_ratio'], '.2f')}x | {_num(c['memory_kb'], '.1f')} | {c['why']} |")
+    props = list(matrix.get("properties", {}))
+    lines += ["", "## Properties", "",
+              "Per property: verdict, agreeing pixels / judged pixels, and of the judged pixels whose truth "
+              "the grooves change, agreeing / those (each count over its own denominator). **n/j**: not judged.", "",
+              "| technique | feature | " + " | ".join(props) + " | area mode (filtered normals) |",
+              "|---|---|" + "---|" * (len(props) + 1)]
+    for f in feats:
+        for t in matrix["techniques"]:
+            c = grid.get((t, f))
+            if c is not None:
+                lines.append(f"| {t} | {f} | " + " | ".join(_property((c.get("properties") or {}).get(k)) for k in props)
+                             + f" | {_area(c.get('area'))} |")
+    lines += ["", "What each property judges:", ""]
+    lines += [f"- {k}: {v}" for k, v in matrix.get("properties", {}).items()]
     lines += ["", "## Features", "", "| feature | scene | view | light | why this case |", "|---|---|---|---|---|"]
     lines += [f"| {f['name']} | {f['scene']} | {f['view']} | {f['light']} | {f['reason']} |" for f in matrix["features"]]
     lines += ["", "## Thresholds of `approximated`", ""]
-    lines += [f"- {k}: at least {t['value']:g} of the feature's pixels right: {t['reason']}"
+    lines += [f"- {k}: " + ("" if t["value"] is None else f"{t['value']:g}: ") + t["reason"]
               for k, t in matrix["thresholds"].items()]
     sweep = matrix.get("sweep")
     if sweep:
@@ -97,12 +133,13 @@ def page(matrix: dict) -> str:
             img = f'<img src="{_e(thumb)}" alt="">' if thumb else ""
             cells.append(f'<td style="background:{COLOURS.get(c["verdict"], "#eee")}" title="{_e(c["why"])}">'
                          f'<a href="{_e(c["card"])}">{img}<b>{_e(c["verdict"])}</b></a><br>'
-                         f'facets {_pct(c["facet_agreement"])}<br>shadows {_pct(c["shadow_agreement"])}<br>'
-                         f'rel_rmse {_num(c["rel_rmse"])} &middot; FLIP {_num(c["flip"])}<br>'
+                         + "".join(f'{_e(k)} {_e(_property(v))}<br>' for k, v in (c.get("properties") or {}).items())
+                         + (f'area: {_e(_area(c["area"]))}<br>' if c.get("area") else "")
+                         + f'rel_rmse {_num(c["rel_rmse"])} &middot; FLIP {_num(c["flip"])}<br>'
                          f'{_num(c["memory_kb"], ".1f")} KB &middot; {_num(c["overhead_ratio"], ".2f")}x plain</td>')
         rows.append(f"<tr><th>{_e(t)}</th>{''.join(cells)}</tr>")
     legend = " ".join(f'<span class="k" style="background:{col}">{_e(v)}</span>' for v, col in COLOURS.items())
-    thresholds = "".join(f"<li>{_e(k)}: at least {t['value']:g} of the feature's pixels right: {_e(t['reason'])}</li>"
+    thresholds = "".join(f"<li>{_e(k)}: " + ("" if t["value"] is None else f"{t['value']:g}: ") + f"{_e(t['reason'])}</li>"
                          for k, t in matrix["thresholds"].items())
     sweep = '<h2>Texel-density sweep</h2><img src="sweep.png" alt="error against memory">' if matrix.get("sweep") else ""
     return f"""<!DOCTYPE html>
@@ -119,7 +156,7 @@ image size {_e(matrix.get('size'))}, {_e(matrix.get('gl_renderer'))}</p>
 <p>{legend} &mdash; represented: within the scene's own bounds; approximated: outside them, within the
 thresholds below; each cell links to its comparison card (<a href="cases/index.html">all cards</a>).</p>
 <table><thead><tr><th>technique</th>{head}</tr></thead><tbody>{''.join(rows)}</tbody></table>
-<h2>Thresholds of approximated</h2><ul>{thresholds}</ul>
+<h2>Thresholds of the verdicts</h2><ul>{thresholds}</ul>
 {sweep}
 </body></html>
 """

@@ -25,8 +25,17 @@ psnr                   ``metrics.psnr`` in dB (float; null when identical)
 ssim                   ``metrics.ssim`` (float)
 flip                   ``metrics.flip_hdr(...).mean`` (float)
 flip_parameters        ``FlipResult.parameters``: startExposure, stopExposure, numExposures, ... (dict)
-facet_agreement        ``metrics.normal_agreement(...).fraction`` (float in [0, 1]; null in area mode)
+facet_agreement        ``metrics.normal_agreement(...).fraction`` (float in [0, 1]; null in area mode,
+                       and for a technique that filters its normal over the pixel)
 shadow_agreement       ``metrics.shadow_agreement(...).fraction`` (float; null in area mode)
+properties             per property of what is seen (``groovebench.judge.PROPERTIES``: height,
+                       groove, shadow, silhouette, facet, material) ``{agree, judged, changed:
+                       {agree, judged}, verdict, why}``: agreeing pixels of the judged ones, and of
+                       the judged pixels whose truth the grooves change, each numerator counted on
+                       its own denominator's pixels (agree <= judged); the verdict represented /
+                       approximated / not represented / not judged (dict)
+not_represented        what the technique declares it cannot represent (its class's
+                       ``not_represented``; str, or null for the method under test)
 masked_fraction        share of pixels excluded from the figures by the mask (float in [0, 1]);
                        ``judged_pixels`` counts those judged (0: the figures are null and
                        ``failures`` says why)
@@ -48,8 +57,10 @@ gl_renderer            GL_RENDERER string (str)
 mitsuba_variant        Mitsuba variant, e.g. ``"llvm_ad_rgb"`` (str)
 memory_kb              GPU memory of the technique's scene data, KB of 1024 B (float), counted by
                        ``memory_rule`` (str): the paper's shader's is cells x 4 B + data texels x 16 B
-grid_res               the paper's grid texture resolution, e.g. ``"64x64"`` (str; null for a
-                       technique without one: the normal map's own are ``map_res``, ``mip_levels``)
+grid_res               the paper's grid texture resolution, e.g. ``"64x64"`` (str; absent for a
+                       technique without one: every record carries the scalar facts its technique
+                       reports, under their own names, ``groovebench.judge.record_fields``; a baked
+                       map's are ``resolution``, ``mip_levels``, ``filter``)
 data_res               the paper's data texture resolution, e.g. ``"256x4"`` (str or null)
 verdict_note           why a record is not judged (a peer technique, not the method under test;
                        ``groovebench.techniques_pipeline``), else null
@@ -80,7 +91,7 @@ RECORD_KEYS = (
     "rmse", "rel_rmse", "psnr", "ssim", "flip", "flip_parameters", "facet_agreement",
     "shadow_agreement", "masked_fraction", "within_validity", "frame_timing", "frame_ms", "plain_frame_ms",
     "overhead_ratio", "aov_frame_ms", "aov_plain_frame_ms", "aov_overhead_ratio", "gl_renderer", "mitsuba_variant", "grid_res", "data_res", "memory_kb",
-    "memory_rule", "verdict_note",
+    "memory_rule", "verdict_note", "properties", "not_represented",
     "reference_render_s", "csg_build_s", "passed", "failures", "images",
 )
 IMAGE_KEYS = ("realtime_png", "reference_png", "error_png", "flip_png", "mismatch_png",

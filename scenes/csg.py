@@ -1,4 +1,4 @@
-"""The grooved solid of DESIGN.md built by CSG in groove space, and its triangle mesh: the exact
+"""The grooved solid of docs/design.md's geometry contract built by CSG in groove space, and its triangle mesh: the exact
 surface of the geometry contract, derived from the scene alone like the height oracle
 (scenes/geometry.py). Both sides read it: the reference ray-traces it in Mitsuba
 (reference/mitsuba_scene.py), the ``mesh`` technique rasterises it (realtime/raster_mesh.py); it
@@ -7,7 +7,7 @@ lives here, below both, so neither imports the other.
 ``(slab ∪ A...) − ∪S`` with manifold3d. Each groove's polyline is swept as one solid per
 cross-section polygon, with mitered cross-sections shared exactly by consecutive segments:
 per-segment prisms joined at miter planes leave zero-thickness fins and lose pieces of
-subtractions in floating point (DESIGN.md, "Building the reference mesh robustly"). Everything is
+subtractions in floating point. Everything is
 built from double-precision meshes because manifold3d's ``CrossSection`` snaps coordinates by
 about 3e-9.
 """
@@ -267,7 +267,7 @@ def _build(scene: Scene) -> tuple[m3d.Manifold, dict[int, tuple[str, int, int]]]
 #: narrowest catalogue profile is 8e-3 wide.
 ON_FACE_TOL = 1e-9
 
-#: The tie rule of DESIGN.md ("Ties"), as ranks (lower wins): a subtraction beats the base, the
+#: The tie rule (docs/geometry.md, "Ties"), as ranks (lower wins): a subtraction beats the base, the
 #: base beats an addition; among equals the lowest groove index wins. The shader's
 #: ``top_of_solid`` visits its candidates in this order and keeps the first of equal heights.
 TIE_RANK = {KIND_SUBTRACTION: 0, KIND_SLAB: 1, KIND_ADDITION: 2}
@@ -336,7 +336,7 @@ def _wall_materials(profile: Profile, groove_material: str, surface_material: st
 
 def surface_owners(scene: Scene, triangles: np.ndarray) -> SurfaceOwners:
     """Which surface piece each groove-space triangle (K, 3, 3) of the grooved solid lies on, the
-    tie rule deciding where several do (DESIGN.md, "Ties"; docs/geometry.md).
+    tie rule deciding where several do (docs/geometry.md, "Ties").
 
     The pieces are the shader's: for every element (a tile's copy included) and every
     non-vertical profile face ``j`` (``d`` in ``[d_j, d_j+1]``, between the caps), the subtraction

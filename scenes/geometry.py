@@ -1,7 +1,7 @@
 """Derived groove geometry: path segments as elements with caps, and the exact height oracle.
 
 Every straight path segment is one *element*: the groove's profile swept along the segment's
-centre line, clipped by two cap half-planes (DESIGN.md, geometry contract). Both renderers and
+centre line, clipped by two cap half-planes (docs/design.md, the geometry contract). Both renderers and
 the tests read elements from here, so caps and line equations are computed once.
 """
 
@@ -278,7 +278,7 @@ def element_footprint(e: Element, uv: np.ndarray) -> tuple[np.ndarray, np.ndarra
 
 
 def height_field(scene: Scene, uv: np.ndarray, elements: list[Element] | None = None) -> np.ndarray:
-    """The exact height oracle ``H(u, v)`` of DESIGN.md for points ``uv`` of shape (N, 2).
+    """The exact height oracle ``H(u, v)`` of docs/design.md's geometry contract for points ``uv`` of shape (N, 2).
 
     ``H = min(max(0, max_i a_i), min_i s_i)``: additions before subtractions, independent of the
     order of the grooves.
@@ -312,7 +312,7 @@ def height_field(scene: Scene, uv: np.ndarray, elements: list[Element] | None = 
 def surface_groove(scene: Scene, uv: np.ndarray, elements: list[Element] | None = None,
                    tol: float = 1e-9) -> np.ndarray:
     """Which groove's surface ``H`` is at ``uv`` (N, 2): its index in ``scene.grooves``, -1 for
-    the base surface. The tie rule of DESIGN.md: a subtraction at ``H`` beats the base, the base
+    the base surface. The tie rule (docs/geometry.md, "Ties"): a subtraction at ``H`` beats the base, the base
     beats additions, and among equals (within ``tol`` groove units) the lowest groove index wins.
     Off vertical walls only (on a wall ``H`` is not the height of the point seen)."""
     uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
@@ -371,7 +371,7 @@ def groove_surface_distance(scene: Scene, points: np.ndarray, grooves: np.ndarra
 #: The longest reach a cell may have, groove units: one pattern period, as far as the periodic
 #: copies (``periodic_copies``) go. Cells where the surface's parametrisation degenerates (a
 #: sphere's poles, where ``dP/du`` vanishes) would need an unbounded reach; they get this one, and
-#: pixels whose rays travel further count as beyond validity (``groovebench.judge_mask``).
+#: pixels whose rays travel further count as beyond validity (``groovebench.judge``).
 MAX_REACH = 1.0
 
 

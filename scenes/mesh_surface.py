@@ -3,7 +3,7 @@
 The mesh's uv chart is the surface's ``(u, v)``: on each triangle ``P(u, v)`` is the affine map
 that takes the triangle's three uv corners to its three corners in space, and ``N(u, v)`` is its
 three vertex normals interpolated with the same barycentric weights and normalised. The true
-grooved surface is ``P + k H N`` as on every surface (DESIGN.md): ``P`` is continuous and kinks
+grooved surface is ``P + k H N`` as on every surface (docs/design.md, the geometry contract): ``P`` is continuous and kinks
 only at triangle edges, ``N`` is continuous (one normal per vertex), so the grooved surface is
 closed wherever the chart is.
 
@@ -78,7 +78,7 @@ class MeshSurface(Parametric):
     coordinates.
 
     ``file``: the mesh file's path (as resolved by the loader; not compared). ``height_scale``: world length of
-    one groove-space height unit (the ``k`` of DESIGN.md). ``material``: the base material's
+    one groove-space height unit (the ``k`` of docs/design.md's geometry contract). ``material``: the base material's
     name. ``positions`` (V, 3) metres, ``uv`` (V, 2) in [0, 1] (trimesh's convention: v up, so a
     glTF's v is flipped on reading), ``normals`` (V, 3) unit (the file's vertex normals where it
     has them, else trimesh's area-weighted ones), ``faces`` (F, 3) vertex indices, wound

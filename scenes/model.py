@@ -132,7 +132,7 @@ def _interp_profile(x: np.ndarray, d: np.ndarray, h: np.ndarray) -> np.ndarray:
 
 
 def classify_faces(points: tuple[Vec2, ...]) -> tuple[FaceClass, ...]:
-    """Face classes of DESIGN.md (paper 3.4).
+    """Face classes (paper 3.4; docs/scenes.md states the rule).
 
     Scanning from the left end, faces are external until the first face that descends; from the
     right end likewise, mirrored (the first face that descends when walked right to left). All
@@ -176,7 +176,7 @@ class Plane:
 
     ``size``: world extent along ``axis_u`` and ``axis_v`` (metres); the plane is centred on the
     world origin in ``z = 0`` with normal ``+z``. ``height_scale``: world length of one groove-space
-    height unit (the ``k`` of DESIGN.md); ``material``: the base surface's material name.
+    height unit (the ``k`` of docs/design.md's geometry contract); ``material``: the base surface's material name.
     ``thickness``: least depth of the reference slab below the base surface, in groove units
     (``Scene.slab_thickness`` deepens it under deeper grooves).
     ``tiles``: the groove pattern repeats n x m times; groove space is ``(n u, m v, h)``.

@@ -1,6 +1,6 @@
 """Curved parametric surfaces. Each maps surface coordinates ``(u, v)`` in [0, 1]^2 to a world
 point ``P(u, v)`` with unit normal ``N(u, v)`` and a height scale ``k``; the true grooved surface
-is ``P + k H N`` (DESIGN.md). With ``tiles = (n, m)`` the groove pattern repeats n x m times:
+is ``P + k H N`` (docs/design.md, the geometry contract). With ``tiles = (n, m)`` the groove pattern repeats n x m times:
 groove space is then ``(x, y) = (n u, m v)`` and the pattern is read at ``(x mod 1, y mod 1)``.
 
 Every surface offers the same methods as ``scenes.model.Plane``: ``frame``, ``to_world``,

@@ -55,7 +55,7 @@ DEFAULTS: dict[str, Tolerance] = {
     "area_error_pixel_fraction": Tolerance(
         0.035,
         "at most 3.5 % of the judged pixels may be over the area threshold, at 64 reference samples per "
-        "pixel against the shader's 4 x 4 (compare.AREA_BOUND_SAMPLES; fewer are not judged): measured on "
+        "pixel against the shader's 4 x 4 (judge.AREA_BOUND_SAMPLES; fewer are not judged): measured on "
         "every catalogue scene, view and light at 64 x 48 (at most 2.7 %, star8 close low_sun, 84 of "
         "3,072) and at the CI's 160 x 120 (2.4 %, star4 close low_sun); the share falls as the image "
         "grows (edge pixels scale with its linear size); 1.3x headroom",

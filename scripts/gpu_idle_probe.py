@@ -3,7 +3,7 @@ groove shader's deployed frame at 1920x1080, timed with no warm-up after idle ga
 import statistics, time
 from dataclasses import replace
 from realtime.gl import create_context
-from realtime.registry import create
+from realtime.techniques import create
 from tests.conftest import catalogue_scene
 
 ctx = create_context()

@@ -56,7 +56,7 @@ def prepare(groove_shader):
 
 
 def _technique_names() -> list[str]:
-    from realtime.registry import known
+    from realtime.techniques import known
 
     return known()
 
@@ -72,7 +72,7 @@ def technique_name(request):
 def prepare_technique(gl_context):
     """``prepare_technique(name, scene, **params)``: that technique's prepared scene, built once
     per technique, parameters and scene content."""
-    from realtime.registry import create
+    from realtime.techniques import create
 
     cache = {}
 

@@ -11,7 +11,8 @@ their baselines go into the JUnit XML as properties (``--junitxml``).
 import pytest
 
 from groovebench.baselines import FIGURES, baseline_settings
-from groovebench.compare import Settings, check_record, compare_view
+from groovebench.compare import Settings, compare_view
+from groovebench.judge import check_record
 from tests.conftest import ROOT, catalogue_paths, catalogue_scene
 from scenes import load_scene
 
@@ -218,7 +219,7 @@ def _judged(scene, n_pixels, over, mode="center", **extra):
 def test_check_record_allows_a_fraction_of_the_pixels_but_at_least_the_floor():
     """At 64 x 48 (3,072 pixels) the default fraction is under one pixel, below bound_min_pixels; at
     640 x 480 the fraction decides. One pixel more than allowed fails and says so."""
-    from groovebench.compare import check_record
+    from groovebench.judge import check_record
     from metrics import allowed_pixels
 
     scene = catalogue_scene("dense_cell")
@@ -234,7 +235,7 @@ def test_check_record_allows_a_fraction_of_the_pixels_but_at_least_the_floor():
 
 
 def test_check_record_judges_the_silhouette_band_and_area_mode():
-    from groovebench.compare import check_record
+    from groovebench.judge import check_record
 
     scene = load_scene(ROOT / "scenes" / "paper" / "fig10_top.toml")
     band = 200

@@ -158,7 +158,7 @@ def _die_once(job):
 
 def test_localcluster_of_2_workers_runs_a_tiny_corpus_as_the_pipeline_does(client, tmp_path, monkeypatch):
     from groovebench.techniques_pipeline import compare_techniques
-    from realtime.registry import create
+    from realtime.techniques import create
 
     files = corpus.generate(2, 7, tmp_path / "scenes", "mixed", "plane")
     scenes = [load_scene(p) for p in files]

@@ -205,7 +205,8 @@ def marked_crossing(tmp_path_factory):
 @pytest.mark.parametrize("light", ["key", "low_sun"])
 def test_shader_agrees_with_the_reference_on_marked_faces(gl, prepare, report_dir, record_result,
                                                          marked_crossing, view, light):
-    from groovebench.compare import Settings, check_record, compare_view
+    from groovebench.compare import Settings, compare_view
+    from groovebench.judge import check_record
 
     scene = marked_crossing
     cam, lamp = scene.view(view), scene.light(light)

@@ -1,6 +1,6 @@
 """Corners of the geometry contract, checked as properties of the elements both renderers read.
 
-At an interior or closing vertex the two segments' caps are one line, the bisector (DESIGN.md):
+At an interior or closing vertex the two segments' caps are one line, the bisector (docs/geometry.md, "Elements, caps"):
 it is the line on which a point has the same signed distance from both centre lines, so the two
 cross-sections coincide there and H has no seam; and the two footprints neither overlap nor leave
 a gap. Both renderers take caps from ``scenes.geometry``, so they agree with each other whatever

@@ -13,10 +13,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from groovebench.judge_mask import judge_pixels
+from groovebench.judge import judge_pixels
 from realtime.groove_shader import GrooveShader, walk_cells
 from realtime.packing import WALK_MARGIN, cell_blocks, pack_scene
-from realtime.registry import UnknownTechniqueError, create
+from realtime.techniques import UnknownTechniqueError, create
 from scenes import load_scene
 from scenes.camera import base_points
 from scenes.model import Camera, Groove, Path as GroovePath, Profile, classify_faces

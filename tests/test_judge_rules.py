@@ -1,4 +1,4 @@
-"""The judge (groovebench/compare.py: judge_case, check_record, near_tie_labels, height_tolerance)
+"""The judge (groovebench/judge.py: judge_case, check_record, near_tie_labels, height_tolerance)
 on deliberately wrong images: each rule of it, on Frames built from a real reference / real-time
 pair and then perturbed, so that a changed rule moves a figure or a verdict and fails here.
 
@@ -21,8 +21,9 @@ import numpy as np
 import pytest
 
 import metrics
-from groovebench import compare
-from groovebench.compare import EXACT_TIE, Settings, check_record, height_tolerance, judge_case, render_case
+from groovebench import judge
+from groovebench.compare import Settings, render_case
+from groovebench.judge import EXACT_TIE, check_record, height_tolerance, judge_case
 from scenes.geometry import groove_surface_distance
 from scenes.surfaces import Cylinder
 from tests.conftest import catalogue_scene
@@ -35,7 +36,7 @@ SETTINGS = Settings(size=SIZE, timing_frames=0)
 class Case:
     scene: object
     prepared: object
-    rendered: compare.Rendered
+    rendered: judge.Rendered
 
     @property
     def ref(self):
@@ -244,7 +245,7 @@ def test_validity_is_every_judged_pixel_not_any(star, monkeypatch):
     """Mutation (b): ``within_validity`` from ``.any()``. A mask where 36 % of the judged pixels
     are valid (the first 23 of 64 columns): the fraction is exact and the flag false; all valid:
     true; none: false."""
-    real = compare.judge_pixels
+    real = judge.judge_pixels
     columns = np.arange(SIZE[0])[None, :].repeat(SIZE[1], axis=0)
 
     for valid, flag, fraction in ((columns < 23, False, 23 / 64), (columns >= 0, True, 1.0), (columns < 0, False, 0.0)):
@@ -252,7 +253,7 @@ def test_validity_is_every_judged_pixel_not_any(star, monkeypatch):
             out = real(*args)
             return replace(out, valid=valid)
 
-        monkeypatch.setattr(compare, "judge_pixels", judged)
+        monkeypatch.setattr(judge, "judge_pixels", judged)
         r = star.judge()
         assert r["judged_pixels"] == 3072
         assert r["validity_fraction"] == pytest.approx(fraction, abs=1e-12)
@@ -346,7 +347,7 @@ def test_area_mode_judges_pixels_over_threshold_only_at_the_bounds_sampling(star
     (no AOVs)."""
     record = {"mode": "area", "judged_pixels": 3072, "pixel_error_threshold": 0.03, "pixels_over_threshold": 3072,
               "silhouette_pixels": None}
-    spp, k = compare.AREA_BOUND_SAMPLES
+    spp, k = judge.AREA_BOUND_SAMPLES
     for samples, fails in (((spp, k), True), ((spp * 4, k * 4), True), ((spp // 4, k), False), ((spp, k // 4), False)):
         failures = check_record(star.scene, {**record, "samples_reference": samples[0], "samples_realtime": samples[1]})
         assert len(failures) == int(fails) and all(f.startswith("pixels_over_threshold") for f in failures), (samples, failures)
@@ -397,3 +398,32 @@ def test_the_height_tolerance_is_conditioned_by_the_face_seen(wall):
         moved = case.judge(replace(case.rt, position=position_rt))
         assert moved["height_agreement"] == pytest.approx(r["height_agreement"] - wrong / r["agreement_pixels"],
                                                           abs=1e-12), factor
+
+
+def test_each_propertys_counts_lie_within_their_own_denominator(star, star_record):
+    """Per property (``judge.PROPERTIES``), the agreeing pixels are counted on the pixels of the
+    denominator beside them: of the judged pixels, and of the judged pixels whose truth the grooves
+    change. A frame wrong everywhere (every normal 5 degrees off, every lit bit flipped, a third of
+    the pixels missing the surface) has every changed pixel wrong, and no count above its
+    denominator: the matrix once read "435 wrong of the feature's 414 pixels", wrong pixels of all
+    judged ones over the feature's pixels. Before: the real pair, every property represented."""
+    assert {k: star_record["properties"][k]["verdict"] for k in ("height", "groove", "shadow", "facet")} == dict.fromkeys(
+        ("height", "groove", "shadow", "facet"), "represented")
+    rt = star.rt
+    missing = np.zeros(rt.hit.shape, dtype=bool)
+    missing[:, ::3] = True
+    hit = rt.hit & ~missing
+    normal = _tilted(rt.normal.reshape(-1, 3), 5.0).reshape(rt.normal.shape)
+    wrong = replace(rt, hit=hit, normal=normal, lit=~rt.lit, groove=np.where(hit, rt.groove, -1),
+                    position=np.where(hit[..., None], rt.position, np.nan))
+    r = star.judge(realtime=wrong)
+    judged = int(r["_mask"].sum())
+    for kind in ("height", "groove", "shadow", "facet"):
+        entry, changed = r["properties"][kind], r["properties"][kind]["changed"]
+        assert entry["judged"] == judged and 0 < changed["judged"] <= judged, (kind, entry)
+        assert 0 <= entry["agree"] <= entry["judged"] and 0 <= changed["agree"] <= changed["judged"], (kind, entry)
+        # the same disagreeing pixels as the record's fraction, counted on the same pixels
+        assert judged - entry["agree"] == round((1 - r[f"{kind}_agreement"]) * judged), kind
+    for kind in ("shadow", "facet"):  # wrong on every pixel: none of those the grooves change agrees
+        assert r["properties"][kind]["changed"]["agree"] == 0 and r["properties"][kind]["verdict"] == "not represented"
+    assert r["properties"]["material"]["verdict"] == "not judged"

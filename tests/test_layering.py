@@ -34,8 +34,24 @@ def _modules() -> dict[str, Path]:
     return {_module_name(p): p for pkg in PACKAGES for p in sorted((ROOT / pkg).rglob("*.py"))}
 
 
+def _dynamic_import(node: ast.AST) -> str | None:
+    """The module a call ``importlib.import_module("a.b")`` or ``__import__("a.b")`` names (a
+    constant string; a computed name cannot be read and is refused by the test below), else None."""
+    if not isinstance(node, ast.Call) or not node.args:
+        return None
+    func = node.func
+    called = (func.attr if isinstance(func, ast.Attribute) and isinstance(func.value, ast.Name)
+              and func.value.id == "importlib" else func.id if isinstance(func, ast.Name) else None)
+    if called not in ("import_module", "__import__"):
+        return None
+    first = node.args[0]
+    return first.value if isinstance(first, ast.Constant) and isinstance(first.value, str) else "<computed>"
+
+
 def _imports(name: str, path: Path, known: set[str]) -> set[str]:
-    """The project modules ``name`` imports, anywhere in its body. ``from a import b`` names the
+    """The project modules ``name`` imports, anywhere in its body, by statement or through
+    ``importlib.import_module`` / ``__import__`` (an import the statements alone would hide, as the
+    registry once imported the list of techniques that imports it). ``from a import b`` names the
     module ``a.b`` where that is a module, else ``a``."""
     tree = ast.parse(path.read_text(), filename=str(path))
     is_package = path.name == "__init__.py"
@@ -51,6 +67,8 @@ def _imports(name: str, path: Path, known: set[str]) -> set[str]:
             else:
                 prefix = node.module or ""
             targets = [f"{prefix}.{a.name}" if f"{prefix}.{a.name}" in known else prefix for a in node.names]
+        elif _dynamic_import(node):
+            targets = [_dynamic_import(node)]
         else:
             continue
         for target in targets:
@@ -75,6 +93,23 @@ def test_the_walker_sees_function_level_and_relative_imports(tmp_path):
     source = tmp_path / "a.py"
     source.write_text("from . import b\n\ndef f():\n    import other\n")
     assert _imports("pkg.a", source, known) == {"pkg.b", "other"}
+
+
+def test_the_walker_sees_imports_through_importlib(tmp_path):
+    # A module made by importlib is an import like any other: a cycle through it is a cycle.
+    known = {"pkg", "pkg.a", "pkg.b", "pkg.c"}
+    source = tmp_path / "a.py"
+    source.write_text("import importlib\nfrom importlib import import_module\n\ndef f():\n"
+                      "    importlib.import_module('pkg.b')\n    import_module('pkg.c')\n")
+    assert _imports("pkg.a", source, known) == {"pkg.b", "pkg.c"}
+    assert _cycles({"pkg.a": _imports("pkg.a", source, known), "pkg.b": {"pkg.a"}}) == [["pkg.a", "pkg.b"]]
+
+
+def test_no_module_imports_a_computed_name():
+    # a name built at run time cannot be checked against the layers
+    computed = [name for name, path in sorted(_modules().items())
+                for node in ast.walk(ast.parse(path.read_text())) if _dynamic_import(node) == "<computed>"]
+    assert not computed, f"modules importing a computed name: {computed}"
 
 
 def test_every_package_keeps_to_its_layer():
@@ -130,6 +165,17 @@ def test_no_import_cycle(package):
     graph = _graph()
     cycles = [c for c in _cycles(graph) if c[0].split(".")[0] == package]
     assert not cycles, "import cycles:\n" + "\n".join(" <-> ".join(c) for c in cycles)
+
+
+def test_the_registry_is_reached_through_the_list_of_techniques():
+    # realtime.registry is filled by the technique modules that import it; outside realtime/ (the
+    # pipeline, the studies, the tests, the scripts) its names come from realtime.techniques,
+    # which imports every built-in first, so no caller sees a half-filled registry.
+    known = set(_modules())
+    callers = {**{n: p for n, p in _modules().items() if not n.startswith("realtime")},
+               **{_module_name(p): p for folder in ("tests", "scripts") for p in sorted((ROOT / folder).rglob("*.py"))}}
+    broken = sorted(name for name, path in callers.items() if "realtime.registry" in _imports(name, path, known))
+    assert not broken, f"import realtime.registry's names from realtime.techniques: {broken}"
 
 
 def test_the_pipeline_imports_no_study():

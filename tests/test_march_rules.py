@@ -128,7 +128,8 @@ def test_a_point_light_falls_off_as_the_inverse_square_on_a_curved_surface(gl, p
     and by 0.5x at the other; at distance 1 the two falloffs agree, so 1 alone proves nothing)."""
     from dataclasses import replace
 
-    from groovebench.compare import Settings, check_record, judge_case, render_case
+    from groovebench.compare import Settings, render_case
+    from groovebench.judge import check_record, judge_case
     from scenes import load_scene
     from scenes.model import PointLight
     from tests.conftest import ROOT

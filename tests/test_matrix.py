@@ -1,27 +1,36 @@
 """The representation matrix (``groovebench.studies.matrix``): the verdict rule at its edges, on
-synthetic records, and a small run: every (technique, feature) cell present, the plain technique
-not representing a groove, the paper's shader representing the isolated V."""
+synthetic records, and a small run: every (technique, feature) cell present, each property's
+counts within their denominators, the plain technique not representing a groove, the paper's
+shader representing the isolated V, a filtered normal judged in area mode."""
 
 import json
 
 import pytest
 
-from groovebench.compare import check_record
+from groovebench.judge import APPROXIMATED, PROPERTIES, check_record, property_verdict
 from groovebench.studies import matrix as M
-from realtime.registry import known
+from realtime.techniques import known
 from tests.conftest import catalogue_scene
 
 N = 10_000  # judged pixels of the synthetic records
+CHANGED = 1_000  # of them, those whose facet and shadow the grooves change
 
 
-def _record(facet_wrong: int = 0, shadow_wrong: int = 0) -> dict:
+def _entry(scene, kind, wrong, changed_wrong, changed=CHANGED):
+    entry = {"agree": N - wrong, "judged": N, "changed": {"agree": changed - changed_wrong, "judged": changed}}
+    return {**entry, **property_verdict(scene, kind, entry)}
+
+
+def _record(scene, facet_wrong: int = 0, shadow_wrong: int = 0, shadow_changed: int = CHANGED) -> dict:
     """A center-mode record of ``N`` judged pixels, every bound met except for the pixels given
-    as wrong (facet, shadow)."""
+    as wrong (facet, shadow), each of them among the pixels the grooves change."""
     return {"judged_pixels": N, "mode": "center", "pixel_error_threshold": 0.01, "pixels_over_threshold": 0,
             "samples_reference": 1, "samples_realtime": 1, "agreement_pixels": N,
             "facet_agreement": 1.0 - facet_wrong / N, "shadow_agreement": 1.0 - shadow_wrong / N,
             "groove_agreement": 1.0, "height_agreement": 1.0, "rel_rmse": 0.0, "max_abs_error": 0.0,
-            "reference_peak": 1.0}
+            "reference_peak": 1.0,
+            "properties": {"facet": _entry(scene, "facet", facet_wrong, facet_wrong),
+                           "shadow": _entry(scene, "shadow", shadow_wrong, shadow_wrong, shadow_changed)}}
 
 
 @pytest.fixture(scope="module")
@@ -32,40 +41,53 @@ def v_groove():
 def test_within_the_scenes_bounds_is_represented_up_to_the_bounds_edge(v_groove):
     # the scene's facet bound: 1.5e-4 of 10,000 pixels is 1.5, so bound_min_pixels (4) decide
     allowed = 4
-    assert check_record(v_groove, _record(facet_wrong=allowed)) == []
-    zero = _record(facet_wrong=1000, shadow_wrong=1000)
-    assert M.cell_verdict(v_groove, _record(facet_wrong=allowed), zero)["verdict"] == "represented"
-    assert M.cell_verdict(v_groove, _record(facet_wrong=allowed + 1), zero)["verdict"] == "approximated"
+    assert check_record(v_groove, _record(v_groove, facet_wrong=allowed)) == []
+    assert M.cell_verdict(v_groove, _record(v_groove, facet_wrong=allowed))["verdict"] == "represented"
+    assert M.cell_verdict(v_groove, _record(v_groove, facet_wrong=allowed + 1))["verdict"] == "approximated"
 
 
-def test_approximated_up_to_nine_in_ten_of_the_features_pixels(v_groove):
-    """The feature changes the facet of 1,000 pixels (those plain gets wrong): 0.9 of them right
-    leaves at most 100 wrong."""
-    zero = _record(facet_wrong=1000, shadow_wrong=500)
-    at_edge = M.cell_verdict(v_groove, _record(facet_wrong=100, shadow_wrong=50), zero)
+def test_approximated_up_to_nine_in_ten_of_the_pixels_the_grooves_change(v_groove):
+    """The grooves change the facet and shadow of 1,000 pixels: 0.9 of them right leaves at most
+    100 wrong, each property on its own."""
+    at_edge = M.cell_verdict(v_groove, _record(v_groove, facet_wrong=100, shadow_wrong=100))
     assert at_edge["verdict"] == "approximated"
-    assert at_edge["facet_feature_pixels"] == 1000 and at_edge["facet_allowed_pixels"] == 100
-    assert at_edge["facet_recovered"] == pytest.approx(0.9) and at_edge["shadow_recovered"] == pytest.approx(0.9)
-    assert M.cell_verdict(v_groove, _record(facet_wrong=101, shadow_wrong=50), zero)["verdict"] == "not represented"
-    assert M.cell_verdict(v_groove, _record(facet_wrong=100, shadow_wrong=51), zero)["verdict"] == "not represented"
+    assert {k: at_edge["properties"][k]["verdict"] for k in ("facet", "shadow")} == {
+        "facet": "approximated", "shadow": "approximated"}
+    for facet, shadow in ((101, 100), (100, 101)):
+        out = M.cell_verdict(v_groove, _record(v_groove, facet_wrong=facet, shadow_wrong=shadow))
+        assert out["verdict"] == "not represented"
+        assert "101 wrong of the 1000 pixels the grooves change, at most 100 allowed" in out["why"]
 
 
 def test_a_feature_without_shadows_allows_bound_min_pixels_of_them(v_groove):
-    zero = _record(facet_wrong=1000, shadow_wrong=0)
-    assert M.cell_verdict(v_groove, _record(facet_wrong=50, shadow_wrong=4), zero)["verdict"] == "approximated"
-    out = M.cell_verdict(v_groove, _record(facet_wrong=50, shadow_wrong=5), zero)
-    assert out["verdict"] == "not represented" and out["shadow_recovered"] is None
+    out = M.cell_verdict(v_groove, _record(v_groove, facet_wrong=50, shadow_wrong=4, shadow_changed=4))
+    assert out["verdict"] == "approximated"
+    out = M.cell_verdict(v_groove, _record(v_groove, facet_wrong=50, shadow_wrong=5, shadow_changed=5))
+    assert out["verdict"] == "not represented" and out["properties"]["shadow"]["verdict"] == "not represented"
 
 
-def test_the_zero_technique_itself_is_never_approximated(v_groove):
-    """plain gets every pixel of the feature wrong by definition: recovered 0."""
-    zero = _record(facet_wrong=300, shadow_wrong=20)
-    out = M.cell_verdict(v_groove, zero, zero)
-    assert out["verdict"] == "not represented" and out["facet_recovered"] == 0.0
+def test_a_filtered_normal_is_not_judged_point_by_point_and_the_cell_says_so(v_groove):
+    record = _record(v_groove, shadow_wrong=50)
+    record["facet_agreement"] = None
+    record["properties"]["facet"] = {"agree": None, "judged": 0, "changed": {"agree": None, "judged": 0},
+                                     "verdict": "not judged", "why": "filtered"}
+    out = M.cell_verdict(v_groove, record)
+    assert out["verdict"] == "approximated" and "facet not judged here" in out["why"]
+
+
+def test_the_technique_that_draws_no_groove_is_never_approximated(v_groove):
+    """plain gets every pixel the grooves change wrong, by definition."""
+    out = M.cell_verdict(v_groove, _record(v_groove, facet_wrong=CHANGED, shadow_wrong=20))
+    assert out["verdict"] == "not represented" and out["properties"]["facet"]["changed"]["agree"] == 0
+
+
+def test_each_filter_of_a_technique_is_a_column_of_its_own():
+    labels = [spec.label for spec in M.variants(["grooves", "pom", "normal_map"])]
+    assert labels == ["grooves", "pom", "pom[filter=trilinear]", "normal_map", "normal_map[filter=trilinear]"]
 
 
 def test_the_thresholds_and_features_are_data_with_reasons():
-    assert all(t.reason and 0 < t.value < 1 for t in M.APPROXIMATION.values())
+    assert APPROXIMATED.reason and 0 < APPROXIMATED.value < 1
     assert len({f.name for f in M.FEATURES}) == len(M.FEATURES) and all(f.reason for f in M.FEATURES)
     scenes = M.check_features()  # every feature's scene has its view and light
     assert set(scenes) == {f.scene for f in M.FEATURES}
@@ -76,17 +98,35 @@ def test_the_thresholds_and_features_are_data_with_reasons():
 def test_a_small_matrix_has_every_cell_and_the_expected_verdicts(tmp_path, gl_context, monkeypatch):
     monkeypatch.setattr(M, "SWEEP_RESOLUTIONS", (64, 128))
     lines = []
-    matrix = M.run_matrix(tmp_path, (48, 36), feature_names=["isolated_v"], progress=lines.append, command="test")
-    names = known()
-    assert matrix["techniques"] == names
+    names = ["grooves", "pom", "plain"]
+    matrix = M.run_matrix(tmp_path, (48, 36), technique_names=names, feature_names=["isolated_v"],
+                          progress=lines.append, command="test")
+    labels = ["grooves", "pom", "pom[filter=trilinear]", "plain"]
+    assert matrix["techniques"] == labels
     cells = {(c["technique"], c["feature"]): c for c in matrix["cells"]}
-    assert set(cells) == {(t, "isolated_v") for t in names}
-    assert len(lines) == len(names) + len(matrix["sweep"]["points"])  # progress per cell and sweep point
+    assert set(cells) == {(t, "isolated_v") for t in labels}
+    assert len(lines) == len(labels) + len(matrix["sweep"]["points"])  # progress per cell and sweep point
     grooves, plain = cells[("grooves", "isolated_v")], cells[("plain", "isolated_v")]
     assert grooves["verdict"] == "represented" and grooves["failures"] == []
     # plain draws no groove: the V's sloped facets are wrong, every one of them
     assert plain["facet_agreement"] < 1.0 and plain["verdict"] == "not represented"
-    assert plain["facet_recovered"] == 0.0
+    assert plain["properties"]["facet"]["changed"]["agree"] == 0 and plain["properties"]["facet"]["changed"]["judged"] > 0
+    # every property of every cell: each count within its denominator, the pixels the grooves
+    # change among the judged ones, a verdict of the judge's
+    for cell in matrix["cells"]:
+        assert set(cell["properties"]) == set(PROPERTIES)
+        for kind, entry in cell["properties"].items():
+            changed = entry["changed"]
+            assert entry["verdict"] in ("represented", "approximated", "not represented", "not judged"), entry
+            if entry["judged"]:
+                assert 0 <= entry["agree"] <= entry["judged"] and 0 <= changed["agree"] <= changed["judged"], (cell["technique"], kind, entry)
+                assert changed["judged"] <= entry["judged"], (cell["technique"], kind, entry)
+    # the point-read pom is judged on its normals; the filtered one is not, in center mode, and
+    # has its area-mode comparison instead
+    pom, filtered = cells[("pom", "isolated_v")], cells[("pom[filter=trilinear]", "isolated_v")]
+    assert pom["properties"]["facet"]["judged"] > 0 and pom["area"] is None
+    assert filtered["properties"]["facet"]["verdict"] == "not judged" and filtered["facet_agreement"] is None
+    assert filtered["area"]["samples_reference"] == 64 and filtered["area"]["judged_pixels"] > 0
     # outputs: the files, and each cell's card link pointing at its own record
     for name in ("matrix.json", "matrix.md", "matrix.html", "sweep.png", "cases/index.html"):
         assert (tmp_path / name).is_file(), name
@@ -95,12 +135,16 @@ def test_a_small_matrix_has_every_cell_and_the_expected_verdicts(tmp_path, gl_co
     for cell in matrix["cells"]:
         index = int(cell["card"].rsplit("rec-", 1)[1])
         assert records[index]["technique"] == cell["technique"] and records[index]["matrix_feature"] == cell["feature"]
+        assert records[index]["mode"] == "center"
         assert (tmp_path / cell["images"]["realtime_png"]).is_file()
+    area_index = int(filtered["area"]["card"].rsplit("rec-", 1)[1])
+    assert records[area_index]["mode"] == "area" and records[area_index]["technique"] == "pom[filter=trilinear]"
     page = (tmp_path / "matrix.html").read_text()
     assert all(cell["card"] in page for cell in matrix["cells"])
+    assert "## Properties" in (tmp_path / "matrix.md").read_text()
     # the sweep: every baked technique at each resolution; memory grows with the texels
     baked = M.baked_techniques(names)
-    assert "normal_map" in baked and "grooves" not in baked
+    assert "pom" in baked and "grooves" not in baked
     for name in baked:
         memory = [p["memory_kb"] for p in matrix["sweep"]["points"] if p["technique"] == name]
         assert len(memory) == 2 and memory[1] > 3.9 * memory[0]  # 4x the texels per level

@@ -478,7 +478,7 @@ def test_plane_as_a_mesh_gives_the_planes_numbers(tmp_path, prepare, view):
 def test_shader_and_reference_agree_on_a_bent_mesh_away_from_the_fold(tmp_path, prepare):
     """Away from the fold both panels are planes: there the shader matches the reference as on
     the built-in plane (facet and height agreement), and the view sees both panels' grooves."""
-    from groovebench.compare import geometric_agreement
+    from groovebench.judge import geometric_agreement
     from reference.render import render_center
     from scenes.camera import base_points, interior_mask
 

@@ -11,7 +11,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from realtime.registry import create
+from realtime.techniques import create
 from realtime.relief import bake_cones, lowest_heights, search_cones
 from scenes.camera import base_points
 from scenes.geometry import height_field
@@ -260,13 +260,16 @@ def test_a_raised_ridge_casts_its_shadow_under_a_low_light(gl, prepare_technique
 
 
 @pytest.mark.parametrize("name", HEIGHT_MAP_TECHNIQUES)
-def test_memory_counts_every_texture(gl, prepare_technique, name):
-    """8 x 8 texels: the height map at 4 B, the normal map's mip chain (64 + 16 + 4 + 1 texels) at
-    6 B, the material map at 1 B, and relief's cone map at 8 B."""
-    facts = prepare_technique(name, catalogue_scene("v_groove").with_resolution(80, 60), resolution=8).technique_facts
-    expected = 64 * 4 + (64 + 16 + 4 + 1) * 6 + 64 + (64 * 8 if name == "relief" else 0)
+@pytest.mark.parametrize("filter_, normal_texels, levels", [("trilinear", 64 + 16 + 4 + 1, 4), ("point", 64, 1)])
+def test_memory_counts_every_texture(gl, prepare_technique, name, filter_, normal_texels, levels):
+    """8 x 8 texels: the height map at 4 B, the normal map at 6 B (its mip chain, 64 + 16 + 4 + 1
+    texels, read trilinearly; level 0 alone read at a point), the material map at 1 B, and
+    relief's cone map at 8 B."""
+    facts = prepare_technique(name, catalogue_scene("v_groove").with_resolution(80, 60), resolution=8,
+                              filter=filter_).technique_facts
+    expected = 64 * 4 + normal_texels * 6 + 64 + (64 * 8 if name == "relief" else 0)
     assert facts.memory_bytes == expected
-    assert "height map" in facts.memory_rule and facts.extras["mip_levels"] == 4
+    assert "height map" in facts.memory_rule and facts.extras["mip_levels"] == levels
 
 
 @pytest.mark.parametrize("name, params, field", [

@@ -54,7 +54,7 @@ def _seconds(resolution, edge_samples, cone_s=0.0):
 
 
 def _refused(name, fragment, **params):
-    from realtime.registry import create
+    from realtime.techniques import create
     from scenes.errors import GroovebenchError
 
     with pytest.raises(GroovebenchError) as exc:

@@ -11,7 +11,7 @@ import pytest
 import metrics
 from groovebench.refcache import cached_reference
 from realtime.raster_mesh import RasterMeshError, light_view_projection
-from realtime.registry import create
+from realtime.techniques import create
 from scenes.camera import interior_mask
 from scenes.geometry import height_field
 from scenes.model import PointLight

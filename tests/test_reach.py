@@ -1,6 +1,6 @@
 """The cell lists against rays: every element that a ray within the grid's angle meets is listed.
 
-DESIGN.md: a cell must list every element that can change any pixel whose base point lies in it,
+docs/geometry.md, "Reach": a cell must list every element that can change any pixel whose base point lies in it,
 for view and light directions up to ``grid.max_angle_deg`` from the normal. Here that is checked
 by following rays through the height oracle, not by re-deriving the reach formula: for many
 base points and eye / light directions within the angle, the eye ray from the top of the groove

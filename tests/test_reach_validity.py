@@ -21,8 +21,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from groovebench.compare import Settings, check_record, compare_view
-from groovebench.judge_mask import judge_pixels
+from groovebench.compare import Settings, compare_view
+from groovebench.judge import check_record
+from groovebench.judge import judge_pixels
 from realtime.packing import pack_scene
 from scenes.camera import base_points
 from scenes.geometry import MAX_REACH, cell_reach, reach_depth, reach_radius, travel_per_height

@@ -1,4 +1,4 @@
-"""The reference CSG mesh against the exact height oracle H of DESIGN.md, on every catalogue scene."""
+"""The reference CSG mesh against the exact height oracle H of docs/design.md's geometry contract, on every catalogue scene."""
 
 from __future__ import annotations
 

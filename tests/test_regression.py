@@ -347,7 +347,8 @@ PERTURBATION = {"PROFILE_OFFSET": -3e-5}  # 1 % of the V groove's 3 mm depth: su
 
 def _run_scene(gl_context, scene, report_dir, extra_defines):
     """What test_accuracy does for each case of ``scene``, with the shader built with ``extra_defines``."""
-    from groovebench.compare import check_record, compare_view
+    from groovebench.compare import compare_view
+    from groovebench.judge import check_record
     from realtime.groove_shader import GrooveShader
 
     prepared = GrooveShader(gl_context, extra_defines=extra_defines).prepare(scene)

@@ -1,6 +1,6 @@
 """Unit tests of the scene model: validation messages, face classes, the height oracle, elements, camera.
 
-Every expected value below is worked out by hand from DESIGN.md's geometry contract (or is an exact
+Every expected value below is worked out by hand from docs/design.md's geometry contract (or is an exact
 error message the loader promises: ``FILE: FIELD: PROBLEM``).
 """
 
@@ -234,7 +234,7 @@ def test_cli_subprocess_bad_file_exits_2(tmp_path):
 
 
 # ---------------------------------------------------------------------------------------------
-# Face classes (paper 3.4, DESIGN.md).
+# Face classes (paper 3.4, docs/scenes.md).
 
 E, I = "external", "internal"
 FACE_CASES = [

@@ -10,7 +10,7 @@ import pytest
 from groovebench import baselines as B
 from groovebench.compare import Settings, case_folder
 from groovebench.techniques_pipeline import prepare_techniques, scene_parameters
-from realtime.registry import TechniqueSpec, UnknownTechniqueError, base_name, parse_specs, parse_value
+from realtime.techniques import TechniqueSpec, UnknownTechniqueError, base_name, parse_specs, parse_value
 from scenes.loader import SceneError, load_scene
 from tests.conftest import CATALOGUE, catalogue_scene
 from tests.test_cli import assert_refused, groovebench, snapshot
@@ -132,7 +132,7 @@ def test_compare_names_records_and_folders_by_the_label(tmp_path, gl_context):
     assert [r["technique"] for r in records] == ["normal_map[resolution=64]", "grooves"]
     normal_map, grooves = records
     assert normal_map["technique_params"] == {"resolution": 64} and grooves["technique_params"] == {}
-    assert normal_map["map_res"] == "64x64" and normal_map["passed"] is None  # a peer, not judged
+    assert normal_map["resolution"] == "64x64" and normal_map["passed"] is None  # a peer, not judged
     assert grooves["passed"] is True  # still the method under test
     for r in records:
         assert (tmp_path / r["images"]["realtime_png"]).parent.parent.name == r["technique"]
@@ -178,7 +178,7 @@ def test_a_labelled_techniques_baseline_entries_are_kept_by_a_later_update(tmp_p
     ("grooves:extra_defines=x", "parameter extra_defines: takes no value from text"),
 ])
 def test_a_value_of_the_wrong_type_is_refused_by_the_registry(text, fragment):
-    from realtime.registry import TechniqueParameterError
+    from realtime.techniques import TechniqueParameterError
 
     with pytest.raises(TechniqueParameterError) as exc:
         parse_specs(text)
@@ -202,7 +202,7 @@ def test_the_normal_maps_parameters_are_bounded(params, fragment, gl_context):
     """Parameters now come from command lines and scene files: a 2^40 resolution must be an input
     error, not an allocation that exhausts memory."""
     from realtime.normal_map import NormalMapError
-    from realtime.registry import create
+    from realtime.techniques import create
 
     with pytest.raises(NormalMapError) as exc:
         create("normal_map", **params)
@@ -239,7 +239,7 @@ def test_a_scene_files_bad_technique_table_names_file_table_and_key(tmp_path, ta
 
 
 def test_the_registry_refuses_an_integer_too_long_from_code_or_text():
-    from realtime.registry import TechniqueParameterError, check_values
+    from realtime.techniques import TechniqueParameterError, check_values
 
     with pytest.raises(TechniqueParameterError, match="parameter max_cone_ratio: expected a finite float of at most 18"):
         check_values("relief", {"max_cone_ratio": 10**400})

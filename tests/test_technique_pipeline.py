@@ -13,11 +13,12 @@ from reports.results import read_results
 
 from groovebench import baselines as B
 from groovebench.compare import Settings
-from groovebench.judge_mask import judge_pixels
-from groovebench.compare import record_fields
-from groovebench.techniques_pipeline import METHOD_UNDER_TEST, NOT_REPRESENTED, compare_techniques
+from groovebench.judge import judge_pixels
+from groovebench.judge import record_fields
+from groovebench.judge import PEER
+from groovebench.techniques_pipeline import METHOD_UNDER_TEST, compare_techniques
 from groovebench.timing import time_records
-from realtime.registry import known
+from realtime.techniques import known, technique_class
 from scenes.camera import base_points
 from tests.conftest import ROOT, catalogue_scene
 from tests.test_cli import assert_refused, groovebench, snapshot
@@ -37,7 +38,7 @@ def _wide_v_groove(size=(48, 36)):
 
 def test_every_technique_is_judged_on_the_scenes_pixels(tmp_path, prepare_technique):
     """The judged mask comes from the scene (each pixel's rays through its height band,
-    ``groovebench.judge_mask``) and the reference, never from a technique's facts: the three
+    ``groovebench.judge``) and the reference, never from a technique's facts: the three
     techniques are scored on the same pixels, and those whose rays leave the plane are left out
     for all of them."""
     scene = _wide_v_groove()
@@ -63,10 +64,12 @@ def test_the_method_is_judged_and_the_peers_are_reported_with_why(tmp_path, prep
     for name in ("normal_map", "plain"):
         rec = by_name[name]
         assert rec["passed"] is None and rec["failures"] == []
-        assert rec["verdict_note"] == NOT_REPRESENTED[name]
+        # what the technique's class declares it cannot represent, said by the record
+        assert rec["verdict_note"] == f"{technique_class(name).not_represented} ({PEER})"
+        assert rec["not_represented"] == technique_class(name).not_represented
         # measured all the same: the normal map misses the V groove's facets, plain sees none of them
         assert rec["facet_agreement"] < 0.99 and rec["rel_rmse"] > 1e-2
-    assert by_name["normal_map"]["map_res"] and by_name["normal_map"]["grid_res"] is None
+    assert by_name["normal_map"]["resolution"] and "grid_res" not in by_name["normal_map"]  # what it reports, no more
     assert by_name["grooves"]["grid_res"] == "x".join(map(str, prepared["grooves"].facts["grid_res"]))
     for name, rec in by_name.items():
         assert rec["images"]["realtime_png"].startswith(f"v_groove/{name}/")
@@ -79,7 +82,23 @@ def test_record_fields_read_typed_facts_for_any_technique():
     facts = TechniqueFacts("other", "llvmpipe", 2048, "2 KB of something", "wall-clock-finish", extras={})
     fields = record_fields(facts)
     assert fields["technique"] == "other" and fields["memory_kb"] == 2.0 and fields["memory_rule"] == "2 KB of something"
-    assert fields["grid_res"] is None and fields["max_cell_elements"] is None
+    assert "grid_res" not in fields and "timing_method" not in fields  # the timing stage's, once timed
+
+
+def test_record_fields_carry_every_scalar_fact_a_technique_reports():
+    """Not a fixed list: a fact no technique had before reaches the record under its own name, a
+    resolution as "WxH", numpy scalars as plain numbers; what is no scalar (an array) stays out."""
+    import numpy as np
+
+    from realtime.technique import TechniqueFacts
+
+    extras = {"novel_fact": 7, "ratio": np.float32(0.5), "flag": True, "word": "point", "nothing": None,
+              "resolution": (64, 32), "cell_reach": np.zeros((2, 2, 3)), "technique_params": {"filter": "point"}}
+    fields = record_fields(TechniqueFacts("other", "llvmpipe", 0, "none", "wall-clock-finish", extras=extras))
+    assert {k: fields[k] for k in ("novel_fact", "ratio", "flag", "word", "nothing", "resolution")} == {
+        "novel_fact": 7, "ratio": 0.5, "flag": True, "word": "point", "nothing": None, "resolution": "64x32"}
+    assert type(fields["ratio"]) is float and "cell_reach" not in fields
+    assert fields["technique_params"] == {"filter": "point"}
 
 
 # --------------------------------------------------------------------------- baseline keys
@@ -177,7 +196,7 @@ def test_compare_of_three_techniques_gives_one_report_of_all_three(three):
     assert len(groups) == len(cases)
     for group in groups:
         assert sorted(re.findall(r'data-technique="([^"]+)"', group)) == sorted(ALL)
-    assert html.escape(NOT_REPRESENTED["normal_map"]) in page
+    assert html.escape(technique_class("normal_map").not_represented) in page
 
 
 @pytest.mark.cpu_lock_free
@@ -283,7 +302,7 @@ def test_costs_and_bench_measure_every_named_technique(gl, tmp_path):
     series = json.loads((tmp_path / "costs.json").read_text())
     assert [r["technique"] for r in series["per_cell"] + series["total"]] == ["grooves", "normal_map"] * 2
     # the normal map has no cells: its per-cell x is the cell limit the paper's packing found there
-    assert series["per_cell"][1]["max_cell_elements"] is None
+    assert "max_cell_elements" not in series["per_cell"][1]
     assert series["per_cell"][1]["cell_elements"] == series["per_cell"][0]["max_cell_elements"]
     page = (tmp_path / "costs.html").read_text()
     # a legend in each of the three technique plots (frame, overhead, memory) of both curves

@@ -14,7 +14,7 @@ import pytest
 import metrics
 from groovebench.refcache import cached_reference
 from realtime.gl import renderer_string
-from realtime.registry import UnknownTechniqueError, create, known, parse_names, register
+from realtime.techniques import UnknownTechniqueError, create, known, parse_names, register
 from realtime.technique import FRAME_TIMINGS, TIMING_METHODS, FrameTimes, Technique, TechniqueFacts
 from scenes.camera import base_points, interior_mask
 from scenes.errors import GroovebenchError
@@ -70,7 +70,7 @@ def test_a_name_cannot_be_registered_twice():
 @pytest.mark.parametrize("light", ["key", "low_sun"])
 def test_every_technique_equals_the_reference_on_the_groove_free_plane(gl, prepare_technique, technique_name,
                                                                         view, light):
-    """The parity test of DESIGN.md for each technique: with no grooves there is nothing for a
+    """The parity test (docs/design.md, the shading contract) for each technique: with no grooves there is nothing for a
     method to get wrong, so all of them must shade the plane as the reference does."""
     from reference.render import render_center
 
@@ -366,11 +366,13 @@ def test_normal_map_render_from_above_shows_the_face_normals(gl, prepare_techniq
 
 
 def test_normal_map_memory_is_its_mip_chain(gl, prepare_technique):
-    """8 x 8 texels and their mip levels (4 x 4, 2 x 2, 1 x 1) at 6 bytes a texel (RGB16F),
-    plus the 8 x 8 material map at 1 byte a texel."""
-    facts = prepare_technique("normal_map", small("v_groove"), resolution=8).technique_facts
+    """8 x 8 texels and, read trilinearly, their mip levels (4 x 4, 2 x 2, 1 x 1) at 6 bytes a
+    texel (RGB16F), plus the 8 x 8 material map at 1 byte a texel; read at a point, level 0 alone."""
+    facts = prepare_technique("normal_map", small("v_groove"), resolution=8, filter="trilinear").technique_facts
     assert facts.memory_bytes == (64 + 16 + 4 + 1) * 6 + 64
     assert facts.extras["mip_levels"] == 4
+    facts = prepare_technique("normal_map", small("v_groove"), resolution=8, filter="point").technique_facts
+    assert facts.memory_bytes == 64 * 6 + 64 and facts.extras["mip_levels"] == 1
 
 
 def test_normal_map_casts_no_shadow_the_oracle_says_there_is(gl, prepare_technique):

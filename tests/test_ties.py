@@ -1,4 +1,4 @@
-"""Ties decide materials (DESIGN.md, "Ties"): where two grooves' coplanar surfaces overlap, the
+"""Ties decide materials (docs/geometry.md, "Ties"): where two grooves' coplanar surfaces overlap, the
 subtraction beats the addition, the base beats additions, and the lowest groove index wins among
 equals, for the groove label and the material alike, in both renderers.
 
@@ -299,7 +299,8 @@ def test_shader_agrees_with_the_reference_on_ties(gl, prepare, report_dir, recor
     """Both renderers at 64 x 48 within the catalogue's default bounds, and the tie pixels
     agree: the lower index's material in both (before the reference followed the rule, the
     crossing's floor alone took rel_rmse to 1e-2)."""
-    from groovebench.compare import Settings, check_record, compare_view
+    from groovebench.compare import Settings, compare_view
+    from groovebench.judge import check_record
 
     scene = catalogue_scene(name).with_resolution(64, 48)
     cam = scene.view(view)
@@ -337,7 +338,8 @@ def test_a_near_tie_is_judged_either_way_and_an_exact_tie_by_the_rule(gl, prepar
     excused there."""
     from dataclasses import replace as _replace
 
-    from groovebench.compare import Settings, near_tie_labels, reference_frame
+    from groovebench.compare import Settings, reference_frame
+    from groovebench.judge import near_tie_labels
 
     for name, excused_any in (("near_collinear", True), ("tie_crossing", False)):
         scene = load_scene(ROOT / "scenes" / "catalogue" / f"{name}.toml")

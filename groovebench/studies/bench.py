@@ -20,7 +20,7 @@ import sys
 import time
 from pathlib import Path
 
-from groovebench.compare import record_fields
+from groovebench.judge import record_fields
 from groovebench.techniques_pipeline import DEFAULT_TECHNIQUES
 from realtime.technique import FRAME_TIMINGS, PreparedScene
 from scenes.model import Scene

@@ -40,7 +40,7 @@ the surface's ``height_scale``: 0.2 m on a plane or mesh, pi R = 0.314 m on the 
   drawn again (rejection sampling) until every pixel that sees the surface, at the scene's size
   and at ``PROBE_SIZE``, sees it and its light within ``MAX_ANGLE_DEG - ANGLE_MARGIN_DEG`` of the
   normal, and at least a third of the pixels see the surface. On a sphere the silhouette band is
-  judged apart (``groovebench.compare.silhouette_numbers``) and the terminator is where
+  judged apart (``groovebench.judge.silhouette_numbers``) and the terminator is where
   ``within_validity`` says the method does not vouch for its pixels.
 * surfaces: ``plane`` 0.2 m square; ``sphere`` of radius 0.1 m tiled 2 x 1 (the pattern kept to
   v in [0.25, 0.75], away from the poles); ``mesh``: the 0.2 m square as a 4 x 4 grid of quads,

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from groovebench.compare import record_fields
+from groovebench.judge import record_fields
 from groovebench.studies.bench import timed_rounds
 from groovebench.techniques_pipeline import DEFAULT_TECHNIQUES
 from reports.plots import study_page, svg_plot
@@ -127,8 +127,8 @@ def run_costs(out: Path, frames: int, warmup: int, size, csg_budget_s: float | N
             else:
                 record["csg_build_s"], record["csg_note"] = first["csg_build_s"], first["csg_note"]
             # the x of the per-cell curve: the cell limit the paper's packing found for this scene
-            record["cell_elements"] = record["max_cell_elements"] if record["max_cell_elements"] is not None \
-                else first["max_cell_elements"] if first["max_cell_elements"] is not None else record["grooves"]
+            record["cell_elements"] = record.get("max_cell_elements") if record.get("max_cell_elements") is not None \
+                else first.get("max_cell_elements") if first.get("max_cell_elements") is not None else record["grooves"]
             series[kind].append(record)
             print(f"[{i}/{len(jobs)}] {scene.name} {record['technique']}: frame {record['frame_ms']:.2f} ms deployed, "
                   f"{record['aov_frame_ms']:.2f} ms with AOVs, "
@@ -157,10 +157,10 @@ def costs_markdown(series: dict, command: str) -> str:
                   "|---|---|---:|---:|---:|---:|---:|---:|---:|---|---|---:|---:|"]
         for r in series[kind]:
             csg = f"{r['csg_build_s']:.3f}" if r["csg_build_s"] is not None else r["csg_note"]
-            lines.append(f"| {r['scene']} | {r['technique']} | {r['grooves']} | {_or_dash(r['max_cell_elements'])} | "
+            lines.append(f"| {r['scene']} | {r['technique']} | {r['grooves']} | {_or_dash(r.get('max_cell_elements'))} | "
                          f"{r['frame_ms']:.3f} | {r['plain_frame_ms']:.3f} | {r['overhead_ratio']:.2f} | "
                          f"{_or_dash(_rounded(r.get('aov_frame_ms'), 3))} | {_or_dash(_rounded(r.get('aov_overhead_ratio'), 2))} | "
-                         f"{_or_dash(r['grid_res'])} | {_or_dash(r['data_res'])} | {r['memory_kb']:.1f} | {csg} |")
+                         f"{_or_dash(r.get('grid_res'))} | {_or_dash(r.get('data_res'))} | {r['memory_kb']:.1f} | {csg} |")
         lines.append("")
     return "\n".join(lines)
 

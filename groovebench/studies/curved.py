@@ -1,7 +1,7 @@
 """Curved surfaces: the method's own error and the reference's, measured.
 
 On a curved surface the shader works in the local linearisation of the surface at the base point
-(DESIGN.md, Surfaces); the true grooved surface curves away from it along the ray's path inside
+(docs/design.md, Surfaces); the true grooved surface curves away from it along the ray's path inside
 the groove. That path is about ``depth * tan(view angle)`` long, so the height error it causes is
 about ``(depth tan)^2 / (2 R)``: relative to the depth, proportional to the depth. Scaling a
 profile uniformly by ``s`` must therefore shrink the relative error at least linearly in ``s``;
@@ -19,7 +19,7 @@ from dataclasses import replace
 import numpy as np
 
 import metrics
-from groovebench.compare import geometric_agreement
+from groovebench.judge import geometric_agreement
 from scenes.camera import base_angles, base_points, interior_mask
 from scenes.geometry import element_footprint, groove_elements, periodic_copies
 from scenes.model import Camera, Light, Profile, Scene
@@ -124,7 +124,7 @@ def sweep_depth(scene: Scene, scales=(1.0, 0.5, 0.25, 0.125), view: Camera | Non
     over the interior in-groove pixels (``interior_groove_mask``). One dict per scale: ``s`` plus
     ``frame_errors``. ``shader``: a technique (default: the registry's ``grooves``) to reuse (one GL context); ``tessellation``:
     the shader's base mesh (None: the surface's default)."""
-    from realtime.registry import create
+    from realtime.techniques import create
     from reference.render import render_center
 
     view = view or scene.views[0]
@@ -157,7 +157,7 @@ def reference_convergence(scene: Scene, view: Camera | None = None, light: Light
     ``refine_length(scene)`` against itself at half that (``reference``), and the shader against
     the default reference (``method``), both as ``frame_errors`` over the interior pixels where
     all three hit (plus the facet/height agreement of ``groovebench.compare``'s tolerances)."""
-    from realtime.registry import create
+    from realtime.techniques import create
     from reference.csg import refine_length
     from reference.render import render_center
 

@@ -1,21 +1,28 @@
 """The representation matrix: which groove features each registered technique represents.
 
-Every registered technique (``realtime.registry.known()``; a technique added later is picked up
-by its name) is compared against the reference on a set of *feature cases*: one view of one scene
-under one light that shows one feature of grooved surfaces (``FEATURES``, each with the reason it
-shows that feature). Each comparison is the pipeline's own (render, judge and write:
+Every registered technique (``realtime.techniques.known()``; a technique added later is picked up
+by its name), and each of a technique's other normal filters (``variants``: ``pom`` reads its
+normal at the point, ``pom[filter=trilinear]`` filtered over the pixel), is compared against the
+reference on a set of *feature cases*: one view of one scene under one light that shows one
+feature of grooved surfaces (``FEATURES``, each with the reason it shows that feature). Each
+comparison is the pipeline's own (render, judge and write:
 ``groovebench.techniques_pipeline.compare_techniques``, one shared reference per case), and its
-record gives the cell's figures: facet and shadow agreement, rel_rmse, FLIP, frame time, overhead
-against the plain technique, memory. Each cell gets a verdict (``cell_verdict``):
+record gives the cell's figures: per property of what is seen (``groovebench.judge.PROPERTIES``)
+its counts, each over its own denominator, and its verdict (``groovebench.judge.property_verdict``:
+represented / approximated / not represented / not judged, thresholds stated there), rel_rmse,
+FLIP, frame time, overhead against the plain technique, memory. Each cell gets a verdict
+(``cell_verdict``):
 
 - ``represented``: the record meets the scene's own bounds, the ones the paper's shader is judged
-  by (``groovebench.compare.check_record`` with the scene's tolerances: ``scenes/tolerances.py``
+  by (``groovebench.judge.check_record`` with the scene's tolerances: ``scenes/tolerances.py``
   and the scene file's ``[tolerances]``);
-- ``approximated``: it misses them, but gets most of the feature right: of the judged pixels whose
-  facet (and, separately, shadow state) the feature changes, it gets at least ``APPROXIMATION``'s
-  share right (``feature_pixels``: the pixels the plain technique, which draws no grooves, gets
-  wrong);
+- ``approximated``: it misses them, but each judged property of ``VERDICT_PROPERTIES`` is
+  represented or approximated;
 - ``not represented``: neither.
+
+A technique that filters its normal over the pixel (``filtered_normals``) has no point normal to
+judge in center mode; its case is also compared in area mode (``AREA``: the pixel's average
+against the supersampled reference), and the cell carries that record's figures under ``area``.
 
 A texel-density sweep (``sweep``) runs every technique that takes a ``resolution`` parameter (a
 baked map: texels per groove unit) at ``SWEEP_RESOLUTIONS`` on ``SWEEP_FEATURE``, beside the
@@ -29,15 +36,17 @@ Outputs (``run_matrix``): ``matrix.json`` (``reports.matrix`` reads it), ``matri
 
 from __future__ import annotations
 
+import inspect
 import platform
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from groovebench.compare import Settings, check_record
+from groovebench.compare import Settings
+from groovebench.judge import APPROXIMATED, PROPERTIES, REPRESENTED_RULE, check_record
 from groovebench.techniques_pipeline import compare_techniques, prepare_techniques
 from groovebench.timing import time_records
-from realtime.registry import TechniqueSpec, known, parameters
+from realtime.techniques import TechniqueSpec, known, parameters, technique_class
 from scenes.errors import GroovebenchError
 from scenes.loader import load_scene
 from scenes.model import Scene
@@ -90,27 +99,14 @@ FEATURES = (
 
 VERDICTS = ("represented", "approximated", "not represented")
 
-#: The technique that draws no grooves: its wrong pixels are the pixels each feature changes.
-ZERO_TECHNIQUE = "plain"
-
-
-@dataclass(frozen=True)
-class Threshold:
-    value: float
-    reason: str
-
-
-#: ``approximated``: the least share of the feature's pixels (``feature_pixels``) a technique
-#: gets right, per agreement, below the scene's bounds.
-APPROXIMATION = {
-    "facet": Threshold(0.9, "nine in ten of the pixels whose facet the feature changes see the true facet "
-                            "(within normal_agreement_deg): the shape reads right, edges may be off by "
-                            "texels. A share of all judged pixels would not do: a thin V covers some 6 % "
-                            "of its view, so a plane without grooves (plain) agrees on 94 % of them"),
-    "shadow": Threshold(0.9, "nine in ten of the pixels whose shadow state the grooves change have it right "
-                             "(a feature without cast shadows in view has none: then at most bound_min_pixels "
-                             "may be wrong)"),
-}
+#: The properties whose verdicts decide a cell's ``approximated``: the shape (the normal seen)
+#: and the shadows, what a viewer reads a groove by. The others (the visible point, the surface
+#: seen, the silhouette) are shown per cell with their own verdicts: a normal map, which has no
+#: parallax by design, would otherwise never approximate anything.
+VERDICT_PROPERTIES = ("facet", "shadow")
+#: The area-mode comparison of a technique that filters its normal: the sampling the area bounds
+#: were measured at (``groovebench.judge.AREA_BOUND_SAMPLES``: 64 reference samples, 4 x 4).
+AREA = dict(mode="area", spp=64, k=4)
 
 #: The texel-density sweep: the feature, and texels per groove unit of a baked map.
 SWEEP_FEATURE = "crossings"
@@ -145,42 +141,39 @@ def check_features(feature_names=None) -> dict[str, Scene]:
     return scenes
 
 
-def feature_pixels(zero: dict, kind: str) -> int:
-    """Judged pixels whose ``kind`` ('facet', 'shadow') a feature changes: those the plain
-    technique's record (``zero``) gets wrong."""
-    return _wrong(zero, kind)
+def variants(names) -> list[TechniqueSpec]:
+    """Each technique of ``names`` as registered (its defaults), then, for one that takes a word
+    ``filter`` (``Technique.choices``), one spec for each other filter it takes: the point-sampled
+    and the filtered reading of one map side by side."""
+    out = []
+    for name in names:
+        out.append(TechniqueSpec(name))
+        words = technique_class(name).choices.get("filter", ())
+        default = inspect.signature(technique_class(name).__init__).parameters["filter"].default if words else None
+        out += [TechniqueSpec(name, (("filter", word),)) for word in words if word != default]
+    return out
 
 
-def _wrong(record: dict, kind: str) -> int:
-    return int(round((1.0 - record[f"{kind}_agreement"]) * record["agreement_pixels"]))
-
-
-def cell_verdict(scene: Scene, record: dict, zero: dict) -> dict:
-    """The verdict of one cell, from the technique's record and the plain technique's record of the
-    same case (``zero``; both judged on the same pixels): ``verdict`` (one of ``VERDICTS``),
-    ``failures`` (the scene's bounds missed, ``check_record``), per agreement kind the feature's
-    pixels, the pixels wrong, the share of the feature's pixels right (``*_recovered``, None where
-    the feature has none) and the most that may be wrong for ``approximated``; ``why`` in words."""
+def cell_verdict(scene: Scene, record: dict) -> dict:
+    """The verdict of one cell from its record (``properties``: per property counts and verdict,
+    ``groovebench.judge``): ``verdict`` (one of ``VERDICTS``), ``failures`` (the scene's bounds
+    missed, ``check_record``), ``properties`` (the record's), ``why`` in words."""
     failures = check_record(scene, record)
-    out = {"failures": failures}
+    properties = record.get("properties") or {}
+    out = {"failures": failures, "properties": properties}
     if not failures:
         return {**out, "verdict": "represented", "why": "within the scene's bounds"}
-    if record.get("facet_agreement") is None or zero.get("facet_agreement") is None:
-        return {**out, "verdict": "not represented", "why": "no geometric agreement measured"}
-    floor = int(scene.tolerance("bound_min_pixels").value)
-    short = []
-    for kind, threshold in APPROXIMATION.items():
-        changed, wrong = feature_pixels(zero, kind), _wrong(record, kind)
-        allowed = max(int((1.0 - threshold.value) * changed + 1e-9), floor)
-        out[f"{kind}_feature_pixels"], out[f"{kind}_wrong_pixels"] = changed, wrong
-        out[f"{kind}_allowed_pixels"] = allowed
-        out[f"{kind}_recovered"] = None if changed == 0 else 1.0 - wrong / changed
-        if wrong > allowed:
-            short.append(f"{kind}: {wrong} wrong of the feature's {changed} pixels, at most {allowed} allowed")
+    judged = {kind: properties[kind] for kind in VERDICT_PROPERTIES
+              if properties.get(kind, {}).get("verdict", "not judged") != "not judged"}
+    if not judged:
+        return {**out, "verdict": "not represented", "why": "none of " + ", ".join(VERDICT_PROPERTIES) + " judged"}
+    short = [f"{kind}: {entry['why']}" for kind, entry in judged.items() if entry["verdict"] == "not represented"]
+    unjudged = [kind for kind in VERDICT_PROPERTIES if kind not in judged]
+    note = f" ({', '.join(unjudged)} not judged here)" if unjudged else ""
     if short:
-        return {**out, "verdict": "not represented", "why": "; ".join(short)}
+        return {**out, "verdict": "not represented", "why": "; ".join(short) + note}
     return {**out, "verdict": "approximated",
-            "why": f"outside the scene's bounds ({len(failures)} missed), within the approximation thresholds"}
+            "why": f"outside the scene's bounds ({len(failures)} missed), {', '.join(judged)} approximated{note}"}
 
 
 def _settings(size) -> Settings:
@@ -190,9 +183,17 @@ def _settings(size) -> Settings:
 def _cell(record: dict, index: int, feature: Feature, verdict: dict) -> dict:
     keys = ("technique", "facet_agreement", "shadow_agreement", "groove_agreement", "height_agreement",
             "rel_rmse", "flip", "frame_ms", "plain_frame_ms", "overhead_ratio", "timing_size", "memory_kb",
-            "memory_rule", "judged_pixels", "technique_params")
-    return {"feature": feature.name, **{k: record.get(k) for k in keys}, **verdict,
+            "memory_rule", "judged_pixels", "technique_params", "filtered_normals")
+    return {"feature": feature.name, **{k: record.get(k) for k in keys}, **verdict, "area": None,
             "card": f"cases/index.html#rec-{index}", "images": {k: f"cases/{v}" for k, v in record["images"].items()}}
+
+
+def _area(scene: Scene, record: dict, index: int) -> dict:
+    """A filtered technique's area-mode figures for its cell: the pixel's average against the
+    supersampled reference, and the scene's area bound (pixels over the area threshold)."""
+    keys = ("rel_rmse", "flip", "judged_pixels", "pixels_over_threshold", "samples_reference", "samples_realtime")
+    return {**{k: record.get(k) for k in keys}, "failures": check_record(scene, record),
+            "card": f"cases/index.html#rec-{index}"}
 
 
 def run_matrix(out: Path, size=DEFAULT_SIZE, technique_names=None, feature_names=None, command: str = "",
@@ -205,32 +206,37 @@ def run_matrix(out: Path, size=DEFAULT_SIZE, technique_names=None, feature_names
     from reports.results import write_json
 
     names = list(technique_names or known())
+    specs = variants(names)
+    labels = [spec.label for spec in specs]
     chosen = features(feature_names)
-    # plain is every cell's zero: run it even where it is not asked for (its cells then not shown)
-    run_names = names if ZERO_TECHNIQUE in names else names + [ZERO_TECHNIQUE]
     scenes = check_features(feature_names)
     settings = _settings(size)
+    area_settings = replace(settings, **AREA, timing_frames=0)
     cases = out / "cases"
     cases.mkdir(parents=True, exist_ok=True)
     records, cells, start = [], [], time.perf_counter()
-    total = len(chosen) * len(names)
+    total = len(chosen) * len(specs)
     prepared_by_scene = {}
     for f in chosen:
         scene = scenes[f.scene]
         if f.scene not in prepared_by_scene:  # features of one scene share its prepared techniques
-            prepared_by_scene[f.scene] = prepare_techniques(scene, [TechniqueSpec(n) for n in run_names])
+            prepared_by_scene[f.scene] = prepare_techniques(scene, specs)
         prepared = prepared_by_scene[f.scene]
+        view, light = scene.view(f.view), scene.light(f.light)
         t0 = time.perf_counter()
-        case = compare_techniques(scene, prepared, scene.view(f.view), scene.light(f.light), settings, cases)
+        case = compare_techniques(scene, prepared, view, light, settings, cases)
         time_records(scene, prepared, case, settings)  # the cost beside the accuracy, each technique once
-        zero = next(r for r in case if r["technique"] == ZERO_TECHNIQUE)
+        filtered = {label: ready for label, ready in prepared.items() if ready.facts.get("filtered_normals")}
+        area = compare_techniques(scene, filtered, view, light, area_settings, cases) if filtered else []
         for record in case:
             record["matrix_feature"] = f.name
             records.append(record)
-            if record["technique"] not in names:
-                continue
-            cell = _cell(record, len(records) - 1, f, cell_verdict(scene, record, zero))
+            cell = _cell(record, len(records) - 1, f, cell_verdict(scene, record))
             cells.append(cell)
+            for area_record in (r for r in area if r["technique"] == record["technique"]):
+                area_record["matrix_feature"] = f.name
+                records.append(area_record)
+                cell["area"] = _area(scene, area_record, len(records) - 1)
             progress(f"[{len(cells)}/{total}] {f.name} {cell['technique']}: {cell['verdict']} (facets "
                      f"{_pct(cell['facet_agreement'])}, shadows {_pct(cell['shadow_agreement'])}, rel_rmse "
                      f"{_num(cell['rel_rmse'])}, FLIP {_num(cell['flip'])}, {cell['memory_kb']:.1f} KB, "
@@ -241,11 +247,12 @@ def run_matrix(out: Path, size=DEFAULT_SIZE, technique_names=None, feature_names
     matrix = {
         "command": command, "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "host": platform.node(),
         "gl_renderer": records[0]["gl_renderer"] if records else None, "size": "x".join(map(str, size)),
-        "techniques": names, "verdicts": list(VERDICTS),
+        "techniques": labels, "verdicts": list(VERDICTS),
         "features": [{"name": f.name, "scene": f.scene, "view": f.view, "light": f.light, "reason": f.reason}
                      for f in chosen],
-        "thresholds": {k: {"value": t.value, "reason": t.reason} for k, t in APPROXIMATION.items()},
-        "zero_technique": ZERO_TECHNIQUE,
+        "properties": dict(PROPERTIES), "verdict_properties": list(VERDICT_PROPERTIES),
+        "thresholds": {"represented": {"value": None, "reason": REPRESENTED_RULE},
+                       "approximated": {"value": APPROXIMATED.value, "reason": APPROXIMATED.reason}},
         "cells": cells, "sweep": None,
     }
     if sweep:

@@ -19,10 +19,11 @@ import sys
 import time
 from pathlib import Path
 
-from groovebench.compare import Settings, record_fields
+from groovebench.compare import Settings
+from groovebench.judge import record_fields
 from groovebench.timing import measure_frame_times
 from groovebench.studies.costs import TOTALS, random_scene
-from realtime.registry import create
+from realtime.techniques import create
 from reports.plots import study_page, svg_plot
 from scenes.model import Scene
 

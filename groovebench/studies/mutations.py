@@ -2,7 +2,7 @@
 
 Every entry of ``MUTATIONS`` is a named, documented textual patch (a file, its exact old text,
 the new text, and why such a bug is plausible). ``side`` ``judge``: the judge's own code
-(groovebench/compare.py), read by neither renderer. ``run_mutations`` applies each to a temporary
+(groovebench/judge.py), read by neither renderer. ``run_mutations`` applies each to a temporary
 copy of the source tree (never the tree itself), runs the tests chosen to catch it there (pytest
 with ``PYTHONPATH`` at the copy), and calls it *caught* when some test fails. A patch whose old
 text no longer occurs exactly once in the source is a failure of the check itself, so the list
@@ -211,10 +211,10 @@ MUTATIONS: tuple[Mutation, ...] = (
         "band: it skips elements the ray meets above or below h = 0 (lips seen obliquely, walls).",
         (f"{_REALTIME}::test_visible_point_lies_on_the_height_oracle",),
     ),
-    # The judge (groovebench/compare.py): side "judge", read by neither renderer (tests on perturbed
+    # The judge (groovebench/judge.py): side "judge", read by neither renderer (tests on perturbed
     # frames of a real pair, tests/test_judge_rules.py; docs/mutations.md).
     Mutation(
-        "near_tie_either_surface", "judge", "groovebench/compare.py",
+        "near_tie_either_surface", "judge", "groovebench/judge.py",
         "out[differ] = (theirs <= tol) & (ours <= tol) & (np.abs(theirs - ours) > EXACT_TIE)",
         "out[differ] = ((theirs <= tol) | (ours <= tol)) & (np.abs(theirs - ours) > EXACT_TIE)",
         "The near-tie excuse granted when either groove's surface passes the point instead of both: the "
@@ -223,7 +223,7 @@ MUTATIONS: tuple[Mutation, ...] = (
         (f"{_JUDGE}::test_a_wrong_groove_label_is_excused_only_where_both_grooves_surfaces_pass",),
     ),
     Mutation(
-        "exact_tie_excused", "judge", "groovebench/compare.py",
+        "exact_tie_excused", "judge", "groovebench/judge.py",
         "out[differ] = (theirs <= tol) & (ours <= tol) & (np.abs(theirs - ours) > EXACT_TIE)",
         "out[differ] = (theirs <= tol) & (ours <= tol)",
         "The exact-tie clause dropped: where two grooves' surfaces coincide the tie rule decides the label, "
@@ -231,7 +231,7 @@ MUTATIONS: tuple[Mutation, ...] = (
         (f"{_JUDGE}::test_an_exact_tie_is_the_rules_not_excused",),
     ),
     Mutation(
-        "near_tie_not_excused", "judge", "groovebench/compare.py",
+        "near_tie_not_excused", "judge", "groovebench/judge.py",
         "near_tie_labels(scene, reference, ref_points, realtime, mask))",
         "None)",
         "The near-tie excuse not passed to the label agreement: grooves 1e-7 apart, which float32 cannot "
@@ -239,20 +239,20 @@ MUTATIONS: tuple[Mutation, ...] = (
         (f"{_JUDGE}::test_a_near_tie_is_excused",),
     ),
     Mutation(
-        "within_validity_any", "judge", "groovebench/compare.py",
+        "within_validity_any", "judge", "groovebench/judge.py",
         "bool(judged.valid[mask].all())", "bool(judged.valid[mask].any())",
         "'Within validity' as any judged pixel instead of every: a case with 36 % valid pixels reports "
         "true (the catalogue's cases are all 100 % or 0 %).",
         (f"{_JUDGE}::test_validity_is_every_judged_pixel_not_any",),
     ),
     Mutation(
-        "count_bound_strict", "judge", "groovebench/compare.py",
+        "count_bound_strict", "judge", "groovebench/judge.py",
         "    if n_bad <= allowed:\n        return None", "    if n_bad < allowed:\n        return None",
         "'At most allowed' written as 'fewer than allowed': one pixel less is let through by every count bound.",
         (f"{_JUDGE}::test_each_count_bound_allows_four_wrong_pixels_and_fails_at_five",),
     ),
     Mutation(
-        "count_bound_without_floor", "judge", "groovebench/compare.py",
+        "count_bound_without_floor", "judge", "groovebench/judge.py",
         "allowed = metrics.allowed_pixels(n_pixels, max(0.0, fraction), int(floor.value))",
         "allowed = metrics.allowed_pixels(n_pixels, max(0.0, fraction), 0)",
         "The bound's pixel floor (bound_min_pixels) forgotten: on a small image a fraction of 1.5e-4 "
@@ -260,7 +260,7 @@ MUTATIONS: tuple[Mutation, ...] = (
         (f"{_JUDGE}::test_each_count_bound_allows_four_wrong_pixels_and_fails_at_five",),
     ),
     Mutation(
-        "agreement_bound_as_fraction_wrong", "judge", "groovebench/compare.py",
+        "agreement_bound_as_fraction_wrong", "judge", "groovebench/judge.py",
         "fraction = 1.0 - tol.value if agreement else tol.value",
         "fraction = tol.value",
         "An agreement's tolerance (0.99985 must agree) read as the fraction that may be wrong: every "
@@ -268,52 +268,52 @@ MUTATIONS: tuple[Mutation, ...] = (
         (f"{_JUDGE}::test_each_count_bound_allows_four_wrong_pixels_and_fails_at_five",),
     ),
     Mutation(
-        "facet_tolerance_widened", "judge", "groovebench/compare.py",
+        "facet_tolerance_widened", "judge", "groovebench/judge.py",
         'scene.tolerance("normal_agreement_deg").value),',
         'scene.tolerance("normal_agreement_deg").value * 3),',
         "The facet tolerance in the wrong unit or scale (3 degrees for 1): normals 2 degrees off agree.",
         (f"{_JUDGE}::test_each_count_bound_allows_four_wrong_pixels_and_fails_at_five",),
     ),
     Mutation(
-        "shadow_against_itself", "judge", "groovebench/compare.py",
+        "shadow_against_itself", "judge", "groovebench/judge.py",
         '"shadow": metrics.shadow_agreement(realtime.lit, reference.lit, *hits, mask),',
         '"shadow": metrics.shadow_agreement(realtime.lit, realtime.lit, *hits, mask),',
         "A copy-paste slip comparing the technique's lit map with itself: shadow agreement is always 1.",
         (f"{_JUDGE}::test_each_count_bound_allows_four_wrong_pixels_and_fails_at_five",),
     ),
     Mutation(
-        "parity_for_every_scene", "judge", "groovebench/compare.py",
+        "parity_for_every_scene", "judge", "groovebench/judge.py",
         "is_flat = not scene.grooves", "is_flat = True",
         "The float-precision parity bounds applied to grooved scenes too (their edges flip pixels).",
         (f"{_JUDGE}::test_the_groove_free_parity_bounds",),
     ),
     Mutation(
-        "parity_rel_rmse_wrong_key", "judge", "groovebench/compare.py",
+        "parity_rel_rmse_wrong_key", "judge", "groovebench/judge.py",
         'tol = scene.tolerance("parity_rel_rmse")', 'tol = scene.tolerance("parity_max_abs_of_peak")',
         "The parity rel_rmse bound read from the max-abs tolerance (1e-3 for 1e-4).",
         (f"{_JUDGE}::test_the_groove_free_parity_bounds",),
     ),
     Mutation(
-        "parity_max_abs_not_of_peak", "judge", "groovebench/compare.py",
+        "parity_max_abs_not_of_peak", "judge", "groovebench/judge.py",
         'limit = tol.value * record["reference_peak"]', "limit = tol.value",
         "The max-abs parity bound as an absolute radiance instead of a fraction of the reference's peak.",
         (f"{_JUDGE}::test_the_groove_free_parity_bounds",),
     ),
     Mutation(
-        "silhouette_bound_of_all_pixels", "judge", "groovebench/compare.py",
+        "silhouette_bound_of_all_pixels", "judge", "groovebench/judge.py",
         '_wrong(value, band), band,', '_wrong(value, band), record["agreement_pixels"],',
         "The silhouette coverage bound's allowance counted over every judged pixel, not the band's.",
         (f"{_JUDGE}::test_silhouette_coverage_bound",),
     ),
     Mutation(
-        "area_samples_index", "judge", "groovebench/compare.py",
+        "area_samples_index", "judge", "groovebench/judge.py",
         'record["samples_reference"] >= AREA_BOUND_SAMPLES[0]', 'record["samples_reference"] >= AREA_BOUND_SAMPLES[1]',
         "The reference's sample count compared with the real-time side's minimum: an area case at 16 "
         "reference samples is judged by bounds measured at 64.",
         (f"{_JUDGE}::test_area_mode_judges_pixels_over_threshold_only_at_the_bounds_sampling",),
     ),
     Mutation(
-        "height_conditioning_dropped", "judge", "groovebench/compare.py",
+        "height_conditioning_dropped", "judge", "groovebench/judge.py",
         "tol[both] = fixed + position * metrics.height_conditioning(ray, normal)",
         "tol[both] = fixed + position",
         "The height tolerance without its conditioning: a wall seen edge-on, where a float rounding of its "
@@ -321,7 +321,7 @@ MUTATIONS: tuple[Mutation, ...] = (
         (f"{_JUDGE}::test_the_height_tolerance_is_conditioned_by_the_face_seen",),
     ),
     Mutation(
-        "height_conditioning_world_ray", "judge", "groovebench/compare.py",
+        "height_conditioning_world_ray", "judge", "groovebench/judge.py",
         "ray = np.linalg.solve(jac, (reference.position[both] - np.asarray(eye, dtype=np.float64))[..., None])[..., 0]",
         "ray = reference.position[both] - np.asarray(eye, dtype=np.float64)",
         "The eye ray left in world space where the conditioning is measured in groove space: wrong "

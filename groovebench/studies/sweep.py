@@ -1,6 +1,6 @@
 """``groovebench sweep``: the method's own error on a curved surface against groove depth / radius.
 
-The shader linearises the surface around each base point (DESIGN.md); the error that leaves is
+The shader linearises the surface around each base point (docs/design.md, the geometry contract); the error that leaves is
 the method's, and it must shrink as the grooves get small against the radius. This runs
 ``groovebench.studies.curved.sweep_depth`` over depth scales and writes ``sweep.json``, ``sweep.md`` and
 ``sweep.html`` (log-log plots of each error against depth / radius, with the fitted slopes).

@@ -19,7 +19,7 @@
 // subtraction that removes it, or below the material it lacks), so the passes are a few per ray
 // whatever the cell's capacity, each linear in the elements the ray meets (the first pass marks
 // them in a bit mask: its stretch through the height band over the element's footprint). Ties
-// among candidates within a few eps of the top are then replayed in the visit order of DESIGN.md's
+// among candidates within a few eps of the top are then replayed in the visit order of docs/geometry.md's
 // tie rule. Registers only: the state is a few candidates and bounds, no array indexed by span.
 //
 // CELL_WALK: the paper's alternative to cell lists within a reach (section 3.2). Cells list only
@@ -246,7 +246,7 @@ void consider(inout Scan s, float t, int key, vec3 normal, int groove, int mater
 }
 
 // A subtraction span: its bottom is where the ray meets material again; it removes the query
-// when it holds it (the tolerance of DESIGN.md's ties: a span never removes its own bottom).
+// when it holds it (the tolerance of docs/geometry.md's ties: a span never removes its own bottom).
 void subtraction_span(inout Scan s, float lo, float hi, vec3 normal, int groove, int material, int key) {
     ++s.spans;
     if (s.mode == SCAN_DESCEND && lo < s.query - s.eps && s.query <= hi + s.eps) {
@@ -525,7 +525,7 @@ Scan descent(float eps) {
 }
 
 // Highest point of the solid along the ray of begin_ray, or t = -BIG when it is at most floor_t
-// (or there is none). DESIGN.md's tie rule: candidates are visited subtractions first, then the
+// (or there is none). docs/geometry.md's tie rule: candidates are visited subtractions first, then the
 // base, then additions (cells list their elements in groove order), and a later one must be
 // higher by more than eps; that replay runs over the candidates within TIE_WINDOW eps of the top,
 // only where there are more than one.

@@ -98,7 +98,7 @@ int elements_met() {
 
 void main() {
     // The base surface's local linearisation at the pixel's base point (groove_frame,
-    // surface_pass.glsl): groove space (u, v, h) to world (DESIGN.md).
+    // surface_pass.glsl): groove space (u, v, h) to world (docs/design.md, the geometry contract).
     // Groove space is the tiled pattern's: x = n u, y = m v (scenes/surfaces.py).
     GrooveFrame frame = groove_frame();
     mat3 jacobian = frame.jacobian, to_groove = frame.to_groove;

@@ -4,9 +4,9 @@
 // the eye ray through the base point groove_xy is at groove_xy + h e.xy at height h (e: the
 // direction to the eye with a unit height step).
 #include "material_map.glsl"
+#include "normal_read.glsl"
 
 uniform sampler2D u_height_map;  // H at texel centres (realtime/bake.py: bake_heights), R32F, bilinear
-uniform sampler2D u_normal_map;  // unit groove-space normals, RGB16F, mipmapped (bake_levels)
 uniform vec2 u_height_band;      // groove units: (lowest, highest) height of the scene's surface
 uniform float u_shadow_offset;   // groove units: light rays start this far above the hit
 uniform int u_min_steps;         // linear steps through the band seen (or lit) head-on
@@ -54,9 +54,10 @@ bool light_blocked(vec2 xy, float h0, vec3 light_g, float cos_light) {
 }
 
 // Shades the hit at height t_hit on the eye ray (within tol of the surface) and writes the frame:
-// normal from the normal map, material from the material map, the light ray marched for shadows.
-// d_xy: screen derivatives of groove_xy (the base point's, continuous where the hit is not), so
-// the normal map's mip level follows the pixel's footprint, not the jumps of the hit point.
+// normal from the normal map at the hit (normal_read.glsl), material from the material map, the
+// light ray marched for shadows. d_xy: screen derivatives of groove_xy (the base point's,
+// continuous where the hit is not), so a trilinear read's mip level follows the pixel's
+// footprint, not the jumps of the hit point.
 void shade_hit(float t_hit, float tol, vec2 groove_xy, vec3 e, mat2 d_xy, vec3 base_world, mat3 jacobian,
                mat3 to_groove) {
     vec2 hit_xy = groove_xy + t_hit * e.xy;
@@ -64,7 +65,7 @@ void shade_hit(float t_hit, float tol, vec2 groove_xy, vec3 e, mat2 d_xy, vec3 b
     vec3 to_light = u_light_is_point ? u_light_position - hit_world : -u_light_direction;
     vec3 light_g = to_groove * to_light;
     bool shadowed = light_g.z <= 0.0;
-    vec3 normal_g = textureGrad(u_normal_map, hit_xy, d_xy[0], d_xy[1]).xyz;
+    vec3 normal_g = normal_at(hit_xy, d_xy);
     vec3 n = normalize(transpose(to_groove) * normal_g);  // a covector: to world by the inverse transpose
     vec3 wi = normalize(u_eye - hit_world);
     vec3 wo = normalize(to_light);

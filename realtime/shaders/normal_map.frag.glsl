@@ -1,15 +1,13 @@
 #version 330 core
-// Normal mapping (realtime/normal_map.py): the base point shaded with the mipmapped normal map's
-// trilinearly filtered normal. No parallax (the hit is the base point, height 0), no
+// Normal mapping (realtime/normal_map.py): the base point shaded with the normal map's normal
+// there (normal_read.glsl: level 0's texel, or trilinearly filtered). No parallax (the hit is the base point, height 0), no
 // occlusion, no cast shadows (the light ray is not marched: only the base surface shadows), the
 // material of the material map's texel (nearest, no filtering: indices do not average), groove
 // label -1. Needs MATERIALS (define): the scene's number of materials.
 #include "shading.glsl"
-
-uniform sampler2D u_normal_map;  // unit groove-space normals of one pattern tile, RGB16F, mipmapped
-
 #include "surface_pass.glsl"
 #include "material_map.glsl"
+#include "normal_read.glsl"
 
 void main() {
     // The local linearisation every groove-space technique shares (groove_frame), so a normal of
@@ -22,7 +20,7 @@ void main() {
 
     // groove_xy is continuous across tile seams (the texture repeats there), so the derivatives
     // that pick the mip level are too.
-    vec3 normal_g = texture(u_normal_map, groove_xy).xyz;
+    vec3 normal_g = normal_at(groove_xy, mat2(dFdx(groove_xy), dFdy(groove_xy)));
     vec3 to_light = u_light_is_point ? u_light_position - base_world : -u_light_direction;
     bool shadowed = (to_groove * to_light).z <= 0.0;
     // a gradient (covector) of groove space: to world by the inverse transpose
