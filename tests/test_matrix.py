@@ -66,13 +66,23 @@ def test_a_feature_without_shadows_allows_bound_min_pixels_of_them(v_groove):
     assert out["verdict"] == "not represented" and out["properties"]["shadow"]["verdict"] == "not represented"
 
 
-def test_a_filtered_normal_is_not_judged_point_by_point_and_the_cell_says_so(v_groove):
+def test_a_filtered_normal_is_judged_in_area_mode_and_is_no_evidence_unjudged(v_groove):
+    """A normal filtered over the pixel has no point count: its area-mode record decides it (the
+    scene's area bound on pixels over the area threshold, at 64 spp against 4 x 4), and without
+    one the cell is not approximated on the shadows alone."""
     record = _record(v_groove, shadow_wrong=50)
     record["facet_agreement"] = None
     record["properties"]["facet"] = {"agree": None, "judged": 0, "changed": {"agree": None, "judged": 0},
                                      "verdict": "not judged", "why": "filtered"}
     out = M.cell_verdict(v_groove, record)
-    assert out["verdict"] == "approximated" and "facet not judged here" in out["why"]
+    assert out["verdict"] == "not represented" and "facet: not judged: filtered" in out["why"]
+    area = {"mode": "area", "judged_pixels": N, "pixel_error_threshold": 0.05, "samples_reference": 64,
+            "samples_realtime": 16, "pixels_over_threshold": 0, "silhouette_pixels": None}
+    out = M.cell_verdict(v_groove, record, area)
+    assert out["verdict"] == "approximated" and "facet represented" in out["why"]
+    over = int(v_groove.tolerance("area_error_pixel_fraction").value * N) + 1
+    out = M.cell_verdict(v_groove, record, {**area, "pixels_over_threshold": over})
+    assert out["verdict"] == "not represented" and "judged in area mode: pixels_over_threshold" in out["why"]
 
 
 def test_the_technique_that_draws_no_groove_is_never_approximated(v_groove):

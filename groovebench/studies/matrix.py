@@ -16,8 +16,8 @@ FLIP, frame time, overhead against the plain technique, memory. Each cell gets a
 - ``represented``: the record meets the scene's own bounds, the ones the paper's shader is judged
   by (``groovebench.judge.check_record`` with the scene's tolerances: ``scenes/tolerances.py``
   and the scene file's ``[tolerances]``);
-- ``approximated``: it misses them, but each judged property of ``VERDICT_PROPERTIES`` is
-  represented or approximated;
+- ``approximated``: it misses them, but each property of ``VERDICT_PROPERTIES`` is represented
+  or approximated (a filtered normal: judged in area mode, ``cell_verdict``);
 - ``not represented``: neither.
 
 A technique that filters its normal over the pixel (``filtered_normals``) has no point normal to
@@ -154,26 +154,37 @@ def variants(names) -> list[TechniqueSpec]:
     return out
 
 
-def cell_verdict(scene: Scene, record: dict) -> dict:
+def cell_verdict(scene: Scene, record: dict, area: dict | None = None) -> dict:
     """The verdict of one cell from its record (``properties``: per property counts and verdict,
-    ``groovebench.judge``): ``verdict`` (one of ``VERDICTS``), ``failures`` (the scene's bounds
-    missed, ``check_record``), ``properties`` (the record's), ``why`` in words."""
+    ``groovebench.judge``) and, for a technique that filters its normal, its area-mode record
+    (``area``): ``verdict`` (one of ``VERDICTS``), ``failures`` (the scene's bounds missed,
+    ``check_record``), ``properties`` (the record's), ``why`` in words.
+
+    A property of ``VERDICT_PROPERTIES`` that center mode does not judge (a filtered normal) is
+    judged by the area-mode record: represented when it meets the scene's area bound (pixels over
+    the area threshold), else not represented (area mode has radiance only, no count of the
+    normal to approximate by). Without one, the cell cannot be approximated on it: an unjudged
+    property is no evidence."""
     failures = check_record(scene, record)
     properties = record.get("properties") or {}
     out = {"failures": failures, "properties": properties}
     if not failures:
         return {**out, "verdict": "represented", "why": "within the scene's bounds"}
-    judged = {kind: properties[kind] for kind in VERDICT_PROPERTIES
-              if properties.get(kind, {}).get("verdict", "not judged") != "not judged"}
-    if not judged:
-        return {**out, "verdict": "not represented", "why": "none of " + ", ".join(VERDICT_PROPERTIES) + " judged"}
-    short = [f"{kind}: {entry['why']}" for kind, entry in judged.items() if entry["verdict"] == "not represented"]
-    unjudged = [kind for kind in VERDICT_PROPERTIES if kind not in judged]
-    note = f" ({', '.join(unjudged)} not judged here)" if unjudged else ""
+    verdicts, short = {}, []
+    for kind in VERDICT_PROPERTIES:
+        entry = properties.get(kind) or {"verdict": "not judged", "why": "not measured"}
+        if entry["verdict"] == "not judged" and area is not None:
+            missed = check_record(scene, area)
+            entry = {"verdict": "not represented" if missed else "represented",
+                     "why": f"judged in area mode: {'; '.join(missed) if missed else 'within the area bound'}"}
+        verdicts[kind] = entry["verdict"]
+        if entry["verdict"] in ("not represented", "not judged"):
+            short.append(f"{kind}: {entry['verdict']}: {entry['why']}")
     if short:
-        return {**out, "verdict": "not represented", "why": "; ".join(short) + note}
+        return {**out, "verdict": "not represented", "why": "; ".join(short)}
     return {**out, "verdict": "approximated",
-            "why": f"outside the scene's bounds ({len(failures)} missed), {', '.join(judged)} approximated{note}"}
+            "why": f"outside the scene's bounds ({len(failures)} missed); "
+                   + ", ".join(f"{kind} {verdict}" for kind, verdict in verdicts.items())}
 
 
 def _settings(size) -> Settings:
@@ -228,12 +239,14 @@ def run_matrix(out: Path, size=DEFAULT_SIZE, technique_names=None, feature_names
         time_records(scene, prepared, case, settings)  # the cost beside the accuracy, each technique once
         filtered = {label: ready for label, ready in prepared.items() if ready.facts.get("filtered_normals")}
         area = compare_techniques(scene, filtered, view, light, area_settings, cases) if filtered else []
+        area = {r["technique"]: r for r in area}
         for record in case:
             record["matrix_feature"] = f.name
             records.append(record)
-            cell = _cell(record, len(records) - 1, f, cell_verdict(scene, record))
+            area_record = area.get(record["technique"])
+            cell = _cell(record, len(records) - 1, f, cell_verdict(scene, record, area_record))
             cells.append(cell)
-            for area_record in (r for r in area if r["technique"] == record["technique"]):
+            if area_record is not None:
                 area_record["matrix_feature"] = f.name
                 records.append(area_record)
                 cell["area"] = _area(scene, area_record, len(records) - 1)
