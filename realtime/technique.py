@@ -132,8 +132,8 @@ class Technique(ABC):
     #: reported with ``passed`` null and this as their ``verdict_note`` (``groovebench.judge.verdict``).
     #: None: it declares it can represent everything the bounds ask, and is judged by them. A
     #: technique that says nothing is a peer.
-    not_represented: str | None = ("a peer technique that declares nothing of what it can represent: reported, not "
-                                   "judged against the paper's bounds")
+    not_represented: str | None = ("it declares nothing of what it cannot represent, so it is not taken to meet the "
+                                   "paper's bounds")
 
     @abstractmethod
     def prepare(self, scene: Scene) -> PreparedScene:

@@ -7,7 +7,7 @@ import json
 
 import pytest
 
-from groovebench.judge import APPROXIMATED, PROPERTIES, check_record, property_verdict
+from groovebench.judge import APPROXIMATED, PROPERTIES, PROPERTY_VERDICTS, check_record, property_verdict
 from groovebench.studies import matrix as M
 from realtime.techniques import known
 from tests.conftest import catalogue_scene
@@ -127,7 +127,7 @@ def test_a_small_matrix_has_every_cell_and_the_expected_verdicts(tmp_path, gl_co
         assert set(cell["properties"]) == set(PROPERTIES)
         for kind, entry in cell["properties"].items():
             changed = entry["changed"]
-            assert entry["verdict"] in ("represented", "approximated", "not represented", "not judged"), entry
+            assert entry["verdict"] in PROPERTY_VERDICTS, entry
             if entry["judged"]:
                 assert 0 <= entry["agree"] <= entry["judged"] and 0 <= changed["agree"] <= changed["judged"], (cell["technique"], kind, entry)
                 assert changed["judged"] <= entry["judged"], (cell["technique"], kind, entry)

@@ -76,6 +76,28 @@ def test_the_method_is_judged_and_the_peers_are_reported_with_why(tmp_path, prep
         assert rec["memory_kb"] == prepared[name].technique_facts.memory_kb
 
 
+def test_what_a_technique_declares_decides_whether_the_bounds_judge_it():
+    """The verdict reads the record's ``not_represented`` (the technique class's attribute), not a
+    table of names: None is judged by the scene's bounds, a declaration is reported with it as the
+    note, and a technique that declares nothing is a peer too (the base class's default)."""
+    from groovebench.judge import verdict
+    from realtime.technique import Technique
+
+    scene = catalogue_scene("v_groove")
+    failing = {"mode": "center", "judged_pixels": 100, "pixels_over_threshold": 100, "pixel_error_threshold": 0.01,
+               "samples_reference": 1, "samples_realtime": 1, "agreement_pixels": 100, "facet_agreement": 1.0,
+               "groove_agreement": 1.0, "height_agreement": 1.0, "shadow_agreement": 1.0, "failures": []}
+    judged = {**failing, "not_represented": None}
+    verdict(scene, judged)
+    assert judged["passed"] is False and judged["failures"][0].startswith("pixels_over_threshold")
+    for declared in ("no walls, by design", Technique.not_represented):
+        peer = {**failing, "not_represented": declared}
+        verdict(scene, peer)
+        assert peer["passed"] is None and peer["failures"] == [] and peer["verdict_note"] == f"{declared} ({PEER})"
+    assert technique_class("grooves").not_represented is None  # the method under test declares nothing missing
+    assert all(technique_class(n).not_represented for n in known() if n != "grooves")
+
+
 def test_record_fields_read_typed_facts_for_any_technique():
     from realtime.technique import TechniqueFacts
 
