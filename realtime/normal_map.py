@@ -92,6 +92,10 @@ class NormalMap(Technique):
             raise NormalMapError(f"normal_map: edge_samples: must be in [1, {MAX_EDGE_SAMPLES}], got {edge_samples}")
         if not 1.0 <= anisotropy <= MAX_ANISOTROPY:
             raise NormalMapError(f"normal_map: anisotropy: must be in [1, {MAX_ANISOTROPY:g}], got {anisotropy}")
+        if anisotropy != 1.0 and filter != "trilinear":
+            # a texel fetched at the point filters nothing: the setting would be recorded but not used
+            raise NormalMapError(f"normal_map: anisotropy: filters the trilinear read only; with filter={filter} "
+                                 f"it must be 1, got {anisotropy}")
         check_bake(NormalMapError, "normal_map", resolution, edge_samples)
         self.ctx = ctx or create_context()
         self.resolution, self.edge_samples, self.anisotropy = resolution, edge_samples, anisotropy

@@ -14,6 +14,7 @@ from groovebench.compare import Settings, render_case
 from groovebench.judge import judge_pixels
 from realtime.techniques import TechniqueParameterError, create, parse_spec
 from scenes.camera import base_points
+from scenes.errors import GroovebenchError
 from tests.conftest import catalogue_scene
 
 SIZE = (96, 72)
@@ -70,3 +71,12 @@ def test_filter_takes_its_words_only(gl_context, name):
     with pytest.raises(TechniqueParameterError, match="known: point, trilinear"):
         parse_spec(f"{name}:filter=nearest")
     assert parse_spec(f"{name}:filter=trilinear").kwargs == {"filter": "trilinear"}
+
+
+def test_anisotropy_is_refused_where_nothing_is_filtered(gl_context):
+    """Anisotropic filtering shapes the trilinear read's footprint; a texel fetched at the point has
+    none, so a setting other than 1 there would be recorded and never used."""
+    assert create("normal_map", gl_context, filter="trilinear", anisotropy=4.0).anisotropy == 4.0
+    with pytest.raises(GroovebenchError, match="normal_map: anisotropy: filters the trilinear read only; "
+                                               "with filter=point it must be 1, got 4.0"):
+        create("normal_map", gl_context, anisotropy=4.0)
