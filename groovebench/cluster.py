@@ -54,7 +54,7 @@ RECORDS = "records"
 #: What a record depends on besides the scene: the renderers, the metrics, the pipeline's judging
 #: (paths below ``groovebench.data_files.packages_root``, the same installed or in a checkout).
 _CODE = ("scenes/*.py", "realtime/*.py", "realtime/shaders/*.glsl", "reference/*.py", "metrics/*.py",
-         "groovebench/compare.py", "groovebench/judge_mask.py", "groovebench/techniques_pipeline.py",
+         "groovebench/compare.py", "groovebench/judge.py", "groovebench/techniques_pipeline.py",
          "groovebench/refcache.py", "groovebench/cluster.py")
 #: A scene's record file, at most: a record is a few KB, and a scene has at most 32 x 32 cases of
 #: a few techniques.

@@ -180,7 +180,7 @@ def _job(scene, settings, out, cases="first"):
 def test_localcluster_of_2_workers_runs_a_tiny_corpus_as_the_pipeline_does(client, tmp_path, monkeypatch):
     from groovebench import cluster
     from groovebench.techniques_pipeline import compare_techniques
-    from realtime.registry import create
+    from realtime.techniques import create
 
     from reports.results import read_results
 
