@@ -40,15 +40,16 @@ of the pair (a lower bound); the boxes' farthest distance over the node's highes
 block's highest ``lowest_A`` is at least some cell's ratio for every texel of the block, unless
 the node reaches into a texel's own neighbourhood (an upper bound). A pair whose lower bound
 exceeds the block's best upper bound (or reaches ``max_cone_ratio``) holds no texel's minimum and
-is dropped; the rest split their block or their node in four, alternately, down to (texel, cell)
-pairs, whose lower bound is the brute force's very quotient: the cones are the brute force's,
-bit for bit (every operation of both bounds rounds monotonically, so a dropped cell's quotient is
-never below the minimum). A clamped axis needs only the cells from two beyond its first texel to
+is dropped; the rest split their block or their node in four, alternately, down to pairs of a
+2 x 2 block and a 2 x 2 node, whose 16 (texel, cell) quotients are computed at once (``_leaves``):
+a (texel, cell) pair's lower bound is the brute force's very quotient, so the cones are the brute
+force's, bit for bit (every operation of both bounds rounds monotonically, so a dropped cell's
+quotient is never below the minimum). A clamped axis needs only the cells from two beyond its first texel to
 one beyond its last (a cell farther out repeats one of those, farther away); a wrapped axis takes
 every copy within ``max_cone_ratio x band`` of the tile. Cost: ``search_cones``' count of
-pairs visited, about 40 to 60 per texel at 256 to 1024 texels on reports/cpu/relief_bake.md's
-scene (where the brute force visited the texels x every offset within the widest cone's reach,
-growing as ``resolution^4``).
+pairs visited (bounded, or computed at the leaves), about 60 to 80 per texel at 256 to 1024
+texels on reports/cpu/relief_bake.md's scene (where the brute force visited the texels x every
+offset within the widest cone's reach, growing as ``resolution^4``).
 
 Memory: pom's maps plus the cone map's texels x 8 B (RG32F: lowest height, ratio), no mip levels.
 """
@@ -122,12 +123,60 @@ def _pool(a: np.ndarray, reduce) -> np.ndarray:
     return reduce(reduce(a[0::2, 0::2], a[1::2, 0::2]), reduce(a[0::2, 1::2], a[1::2, 1::2]))
 
 
+def _squares(a: np.ndarray) -> np.ndarray:
+    """(2, 2, h/2 x w/2): ``a``'s 2 x 2 squares, [dy, dx, square (row-major)]."""
+    return np.ascontiguousarray(a.reshape(a.shape[0] // 2, 2, a.shape[1] // 2, 2).transpose(1, 3, 0, 2)).reshape(
+        2, 2, -1)
+
+
+def _leaves(best: np.ndarray, by: np.ndarray, bx: np.ndarray, cy: np.ndarray, cx: np.ndarray,
+            cells: np.ndarray, cells_side: tuple[int, int], lowest: np.ndarray, wraps: tuple[bool, bool],
+            shift: tuple[int, int], sigma: tuple[float, float], n: int) -> int:
+    """Lowers ``best`` to the quotients of every (texel, cell) pair under the (2 x 2 block, 2 x 2
+    node) pairs ``by, bx, cy, cx``, 16 each, computed at once rather than bounded and split twice
+    more: those bounds pruned about a quarter of the pairs at 1024 texels but cost more than the
+    quotients they saved (the bookkeeping of each pair, not its arithmetic, is the search's cost).
+    The pairs are the arrays' last axis, so every operation runs along them. Each quotient is a
+    one-texel pair's lower bound, the same operations in the same order: the brute force's
+    quotient, bit for bit. ``cells``, ``lowest``: the 2 x 2 squares (``_squares``) of the cells
+    (``cells_side`` squares a side) and of the lowest heights. Returns the pairs computed."""
+    two = np.arange(2)
+    delta = (two[None, :] - two[:, None])[:, :, None]  # [texel a, cell c]: c - a
+    flat = best.reshape(-1)
+    for start in range(0, len(by), _BATCH):
+        b_y, b_x, c_y, c_x = (a[start:start + _BATCH] for a in (by, bx, cy, cx))
+        gaps, own = [], []
+        for axis, (b_a, c_a) in enumerate(((b_y, c_y), (b_x, c_x))):
+            o = 2 * (c_a - b_a)[None, None, :] + delta  # [a, c, pair]: the cell's first t less the texel's
+            g = np.maximum(0.0, np.maximum(o + (sigma[axis] - 1), -o - (1 + sigma[axis])))
+            gaps.append(g * g)
+            e = o - shift[axis]
+            own.append((e >= -1) & (e <= 0))
+        # [texel y, texel x, cell y, cell x, pair]
+        square = gaps[0][:, None, :, None] + gaps[1][None, :, None, :]
+        mine = own[0][:, None, :, None] & own[1][None, :, None, :]
+        m_y = c_y % cells_side[0] if wraps[0] else c_y
+        m_x = c_x % cells_side[1] if wraps[1] else c_x
+        top_cell = np.take(cells, m_y * cells_side[1] + m_x, axis=2)[None, None]
+        low = np.take(lowest, b_y * (n // 2) + b_x, axis=2)[:, :, None, None]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            q = (np.sqrt(square) / n) / (top_cell - low)
+        q = np.where((top_cell > low) & ~mine, q, np.inf)
+        q = np.minimum(np.minimum(q[:, :, 0, 0], q[:, :, 0, 1]), np.minimum(q[:, :, 1, 0], q[:, :, 1, 1]))
+        texel = ((2 * b_y)[None, None, :] + two[:, None, None]) * n + (2 * b_x)[None, None, :] + two[None, :, None]
+        texel, q = texel.ravel(), q.ravel()
+        useful = q < flat[texel]
+        np.minimum.at(flat, texel[useful], q[useful])
+    return 16 * len(by)
+
+
 def search_cones(heights: np.ndarray, repeat: tuple[bool, bool], max_cone_ratio: float,
                  lowest: np.ndarray) -> tuple[np.ndarray, int]:
     """(n, n) float64 cone ratios of ``heights`` (the module's docstring: the brute force's
     minimum, found by branch and bound) given each texel's ``lowest`` height, and the count of
-    (texel block, cell node) pairs bounded, the seed's (texel, cell) pairs included: the bake's
-    cost."""
+    pairs visited: (texel block, cell node) pairs bounded and (texel, cell) pairs computed, the
+    seed's and the leaves' (``_leaves``): the bake's cost. ``heights``: n x n, n a power of two
+    from 2."""
     n = heights.shape[0]
     cap = float(max_cone_ratio)
     h = heights.astype(np.float64)
@@ -180,6 +229,7 @@ def search_cones(heights: np.ndarray, repeat: tuple[bool, bool], max_cone_ratio:
     nodes = [np.arange(-k, k + 1) if wraps[a] else np.arange(clamped_cells // n) for a in range(2)]
     cy, cx = (a.ravel() for a in np.meshgrid(*nodes, indexing="ij"))
     pending = [(top, top, np.zeros_like(cy), np.zeros_like(cx), cy, cx)]
+    leaf_cells, leaf_lowest = _squares(cells), _squares(lowest)
     while pending:
         block_level, node_level, by, bx, cy, cx = pending.pop()
         visits += len(by)
@@ -196,11 +246,6 @@ def search_cones(heights: np.ndarray, repeat: tuple[bool, bool], max_cone_ratio:
         lower[~(top_cell > low)] = np.inf
         b = bound[block_level]
         ey, ex = oy - shift[0], ox - shift[1]  # the node's first cell j less the block's first texel
-        if block_level == node_level == 0:
-            lower[(ey >= -1) & (ey <= 0) & (ex >= -1) & (ex <= 0)] = np.inf  # the texel's own cells
-            useful = lower < b[block]
-            np.minimum.at(b, block[useful], lower[useful])
-            continue
         hy = np.maximum(oy + (sc + sigma[0]), sb - sigma[0] - oy)
         hx = np.maximum(ox + (sc + sigma[1]), sb - sigma[1] - ox)
         apart = (ey > sb - 1) | (ey + sc < 0) | (ex > sb - 1) | (ex + sc < 0)  # no texel's own cell in the node
@@ -211,11 +256,14 @@ def search_cones(heights: np.ndarray, repeat: tuple[bool, bool], max_cone_ratio:
         np.minimum.at(b, block[useful], upper[useful])
         keep = (lower <= b[block]) & (lower < cap)
         by, bx, cy, cx = by[keep], bx[keep], cy[keep], cx[keep]
-        split_block = block_level >= node_level and block_level > 0
+        split_block = block_level >= node_level  # never below 1: the search ends at (1, 1) pairs
         if split_block:  # a block's bound holds for its four children
             side = n >> block_level
             child = bound[block_level - 1].reshape(2 * side, 2 * side)
             np.minimum(child, np.repeat(np.repeat(b.reshape(side, side), 2, 0), 2, 1), out=child)
+        if block_level == node_level == 1:
+            visits += _leaves(best, by, bx, cy, cx, leaf_cells, mips[1].shape, leaf_lowest, wraps, shift, sigma, n)
+            continue
         for start in range(0, len(by), _BATCH):
             b_y, b_x, c_y, c_x = (a[start:start + _BATCH, None] for a in (by, bx, cy, cx))
             if split_block:

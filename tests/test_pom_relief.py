@@ -210,17 +210,17 @@ def test_the_search_bakes_the_brute_forces_cones_bit_for_bit(kind, repeat):
 
 
 def test_the_searchs_cost_grows_as_texels_times_a_slowly_growing_factor():
-    """Pairs bounded per texel on the lipped map (a band of 0.021): 39, 41, 56, 63 at 32 to 256
-    texels a side, growing by at most 1.5x per doubling (the quadtrees gain a level), where the
-    brute force's offsets per texel grow 4x (the widest cone's reach in texels doubles: 5,800 of
-    them at 256)."""
+    """Pairs visited per texel on the lipped map (a band of 0.021), bounded or computed at the
+    leaves: 42, 47, 71, 78 at 32 to 256 texels a side, growing by at most 1.6x per doubling (the
+    quadtrees gain a level; 1.50x from 64 to 128, counting the leaves' 16 quotients a pair), where the brute force's offsets per texel grow 4x (the widest cone's reach in texels
+    doubles: 5,800 of them at 256)."""
     per_texel = []
     for n in (32, 64, 128, 256):
         heights = _lipped(n, depth=0.015, lip=0.006)
         _, visits = search_cones(heights, (False, False), 8.0, lowest_heights(heights, (False, False)))
         per_texel.append(visits / n**2)
     growth = [b / a for a, b in zip(per_texel, per_texel[1:])]
-    assert max(growth) <= 1.5 and per_texel[-1] <= 80, (per_texel, growth)
+    assert max(growth) <= 1.6 and per_texel[-1] <= 80, (per_texel, growth)
 
 
 RIDGE = ((-0.002, 0.0), (0.0, 0.004), (0.002, 0.0))  # a raised ridge, 4 mm high, 4 mm wide
