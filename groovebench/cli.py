@@ -53,6 +53,7 @@ import time
 import traceback
 from pathlib import Path
 
+from groovebench.progress import Steps, interrupted_by
 from groovebench.studies.fuzz import add_fuzz_parser
 from scenes.errors import GroovebenchError
 from scenes.limits import image_size_problem
@@ -501,7 +502,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def _stopped(exc: KeyboardInterrupt, out: Path | None) -> int:
     """Ctrl-C or SIGTERM: one line, no traceback; 130 or 143."""
-    name = getattr(exc, "signal_name", "SIGINT (Ctrl-C)")
+    name = interrupted_by(exc)
     where = f"; what finished is in {out} (its report says it is incomplete)" if out is not None and out.exists() else ""
     print(f"groovebench: stopped by {name}{where}", file=sys.stderr)
     return EXIT_TERMINATED if isinstance(exc, Terminated) else EXIT_INTERRUPTED
@@ -646,7 +647,7 @@ def _check_bench(args, command: str):
 
     def run() -> int:
         page = run_bench(scenes, args.size, args.spp or 16, args.frames, args.warmup, args.out, command,
-                         not args.no_reference, args.technique, args.rounds)
+                         not args.no_reference, args.technique, args.rounds, progress=_progress)
         print(page.read_text())
         return EXIT_PASSED
     return run
@@ -759,10 +760,17 @@ def _check_reproduce(args, command: str):
         _read_gpu_table(args.gpu_table)
 
     def run() -> int:
+        from groovebench.comparison_run import summary_line
+        from reports.table import format_table
+
         result = run_reproduce(args.out, args.only, args.size, args.fps_size, args.frames, args.warmup,
                                args.gpu_table, command, progress=_progress, techniques=args.technique)
+        records = result["records"]
         print((args.out / "table1.md").read_text())
-        return EXIT_PASSED if all(r["passed"] is not False for r in result["records"]) else EXIT_FAILED
+        print(format_table(records))
+        print(f"{len(records)} comparisons in {result['table1']['elapsed_s']:.0f} s: {summary_line(records)}; "
+              f"report: {args.out / 'compare' / 'index.html'}")
+        return EXIT_PASSED if all(r["passed"] is not False for r in records) else EXIT_FAILED
     return run
 
 
@@ -793,14 +801,17 @@ def _check_baselines(args, command: str):
     scenes = _load_scenes(files)
     baselines.check_scenes(scenes, folder)
     check_techniques_for(scenes, args.technique)
-    start = time.perf_counter()
+    clock, done = Steps(len(baselines.MODES) * sum(len(s.views) * len(s.lights) for s in scenes)
+                        * len(args.technique)), [0]
 
     def progress(record):
         from reports.table import format_number
 
+        done[0] += 1
         # its speed case is timed after the scene's accuracy (groovebench.timing), said by its own line
-        print(f"{record['scene']} {baselines.entry_key(record)}: rel_rmse {format_number(record['rel_rmse'], '.3g')} "
-              f"({time.perf_counter() - start:.0f} s)", file=sys.stderr, flush=True)
+        print(f"[{done[0]}/{clock.total}] {record['scene']} {baselines.entry_key(record)}: rel_rmse "
+              f"{format_number(record['rel_rmse'], '.3g')} ({clock.elapsed():.0f} s{clock.left(done[0])})",
+              file=sys.stderr, flush=True)
 
     def run() -> int:
         for path in baselines.update_from_scenes(scenes, folder, command, progress, args.technique):
@@ -810,14 +821,18 @@ def _check_baselines(args, command: str):
 
 
 def _check_matrix(args, command: str):
-    from groovebench.studies.matrix import DEFAULT_SIZE, check_features, run_matrix
+    from groovebench.comparison_run import summary_line
+    from groovebench.studies.matrix import DEFAULT_SIZE, check_features, run_matrix, summary_line as verdicts
 
     check_features(args.features)
 
     def run() -> int:
-        run_matrix(args.out, args.size or DEFAULT_SIZE, args.technique, args.features, command,
-                   progress=_progress, sweep=not args.no_sweep)
+        matrix = run_matrix(args.out, args.size or DEFAULT_SIZE, args.technique, args.features, command,
+                            progress=_progress, sweep=not args.no_sweep)
         print((args.out / "matrix.md").read_text())
+        records = json.loads((args.out / "cases" / "results.json").read_text())
+        print(f"{verdicts(matrix)} in {matrix['elapsed_s']:.0f} s; comparisons against the scenes' bounds: "
+              f"{summary_line(records)}; matrix: {args.out / 'matrix.html'}")
         return EXIT_PASSED
     return run
 
@@ -866,7 +881,7 @@ def _check_corpus(args, command: str):
                                       command, progress=_progress)
         except KeyboardInterrupt as exc:
             # SIGTERM (a job's time limit) arrives as Terminated (main): what finished is written
-            print(f"groovebench: stopped by {getattr(exc, 'signal_name', 'SIGINT (Ctrl-C)')}; the scenes that "
+            print(f"groovebench: stopped by {interrupted_by(exc)}; the scenes that "
                   f"finished are in {args.out / 'records'}: run the same command again to resume", file=sys.stderr)
             return EXIT_TERMINATED if isinstance(exc, Terminated) else EXIT_INTERRUPTED
         print((args.out / "corpus.md").read_text())
@@ -916,6 +931,7 @@ def _compare_cluster(args, scenes, settings, command: str, address, workers) -> 
     ``groovebench.comparison_run``)."""
     from groovebench import cluster
     from groovebench.comparison_run import run_state, summary_line, write_report
+    from groovebench.progress import Steps
     from reports.table import format_number, format_table
 
     out = args.out
@@ -924,7 +940,7 @@ def _compare_cluster(args, scenes, settings, command: str, address, workers) -> 
     order = {s.name: i for i, s in enumerate(scenes)}
     jobs = [cluster.Job(str(s.source), s.name, tuple(args.technique), settings, str(out.resolve())) for s in scenes]
     total = sum(len(s.views) * len(s.lights) for s in scenes) * len(args.technique)
-    results, start = {}, time.perf_counter()
+    results, clock = {}, Steps(len(jobs))
 
     def ordered():
         return [r for name in sorted(results, key=order.get) for r in results[name]]
@@ -943,11 +959,13 @@ def _compare_cluster(args, scenes, settings, command: str, address, workers) -> 
                       f"{record['technique']}: rel_rmse {format_number(record.get('rel_rmse'), '.2e')} "
                       f"passed {record['passed']}"
                       f"{' ' + record['failures'][0] if 'task_error' in record else ''}", file=sys.stderr, flush=True)
+            print(f"[{len(results)}/{len(jobs)} scenes] ({clock.elapsed():.0f} s{clock.left(len(results))})",
+                  file=sys.stderr, flush=True)
         try:
             cluster.run_jobs(client, jobs, on_records)
         except KeyboardInterrupt as exc:
             if results:
-                reason = f"interrupted by {getattr(exc, 'signal_name', 'SIGINT (Ctrl-C)')}"
+                reason = f"interrupted by {interrupted_by(exc)}"
                 write_report(out, ordered(), run_state("interrupted", len(ordered()), total, False, command, reason))
             raise
     finally:
@@ -955,7 +973,7 @@ def _compare_cluster(args, scenes, settings, command: str, address, workers) -> 
     records = ordered()
     write_report(out, records, run_state("complete", len(records), total, settings.timing_frames > 0, command))
     print(format_table([r for r in records if "task_error" not in r]))
-    print(f"{len(records)} comparisons in {time.perf_counter() - start:.0f} s: {summary_line(records)}; "
+    print(f"{len(records)} comparisons in {clock.elapsed():.0f} s: {summary_line(records)}; "
           f"report: {out / 'index.html'}")
     return EXIT_PASSED if all(r["passed"] is not False for r in records) else EXIT_FAILED
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+from groovebench.progress import Steps, interrupted_by
 from groovebench.techniques_pipeline import compare_techniques
 from groovebench.timing import time_records
 from realtime.technique import PreparedScene
@@ -75,13 +76,6 @@ class _ReportWriter:
             self.now(records, "running")
 
 
-def _eta(elapsed: float, done: int, total: int) -> str:
-    if not done or done >= total:
-        return ""
-    left = elapsed / done * (total - done)
-    return f", about {left:.0f} s left" if left < 120 else f", about {left / 60:.1f} min left"
-
-
 def run_comparisons(scenes: list[Scene], prepared: list[dict[str, PreparedScene]], settings, out: Path,
                     command: str = "", progress=None) -> list[dict]:
     """Every view under every light of each scene for each of its prepared techniques
@@ -97,7 +91,7 @@ def run_comparisons(scenes: list[Scene], prepared: list[dict[str, PreparedScene]
     out.mkdir(parents=True, exist_ok=True)
     records: list[dict] = []
     report = _ReportWriter(out, command, total)
-    start = time.perf_counter()
+    clock = Steps(total)
     try:
         for scene, ready in zip(scenes, prepared):
             own: list[dict] = []
@@ -110,14 +104,13 @@ def run_comparisons(scenes: list[Scene], prepared: list[dict[str, PreparedScene]
                     own += case
                     report.maybe(records)
                     for n, record in enumerate(case, len(records) - len(case) + 1):
-                        say(_line(record, n, total, time.perf_counter() - t0,
-                                  _eta(time.perf_counter() - start, len(records), total)))
+                        say(_line(record, n, total, time.perf_counter() - t0, clock.left(len(records))))
             time_records(scene, ready, own, settings, say)
             report.maybe(records)
     # before this run's first comparison an earlier run's report stays as it was, whole
     except KeyboardInterrupt as exc:
         if records:
-            reason = f"interrupted by {getattr(exc, 'signal_name', 'SIGINT (Ctrl-C)')}"
+            reason = f"interrupted by {interrupted_by(exc)}"
             report.now(records, "interrupted", reason=reason)
         raise
     except BaseException as exc:

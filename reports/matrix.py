@@ -7,7 +7,8 @@ The matrix dict: ``techniques`` (row order), ``features`` (column order; name, s
 light, reason), ``thresholds``, ``cells`` (one per technique x feature: ``technique``,
 ``feature``, ``verdict``, ``why``, figures, ``card`` and ``images`` relative to the output
 folder), ``sweep`` (``points``: technique, label, resolution, memory_kb, rel_rmse, flip,
-facet_agreement) or None, and the run's ``command``, ``date``, ``host``, ``size``,
+facet_agreement) or None, ``incomplete`` ('incomplete: N of M cells (interrupted by ...)' for a
+run that was stopped, else None), and the run's ``command``, ``date``, ``host``, ``size``,
 ``gl_renderer``.
 """
 
@@ -44,7 +45,8 @@ def markdown(matrix: dict) -> str:
     lines = ["# The representation matrix", "",
              f"- command: `{matrix.get('command') or '-'}`",
              f"- date: {matrix.get('date')}, host: {matrix.get('host')}, image size {matrix.get('size')}",
-             f"- GL renderer: {matrix.get('gl_renderer')}", "",
+             f"- GL renderer: {matrix.get('gl_renderer')}",
+             *([f"- **{matrix['incomplete']}**"] if matrix.get("incomplete") else []), "",
              "Verdicts: **yes** = represented (within the scene's own bounds), **approx.** = approximated "
              "(outside them, within the thresholds below), **no** = not represented.", "",
              "| technique | " + " | ".join(feats) + " |", "|---|" + "---|" * len(feats)]
@@ -116,6 +118,7 @@ td img{{display:block;width:96px;margin-bottom:.2em}} .m{{color:#666;font-weight
 <h1>The representation matrix</h1>
 <p>command: <code>{_e(matrix.get('command') or '-')}</code><br>{_e(matrix.get('date'))}, {_e(matrix.get('host'))},
 image size {_e(matrix.get('size'))}, {_e(matrix.get('gl_renderer'))}</p>
+{f"<p><b>{_e(matrix['incomplete'])}</b></p>" if matrix.get("incomplete") else ""}
 <p>{legend} &mdash; represented: within the scene's own bounds; approximated: outside them, within the
 thresholds below; each cell links to its comparison card (<a href="cases/index.html">all cards</a>).</p>
 <table><thead><tr><th>technique</th>{head}</tr></thead><tbody>{''.join(rows)}</tbody></table>

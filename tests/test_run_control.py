@@ -1,9 +1,12 @@
 """A run as a CI sees it: Ctrl-C and SIGTERM end with 130 / 143 and no traceback after writing
-a report that says it is incomplete, a killed run's report says so too, one run at a time per
-output folder, no input overwritten by an output, accuracy alone with --frames 0, the closing
-line and verdict column, --version, every option's default in --help, and the Python API."""
+a report that says it is incomplete (compare, matrix, reproduce, bench), a killed run's report
+says so too, one run at a time per output folder, two runs into two folders side by side, no
+input overwritten by an output, accuracy alone with --frames 0, the estimate of what is left in
+every long command's progress, the closing line and verdict column, --version, every option's
+default in --help, and the Python API."""
 
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -11,6 +14,7 @@ import time
 
 import pytest
 
+from groovebench import cpu_lock
 from reports.results import read_results
 from tests.conftest import CATALOGUE, ROOT
 
@@ -137,3 +141,112 @@ def test_the_python_api_compares_a_scene(tmp_path):
     assert all(r["width"] == 32 and r["frame_ms"] is None for r in records) and len(lines) == 8
     timed = groovebench.compare_scene(SCENE, techniques=("plain",), size=(32, 24), frames=2, out=tmp_path)
     assert all(r["frame_ms"] > 0 for r in timed) and (tmp_path / "index.html").exists()
+
+
+def _groovebench(*args, env=None):
+    return subprocess.Popen([sys.executable, "-m", "groovebench", *map(str, args)], cwd=ROOT, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _stop_after_first_step(proc, signum):
+    """Send ``signum`` once the run has said its first step ('[1/...'); returns (that line, stderr after
+    it, stdout)."""
+    first = _after_first_record(proc)[-1]
+    proc.send_signal(signum)
+    out, err = proc.communicate(timeout=300)
+    return first, err, out
+
+
+def _stopped_cleanly(proc, err, signum):
+    status, name = {signal.SIGINT: (130, "SIGINT"), signal.SIGTERM: (143, "SIGTERM")}[signum]
+    assert proc.returncode == status, err
+    assert "Traceback" not in err and f"stopped by {name}" in err, err
+    return name
+
+
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
+def test_a_stopped_matrix_writes_the_cells_it_finished(tmp_path, signum):
+    out = tmp_path / "matrix"
+    proc = _groovebench("matrix", "--out", out, "--size", "32x24", "--technique", "grooves",
+                        "--features", "isolated_v,square_walls,lipped_protrusion", "--no-sweep")
+    first, err, _ = _stop_after_first_step(proc, signum)
+    name = _stopped_cleanly(proc, err, signum)
+    assert first.startswith("[1/3] isolated_v grooves: ") and ", about " in first and " left)" in first
+    matrix = json.loads((out / "matrix.json").read_text())
+    done = len(matrix["cells"])
+    assert 1 <= done < 3 and matrix["incomplete"].startswith(f"incomplete: {done} of 3 cells (interrupted by {name}")
+    assert f"**incomplete: {done} of 3 cells" in (out / "matrix.md").read_text()
+    assert matrix["incomplete"] in (out / "matrix.html").read_text()
+
+
+def test_a_stopped_reproduce_writes_the_report_of_the_comparisons_it_finished(tmp_path):
+    out = tmp_path / "paper"
+    proc = _groovebench("reproduce", "--out", out, "--only", "fig09_*", "--size", "32x24", "--fps-size", "32x24",
+                        "--frames", "1", "--warmup", "0")
+    first, err, _ = _stop_after_first_step(proc, signal.SIGTERM)
+    _stopped_cleanly(proc, err, signal.SIGTERM)
+    assert ", about " in first and " left)" in first
+    data = json.loads((out / "compare" / "results.json").read_text())
+    run = data["run"]
+    assert run["state"] == "interrupted" and "SIGTERM" in run["reason"]
+    assert 1 <= run["done"] == len(data["records"]) < run["total"]
+    assert f"incomplete: {run['done']} of {run['total']} comparisons" in (out / "compare" / "index.html").read_text()
+
+
+def test_a_stopped_bench_keeps_the_scenes_it_finished(tmp_path):
+    out = tmp_path / "bench"
+    scenes = sorted(CATALOGUE.glob("*.toml"))
+    proc = _groovebench("bench", *scenes, "--out", out, "--size", "32x24", "--frames", "1", "--warmup", "0",
+                        "--no-reference", "--technique", "plain")
+    first, err, _ = _stop_after_first_step(proc, signal.SIGINT)
+    _stopped_cleanly(proc, err, signal.SIGINT)
+    assert first.startswith(f"[1/{len(scenes)}] {scenes[0].stem}: ") and ", about " in first and " left" in first
+    records = json.loads((out / "bench.partial.json").read_text())
+    done = len({r["scene"] for r in records})
+    assert 1 <= done < len(scenes) and not (out / "bench.json").exists()
+    assert f"**partial: {done} of {len(scenes)} scenes**" in (out / "bench.partial.md").read_text()
+
+
+def test_matrix_and_reproduce_close_with_their_verdict_counts(tmp_path):
+    matrix = subprocess.run([sys.executable, "-m", "groovebench", "matrix", "--out", str(tmp_path / "m"), "--size",
+                             "48x36", "--technique", "grooves,plain", "--features", "isolated_v", "--no-sweep"],
+                            cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert matrix.returncode == 0, matrix.stderr
+    cells = json.loads((tmp_path / "m" / "matrix.json").read_text())["cells"]
+    verdicts = {v: sum(c["verdict"] == v for c in cells) for v in ("represented", "approximated", "not represented")}
+    judged = [r["passed"] for r in json.loads((tmp_path / "m" / "cases" / "results.json").read_text())]
+    assert (f"2 cells: {verdicts['represented']} represented, {verdicts['approximated']} approximated, "
+            f"{verdicts['not represented']} not represented in ") in matrix.stdout
+    assert (f"comparisons against the scenes' bounds: {judged.count(True)} passed, {judged.count(False)} failed, "
+            f"{judged.count(None)} not judged") in matrix.stdout
+    paper = subprocess.run([sys.executable, "-m", "groovebench", "reproduce", "--out", str(tmp_path / "p"), "--only",
+                            "fig09_bottom_left", "--size", "32x24", "--fps-size", "32x24", "--frames", "1",
+                            "--warmup", "0", "--technique", "grooves,plain"],
+                           cwd=ROOT, capture_output=True, text=True, timeout=600)
+    assert paper.returncode in (0, 1), paper.stderr
+    records = read_results(tmp_path / "p" / "compare" / "results.json")
+    passed = [r["passed"] for r in records]
+    assert (f"{len(records)} comparisons in ") in paper.stdout and (
+        f": {passed.count(True)} passed, {passed.count(False)} failed, {passed.count(None)} not judged; report: "
+        in paper.stdout)
+    lines = paper.stdout.splitlines()
+    header = next(i for i, line in enumerate(lines) if line.split()[:2] == ["scene", "view"])
+    rows = lines[header + 2:header + 2 + len(records)]
+    assert lines[header].split()[-1] == "verdict"
+    assert [row.rsplit("  ", 1)[-1].strip() for row in rows] == [
+        {True: "passed", False: "FAILED", None: "not judged"}[p] for p in passed]
+
+
+@pytest.mark.parametrize("frames", ["0", "2"])
+def test_two_runs_on_one_host_run_side_by_side_and_both_finish(tmp_path, frames):
+    """Two main jobs started apart (no run's lock between them, as two shells start them): both
+    finish with complete reports, and neither waits for the other (a wait over 2 s would say so)."""
+    env = {k: v for k, v in os.environ.items() if k != cpu_lock.ENV}
+    runs = [_groovebench("compare", SCENE, "--size", "32x24", "--out", tmp_path / f"out{i}", "--frames", frames,
+                         env=env) for i in range(2)]
+    results = [proc.communicate(timeout=600) for proc in runs]
+    for i, (proc, (_, err)) in enumerate(zip(runs, results)):
+        assert proc.returncode == 0, err
+        assert "waiting for" not in err, err
+        run = json.loads((tmp_path / f"out{i}" / "results.json").read_text())["run"]
+        assert run["complete"] and run["done"] == run["total"] == 4 and run["timed"] == (frames != "0")

@@ -16,13 +16,14 @@ from __future__ import annotations
 import platform
 import statistics
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 from groovebench.compare import record_fields
+from groovebench.progress import Steps
 from groovebench.techniques_pipeline import DEFAULT_TECHNIQUES
 from realtime.technique import FRAME_TIMINGS, PreparedScene
+from reports.table import partial_note, write_reports
 from scenes.model import Scene
 
 
@@ -90,13 +91,15 @@ def bench_scene(scene: Scene, prepared: PreparedScene, size: tuple[int, int], sp
     return records
 
 
-def bench_markdown(records: list[dict], command: str) -> str:
+def bench_markdown(records: list[dict], command: str, done: int | None = None, total: int | None = None) -> str:
+    """``bench.md``; ``done`` of ``total`` scenes, where the run has not finished them all."""
     if not records:
         return "No benchmark records.\n"
     first = records[0]
     lines = [
         "# Groovebench benchmark",
         "",
+        *partial_note(done, total),
         f"- command: `{command}`",
         f"- date: {time.strftime('%Y-%m-%d %H:%M %Z')}",
         f"- machine: {platform.node()} ({platform.machine()}), GPU: {gpu_name() or 'none'}",
@@ -126,21 +129,23 @@ def bench_markdown(records: list[dict], command: str) -> str:
 
 
 def run_bench(scenes: list[Scene], size, spp, frames, warmup, out: Path, command: str, with_reference=True,
-              techniques=DEFAULT_TECHNIQUES, rounds: int = 1) -> Path:
+              techniques=DEFAULT_TECHNIQUES, rounds: int = 1, progress=None) -> Path:
+    """Bench every scene by each of ``techniques``; ``bench.json`` and ``bench.md`` are rewritten
+    after every scene, as ``bench.partial.*`` until the last (``reports.table.write_reports``), so a
+    run stopped early keeps the scenes it finished. ``progress`` hears of every scene, with an
+    estimate of what is left. Returns the path of ``bench.md``."""
     from groovebench.techniques_pipeline import prepare_techniques
-    from reports.results import write_json
-    from reports._atomic import atomic_open
 
-    records = []
+    say = progress or (lambda line: None)
+    gpu = gpu_name()
+    records, clock = [], Steps(len(scenes))
+    out.mkdir(parents=True, exist_ok=True)
     for i, scene in enumerate(scenes, 1):
         start = time.perf_counter()
         for prepared in prepare_techniques(scene, techniques).values():
-            records += bench_scene(scene, prepared, size, spp, frames, warmup, with_reference, rounds)
-        print(f"[{i}/{len(scenes)}] {scene.name}: {time.perf_counter() - start:.1f} s", file=sys.stderr, flush=True)
-    out.mkdir(parents=True, exist_ok=True)
-    for r in records:
-        r["gpu"] = gpu_name()
-    write_json(out / "bench.json", records)
-    with atomic_open(out / "bench.md") as f:
-        f.write(bench_markdown(records, command))
+            records += [{**r, "gpu": gpu} for r in bench_scene(scene, prepared, size, spp, frames, warmup,
+                                                               with_reference, rounds)]
+        write_reports(out, {"bench.json": records, "bench.md": bench_markdown(records, command, i, len(scenes))},
+                      i, len(scenes))
+        say(f"[{i}/{len(scenes)}] {scene.name}: {time.perf_counter() - start:.1f} s{clock.left(i)}")
     return out / "bench.md"

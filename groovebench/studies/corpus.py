@@ -579,6 +579,7 @@ def run_corpus(scenes, out: Path, techniques, settings, cases: str, address: str
     and at the end. Returns ``run.json``'s facts. ``client``: a Dask client to use (and leave
     open) instead of connecting to ``address`` or starting a LocalCluster of ``workers``."""
     from groovebench import cluster
+    from groovebench.progress import Steps
     from groovebench.techniques_pipeline import specs
     from reports.corpus import write_corpus_report
     from reports.html import write_html_report
@@ -620,7 +621,7 @@ def run_corpus(scenes, out: Path, techniques, settings, cases: str, address: str
         try:
             n_workers = len(client.scheduler_info()["workers"])
             progress(f"cluster: {address or 'local'} with {n_workers} workers; dashboard {client.dashboard_link}")
-            start, last = time.perf_counter(), [time.perf_counter()]
+            clock, last = Steps(len(jobs)), [time.perf_counter()]
             finished = [0]
             task_s = []
 
@@ -637,12 +638,12 @@ def run_corpus(scenes, out: Path, techniques, settings, cases: str, address: str
                 cluster.write_done(out, job, records)
                 done[job.name] = records
                 finished[0] += 1
-                elapsed = time.perf_counter() - start
+                elapsed = clock.elapsed()
                 rate = 60 * finished[0] / elapsed
                 worst = "; ".join(f"{r['technique']}: {'FAILED ' + r['task_error'] if 'task_error' in r else _brief(r)}"
                                   for r in records[:2])
-                progress(f"[{finished[0]}/{len(jobs)}] {job.name} {worst} ({elapsed:.0f} s, {rate:.1f} scenes/min, "
-                         f"eta {(len(jobs) - finished[0]) * elapsed / finished[0]:.0f} s)")
+                progress(f"[{finished[0]}/{len(jobs)}] {job.name} {worst} ({elapsed:.0f} s, {rate:.1f} scenes/min"
+                         f"{clock.left(finished[0])})")
                 if time.perf_counter() - last[0] > report_every_s:
                     report(final=False)
                     last[0] = time.perf_counter()
@@ -661,7 +662,7 @@ def run_corpus(scenes, out: Path, techniques, settings, cases: str, address: str
             except KeyboardInterrupt:
                 # stopped (Ctrl-C, or SIGTERM through the CLI): what finished is written and a
                 # rerun of the same command resumes from it
-                tally(time.perf_counter() - start, sum(1 for j in jobs for r in done.get(j.name, []) if "task_error" in r))
+                tally(clock.elapsed(), sum(1 for j in jobs for r in done.get(j.name, []) if "task_error" in r))
                 facts["interrupted"] = True
                 write_json(out / "run.json", facts)
                 report(final=False)

@@ -35,6 +35,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from groovebench.compare import Settings, check_record
+from groovebench.progress import Steps, interrupted_by
 from groovebench.techniques_pipeline import compare_techniques, prepare_techniques
 from groovebench.timing import time_records
 from realtime.registry import TechniqueSpec, known, parameters
@@ -199,7 +200,10 @@ def run_matrix(out: Path, size=DEFAULT_SIZE, technique_names=None, feature_names
                progress=print, sweep: bool = True) -> dict:
     """Run the matrix (every technique of ``technique_names``, default ``known()``, on every feature
     of ``feature_names``, default all) and, with ``sweep``, the texel-density sweep; write the
-    outputs under ``out`` and return the matrix (what ``matrix.json`` holds)."""
+    outputs under ``out`` and return the matrix (what ``matrix.json`` holds). ``progress`` hears of
+    every cell and sweep point, with an estimate of what is left. Stopped (KeyboardInterrupt, the
+    CLI's SIGTERM included), it writes the matrix of the cells finished, its ``incomplete`` saying
+    what is missing and why, and re-raises."""
     from reports.html import write_html_report
     from reports.matrix import write_matrix
     from reports.results import write_json
@@ -212,47 +216,64 @@ def run_matrix(out: Path, size=DEFAULT_SIZE, technique_names=None, feature_names
     settings = _settings(size)
     cases = out / "cases"
     cases.mkdir(parents=True, exist_ok=True)
-    records, cells, start = [], [], time.perf_counter()
+    records, cells = [], []
     total = len(chosen) * len(names)
-    prepared_by_scene = {}
-    for f in chosen:
-        scene = scenes[f.scene]
-        if f.scene not in prepared_by_scene:  # features of one scene share its prepared techniques
-            prepared_by_scene[f.scene] = prepare_techniques(scene, [TechniqueSpec(n) for n in run_names])
-        prepared = prepared_by_scene[f.scene]
-        t0 = time.perf_counter()
-        case = compare_techniques(scene, prepared, scene.view(f.view), scene.light(f.light), settings, cases)
-        time_records(scene, prepared, case, settings)  # the cost beside the accuracy, each technique once
-        zero = next(r for r in case if r["technique"] == ZERO_TECHNIQUE)
-        for record in case:
-            record["matrix_feature"] = f.name
-            records.append(record)
-            if record["technique"] not in names:
-                continue
-            cell = _cell(record, len(records) - 1, f, cell_verdict(scene, record, zero))
-            cells.append(cell)
-            progress(f"[{len(cells)}/{total}] {f.name} {cell['technique']}: {cell['verdict']} (facets "
-                     f"{_pct(cell['facet_agreement'])}, shadows {_pct(cell['shadow_agreement'])}, rel_rmse "
-                     f"{_num(cell['rel_rmse'])}, FLIP {_num(cell['flip'])}, {cell['memory_kb']:.1f} KB, "
-                     f"overhead {cell['overhead_ratio']:.2f}x) ({time.perf_counter() - t0:.1f} s)")
-        write_json(cases / "results.json", records)
-        write_html_report(records, cases, title="Groovebench: the representation matrix's comparisons",
-                          command=command)
+    clock = Steps(total)
     matrix = {
         "command": command, "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "host": platform.node(),
-        "gl_renderer": records[0]["gl_renderer"] if records else None, "size": "x".join(map(str, size)),
+        "gl_renderer": None, "size": "x".join(map(str, size)),
         "techniques": names, "verdicts": list(VERDICTS),
         "features": [{"name": f.name, "scene": f.scene, "view": f.view, "light": f.light, "reason": f.reason}
                      for f in chosen],
         "thresholds": {k: {"value": t.value, "reason": t.reason} for k, t in APPROXIMATION.items()},
         "zero_technique": ZERO_TECHNIQUE,
-        "cells": cells, "sweep": None,
+        "cells": cells, "sweep": None, "incomplete": None,
     }
-    if sweep:
-        matrix["sweep"] = run_sweep(out, size, names, progress)
-    matrix["elapsed_s"] = time.perf_counter() - start
+    prepared_by_scene = {}
+    try:
+        for f in chosen:
+            scene = scenes[f.scene]
+            if f.scene not in prepared_by_scene:  # features of one scene share its prepared techniques
+                prepared_by_scene[f.scene] = prepare_techniques(scene, [TechniqueSpec(n) for n in run_names])
+            prepared = prepared_by_scene[f.scene]
+            t0 = time.perf_counter()
+            case = compare_techniques(scene, prepared, scene.view(f.view), scene.light(f.light), settings, cases)
+            time_records(scene, prepared, case, settings)  # the cost beside the accuracy, each technique once
+            zero = next(r for r in case if r["technique"] == ZERO_TECHNIQUE)
+            for record in case:
+                record["matrix_feature"] = f.name
+                records.append(record)
+                if record["technique"] not in names:
+                    continue
+                cell = _cell(record, len(records) - 1, f, cell_verdict(scene, record, zero))
+                cells.append(cell)
+                progress(f"[{len(cells)}/{total}] {f.name} {cell['technique']}: {cell['verdict']} (facets "
+                         f"{_pct(cell['facet_agreement'])}, shadows {_pct(cell['shadow_agreement'])}, rel_rmse "
+                         f"{_num(cell['rel_rmse'])}, FLIP {_num(cell['flip'])}, {cell['memory_kb']:.1f} KB, "
+                         f"overhead {cell['overhead_ratio']:.2f}x) ({time.perf_counter() - t0:.1f} s"
+                         f"{clock.left(len(cells))})")
+            matrix["gl_renderer"] = records[0]["gl_renderer"]
+            write_json(cases / "results.json", records)
+            write_html_report(records, cases, title="Groovebench: the representation matrix's comparisons",
+                              command=command)
+        if sweep:
+            matrix["sweep"] = run_sweep(out, size, names, progress)
+    except KeyboardInterrupt as exc:
+        # the cells that finished are written (their cards are in cases/ already), saying what is missing
+        missing = "the sweep not finished" if len(cells) == total else f"{len(cells)} of {total} cells"
+        matrix["incomplete"] = f"incomplete: {missing} (interrupted by {interrupted_by(exc)})"
+        matrix["elapsed_s"] = clock.elapsed()
+        write_matrix(matrix, out)
+        raise
+    matrix["elapsed_s"] = clock.elapsed()
     write_matrix(matrix, out)
     return matrix
+
+
+def summary_line(matrix: dict) -> str:
+    """'N cells: A represented, B approximated, C not represented' (``VERDICTS``' order)."""
+    counts = [sum(c["verdict"] == v for c in matrix["cells"]) for v in VERDICTS]
+    return f"{len(matrix['cells'])} cells: " + ", ".join(f"{n} {v}" for n, v in zip(counts, VERDICTS))
 
 
 def baked_techniques(names) -> list[str]:
@@ -277,6 +298,7 @@ def run_sweep(out: Path, size, names, progress=print) -> dict:
     folder = out / "sweep"
     folder.mkdir(parents=True, exist_ok=True)
     points, records = [], []
+    clock = Steps(len(specs))
     for spec in specs:
         prepared = prepare_techniques(scene, [spec])
         (record,) = compare_techniques(scene, prepared, scene.view(f.view), scene.light(f.light), settings, folder)
@@ -284,8 +306,9 @@ def run_sweep(out: Path, size, names, progress=print) -> dict:
         points.append({"technique": spec.name, "label": spec.label, "resolution": spec.kwargs.get("resolution"),
                        "memory_kb": record["memory_kb"], "rel_rmse": record["rel_rmse"], "flip": record["flip"],
                        "facet_agreement": record["facet_agreement"], "shadow_agreement": record["shadow_agreement"]})
-        progress(f"sweep {f.name} {spec.label}: {record['memory_kb']:.1f} KB, rel_rmse {_num(record['rel_rmse'])}, "
-                 f"FLIP {_num(record['flip'])}, facets {_pct(record['facet_agreement'])}")
+        progress(f"sweep [{len(points)}/{len(specs)}] {f.name} {spec.label}: {record['memory_kb']:.1f} KB, rel_rmse "
+                 f"{_num(record['rel_rmse'])}, FLIP {_num(record['flip'])}, facets {_pct(record['facet_agreement'])} "
+                 f"({clock.elapsed():.0f} s{clock.left(len(points))})")
     write_json(folder / "results.json", records)
     write_html_report(records, folder, title="Groovebench: the texel-density sweep's comparisons")
     return {"feature": f.name, "resolutions": list(SWEEP_RESOLUTIONS), "points": points}
