@@ -48,6 +48,9 @@ BAKE_EVALUATIONS_PER_S = 4e6
 #: Seconds a technique's preparation may take by its cost model: the 60 s budget over a margin of
 #: 1.5 (the rates were measured with two bakes sharing the 2 cores).
 PREPARE_BUDGET_S = 40.0
+#: Bytes a technique's preparation may allocate by its memory rule: the 2 GB budget over the same
+#: margin of 1.5 (drivers pad and keep copies the rules do not count).
+PREPARE_BUDGET_BYTES = 2e9 / 1.5
 
 
 def bake_evaluations(resolution: int, edge_samples: int) -> int:

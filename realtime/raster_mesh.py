@@ -36,6 +36,7 @@ import time
 import moderngl
 import numpy as np
 
+from realtime.bake import PREPARE_BUDGET_BYTES
 from realtime.gl import check_errors, create_context
 from realtime.harness import Harness, SurfacePass
 from realtime.plain import PreparedPlain
@@ -52,6 +53,9 @@ FACE_ROW = 4096
 #: Bytes per texel: per-face texture (RGBA32UI), shadow map (DEPTH_COMPONENT24, stored by drivers
 #: in 32-bit words), vertex (3 float32) and triangle (3 uint32).
 FACE_TEXEL_BYTES, SHADOW_TEXEL_BYTES, VERTEX_BYTES, TRIANGLE_BYTES = 16, 4, 12, 12
+#: The shadow map's side at most: the largest power of two whose depth texels fit
+#: ``realtime.bake.PREPARE_BUDGET_BYTES`` (16384: 1 GiB). A GPU's GL takes 32768 a side, 4 GiB.
+MAX_SHADOW_MAP = 1 << int(math.log2(PREPARE_BUDGET_BYTES / SHADOW_TEXEL_BYTES) / 2)
 #: Materials the per-face texel holds (8 bits of its fourth word; the groove index the rest).
 MAX_MATERIALS = 256
 #: The shadow map's box and frustum are widened by this fraction of their depth range, so the
@@ -147,6 +151,10 @@ class RasterMesh(Technique):
         smallest resolvable depth step) for the shadow pass."""
         if not isinstance(shadow_map, int) or shadow_map < 1:
             raise RasterMeshError(f"mesh: shadow_map: must be a positive number of texels, got {shadow_map!r}")
+        if shadow_map > MAX_SHADOW_MAP:
+            raise RasterMeshError(f"mesh: shadow_map: must be at most {MAX_SHADOW_MAP} texels a side (its depth "
+                                  f"texels within the {PREPARE_BUDGET_BYTES / 1e9:.2g} GB a preparation may take), "
+                                  f"got {shadow_map}")
         if slope_bias < 0 or constant_bias < 0:
             raise RasterMeshError(f"mesh: slope_bias, constant_bias: must be >= 0, got {slope_bias}, {constant_bias}")
         self.ctx = ctx or create_context()

@@ -79,7 +79,9 @@ MAX_CONE_RATIO = 64.0
 #: The cone bake's seconds a texel, ``a + b x max_cone_ratio``, through its times on
 #: reports/cpu/relief_bake/lipped_deep.toml at 1024 texels on 2 shared cores: 9.0 s at 8
 #: (reports/cpu/relief_bake.md), 34.6 s and 562 MB at 64 (reports/cpu/prepare_maxima.md); 2048 at
-#: 8 took 39.7 s and 951 MB (the model: 36 s).
+#: 8 took 39.7 s and 951 MB (the model: 36 s). The search that ends at 2 x 2 leaves (``_leaves``)
+#: is faster, so the model is an upper bound until it is fit again: at 1024 texels it took 1.9-2.4 s
+#: at 8 and, one run on 2 shared cores, 26.3 s and 653 MB peak RSS at 64 (the model: 34.6 s).
 CONE_S_PER_TEXEL = (5.1e-6, 0.44e-6)
 #: Bytes per texel of the cone map: two floats (RG32F).
 CONE_TEXEL_BYTES = 8

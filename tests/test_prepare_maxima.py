@@ -1,7 +1,10 @@
 """Every technique's preparation at its documented maximum parameters fits the budget of
 reports/cpu/prepare_maxima.md (60 s and 2 GB on 2 cores), by the cost model its maxima were set
 from; one step beyond a maximum is refused, naming the technique and the parameter; and the
-bakes made cheaper for it bake the same maps as before, bit for bit."""
+bakes made cheaper for it bake the same maps as before, bit for bit. The baked techniques
+(normal_map, pom, relief) by their bakes' time models, the mesh by its shadow map's memory;
+grooves and plain take no parameter that sets their preparation's size (the scene's limits,
+scenes/limits.py, bound the packing)."""
 
 from __future__ import annotations
 
@@ -86,6 +89,19 @@ def test_relief_at_its_maxima_fits_the_budget_and_one_step_more_is_refused():
     _refused("relief", "edge_samples: must be at most 7 at resolution 1024", max_cone_ratio=64.0, edge_samples=8)
     _refused("relief", "resolution: 2048 is too large", resolution=2048)
     _refused("relief", "max_cone_ratio: must be a number in (0, 64]", max_cone_ratio=65.0)
+
+
+def test_the_mesh_shadow_map_at_its_maximum_fits_the_memory_budget_and_one_texel_more_is_refused():
+    """The shadow map is the mesh's one allocation that a parameter sets: at ``MAX_SHADOW_MAP``
+    (16384) its depth texels are 1 GiB; a GPU's GL holds 32768 a side (4 GiB), so the GL's own
+    limit does not bound it. Refused before any GL is touched (the context here is no context)."""
+    from realtime.raster_mesh import MAX_SHADOW_MAP, SHADOW_TEXEL_BYTES
+
+    assert MAX_SHADOW_MAP == 16384
+    assert MAX_SHADOW_MAP**2 * SHADOW_TEXEL_BYTES <= bake.PREPARE_BUDGET_BYTES < (2 * MAX_SHADOW_MAP)**2 * SHADOW_TEXEL_BYTES
+    assert bake.PREPARE_BUDGET_BYTES * 1.5 <= 2e9
+    _refused("mesh", "shadow_map: must be at most 16384 texels a side", shadow_map=MAX_SHADOW_MAP + 1)
+    _refused("mesh", "shadow_map: must be at most 16384 texels a side", shadow_map=32768)
 
 
 def test_the_material_map_is_the_material_of_a_face_that_gives_the_true_height(tmp_path):
