@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import copy
 import json
 import math
 import os
@@ -102,14 +103,18 @@ def _on_sigterm(signum, frame):
 
 
 class _Formatter(argparse.RawDescriptionHelpFormatter):
-    """Every option's help ends with its default (argparse's own formatter says it only where a
-    help text asks)."""
+    """Every option's help ends with its default, or says it is required (argparse's own formatter
+    says a default only where a help text asks, and shows no line at all for an option without
+    help)."""
 
-    def _get_help_string(self, action):
-        text = action.help or ""
-        if "default" in text or not action.option_strings or action.default is argparse.SUPPRESS \
+    @staticmethod
+    def _default(action) -> str | None:
+        """'(default: X)', '(required)', or None for an action that has no default to tell."""
+        if not action.option_strings or action.default is argparse.SUPPRESS \
                 or isinstance(action, (argparse._HelpAction, argparse._VersionAction)):
-            return text
+            return None
+        if action.required:
+            return "(required)"
         default = action.default
         if isinstance(default, bool) or default is None:
             shown = "off" if default is False else "none"
@@ -117,7 +122,19 @@ class _Formatter(argparse.RawDescriptionHelpFormatter):
             shown = ",".join(getattr(d, "label", str(d)) for d in default) if default else "none"
         else:
             shown = "%(default)s"
-        return f"{text} (default: {shown})".strip()
+        return f"(default: {shown})"
+
+    def _get_help_string(self, action):
+        text, told = action.help or "", self._default(action)
+        if told is None or "default" in text or "required" in text:
+            return text
+        return f"{text} {told}".strip()
+
+    def _format_action(self, action):
+        if not action.help and self._default(action) is not None:
+            action = copy.copy(action)  # argparse writes no help line for an action without help
+            action.help = self._default(action)
+        return super()._format_action(action)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -325,6 +342,7 @@ def _command(argv) -> str:
 
 def build_parser() -> argparse.ArgumentParser:
     from groovebench import __version__
+    from realtime.raster_mesh import MAX_SHADOW_MAP
 
     parser = _Parser(prog="groovebench", description=__doc__.split("\n\n")[0])
     parser.add_argument("--version", action="version", version=f"groovebench {__version__}")
@@ -399,8 +417,8 @@ def build_parser() -> argparse.ArgumentParser:
     meshspeed.add_argument("--frames", type=_count(1), default=30)
     meshspeed.add_argument("--warmup", type=_count(0), default=5)
     meshspeed.add_argument("--max-total", type=_count(10), default=10000, help="largest scene (10, 100, ... up to this)")
-    meshspeed.add_argument("--shadow-map", type=_count(1, 16384), default=2048, metavar="N",
-                           help="the mesh's shadow map, texels per side")
+    meshspeed.add_argument("--shadow-map", type=_count(1, MAX_SHADOW_MAP), default=2048, metavar="N",
+                           help=f"the mesh's shadow map, texels per side (at most {MAX_SHADOW_MAP})")
     meshspeed.add_argument("--csg-budget", type=_positive, default=300.0, metavar="S",
                            help="build no larger mesh once a CSG build takes over a tenth of this many seconds")
     reproduce = sub.add_parser("reproduce", help="the paper's Figures 8-11 and Table 1: montages, table1.md/json")

@@ -124,12 +124,14 @@ def test_version_and_every_option_default_in_help():
     for name, sub in commands.items():
         nested = [a for a in sub._actions if a.__class__.__name__ == "_SubParsersAction"]
         for command in [c for a in nested for c in a.choices.values()] or [sub]:
-            text = command.format_help()
+            # each option's lines as --help prints them (an option without help text gets none
+            # from argparse: reading the formatter's help string alone missed those)
+            text = " ".join(command.format_help().split())
             for action in command._actions:
                 if action.option_strings and action.dest != "help":
-                    help_text = command._get_formatter()._get_help_string(action) or ""
-                    assert "default" in help_text, f"{name} {action.option_strings[0]}: no default in --help"
-            assert "(default:" in text
+                    lines = " ".join(command._get_formatter()._format_action(action).split())
+                    told = "(required)" if action.required else "default"
+                    assert told in lines and lines in text, f"{command.prog} {action.option_strings[0]}: {lines}"
 
 
 def test_the_python_api_compares_a_scene(tmp_path):
