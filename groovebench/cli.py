@@ -34,8 +34,8 @@ FIELD: PROBLEM``) or an option (``groovebench: option --x: PROBLEM``), found bef
 written, so nothing is created or deleted (a project error found later, such as a CSG that cannot
 be built, exits 2 too, after what finished before it was written); 3 an internal error (a
 defect): one line names the scene file and the step, and the traceback goes to
-``groovebench-error.log`` in the output folder; 130 ``corpus run`` interrupted (Ctrl-C or SIGTERM)
-after writing what finished (run it again to resume).
+``groovebench-error.log`` in the output folder; 130 / 143 stopped by Ctrl-C / SIGTERM, after
+writing what finished (its report says it is incomplete; ``corpus run`` resumes when run again).
 """
 
 from __future__ import annotations
