@@ -191,17 +191,22 @@ def test_another_run_on_the_host_never_waits_for_this_ones_lock(tmp_path, monkey
 
 
 @pytest.mark.cpu_lock_free
-def test_within_a_run_timing_waits_for_its_cpu_work_and_says_so(tmp_path, monkeypatch, capsys):
+@pytest.mark.parametrize("held_s, notices", [(1.0, 0), (2.8, 1)])
+def test_within_a_run_timing_waits_for_its_cpu_work_and_says_so_past_2_s(tmp_path, monkeypatch, capsys, held_s,
+                                                                          notices):
+    """Issue 24: any wait over 2 s (``WAIT_NOTICE_S``, unpatched) says what it waits for, once; a
+    shorter one says nothing."""
     lock = str(tmp_path / "run.lock")
     monkeypatch.setenv(cpu_lock.ENV, lock)
-    monkeypatch.setattr(cpu_lock, "WAIT_NOTICE_S", 0.2)
-    holder = _hold_shared(1.0, lock)
+    holder = _hold_shared(held_s, lock)
     start = time.monotonic()
     try:
         with cpu_lock.exclusively():
-            assert time.monotonic() - start > 0.5  # it waited for the run's other process's shared hold
+            assert time.monotonic() - start > held_s / 2  # it waited for the run's other process's shared hold
     finally:
         holder.kill()
         holder.wait()
     err = capsys.readouterr().err
-    assert err.count("groovebench: waiting for") == 1 and lock in err
+    assert err.count("groovebench: waiting for") == notices and (notices == 0 or lock in err)
+    if notices:
+        assert "this run's other processes to finish their CPU work before timing frames" in err
