@@ -210,6 +210,13 @@ def _square(text: str) -> int:
     return value
 
 
+def _shadow_map(text: str) -> int:
+    # the bound imported when the option is given: the mesh's module loads GL and the CSG libraries
+    from realtime.raster_mesh import MAX_SHADOW_MAP
+
+    return _count(1, MAX_SHADOW_MAP)(text)
+
+
 def _techniques(text: str) -> tuple:
     """``normal_map:resolution=256,grooves`` -> ``realtime.registry.TechniqueSpec`` objects
     (``parse_specs``: registered names, parameters the technique takes), each label once, in
@@ -342,7 +349,6 @@ def _command(argv) -> str:
 
 def build_parser() -> argparse.ArgumentParser:
     from groovebench import __version__
-    from realtime.raster_mesh import MAX_SHADOW_MAP
 
     parser = _Parser(prog="groovebench", description=__doc__.split("\n\n")[0])
     parser.add_argument("--version", action="version", version=f"groovebench {__version__}")
@@ -417,8 +423,9 @@ def build_parser() -> argparse.ArgumentParser:
     meshspeed.add_argument("--frames", type=_count(1), default=30)
     meshspeed.add_argument("--warmup", type=_count(0), default=5)
     meshspeed.add_argument("--max-total", type=_count(10), default=10000, help="largest scene (10, 100, ... up to this)")
-    meshspeed.add_argument("--shadow-map", type=_count(1, MAX_SHADOW_MAP), default=2048, metavar="N",
-                           help=f"the mesh's shadow map, texels per side (at most {MAX_SHADOW_MAP})")
+    meshspeed.add_argument("--shadow-map", type=_shadow_map, default=2048, metavar="N",
+                           help="the mesh's shadow map, texels per side (at most the mesh technique's "
+                                "MAX_SHADOW_MAP, realtime/raster_mesh.py)")
     meshspeed.add_argument("--csg-budget", type=_positive, default=300.0, metavar="S",
                            help="build no larger mesh once a CSG build takes over a tenth of this many seconds")
     reproduce = sub.add_parser("reproduce", help="the paper's Figures 8-11 and Table 1: montages, table1.md/json")

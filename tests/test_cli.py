@@ -162,6 +162,7 @@ BAD_OPTIONS = [
     (["sweep", str(ROOT / "scenes" / "paper" / "fig10_top.toml"), "--view", "nope"], "option --view: scene"),
     (["sweep", str(ROOT / "scenes" / "paper" / "fig10_top.toml"), "--scales", "1,inf"], "option --scales"),
     (["meshspeed", "--shadow-map", "0"], "option --shadow-map: must be at least 1"),
+    (["meshspeed", "--shadow-map", "16385"], "option --shadow-map: must be at most 16384"),  # MAX_SHADOW_MAP
     (["meshspeed", "--csg-budget", "0"], "option --csg-budget: must be a finite number above 0"),
     (["reproduce", "--only", "no-such-figure*"], "--only 'no-such-figure*' matches no scene"),
     (["reproduce", "--gpu-table", "{missing}"], "cannot read a table1.json"),
