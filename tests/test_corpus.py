@@ -168,6 +168,10 @@ def test_localcluster_of_2_workers_runs_a_tiny_corpus_as_the_pipeline_does(clien
     facts = corpus.run_corpus(scenes, out, ("grooves",), settings, "first", None, None, "test", lines.append,
                               client=client)
     assert facts["ran"] == 2 and facts["failed_tasks"] == 0 and facts["workers"] == 2
+    # the first of the two scenes says the estimate of what is left, the last none
+    steps = [line for line in lines if line.startswith("[")]
+    assert steps[0].startswith("[1/2] ") and ", about " in steps[0] and steps[1].startswith("[2/2] ")
+    assert "left" not in steps[1]
     records = json.loads((out / "results.json").read_text())
     assert [r["scene"] for r in records] == [s.name for s in scenes]
     for scene in scenes:
@@ -277,6 +281,7 @@ def test_compare_on_a_cluster_writes_the_same_report_as_compare(tmp_path):
     on = groovebench("compare", a, b, "--cluster", "--workers", "2", "--frames", "1", "--out", tmp_path / "on")
     assert on.returncode == 0, on.stderr
     assert "cluster: local with 2 workers" in on.stderr
+    assert "[1/2 scenes] (" in on.stderr and " left)" in on.stderr  # the estimate of what is left
     plain = groovebench("compare", a, b, "--frames", "1", "--out", tmp_path / "plain")
     assert plain.returncode == 0, plain.stderr
     from reports.results import read_results
