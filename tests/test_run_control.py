@@ -252,3 +252,11 @@ def test_two_runs_on_one_host_run_side_by_side_and_both_finish(tmp_path, frames)
         assert "waiting for" not in err, err
         run = json.loads((tmp_path / f"out{i}" / "results.json").read_text())["run"]
         assert run["complete"] and run["done"] == run["total"] == 4 and run["timed"] == (frames != "0")
+
+
+def test_the_estimate_of_what_is_left_is_the_mean_step_times_the_steps_left():
+    from groovebench.progress import time_left
+
+    assert time_left(10.0, 1, 3) == ", about 20 s left"
+    assert time_left(90.0, 1, 3) == ", about 3.0 min left"  # 180 s: minutes from 120 s on
+    assert time_left(5.0, 0, 3) == "" and time_left(5.0, 3, 3) == ""  # nothing to go by; nothing left
