@@ -35,14 +35,16 @@ FIELD: PROBLEM``) or an option (``groovebench: option --x: PROBLEM``), found bef
 written, so nothing is created or deleted (a project error found later, such as a CSG that cannot
 be built, exits 2 too, after what finished before it was written); 3 an internal error (a
 defect): one line names the scene file and the step, and the traceback goes to
-``groovebench-error.log`` in the output folder; 130 ``corpus run`` interrupted (Ctrl-C or SIGTERM)
-after writing what finished (run it again to resume).
+``groovebench-error.log`` in the output folder; 130 / 143 stopped by Ctrl-C / SIGTERM, after
+writing what finished (its report says it is incomplete; ``corpus run`` resumes when run again).
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import copy
+import json
 import math
 import os
 import re
@@ -54,6 +56,7 @@ import traceback
 from pathlib import Path
 
 from groovebench import data_files
+from groovebench.progress import Steps, interrupted_by
 from groovebench.studies.fuzz import add_fuzz_parser
 from scenes.errors import GroovebenchError
 from scenes.limits import image_size_problem
@@ -102,14 +105,18 @@ def _on_sigterm(signum, frame):
 
 
 class _Formatter(argparse.RawDescriptionHelpFormatter):
-    """Every option's help ends with its default (argparse's own formatter says it only where a
-    help text asks)."""
+    """Every option's help ends with its default, or says it is required (argparse's own formatter
+    says a default only where a help text asks, and shows no line at all for an option without
+    help)."""
 
-    def _get_help_string(self, action):
-        text = action.help or ""
-        if "default" in text or not action.option_strings or action.default is argparse.SUPPRESS \
+    @staticmethod
+    def _default(action) -> str | None:
+        """'(default: X)', '(required)', or None for an action that has no default to tell."""
+        if not action.option_strings or action.default is argparse.SUPPRESS \
                 or isinstance(action, (argparse._HelpAction, argparse._VersionAction)):
-            return text
+            return None
+        if action.required:
+            return "(required)"
         default = action.default
         if isinstance(default, bool) or default is None:
             shown = "off" if default is False else "none"
@@ -117,7 +124,19 @@ class _Formatter(argparse.RawDescriptionHelpFormatter):
             shown = ",".join(getattr(d, "label", str(d)) for d in default) if default else "none"
         else:
             shown = "%(default)s"
-        return f"{text} (default: {shown})".strip()
+        return f"(default: {shown})"
+
+    def _get_help_string(self, action):
+        text, told = action.help or "", self._default(action)
+        if told is None or "default" in text or "required" in text:
+            return text
+        return f"{text} {told}".strip()
+
+    def _format_action(self, action):
+        if not action.help and self._default(action) is not None:
+            action = copy.copy(action)  # argparse writes no help line for an action without help
+            action.help = self._default(action)
+        return super()._format_action(action)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -191,6 +210,13 @@ def _square(text: str) -> int:
     if round(value ** 0.5) ** 2 != value:
         raise argparse.ArgumentTypeError(f"must be a square number (stratified samples), got {value}")
     return value
+
+
+def _shadow_map(text: str) -> int:
+    # the bound imported when the option is given: the mesh's module loads GL and the CSG libraries
+    from realtime.raster_mesh import MAX_SHADOW_MAP
+
+    return _count(1, MAX_SHADOW_MAP)(text)
 
 
 def _techniques(text: str) -> tuple:
@@ -399,8 +425,9 @@ def build_parser() -> argparse.ArgumentParser:
     meshspeed.add_argument("--frames", type=_count(1), default=30)
     meshspeed.add_argument("--warmup", type=_count(0), default=5)
     meshspeed.add_argument("--max-total", type=_count(10), default=10000, help="largest scene (10, 100, ... up to this)")
-    meshspeed.add_argument("--shadow-map", type=_count(1, 16384), default=2048, metavar="N",
-                           help="the mesh's shadow map, texels per side")
+    meshspeed.add_argument("--shadow-map", type=_shadow_map, default=2048, metavar="N",
+                           help="the mesh's shadow map, texels per side (at most the mesh technique's "
+                                "MAX_SHADOW_MAP, realtime/raster_mesh.py)")
     meshspeed.add_argument("--csg-budget", type=_positive, default=300.0, metavar="S",
                            help="build no larger mesh once a CSG build takes over a tenth of this many seconds")
     reproduce = sub.add_parser("reproduce", help="the paper's Figures 8-11 and Table 1: montages, table1.md/json")
@@ -510,7 +537,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def _stopped(exc: KeyboardInterrupt, out: Path | None) -> int:
     """Ctrl-C or SIGTERM: one line, no traceback; 130 or 143."""
-    name = getattr(exc, "signal_name", "SIGINT (Ctrl-C)")
+    name = interrupted_by(exc)
     where = f"; what finished is in {out} (its report says it is incomplete)" if out is not None and out.exists() else ""
     print(f"groovebench: stopped by {name}{where}", file=sys.stderr)
     return EXIT_TERMINATED if isinstance(exc, Terminated) else EXIT_INTERRUPTED
@@ -655,7 +682,7 @@ def _check_bench(args, command: str):
 
     def run() -> int:
         page = run_bench(scenes, args.size, args.spp or 16, args.frames, args.warmup, args.out, command,
-                         not args.no_reference, args.technique, args.rounds)
+                         not args.no_reference, args.technique, args.rounds, progress=_progress)
         print(page.read_text())
         return EXIT_PASSED
     return run
@@ -768,10 +795,17 @@ def _check_reproduce(args, command: str):
         _read_gpu_table(args.gpu_table)
 
     def run() -> int:
+        from groovebench.comparison_run import summary_line
+        from reports.table import format_table
+
         result = run_reproduce(args.out, args.only, args.size, args.fps_size, args.frames, args.warmup,
                                args.gpu_table, command, progress=_progress, techniques=args.technique)
+        records = result["records"]
         print((args.out / "table1.md").read_text())
-        return EXIT_PASSED if all(r["passed"] is not False for r in result["records"]) else EXIT_FAILED
+        print(format_table(records))
+        print(f"{len(records)} comparisons in {result['table1']['elapsed_s']:.0f} s: {summary_line(records)}; "
+              f"report: {args.out / 'compare' / 'index.html'}")
+        return EXIT_PASSED if all(r["passed"] is not False for r in records) else EXIT_FAILED
     return run
 
 
@@ -802,14 +836,17 @@ def _check_baselines(args, command: str):
     scenes = _load_scenes(files)
     baselines.check_scenes(scenes, folder)
     check_techniques_for(scenes, args.technique)
-    start = time.perf_counter()
+    clock, done = Steps(len(baselines.MODES) * sum(len(s.views) * len(s.lights) for s in scenes)
+                        * len(args.technique)), [0]
 
     def progress(record):
         from reports.table import format_number
 
+        done[0] += 1
         # its speed case is timed after the scene's accuracy (groovebench.timing), said by its own line
-        print(f"{record['scene']} {baselines.entry_key(record)}: rel_rmse {format_number(record['rel_rmse'], '.3g')} "
-              f"({time.perf_counter() - start:.0f} s)", file=sys.stderr, flush=True)
+        print(f"[{done[0]}/{clock.total}] {record['scene']} {baselines.entry_key(record)}: rel_rmse "
+              f"{format_number(record['rel_rmse'], '.3g')} ({clock.elapsed():.0f} s{clock.left(done[0])})",
+              file=sys.stderr, flush=True)
 
     def run() -> int:
         for path in baselines.update_from_scenes(scenes, folder, command, progress, args.technique):
@@ -819,14 +856,18 @@ def _check_baselines(args, command: str):
 
 
 def _check_matrix(args, command: str):
-    from groovebench.studies.matrix import DEFAULT_SIZE, check_features, run_matrix
+    from groovebench.comparison_run import summary_line
+    from groovebench.studies.matrix import DEFAULT_SIZE, check_features, run_matrix, summary_line as verdicts
 
     check_features(args.features)
 
     def run() -> int:
-        run_matrix(args.out, args.size or DEFAULT_SIZE, args.technique, args.features, command,
-                   progress=_progress, sweep=not args.no_sweep)
+        matrix = run_matrix(args.out, args.size or DEFAULT_SIZE, args.technique, args.features, command,
+                            progress=_progress, sweep=not args.no_sweep)
         print((args.out / "matrix.md").read_text())
+        records = json.loads((args.out / "cases" / "results.json").read_text())
+        print(f"{verdicts(matrix)} in {matrix['elapsed_s']:.0f} s; comparisons against the scenes' bounds: "
+              f"{summary_line(records)}; matrix: {args.out / 'matrix.html'}")
         return EXIT_PASSED
     return run
 
@@ -886,7 +927,7 @@ def _check_corpus(args, command: str):
                                       workers, command, progress=_progress)
         except KeyboardInterrupt as exc:
             # SIGTERM (a job's time limit) arrives as Terminated (main): what finished is written
-            print(f"groovebench: stopped by {getattr(exc, 'signal_name', 'SIGINT (Ctrl-C)')}; the scenes that "
+            print(f"groovebench: stopped by {interrupted_by(exc)}; the scenes that "
                   f"finished are in {args.out / 'records'}: run the same command again to resume", file=sys.stderr)
             return EXIT_TERMINATED if isinstance(exc, Terminated) else EXIT_INTERRUPTED
         print((args.out / "corpus.md").read_text())
@@ -936,6 +977,7 @@ def _compare_cluster(args, scenes, settings, command: str, address, workers) -> 
     ``groovebench.comparison_run``)."""
     from groovebench import cluster
     from groovebench.comparison_run import run_state, summary_line, write_report
+    from groovebench.progress import Steps
     from reports.table import format_number, format_table
 
     out = args.out
@@ -944,7 +986,7 @@ def _compare_cluster(args, scenes, settings, command: str, address, workers) -> 
     order = {s.name: i for i, s in enumerate(scenes)}
     jobs = [cluster.Job(s, tuple(args.technique), settings, str(out.resolve())) for s in scenes]
     total = sum(len(s.views) * len(s.lights) for s in scenes) * len(args.technique)
-    results, start = {}, time.perf_counter()
+    results, clock = {}, Steps(len(jobs))
 
     def ordered():
         return [r for name in sorted(results, key=order.get) for r in results[name]]
@@ -963,11 +1005,13 @@ def _compare_cluster(args, scenes, settings, command: str, address, workers) -> 
                       f"{record['technique']}: rel_rmse {format_number(record.get('rel_rmse'), '.2e')} "
                       f"passed {record['passed']}"
                       f"{' ' + record['failures'][0] if 'task_error' in record else ''}", file=sys.stderr, flush=True)
+            print(f"[{len(results)}/{len(jobs)} scenes] ({clock.elapsed():.0f} s{clock.left(len(results))})",
+                  file=sys.stderr, flush=True)
         try:
             cluster.run_jobs(client, jobs, on_records)
         except KeyboardInterrupt as exc:
             if results:
-                reason = f"interrupted by {getattr(exc, 'signal_name', 'SIGINT (Ctrl-C)')}"
+                reason = f"interrupted by {interrupted_by(exc)}"
                 write_report(out, ordered(), run_state("interrupted", len(ordered()), total, False, command, reason))
             raise
     finally:
@@ -975,7 +1019,7 @@ def _compare_cluster(args, scenes, settings, command: str, address, workers) -> 
     records = ordered()
     write_report(out, records, run_state("complete", len(records), total, settings.timing_frames > 0, command))
     print(format_table([r for r in records if "task_error" not in r]))
-    print(f"{len(records)} comparisons in {time.perf_counter() - start:.0f} s: {summary_line(records)}; "
+    print(f"{len(records)} comparisons in {clock.elapsed():.0f} s: {summary_line(records)}; "
           f"report: {out / 'index.html'}")
     return EXIT_PASSED if all(r["passed"] is not False for r in records) else EXIT_FAILED
 

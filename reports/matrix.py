@@ -9,7 +9,8 @@ approximated: value and reason), ``cells`` (one per technique x feature: ``techn
 ``feature``, ``verdict``, ``why``, ``properties`` (per property ``agree``, ``judged``, ``changed``
 ``{agree, judged}``, ``verdict``, ``why``), figures, ``area`` (a filtered technique's area-mode
 figures, else None), ``card`` and ``images`` relative to the output folder), ``sweep`` (``points``: technique, label, resolution, memory_kb, rel_rmse, flip,
-facet_agreement) or None, and the run's ``command``, ``date``, ``host``, ``size``,
+facet_agreement) or None, ``incomplete`` ('incomplete: N of M cells (interrupted by ...)' for a
+run that was stopped, else None), and the run's ``command``, ``date``, ``host``, ``size``,
 ``gl_renderer``.
 """
 
@@ -65,7 +66,8 @@ def markdown(matrix: dict) -> str:
     lines = ["# The representation matrix", "",
              f"- command: `{matrix.get('command') or '-'}`",
              f"- date: {matrix.get('date')}, host: {matrix.get('host')}, image size {matrix.get('size')}",
-             f"- GL renderer: {matrix.get('gl_renderer')}", "",
+             f"- GL renderer: {matrix.get('gl_renderer')}",
+             *([f"- **{matrix['incomplete']}**"] if matrix.get("incomplete") else []), "",
              "Verdicts: **yes** = represented (within the scene's own bounds), **approx.** = approximated "
              "(outside them, each of " + ", ".join(matrix.get("verdict_properties", [])) + " represented or "
              "approximated: thresholds below), **no** = not represented.", "",
@@ -153,6 +155,7 @@ td img{{display:block;width:96px;margin-bottom:.2em}} .m{{color:#666;font-weight
 <h1>The representation matrix</h1>
 <p>command: <code>{_e(matrix.get('command') or '-')}</code><br>{_e(matrix.get('date'))}, {_e(matrix.get('host'))},
 image size {_e(matrix.get('size'))}, {_e(matrix.get('gl_renderer'))}</p>
+{f"<p><b>{_e(matrix['incomplete'])}</b></p>" if matrix.get("incomplete") else ""}
 <p>{legend} &mdash; represented: within the scene's own bounds; approximated: outside them, within the
 thresholds below; each cell links to its comparison card (<a href="cases/index.html">all cards</a>).</p>
 <table><thead><tr><th>technique</th>{head}</tr></thead><tbody>{''.join(rows)}</tbody></table>

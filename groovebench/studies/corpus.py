@@ -586,6 +586,7 @@ def run_corpus(scenes, texts: dict[str, str], out: Path, techniques, settings, c
     connecting to ``address`` or starting a LocalCluster of ``workers``."""
     from groovebench import cluster
     from groovebench.comparison_run import incomplete_text, run_state, write_report
+    from groovebench.progress import Steps, interrupted_by
     from groovebench.techniques_pipeline import specs
     from reports.corpus import write_corpus_report
     from reports.results import write_json
@@ -645,7 +646,7 @@ def run_corpus(scenes, texts: dict[str, str], out: Path, techniques, settings, c
         try:
             n_workers = len(client.scheduler_info()["workers"])
             progress(f"cluster: {address or 'local'} with {n_workers} workers; dashboard {client.dashboard_link}")
-            start, last = time.perf_counter(), [time.perf_counter()]
+            clock, last = Steps(len(jobs)), [time.perf_counter()]
             finished = [0]
             task_s = []
 
@@ -655,12 +656,12 @@ def run_corpus(scenes, texts: dict[str, str], out: Path, techniques, settings, c
                 done[job.name] = annotated(job.scene, records)
                 task_s.extend(r["task_s"] for r in records if r.get("task_s") is not None)
                 finished[0] += 1
-                elapsed = time.perf_counter() - start
+                elapsed = clock.elapsed()
                 rate = 60 * finished[0] / elapsed
                 worst = "; ".join(f"{r['technique']}: {'FAILED ' + r['task_error'] if 'task_error' in r else _brief(r)}"
                                   for r in records[:2])
-                progress(f"[{finished[0]}/{len(jobs)}] {job.name} {worst} ({elapsed:.0f} s, {rate:.1f} scenes/min, "
-                         f"eta {(len(jobs) - finished[0]) * elapsed / finished[0]:.0f} s)")
+                progress(f"[{finished[0]}/{len(jobs)}] {job.name} {worst} ({elapsed:.0f} s, {rate:.1f} scenes/min"
+                         f"{clock.left(finished[0])})")
                 if time.perf_counter() - last[0] > report_every_s:
                     report("running")
                     last[0] = time.perf_counter()
@@ -679,12 +680,11 @@ def run_corpus(scenes, texts: dict[str, str], out: Path, techniques, settings, c
             except BaseException as exc:
                 # stopped (Ctrl-C, or SIGTERM through the CLI: a rerun of the same command resumes)
                 # or failed (a defect: the CLI exits 3): what finished is written, saying so
-                tally(time.perf_counter() - start, sum(1 for j in jobs for r in done.get(j.name, []) if "task_error" in r))
+                tally(clock.elapsed(), sum(1 for j in jobs for r in done.get(j.name, []) if "task_error" in r))
                 stopped = isinstance(exc, KeyboardInterrupt)
                 facts["interrupted"] = stopped
                 report("interrupted" if stopped else "failed",
-                       f"interrupted by {getattr(exc, 'signal_name', 'SIGINT (Ctrl-C)')}" if stopped
-                       else f"{type(exc).__name__}: {exc}")
+                       f"interrupted by {interrupted_by(exc)}" if stopped else f"{type(exc).__name__}: {exc}")
                 raise
             tally(timing["wall_s"], timing["failed"])
         finally:
