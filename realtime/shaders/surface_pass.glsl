@@ -1,14 +1,9 @@
 // What every technique's fragment program shares with the GL harness (realtime/harness.py):
-// the common uniforms (Harness.common_uniforms), the base surface's interpolated vertex data
-// (surface.vert.glsl), the exact pixel ray, and the outputs: the three AOV targets the harness reads
-// back, or (DEPLOYED) the one colour target a timed frame writes.
-uniform ivec2 u_tiles;           // the pattern repeats u_tiles times over the surface's uv
-uniform float u_height_scale;
-uniform vec3 u_eye;
-uniform bool u_light_is_point;
-uniform vec3 u_light_position;   // point light, world
-uniform vec3 u_light_direction;  // directional light: direction of travel, world
-uniform vec3 u_light_power;      // intensity (point) or irradiance (directional), RGB
+// the common uniforms and the groove frame (surface_frame.glsl), the base surface's interpolated
+// vertex data (surface.vert.glsl), the exact pixel ray, and the outputs: the three AOV targets the
+// harness reads back, or (DEPLOYED) the one colour target a timed frame writes, or
+// (VISIBILITY_PASS) the visibility buffer of a deferred technique (visibility.glsl).
+#include "surface_frame.glsl"
 
 in vec3 v_world;
 in vec2 v_uv;
@@ -18,28 +13,17 @@ in vec3 v_normal;
 
 #include "pixel_ray.glsl"
 
-// The base point where the pixel centre's exact ray meets the surface, and the surface's local
-// linearisation there (groove space's Jacobian [dP/dx, dP/dy, k N], docs/design.md): every
-// technique that works in groove space starts from this one frame, so all see the same point.
-struct GrooveFrame {
-    mat3 jacobian;    // groove space -> world
-    mat3 to_groove;   // world -> groove space
-    vec3 base_world;  // the base point, world
-    vec2 groove_xy;   // the base point, groove space (tile coordinates)
-    vec3 eye_g;       // from the base point to the eye, groove space
-};
-
+// The pixel's groove frame (surface_frame.glsl) from the rasterised surface.
 GrooveFrame groove_frame() {
-    GrooveFrame f;
-    f.jacobian = mat3(v_dpdu / float(u_tiles.x), v_dpdv / float(u_tiles.y), u_height_scale * normalize(v_normal));
-    f.to_groove = inverse(f.jacobian);
+    mat3 jacobian = mat3(v_dpdu / float(u_tiles.x), v_dpdv / float(u_tiles.y), u_height_scale * normalize(v_normal));
+    mat3 to_groove = inverse(jacobian);
     vec3 step_world = step_to_pixel_ray();
-    f.base_world = v_world + step_world;
-    f.groove_xy = v_uv * vec2(u_tiles) + (f.to_groove * step_world).xy;
-    f.eye_g = f.to_groove * (u_eye - f.base_world);
-    return f;
+    return frame_at(jacobian, to_groove, v_world + step_world, v_uv * vec2(u_tiles) + (to_groove * step_world).xy);
 }
 
+#if defined(VISIBILITY_PASS)
+#include "visibility.glsl"
+#else
 #ifdef DEPLOYED
 // The program as a renderer would ship it (realtime/harness.py: DEPLOYED_DEFINE): one colour
 // target, GL_SRGB8_ALPHA8, so the hardware encodes the linear radiance to sRGB on write; no AOVs.
@@ -51,7 +35,8 @@ layout(location = 2) out vec4 o_position;  // world point seen; w = groove index
 #endif
 
 // Every technique ends its fragment program here, so what a frame writes is decided in one place:
-// the AOV layout of realtime/harness.py (AOV_LAYOUT), or with DEPLOYED the colour alone.
+// the AOV layout of realtime/harness.py (AOV_LAYOUT), or with DEPLOYED the colour alone
+// (surface_compute.glsl's write_outputs is the same for a compute program).
 // ``groove``: index of the groove seen, -1 for the base surface or a technique that knows no grooves.
 void write_outputs(vec3 radiance, vec3 world_normal, bool lit, vec3 world_position, int groove) {
 #ifdef DEPLOYED
@@ -62,3 +47,4 @@ void write_outputs(vec3 radiance, vec3 world_normal, bool lit, vec3 world_positi
     o_position = vec4(world_position, float(groove + 1));
 #endif
 }
+#endif

@@ -1,0 +1,187 @@
+// The paper's groove shader (Algorithm 1) of one pixel: cell lookup, visible point by CSG on the
+// eye ray, shadowing by the same on the light ray, facet normal, shading (shade_grooves). A
+// fragment program (grooves.frag.glsl) or a compute program (grooves.comp.glsl, pass=compute)
+// includes it after its stage's surface_pass.glsl or surface_compute.glsl and calls shade_grooves.
+// With NO_GROOVES defined it is the plain shader of the same surface, the baseline of the overhead
+// ratio. PROFILE_OFFSET (a number, groove units) moves every profile point off the base surface by
+// that height: a deliberate error that tests/test_regression.py expects the baselines to catch.
+#include "shading.glsl"
+
+// Where the time goes (groovebench/studies/time_profile.py). TIME_STAGE cuts the groove work
+// after a stage: 1 the grid cell's lookup, 2 and the eye ray's first pass (the one that marks the
+// elements met), 3 and the eye ray's whole search, no shadow ray; 4 (the default) is the whole
+// shader. What a cut stage computed is folded into a test no pixel passes, so the compiler keeps
+// it and the stage's image is that of its result (the base surface, stages 1-2; unshadowed, 3).
+// COUNT_WORK writes per-pixel work counts in place of radiance and position (at the end of
+// shade_grooves); COUNT_WORK 2 also the eye ray's met elements as bits in place of the normal.
+#define TIME_STAGE_LOOKUP 1
+#define TIME_STAGE_FIRST_PASS 2
+#define TIME_STAGE_EYE_RAY 3
+#define TIME_STAGE_FULL 4
+#ifndef TIME_STAGE
+#define TIME_STAGE TIME_STAGE_FULL
+#endif
+#if defined(COUNT_WORK) && TIME_STAGE != TIME_STAGE_FULL
+#error COUNT_WORK counts the whole shader's work: leave TIME_STAGE out
+#endif
+#if defined(CELL_WALK) && TIME_STAGE != TIME_STAGE_FULL
+#error the stages are the reach lists' (a walk has no lookup stage of its own): leave TIME_STAGE out
+#endif
+
+// Renderer diagnosis (groovebench/renderer_diagnosis.py): NV_FASTMATH_OFF asks NVIDIA's compiler
+// for IEEE arithmetic (no contracted multiply-adds, exact division); other drivers ignore the
+// pragma. OUTPUT_BASE_POINT writes the base point instead of the hit point, to
+// check the base point apart from the CSG.
+#ifdef NV_FASTMATH_OFF
+#pragma optionNV(fastmath off)
+#pragma optionNV(fastprecision off)
+#endif
+
+uniform usampler2D u_grid;
+uniform sampler2D u_data;
+uniform ivec2 u_grid_res;
+uniform float u_grid_inv_width;  // float32(1 / u_grid_res.x): addresses the grid texture's lists
+uniform int u_material_base;
+uniform int u_base_material;
+uniform float u_eps;             // groove units: ties between coincident surfaces
+uniform float u_shadow_offset;   // groove units: light rays start this far off the surface
+uniform vec2 u_height_band;      // groove units: below / above every groove surface
+
+vec4 fetch_data(int i) {
+#ifdef DATA_WIDTH_LOG2
+    // The groove shader's data texture is a power of two wide (realtime/packing.py): a shift and
+    // a mask instead of an integer division, which software rasterisers do lane by lane.
+    return texelFetch(u_data, ivec2(i & ((1 << DATA_WIDTH_LOG2) - 1), i >> DATA_WIDTH_LOG2), 0);
+#else
+    int width = textureSize(u_data, 0).x;
+    return texelFetch(u_data, ivec2(i % width, i / width), 0);
+#endif
+}
+
+Material load_material(int index) {
+    vec4 a = fetch_data(u_material_base + 2 * index);
+    vec4 b = fetch_data(u_material_base + 2 * index + 1);
+    return Material(a.rgb, b.rgb, a.a);
+}
+
+#ifndef NO_GROOVES
+#include "groove_csg.glsl"
+
+ivec2 cell_of(vec2 pattern_uv) {
+    return min(ivec2(floor(pattern_uv * vec2(u_grid_res))), u_grid_res - 1);
+}
+
+uint cell_at(vec2 pattern_uv) {
+    if (any(lessThan(pattern_uv, vec2(0.0))) || any(greaterThan(pattern_uv, vec2(1.0)))) return 0u;
+    return texelFetch(u_grid, cell_of(pattern_uv), 0).r;
+}
+
+#if TIME_STAGE == TIME_STAGE_FIRST_PASS
+// Everything the first pass leaves for the later ones, in one number.
+float digest(Scan s) {
+    Candidate c = s.best;
+    return c.t + dot(c.normal, vec3(1.0)) + float(c.key + c.groove + c.material + s.in_window + s.spans)
+         + float(c.sub_at_t) + float(c.other_at_t) + float(s.removed) + float(s.in_material)
+         + s.removal_bottom + s.material_top + float(g_met.x ^ g_met.y);
+}
+#endif
+
+#ifdef COUNT_WORK
+int elements_met() {
+    int n = 0;
+    for (int k = 0; k < 64; ++k) n += met(k) ? 1 : 0;
+    return n;
+}
+#endif
+#endif
+
+// The pixel of ``frame``, seen from above (seen_from_behind false), to its outputs (write_outputs).
+void shade_grooves(GrooveFrame frame) {
+    // The base surface's local linearisation at the pixel's base point (surface_frame.glsl):
+    // groove space (u, v, h) to world (DESIGN.md).
+    // Groove space is the tiled pattern's: x = n u, y = m v (scenes/surfaces.py).
+    mat3 jacobian = frame.jacobian, to_groove = frame.to_groove;
+    vec3 base_world = frame.base_world, eye_g = frame.eye_g;
+    vec2 groove_xy = frame.groove_xy;
+    vec2 pattern_uv = groove_xy - clamp(floor(groove_xy), vec2(0.0), vec2(u_tiles - 1));
+    vec3 e = eye_g / eye_g.z;     // ray direction with unit height step
+
+    float t_hit = 0.0;
+    vec3 normal_g = vec3(0.0, 0.0, 1.0);
+    int groove = -1;
+    int material = u_base_material;
+#ifndef NO_GROOVES
+    uint cell = cell_at(pattern_uv);
+    // The blocks' equations are in pattern coordinates: cells share them (realtime/packing.py).
+    begin_ray(cell, pattern_uv, e.xy);
+#if TIME_STAGE == TIME_STAGE_LOOKUP
+    float kept = float(g_elements + g_offset);
+#elif TIME_STAGE == TIME_STAGE_FIRST_PASS
+    Scan first = descent(u_eps);
+    scan(first);
+    float kept = digest(first);
+#else
+    SurfaceHit hit = top_of_solid(u_eps, -BIG);
+    t_hit = hit.t;
+    normal_g = hit.normal;
+    groove = hit.groove;
+    if (hit.material >= 0) material = hit.material;
+#endif
+#ifdef COUNT_WORK
+    vec3 eye_work = vec3(g_scans, g_spans, elements_met());
+    // The elements the eye ray's first pass met (its spans formed), by place in the cell's list:
+    // 64 bits as three floats of 22, 22 and 20 bits, each exact in float32.
+    vec3 eye_met = vec3(float(g_met.x & 0x3FFFFFu), float((g_met.x >> 22u) | ((g_met.y & 0xFFFu) << 10u)),
+                        float(g_met.y >> 12u));
+    vec2 light_work = vec2(0.0);
+    int cell_elements = g_elements;
+#endif
+#endif
+    vec3 hit_world = base_world + t_hit * (jacobian * e);
+    vec3 to_light = u_light_is_point ? u_light_position - hit_world : -u_light_direction;
+    vec3 light_g = to_groove * to_light;
+    bool shadowed = light_g.z <= 0.0;
+#if !defined(NO_GROOVES) && TIME_STAGE == TIME_STAGE_FULL
+    if (!shadowed && cell != 0u) {
+        // The light ray starts u_shadow_offset off the surface along its normal, as the
+        // reference's does: then no tolerance has to tell the surface itself from a blocker,
+        // however grazing the light.
+        vec3 start = vec3(pattern_uv + t_hit * e.xy, t_hit) + u_shadow_offset * normalize(normal_g);
+        vec3 e_l = light_g / light_g.z;
+        begin_ray(cell, start.xy - start.z * e_l.xy, e_l.xy);
+        float eps = u_eps * (1.0 + length(e_l.xy));
+        // Only whether something rises above the start matters: the search stops below it.
+        shadowed = top_of_solid(eps, start.z + eps).t > start.z + eps;
+#ifdef COUNT_WORK
+        light_work = vec2(g_scans, g_spans);
+#endif
+    }
+#endif
+    vec3 n = normalize(transpose(to_groove) * normal_g);
+    vec3 wi = normalize(u_eye - hit_world);
+    vec3 wo = normalize(to_light);
+    bool lit = !shadowed && dot(n, wo) > 0.0;
+    vec3 irradiance = u_light_is_point ? u_light_power / dot(to_light, to_light) : u_light_power;
+    vec3 radiance = lit ? eval_bsdf_cos(load_material(material), n, wi, wo) * irradiance : vec3(0.0);
+#if !defined(NO_GROOVES) && TIME_STAGE < TIME_STAGE_EYE_RAY
+    if (kept == 3.0e-38) radiance.r += 1.0;
+#endif
+
+#if defined(COUNT_WORK) && !defined(NO_GROOVES)
+    // The AOV targets' radiance: (eye ray passes, light ray passes, elements in the cell);
+    // position: (elements the eye ray met, spans it formed, spans the light ray formed), counts
+    // over the cell of the pixel's base point. The light ray's are 0 where none is cast.
+    // COUNT_WORK 2 writes the elements the eye ray met as bits (eye_met) in place of the normal.
+#if COUNT_WORK == 2
+    write_outputs(vec3(eye_work.x, light_work.x, cell_elements), eye_met, lit,
+                  vec3(eye_work.z, eye_work.y, light_work.y), groove);
+#else
+    write_outputs(vec3(eye_work.x, light_work.x, cell_elements), n, lit,
+                  vec3(eye_work.z, eye_work.y, light_work.y), groove);
+#endif
+#elif defined(OUTPUT_BASE_POINT)
+    write_outputs(radiance, n, lit, base_world, groove);
+#else
+    write_outputs(radiance, n, lit, hit_world, groove);
+#endif
+}
