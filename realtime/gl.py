@@ -12,20 +12,38 @@ class GLError(GroovebenchError, RuntimeError):
     pass
 
 
+#: The OpenGL version compute shaders need (``grooves:pass=compute``).
+COMPUTE_VERSION = 430
+
+
 @functools.cache
 def create_context() -> moderngl.Context:
-    """The process's standalone OpenGL 3.3+ core context over EGL, with no window or display.
+    """The process's standalone OpenGL core context over EGL, with no window or display: 4.3
+    where the driver offers it (compute shaders), else 3.3, which every fragment program needs.
 
     One per process, shared by every technique: GL calls go to whichever context is current, and
     moderngl's ``with ctx:`` switching returns empty strings from glGetString on Mesa's EGL, so a
-    second context would silently take over the first one's calls."""
-    try:
-        return moderngl.create_standalone_context(backend="egl", require=330)
-    except Exception as exc:  # moderngl raises plain Exception when EGL has no device
-        raise GLError(
-            f"no headless OpenGL context over EGL ({exc}); install Mesa's EGL and GL drivers "
-            "(Debian: libegl1 libegl-mesa0 libgl1-mesa-dri) or run on a machine with a GPU driver"
-        ) from exc
+    second context would silently take over the first one's calls. Hence 4.3 is asked for first:
+    NVIDIA's driver gives exactly the version asked for (3.3.0 for 3.3, reports/gpu), Mesa its
+    highest (4.5 on llvmpipe either way). The fragment programs are ``#version 330`` in both."""
+    failure = None
+    for version in (COMPUTE_VERSION, 330):
+        try:
+            return moderngl.create_standalone_context(backend="egl", require=version)
+        except Exception as exc:  # moderngl raises plain Exception when EGL has no device or version
+            failure = exc
+    raise GLError(
+        f"no headless OpenGL 3.3 context over EGL ({failure}); install Mesa's EGL and GL drivers "
+        "(Debian: libegl1 libegl-mesa0 libgl1-mesa-dri) or run on a machine with a GPU driver"
+    ) from failure
+
+
+def compute_unavailable(ctx: moderngl.Context) -> str | None:
+    """Why ``ctx`` cannot run compute shaders, in words, or None where it can."""
+    if ctx.version_code >= COMPUTE_VERSION:
+        return None
+    return (f"compute shaders need OpenGL {COMPUTE_VERSION // 100}.{COMPUTE_VERSION // 10 % 10}; this context is "
+            f"{ctx.info['GL_VERSION']} ({ctx.info['GL_RENDERER']})")
 
 
 def check_errors(ctx: moderngl.Context, what: str) -> None:

@@ -8,11 +8,11 @@ import time
 import moderngl
 import numpy as np
 
-from realtime.gl import check_errors, create_context
+from realtime.gl import check_errors, compute_unavailable, create_context
 from realtime.harness import Harness, SurfacePass
 from realtime.packing import WALK_MARGIN, PackedScene, PackingError, pack_scene
 from realtime.plain import PreparedPlain
-from realtime.registry import UnknownTechniqueError, register
+from realtime.registry import TechniqueParameterError, UnknownTechniqueError, check_choice, register
 from realtime.shaders import load_source
 from realtime.technique import Technique, TechniqueFacts
 from scenes.frames import Frame
@@ -26,6 +26,11 @@ EPSILON = 2e-8
 
 #: How the grid finds a pixel's elements (``GrooveShader``'s ``lists``).
 LIST_KINDS = ("reach", "walk")
+#: Which stage evaluates the grooves (``GrooveShader``'s ``pass``): ``fragment``, per fragment of
+#: the base surface (shaders/grooves.frag.glsl); ``compute``, deferred: the base surface rasterised
+#: into a visibility buffer, then the same shade_grooves over the screen in a compute shader
+#: (shaders/grooves.comp.glsl; realtime/harness.py: DeferredPrograms), OpenGL 4.3.
+PASS_KINDS = ("fragment", "compute")
 
 
 @register("grooves")
@@ -33,20 +38,25 @@ class GrooveShader(Technique):
     """Bosch & Patow's shader; one GL context serves every scene prepared with it."""
 
     def __init__(self, ctx: moderngl.Context | None = None, extra_defines: dict[str, object] | None = None,
-                 lists: str = "reach"):
-        """``extra_defines``: more ``#define NAME VALUE`` lines for the fragment programs, e.g.
+                 lists: str = "reach", pass_: str = "fragment"):
+        """``extra_defines``: more ``#define NAME VALUE`` lines for the groove programs, e.g.
         ``{"PROFILE_OFFSET": 1e-4}`` to perturb the shader on purpose (tests/test_regression.py).
         ``lists``: ``reach`` (each cell lists every element within its reach; one lookup a pixel)
         or ``walk`` (cells list their footprints' elements and the rays walk the grid: paper 3.2's
-        alternative, ``grooves:lists=walk``)."""
+        alternative, ``grooves:lists=walk``). ``pass_`` (given as ``pass``, ``grooves:pass=compute``;
+        the registry maps the keyword): one of ``PASS_KINDS``."""
         if lists not in LIST_KINDS:
             raise UnknownTechniqueError(f"technique grooves: lists must be one of {', '.join(LIST_KINDS)}, got {lists!r}")
+        check_choice("grooves", "pass", pass_, PASS_KINDS)
         self.ctx = ctx or create_context()
+        if pass_ == "compute" and (reason := compute_unavailable(self.ctx)):
+            raise TechniqueParameterError(f"technique 'grooves': parameter pass: compute: {reason}")
         self.extra_defines = dict(extra_defines or {})
-        self.lists = lists
+        self.lists, self.pass_ = lists, pass_
 
     def prepare(self, scene: Scene) -> "PreparedGrooves":
-        return PreparedGrooves(Harness.for_context(self.ctx), scene, self.extra_defines, lists=self.lists)
+        return PreparedGrooves(Harness.for_context(self.ctx), scene, self.extra_defines, lists=self.lists,
+                               pass_=self.pass_)
 
 
 def height_band(scene: Scene) -> tuple[float, float]:
@@ -74,10 +84,10 @@ def walk_cells(packed: PackedScene, scene: Scene) -> int:
 
 class PreparedGrooves(SurfacePass):
     def __init__(self, harness: Harness, scene: Scene, extra_defines: dict[str, object] | None = None,
-                 packed: PackedScene | None = None, lists: str = "reach"):
+                 packed: PackedScene | None = None, lists: str = "reach", pass_: str = "fragment"):
         """``packed``: ``pack_scene(scene)`` already made (with ``list_reach=WALK_MARGIN`` for
         ``lists='walk'``), so that variants of the program (other ``extra_defines``) over one scene
-        pack it once; ``pack_s`` is then 0. ``lists``: as ``GrooveShader`` takes it."""
+        pack it once; ``pack_s`` is then 0. ``lists``, ``pass_``: as ``GrooveShader`` takes them."""
         self.harness, self.scene, self.lists = harness, scene, lists
         ctx = harness.ctx
         start = time.perf_counter()
@@ -103,9 +113,13 @@ class PreparedGrooves(SurfacePass):
         for texture in (self.grid_texture, self.data_texture):
             texture.filter = (moderngl.NEAREST, moderngl.NEAREST)
         mesh = harness.surface_mesh(scene)
-        self.programs = harness.surface_programs(lambda variant: ctx.program(
-            vertex_shader=load_source("surface.vert.glsl"),
-            fragment_shader=load_source("grooves.frag.glsl", {**defines, **variant})), mesh)
+        if pass_ == "compute":
+            self.programs = harness.deferred_programs(lambda variant: ctx.compute_shader(
+                load_source("grooves.comp.glsl", {**defines, **variant})), mesh)
+        else:
+            self.programs = harness.surface_programs(lambda variant: ctx.program(
+                vertex_shader=load_source("surface.vert.glsl"),
+                fragment_shader=load_source("grooves.frag.glsl", {**defines, **variant})), mesh)
         # The overhead ratio's denominator, on the same mesh and with the same defines.
         self.plain = PreparedPlain(harness, scene, extra_defines, mesh)
         check_errors(ctx, f"preparing scene '{scene.name}'")
@@ -122,6 +136,7 @@ class PreparedGrooves(SurfacePass):
                 "cell_entries": int(self.packed.cell_counts.sum()),
                 "max_cell_elements": self.packed.max_cell_elements,
                 "lists": lists,
+                "pass": pass_,
                 "reach": self.packed.reach,
                 # (nv, nu, 3) groove units: what each cell's list covers, for each pixel's validity
                 "cell_reach": self.packed.cell_reach,

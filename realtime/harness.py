@@ -27,6 +27,7 @@ import moderngl
 import numpy as np
 
 from realtime.gl import GLError, check_errors, is_software, renderer_string
+from realtime.shaders import load_source
 from realtime.technique import FRAME_TIMINGS, FrameTimes, PreparedScene
 from scenes.camera import camera_frame
 from scenes.frames import Frame
@@ -69,6 +70,19 @@ GL_FRAMEBUFFER_SRGB = 0x8DB9
 
 #: The vertex layout of the base surface's mesh, as ``shaders/surface.vert.glsl`` reads it.
 VERTEX_FORMAT = ("3f 2f 3f 3f 3f", "in_position", "in_uv", "in_dpdu", "in_dpdv", "in_normal")
+
+#: The visibility buffer a deferred technique rasterises the base surface into
+#: (shaders/visibility.glsl; Burns & Hunt, "The Visibility Buffer", JCGT 2013): per pixel what its
+#: groove frame needs, as the fragment stage derived it, in four RGBA32F targets (64 B a pixel).
+VISIBILITY_LAYOUT = ("base point, w: groove x", "jacobian column 0, w: groove y",
+                     "jacobian column 1, w: 1 where covered", "jacobian column 2 (k N)")
+#: The first image unit of the visibility buffer in a compute pass (shaders/visibility.glsl's
+#: bindings); units below it are the pass's outputs (shaders/surface_compute.glsl).
+VISIBILITY_IMAGE_UNIT = 3
+#: Pixels a side of a compute pass's workgroup (the ``TILE`` define of shaders/surface_compute.glsl):
+#: one 8 x 8 screen tile, 64 invocations, two of NVIDIA's 32-wide warps, each 8 x 4 pixels as
+#: the fragment stage's warps are, whose neighbouring pixels mostly read one grid cell's list.
+COMPUTE_TILE = 8
 
 
 def camera_uniforms(cam: Camera, width: int, height: int) -> dict[str, tuple]:
@@ -122,6 +136,25 @@ class Programs:
 
 
 @dataclass(frozen=True)
+class DeferredPrograms:
+    """A deferred technique's passes (``Harness.deferred_programs``): ``visibility`` rasterises the
+    base surface into the visibility buffer (``VISIBILITY_LAYOUT``); a compute program evaluates
+    each pixel from it, ``aov`` into the three AOV targets as images, ``deployed`` into a linear
+    colour image that ``resolve`` draws into the deployed target (so that its hardware sRGB-encodes
+    it, as it encodes a fragment program's colour: image stores cannot write an sRGB target).
+    ``Harness.draw`` runs the passes that the framebuffer drawn into takes."""
+
+    visibility: moderngl.VertexArray
+    aov: moderngl.ComputeShader
+    deployed: moderngl.ComputeShader
+    resolve: moderngl.VertexArray
+
+    def of(self, outputs: str) -> moderngl.ComputeShader:
+        """The compute program that writes ``outputs`` (one of ``FRAME_TIMINGS``)."""
+        return self.deployed if outputs == "deployed" else self.aov
+
+
+@dataclass(frozen=True)
 class SurfaceMesh:
     """The base surface uploaded once: vertex and index buffers (``VERTEX_FORMAT``)."""
 
@@ -138,6 +171,9 @@ class Harness:
         self.software = is_software(ctx)
         self.timing_method = "wall-clock-finish" if self.software else "gpu-timer-query"
         self._framebuffers: dict[tuple[str, int, int], moderngl.Framebuffer] = {}
+        #: a deferred pass's own targets, per size: visibility buffers (with a depth buffer
+        #: where drawn for the deployed target) and linear colour images (``_deferred_targets``)
+        self._deferred: dict[tuple[str, int, int], tuple[moderngl.Framebuffer, moderngl.Texture | None]] = {}
         #: GL name of a target's first colour attachment -> what the target holds (FRAME_TIMINGS)
         self._outputs: dict[int, str] = {}
         #: perf_counter of the last timed frame's end (None: never timed), for GPU_IDLE_S
@@ -196,6 +232,34 @@ class Harness:
         """``compile`` for a program drawn over the base surface's ``mesh``."""
         return self.compile(build, lambda program: self.vertex_array(program, mesh))
 
+    def deferred_programs(self, build: Callable[[dict], moderngl.ComputeShader], mesh: SurfaceMesh) -> DeferredPrograms:
+        """A deferred technique's passes (``DeferredPrograms``): the visibility pass over the base
+        surface's ``mesh`` and the resolve pass, the same for every technique, and its compute
+        program from ``build(defines)``, called once with ``TILE`` (``COMPUTE_TILE``) and once
+        with ``DEPLOYED_DEFINE`` as well, as ``compile`` calls a fragment program's factory."""
+        visibility = self.ctx.program(vertex_shader=load_source("surface.vert.glsl"),
+                                      fragment_shader=load_source("visibility.frag.glsl"))
+        resolve = self.ctx.program(vertex_shader=load_source("resolve.vert.glsl"),
+                                   fragment_shader=load_source("resolve.frag.glsl"))
+        tile = {"TILE": COMPUTE_TILE}
+        return DeferredPrograms(visibility=self.vertex_array(visibility, mesh), aov=build(tile),
+                                deployed=build({**tile, DEPLOYED_DEFINE: 1}),
+                                resolve=self.ctx.vertex_array(resolve, []))
+
+    def _deferred_targets(self, width: int, height: int,
+                          outputs: str) -> tuple[moderngl.Framebuffer, moderngl.Texture | None]:
+        """A deferred pass's visibility buffer at this size (``VISIBILITY_LAYOUT``; a depth buffer
+        where ``outputs`` is "deployed", so that it keeps the surface the deployed fragment pass
+        keeps, none for "aov", as the AOV target has none) and, for "deployed", its linear
+        RGBA32F colour image."""
+        key = (outputs, width, height)
+        if key not in self._deferred:
+            targets = [self.ctx.texture((width, height), 4, dtype="f4") for _ in VISIBILITY_LAYOUT]
+            depth = self.ctx.depth_renderbuffer((width, height)) if outputs == "deployed" else None
+            linear = self.ctx.texture((width, height), 4, dtype="f4") if outputs == "deployed" else None
+            self._deferred[key] = (self.ctx.framebuffer(color_attachments=targets, depth_attachment=depth), linear)
+        return self._deferred[key]
+
     def surface_mesh(self, scene: Scene) -> SurfaceMesh:
         vertices, triangles = surface_vertices(scene)
         return SurfaceMesh(self.ctx.buffer(vertices.tobytes()), self.ctx.buffer(triangles.tobytes()))
@@ -246,15 +310,24 @@ class Harness:
     def draw(self, programs: Programs, uniforms: dict, textures: list[moderngl.Texture],
              width: int, height: int, fbo: moderngl.Framebuffer) -> None:
         """One frame of the base surface into ``fbo`` (one of ``framebuffer``'s) by the variant
-        of ``programs`` that writes what ``fbo`` holds; ``textures`` bound to units 0, 1, ..."""
+        of ``programs`` that writes what ``fbo`` holds; ``textures`` bound to units 0, 1, ...
+        ``DeferredPrograms`` draw their passes (``draw_deferred``)."""
+        if isinstance(programs, DeferredPrograms):
+            self.draw_deferred(programs, uniforms, textures, width, height, fbo)
+            return
         if not isinstance(programs, Programs):
-            raise GLError(f"draw: expected the technique's Programs (Harness.compile or surface_programs, so "
-                          f"that frames can be timed as deployed), got {type(programs).__name__}")
+            raise GLError(f"draw: expected the technique's Programs or DeferredPrograms (Harness.compile, "
+                          f"surface_programs or deferred_programs, so that frames can be timed as deployed), "
+                          f"got {type(programs).__name__}")
         deployed = self.outputs_of(fbo) == "deployed"
         vao = programs.of("deployed" if deployed else "aov")
         self.set_uniforms(vao.program, uniforms)
         for unit, texture in enumerate(textures):
             texture.use(unit)
+        self.rasterise(vao, width, height, fbo)
+
+    def rasterise(self, vao: moderngl.VertexArray, width: int, height: int, fbo: moderngl.Framebuffer) -> None:
+        """Draw ``vao``'s base surface into ``fbo``, cleared first, as every surface pass is drawn."""
         fbo.use()
         self.ctx.viewport = (0, 0, width, height)
         fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
@@ -266,6 +339,37 @@ class Harness:
         else:
             self.ctx.disable(moderngl.DEPTH_TEST)
         vao.render(moderngl.TRIANGLES)
+
+    def draw_deferred(self, programs: DeferredPrograms, uniforms: dict, textures: list[moderngl.Texture],
+                      width: int, height: int, fbo: moderngl.Framebuffer) -> None:
+        """``draw`` of a deferred technique, every pass of its frame: the base surface rasterised
+        into the visibility buffer as the fragment pass rasterises it into ``fbo`` (culled, depth
+        tested where ``fbo`` is), the compute program over the screen in ``COMPUTE_TILE`` tiles
+        (the partial tiles at the right and top edges write nothing past the image), and for the
+        deployed target the resolve pass."""
+        outputs = self.outputs_of(fbo)
+        visibility, linear = self._deferred_targets(width, height, outputs)
+        self.set_uniforms(programs.visibility.program, uniforms)
+        self.rasterise(programs.visibility, width, height, visibility)
+        compute = programs.of(outputs)
+        self.set_uniforms(compute, uniforms)
+        for unit, texture in enumerate(textures):
+            texture.use(unit)
+        for unit, texture in enumerate(visibility.color_attachments):
+            texture.bind_to_image(VISIBILITY_IMAGE_UNIT + unit, read=True, write=False)
+        for unit, texture in enumerate(fbo.color_attachments if linear is None else [linear]):
+            texture.bind_to_image(unit, read=False, write=True)
+        compute.run(-(-width // COMPUTE_TILE), -(-height // COMPUTE_TILE))
+        # the image stores are seen by later texel fetches and framebuffer reads only past a barrier
+        self.ctx.memory_barrier()
+        if linear is not None:
+            linear.use(0)
+            programs.resolve.program["u_linear"].value = 0
+            fbo.use()
+            self.ctx.viewport = (0, 0, width, height)
+            # every pixel is written, the uncovered ones with the compute pass's zeros, as cleared
+            self.ctx.disable(moderngl.DEPTH_TEST)
+            programs.resolve.render(moderngl.TRIANGLES, vertices=3)
 
     def render(self, draw: Callable[[int, int, moderngl.Framebuffer], None], view: Camera, mode: str, k: int,
                info: dict[str, str], what: str) -> Frame:

@@ -16,8 +16,9 @@ techniques are listed in ``realtime.techniques``, which imports their modules; `
 from __future__ import annotations
 
 import importlib
-import math
 import inspect
+import keyword
+import math
 import re
 from dataclasses import dataclass
 
@@ -67,16 +68,26 @@ def create(name: str, ctx: moderngl.Context | None = None, **params) -> Techniqu
     if name not in TECHNIQUES:
         raise UnknownTechniqueError(f"technique: unknown name '{name}'; known: {', '.join(sorted(TECHNIQUES))}")
     check_parameters(name, params)
-    return TECHNIQUES[name](ctx, **params)
+    signature = _signature(name)
+    return TECHNIQUES[name](ctx, **{signature[key].name: value for key, value in params.items()})
+
+
+def _signature(name: str) -> dict[str, inspect.Parameter]:
+    """The constructor's parameters (``ctx`` aside), in order, by the name a caller gives: one
+    named by a Python keyword is spelt with a trailing underscore in the signature (PEP 8's
+    ``pass_``) and given without it (``grooves:pass=compute``, ``create("grooves", **{"pass": ...})``)."""
+    _load_builtins()
+    if name not in TECHNIQUES:
+        raise UnknownTechniqueError(f"technique: unknown name '{name}'; known: {', '.join(sorted(TECHNIQUES))}")
+    found = inspect.signature(TECHNIQUES[name].__init__).parameters
+    return {(p[:-1] if p.endswith("_") and keyword.iskeyword(p[:-1]) else p): found[p]
+            for p in found if p not in ("self", "ctx")}
 
 
 def parameters(name: str) -> list[str]:
     """The parameters the technique registered as ``name`` takes (its constructor's keyword
-    arguments, ``ctx`` aside), in order."""
-    _load_builtins()
-    if name not in TECHNIQUES:
-        raise UnknownTechniqueError(f"technique: unknown name '{name}'; known: {', '.join(sorted(TECHNIQUES))}")
-    return [p for p in inspect.signature(TECHNIQUES[name].__init__).parameters if p not in ("self", "ctx")]
+    arguments, ``ctx`` aside, as ``_signature`` names them), in order."""
+    return list(_signature(name))
 
 
 def check_parameters(name: str, params) -> None:
@@ -170,7 +181,7 @@ def check_values(name: str, params) -> None:
     default's (int, float (an int will do), bool or str); a parameter whose default is none of
     those (e.g. ``extra_defines``, a dict) can only be set from code."""
     check_parameters(name, params)
-    signature = inspect.signature(TECHNIQUES[name].__init__).parameters
+    signature = _signature(name)
     for key, value in params.items():
         default = signature[key].default
         kind = type(default)
@@ -188,6 +199,14 @@ def check_values(name: str, params) -> None:
             size = f"an integer of {len(str(abs(value)))} digits" if isinstance(value, int) else repr(value)
             raise TechniqueParameterError(f"technique '{name}': parameter {key}: expected a finite {kind.__name__} "
                                           f"of at most 18 digits, got {size}")
+
+
+def check_choice(name: str, key: str, value, choices) -> None:
+    """``TechniqueParameterError`` unless ``value`` is one of ``choices``: for a constructor to check a
+    parameter that picks one of a few ways (``grooves``' ``pass``)."""
+    if value not in choices:
+        raise TechniqueParameterError(f"technique '{name}': parameter {key}: expected one of its choices, got "
+                                      f"{value!r}; known: {', '.join(choices)}")
 
 
 def parse_spec(text: str) -> TechniqueSpec:
