@@ -1,0 +1,157 @@
+"""``grooves:pass=compute`` (issue 28.2): the base surface rasterised into a visibility buffer, then
+the same shade_grooves over the screen in a compute shader. It is the fragment pass's arithmetic in
+another stage, so its images must be the fragment pass's to float32 rounding, AOVs (judged) and
+deployed bytes (timed) alike, on a plane, a sphere with background pixels and a dense cell, at an
+image size that is a whole number of tiles and one that is not (partial tiles at two edges)."""
+
+from __future__ import annotations
+
+import json
+import types
+
+import numpy as np
+import pytest
+
+from realtime.gl import compute_unavailable
+from realtime.harness import COMPUTE_TILE, DeferredPrograms, Programs
+from realtime.registry import TechniqueParameterError, create, parameters, parse_specs
+from tests.conftest import CATALOGUE, ROOT, catalogue_scene
+from tests.test_cli import assert_refused, groovebench, snapshot, tiny
+
+COMPUTE = {"pass": "compute"}
+#: 64 x 48 is whole tiles; 97 x 73 leaves a partial tile column and row.
+SIZES = [(64, 48), (97, 73)]
+assert 64 % COMPUTE_TILE == 0 and 48 % COMPUTE_TILE == 0 and 97 % COMPUTE_TILE and 73 % COMPUTE_TILE
+
+#: The float32 bound: every float output within 4 ulps (4 x 2^-24 relative) of the fragment
+#: pass's, or within 4 ulps of the image's largest magnitude (a value near 0 computed from larger
+#: ones rounds at their scale); the discrete outputs (hit, lit, groove) equal, and deployed bytes
+#: within one 8-bit step (a float32 ulp can carry a value over a rounding boundary of the encoding).
+ULPS = 4 * 2.0**-24
+FLOAT_FIELDS = ("radiance", "normal", "position")
+DISCRETE_FIELDS = ("hit", "lit", "groove")
+
+
+def paper_scene(name):
+    from scenes import load_scene
+
+    return load_scene(ROOT / "scenes" / "paper" / f"{name}.toml")
+
+
+def assert_float32_equal(fragment, compute, where):
+    for field in FLOAT_FIELDS:
+        a, b = getattr(fragment, field), getattr(compute, field)
+        assert np.array_equal(np.isnan(a), np.isnan(b)), (where, field)
+        a, b = np.nan_to_num(a), np.nan_to_num(b)
+        bound = ULPS * np.maximum(np.maximum(np.abs(a), np.abs(b)), np.abs(a).max())
+        worst = np.abs(a - b) - bound
+        assert (worst <= 0).all(), (where, field, np.unravel_index(worst.argmax(), worst.shape), np.abs(a - b).max())
+    for field in DISCRETE_FIELDS:
+        a, b = getattr(fragment, field), getattr(compute, field)
+        assert np.array_equal(a, b), (where, field, int((a != b).sum()))
+
+
+@pytest.mark.parametrize("size", SIZES, ids=lambda s: f"{s[0]}x{s[1]}")
+@pytest.mark.parametrize("scene_of", [lambda: catalogue_scene("v_groove"), lambda: paper_scene("fig10_top"),
+                                      lambda: catalogue_scene("dense_cell")], ids=["v_groove", "fig10_top", "dense_cell"])
+def test_the_compute_pass_is_the_fragment_pass_to_float32_rounding(gl, prepare_technique, scene_of, size):
+    scene = scene_of().with_resolution(*size)
+    fragment = prepare_technique("grooves", scene)
+    compute = prepare_technique("grooves", scene, **COMPUTE)
+    assert isinstance(compute.programs, DeferredPrograms) and isinstance(fragment.programs, Programs)
+    for view in scene.views:
+        for light in scene.lights:
+            where = (scene.name, size, view.name, light.name)
+            a, b = fragment.render(view, light), compute.render(view, light)
+            assert a.hit.any(), where
+            assert_float32_equal(a, b, where)
+            deployed_a, deployed_b = fragment.render_deployed(view, light), compute.render_deployed(view, light)
+            assert np.abs(deployed_a.astype(int) - deployed_b).max() <= 1, where
+
+
+def test_the_compute_pass_walks_the_grid_too(gl, prepare_technique):
+    """``pass`` and ``lists`` are independent: the walk's shader is the same include."""
+    scene = catalogue_scene("star8").with_resolution(97, 73)
+    walk = prepare_technique("grooves", scene, lists="walk")
+    compute = prepare_technique("grooves", scene, lists="walk", **COMPUTE)
+    view, light = scene.views[-1], scene.lights[0]
+    assert_float32_equal(walk.render(view, light), compute.render(view, light), "star8 walk")
+
+
+def test_the_compute_pass_leaves_nothing_of_an_earlier_frame(gl, prepare_technique):
+    """The compute pass writes every pixel of its targets, the uncovered ones with what a cleared
+    target holds: after a frame that covers every pixel (dense_cell), the sphere's background at
+    the same size is zero in the AOVs and in the deployed bytes, as the fragment pass leaves it."""
+    size = (97, 73)
+    plane, sphere = catalogue_scene("dense_cell").with_resolution(*size), paper_scene("fig10_top").with_resolution(*size)
+    covering = prepare_technique("grooves", plane, **COMPUTE)
+    compute = prepare_technique("grooves", sphere, **COMPUTE)
+    view, light = sphere.views[0], sphere.lights[0]
+    assert covering.render(plane.views[0], plane.lights[0]).hit.all()
+    frame = compute.render(view, light)
+    assert (~frame.hit).any()
+    assert (frame.radiance[~frame.hit] == 0).all() and (frame.normal[~frame.hit] == 0).all()
+    assert covering.render_deployed(plane.views[0], plane.lights[0])[..., 3].min() == 255
+    deployed = compute.render_deployed(view, light)
+    assert (deployed[~frame.hit] == 0).all()
+    assert np.array_equal(deployed, prepare_technique("grooves", sphere).render_deployed(view, light))
+
+
+def test_the_compute_pass_is_timed_as_deployed_against_the_plain_shader(gl, prepare_technique):
+    scene = catalogue_scene("v_groove").with_resolution(33, 17)
+    times = prepare_technique("grooves", scene, **COMPUTE).frame_times(scene.views[0], scene.lights[0], warmup=0, frames=2)
+    assert set(times) == {"technique", "plain"}
+    assert all(t.frame_timing == "deployed" and len(t.samples_ms) == 2 for t in times.values())
+
+
+# --------------------------------------------------------------------------- the parameter
+
+def test_pass_is_a_parameter_of_grooves_named_without_its_underscore(gl_context):
+    assert "pass" in parameters("grooves") and "pass_" not in parameters("grooves")
+    [spec] = parse_specs("grooves:pass=compute")
+    assert spec.label == "grooves[pass=compute]" and spec.kwargs == COMPUTE
+    assert create("grooves", gl_context, **COMPUTE).pass_ == "compute"
+    assert create("grooves", gl_context).pass_ == "fragment"
+
+
+def test_an_unknown_pass_is_the_registrys_error(gl_context):
+    with pytest.raises(TechniqueParameterError, match="technique 'grooves': parameter pass: expected one of its "
+                                                      "choices, got 'vertex'; known: fragment, compute"):
+        create("grooves", gl_context, **{"pass": "vertex"})
+
+
+def test_a_context_below_gl_4_3_says_why_it_cannot_compute(gl_context):
+    old = types.SimpleNamespace(version_code=330, info={"GL_VERSION": "3.3.0 NVIDIA 550.54", "GL_RENDERER": "H100"})
+    assert compute_unavailable(old) == "compute shaders need OpenGL 4.3; this context is 3.3.0 NVIDIA 550.54 (H100)"
+    assert compute_unavailable(gl_context) is None  # llvmpipe's 4.5, and the context asks for 4.3 first
+
+
+def test_the_cli_refuses_an_unknown_pass_with_exit_2_and_writes_nothing(tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    before = snapshot(out)
+    proc = groovebench("compare", CATALOGUE / "v_groove.toml", "--technique", "grooves:pass=vertex", "--out", out)
+    assert_refused(proc, "technique 'grooves': parameter pass: expected one of its choices", "fragment, compute")
+    assert snapshot(out) == before
+
+
+@pytest.mark.cpu_lock_free  # the run times frames, under the session's lock held exclusive
+def test_compare_judges_the_compute_pass_as_grooves_with_the_same_figures(tmp_path):
+    """``--technique grooves,grooves:pass=compute`` from the CLI: both judged against the scene's
+    bounds, on the same reference, with the same image figures, and both timed."""
+    out = tmp_path / "out"
+    proc = groovebench("compare", tiny(tmp_path), "--frames", "1", "--technique", "grooves,grooves:pass=compute",
+                       "--out", out)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    records = json.loads((out / "results.json").read_text())["records"]
+    by_technique = {}
+    for record in records:
+        by_technique.setdefault(record["technique"], []).append(record)
+    assert set(by_technique) == {"grooves", "grooves[pass=compute]"}
+    for fragment, compute in zip(by_technique["grooves"], by_technique["grooves[pass=compute]"]):
+        assert compute["passed"] is True and compute["technique_params"] == COMPUTE
+        for key in ("rel_rmse", "psnr", "facet_agreement", "groove_agreement", "height_agreement", "shadow_agreement"):
+            assert compute[key] == fragment[key], key
+        assert (out / compute["images"]["realtime_png"]).parent.parent.name == "grooves[pass=compute]"
+    # the speed case timed, its frame both passes (the harness draws them in one draw call)
+    assert any(r["frame_ms"] and r["frame_timing"] == "deployed" for r in by_technique["grooves[pass=compute]"])
