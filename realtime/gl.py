@@ -42,8 +42,13 @@ def compute_unavailable(ctx: moderngl.Context) -> str | None:
     """Why ``ctx`` cannot run compute shaders, in words, or None where it can."""
     if ctx.version_code >= COMPUTE_VERSION:
         return None
-    return (f"compute shaders need OpenGL {COMPUTE_VERSION // 100}.{COMPUTE_VERSION // 10 % 10}; this context is "
-            f"{ctx.info['GL_VERSION']} ({ctx.info['GL_RENDERER']})")
+    return (f"compute shaders need OpenGL {_dotted(COMPUTE_VERSION)}; this context is OpenGL "
+            f"{_dotted(ctx.version_code)} ({ctx.info['GL_RENDERER']})")
+
+
+def _dotted(version_code: int) -> str:
+    """moderngl's version code as OpenGL writes it: 430 -> '4.3'."""
+    return f"{version_code // 100}.{version_code // 10 % 10}"
 
 
 def check_errors(ctx: moderngl.Context, what: str) -> None:

@@ -110,12 +110,13 @@ def test_cli_refuses_bad_options_writing_nothing(tmp_path, option, value, says):
 
 def test_a_context_without_compute_shaders_times_the_fragment_stage_alone():
     # a driver that offers GL 3.3 only, made by lowering the version the kernels read; in a
-    # process of its own, as the suite's context is another
+    # process of its own, as the suite's context is that process's one
     script = """
 import json
-from groovebench.studies.alu_rate import alu_context, measure
+from groovebench.studies.alu_rate import measure
+from realtime.gl import create_context
 from realtime.harness import Harness
-ctx = alu_context()
+ctx = create_context()
 ctx.version_code = 330
 print(json.dumps([r.__dict__ for r in measure(Harness(ctx), 32, 24, 4, 1, 0, 1)]))
 """
@@ -123,5 +124,7 @@ print(json.dumps([r.__dict__ for r in measure(Harness(ctx), 32, 24, 4, 1, 0, 1)]
     assert done.returncode == 0, done.stderr
     fragment, compute = json.loads(done.stdout.strip().splitlines()[-1])
     assert fragment["stage"] == "fragment" and fragment["max_error"] <= KERNEL_TOLERANCE
+    note = compute.pop("note")
     assert compute == {"stage": "compute", "iterations": 4, "base_ms": None, "doubled_ms": None, "gfma_s": None,
-                       "max_error": None, "note": "the context is GL 330: compute shaders need 4.3"}
+                       "max_error": None}
+    assert note.startswith("compute shaders need OpenGL 4.3; this context is OpenGL 3.3 (llvmpipe"), note

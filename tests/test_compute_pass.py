@@ -121,8 +121,9 @@ def test_an_unknown_pass_is_the_registrys_error(gl_context):
 
 
 def test_a_context_below_gl_4_3_says_why_it_cannot_compute(gl_context):
-    old = types.SimpleNamespace(version_code=330, info={"GL_VERSION": "3.3.0 NVIDIA 550.54", "GL_RENDERER": "H100"})
-    assert compute_unavailable(old) == "compute shaders need OpenGL 4.3; this context is 3.3.0 NVIDIA 550.54 (H100)"
+    old = types.SimpleNamespace(version_code=330, info={"GL_RENDERER": "NVIDIA H100 80GB HBM3/PCIe/SSE2"})
+    assert compute_unavailable(old) == ("compute shaders need OpenGL 4.3; this context is OpenGL 3.3 "
+                                        "(NVIDIA H100 80GB HBM3/PCIe/SSE2)")
     assert compute_unavailable(gl_context) is None  # llvmpipe's 4.5, and the context asks for 4.3 first
 
 

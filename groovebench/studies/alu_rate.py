@@ -20,7 +20,7 @@ from pathlib import Path
 import moderngl
 import numpy as np
 
-from realtime.gl import GLError, check_errors, renderer_string
+from realtime.gl import GLError, check_errors, compute_unavailable, create_context, renderer_string
 from realtime.harness import Harness
 from reports.table import write_reports
 
@@ -133,7 +133,7 @@ class AluKernels:
         self.ctx = ctx
         self.fragment = ctx.program(vertex_shader=_VERTEX, fragment_shader=_FRAGMENT)
         self.vao = ctx.vertex_array(self.fragment, [])
-        self.compute = ctx.compute_shader(_COMPUTE) if ctx.version_code >= 430 else None
+        self.compute = ctx.compute_shader(_COMPUTE) if compute_unavailable(ctx) is None else None
         self._images: dict[tuple[int, int], moderngl.Texture] = {}
         self._float_targets: dict[tuple[int, int], moderngl.Framebuffer] = {}
         for program in (self.fragment, self.compute):
@@ -194,17 +194,6 @@ def check_kernel(kernels: AluKernels, stage: str, iterations: int) -> float:
     return worst
 
 
-def alu_context() -> moderngl.Context:
-    """A standalone EGL context, GL 4.3 where the driver offers it (compute shaders), else 3.3.
-    The study runs in a process of its own: realtime.gl.create_context's one context is 3.3."""
-    for version in (430, 330):
-        try:
-            return moderngl.create_standalone_context(backend="egl", require=version)
-        except Exception:  # moderngl raises plain Exception for a version or an EGL it lacks
-            continue
-    raise GLError("no headless OpenGL 3.3 context over EGL for the ALU kernels")
-
-
 def measure(harness: Harness, width: int, height: int, iterations: int, frames: int, warmup: int,
             rounds: int) -> list[StageRate]:
     """Each stage's rate at this size: the kernel at ``iterations`` and twice as many, timed in
@@ -227,7 +216,7 @@ def measure(harness: Harness, width: int, height: int, iterations: int, frames: 
         rates.append(StageRate(stage, iterations, base, doubled, gfma, errors[stage], note))
     if kernels.compute is None:
         rates.append(StageRate("compute", iterations, None, None, None,
-                               note=f"the context is GL {ctx.version_code}: compute shaders need 4.3"))
+                               note=compute_unavailable(ctx)))
     return rates
 
 
@@ -235,7 +224,7 @@ def run_alu_rate(out: Path, size: tuple[int, int], iterations: int, frames: int,
                  command: str) -> Path:
     """Measure and write ``alu_rate.json`` and ``alu_rate.md`` into ``out``; the Markdown's path."""
     width, height = size
-    ctx = alu_context()
+    ctx = create_context()
     harness = Harness.for_context(ctx)
     started = time.perf_counter()
     rates = measure(harness, width, height, iterations, frames, warmup, rounds)
