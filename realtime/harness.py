@@ -11,6 +11,9 @@ once as written, once with ``DEPLOYED_DEFINE``, under which shaders/surface_pass
 ``glFinish`` on a software rasteriser), and builds the base surface's mesh from
 ``scene.surface.tessellate()`` with the camera's projection. A technique supplies its program
 factory and its own uniforms and textures; ``SurfacePass`` turns that into a ``PreparedScene``.
+A deferred technique gives a compute program instead (``deferred_programs``): the harness draws
+the base surface into a visibility buffer, runs the program over the screen and, for the deployed
+target, resolves its colour (``DeferredPrograms``, ``draw_deferred``).
 """
 
 from __future__ import annotations

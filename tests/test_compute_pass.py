@@ -78,6 +78,16 @@ def test_the_compute_pass_walks_the_grid_too(gl, prepare_technique):
     assert_float32_equal(walk.render(view, light), compute.render(view, light), "star8 walk")
 
 
+def test_area_mode_supersamples_the_compute_pass_as_the_fragment_pass(gl, prepare_technique):
+    """k x k supersampling draws the passes at k times the size: 3 x 97 by 3 x 73, partial tiles."""
+    scene = paper_scene("fig10_top").with_resolution(97, 73)
+    view, light = scene.views[0], scene.lights[0]
+    a = prepare_technique("grooves", scene).render(view, light, mode="area", k=3)
+    b = prepare_technique("grooves", scene, **COMPUTE).render(view, light, mode="area", k=3)
+    assert a.samples == b.samples == 9 and a.radiance.max() > 0
+    assert (np.abs(a.radiance - b.radiance) <= ULPS * max(float(a.radiance.max()), 1e-30)).all()
+
+
 def test_the_compute_pass_leaves_nothing_of_an_earlier_frame(gl, prepare_technique):
     """The compute pass writes every pixel of its targets, the uncovered ones with what a cleared
     target holds: after a frame that covers every pixel (dense_cell), the sphere's background at
