@@ -17,6 +17,7 @@ from realtime.harness import COMPUTE_TILE, DeferredPrograms, Programs
 from realtime.registry import TechniqueParameterError, create, parameters, parse_specs
 from tests.conftest import CATALOGUE, ROOT, catalogue_scene
 from tests.test_cli import assert_refused, groovebench, snapshot, tiny
+from tests.test_techniques import srgb_bytes
 
 COMPUTE = {"pass": "compute"}
 #: 64 x 48 is whole tiles; 97 x 73 leaves a partial tile column and row.
@@ -55,7 +56,102 @@ def assert_float32_equal(fragment, compute, where):
 @pytest.mark.parametrize("scene_of", [lambda: catalogue_scene("v_groove"), lambda: paper_scene("fig10_top"),
                                       lambda: catalogue_scene("dense_cell")], ids=["v_groove", "fig10_top", "dense_cell"])
 def test_the_compute_pass_is_the_fragment_pass_to_float32_rounding(gl, prepare_technique, scene_of, size):
-    scene = scene_of().with_resolution(*size)
+    assert_passes_agree(prepare_technique, scene_of().with_resolution(*size))
+
+
+def test_the_compute_pass_is_the_fragment_pass_on_the_houses_mesh_surface(gl, prepare_technique):
+    assert_passes_agree(prepare_technique, paper_scene("fig11_house").with_resolution(97, 73))
+
+
+#: Two parallel quads facing +z, the near one (z = 0.2) first in the file: in the deployed frame
+#: the depth test keeps the near one where they overlap, where the far one, drawn last, would
+#: cover it without (the AOV targets have no depth buffer, and there it does).
+STEPS_OBJ = """
+v 0 0 0.2
+v 1 0 0.2
+v 1 1 0.2
+v 0 1 0.2
+v 0 0 0
+v 1 0 0
+v 1 1 0
+v 0 1 0
+vt 0 0
+vt 0.45 0
+vt 0.45 1
+vt 0 1
+vt 0.55 0
+vt 1 0
+vt 1 1
+vt 0.55 1
+vn 0 0 1
+f 1/1/1 2/2/1 3/3/1
+f 1/1/1 3/3/1 4/4/1
+f 5/5/1 6/6/1 7/7/1
+f 5/5/1 7/7/1 8/8/1
+"""
+STEPS = """
+name = "steps"
+description = "two parallel quads, one in front of the other"
+[surface]
+type = "mesh"
+file = "steps.obj"
+height_scale = 0.2
+material = "base"
+[grid]
+resolution = [16, 16]
+max_angle_deg = 85
+[render]
+resolution = [33, 25]
+[materials.base]
+albedo = [0.55, 0.5, 0.45]
+specular = [0.3, 0.3, 0.3]
+roughness = 0.35
+[materials.groove]
+albedo = [0.25, 0.3, 0.6]
+specular = [0.5, 0.5, 0.5]
+roughness = 0.2
+[profiles.v]
+points = [[-0.02, 0.0], [0.0, -0.02], [0.02, 0.0]]
+[[grooves]]
+name = "near"
+profile = "v"
+material = "groove"
+path = [[0.2, -0.1], [0.2, 1.1]]
+[[grooves]]
+name = "far"
+profile = "v"
+material = "groove"
+path = [[0.8, -0.1], [0.8, 1.1]]
+[[views]]
+name = "above"
+position = [0.6, 0.3, 2.0]
+target = [0.5, 0.5, 0.0]
+fov_deg = 40
+[[lights]]
+name = "sun"
+type = "directional"
+direction = [0.3, 0.2, -1.0]
+irradiance = [2.0, 2.0, 2.0]
+"""
+
+
+def test_the_visibility_pass_is_depth_tested_where_the_deployed_frame_is(gl, prepare_technique, tmp_path):
+    from scenes import load_scene
+
+    (tmp_path / "steps.obj").write_text(STEPS_OBJ)
+    (tmp_path / "steps.toml").write_text(STEPS)
+    scene = load_scene(tmp_path / "steps.toml")
+    view, light = scene.views[0], scene.lights[0]
+    fragment = prepare_technique("grooves", scene)
+    aov, deployed = fragment.render(view, light), fragment.render_deployed(view, light)
+    # the scene is what it is for: the deployed frame shows the near quad where the AOVs show the far
+    covered = np.abs(deployed[..., :3].astype(np.float64) - srgb_bytes(aov.radiance)).max(axis=-1) > 1
+    assert covered.sum() > 10 and (aov.position[covered][:, 2] < 0.1).all()
+    assert_passes_agree(prepare_technique, scene)
+
+
+def assert_passes_agree(prepare_technique, scene):
+    size = scene.views[0].resolution
     fragment = prepare_technique("grooves", scene)
     compute = prepare_technique("grooves", scene, **COMPUTE)
     assert isinstance(compute.programs, DeferredPrograms) and isinstance(fragment.programs, Programs)
