@@ -12,7 +12,7 @@ from realtime.gl import check_errors, compute_unavailable, create_context
 from realtime.harness import Harness, SurfacePass
 from realtime.packing import WALK_MARGIN, PackedScene, PackingError, pack_scene
 from realtime.plain import PreparedPlain
-from realtime.registry import TechniqueParameterError, UnknownTechniqueError, check_choice, register
+from realtime.registry import TechniqueParameterError, check_choice, register
 from realtime.shaders import load_source
 from realtime.technique import Technique, TechniqueFacts
 from scenes.frames import Frame
@@ -45,8 +45,7 @@ class GrooveShader(Technique):
         or ``walk`` (cells list their footprints' elements and the rays walk the grid: paper 3.2's
         alternative, ``grooves:lists=walk``). ``pass_`` (given as ``pass``, ``grooves:pass=compute``;
         the registry maps the keyword): one of ``PASS_KINDS``."""
-        if lists not in LIST_KINDS:
-            raise UnknownTechniqueError(f"technique grooves: lists must be one of {', '.join(LIST_KINDS)}, got {lists!r}")
+        check_choice("grooves", "lists", lists, LIST_KINDS)
         check_choice("grooves", "pass", pass_, PASS_KINDS)
         self.ctx = ctx or create_context()
         if pass_ == "compute" and (reason := compute_unavailable(self.ctx)):

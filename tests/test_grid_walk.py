@@ -183,7 +183,8 @@ def test_walk_lists_are_footprints_within_the_reach_lists():
 
 
 def test_an_unknown_list_kind_is_refused(gl_context):
-    with pytest.raises(UnknownTechniqueError, match="lists must be one of reach, walk, got 'diagonal'"):
+    with pytest.raises(UnknownTechniqueError, match="technique 'grooves': parameter lists: expected one of its "
+                                                    "choices, got 'diagonal'; known: reach, walk"):
         create("grooves", gl_context, lists="diagonal")
 
 
