@@ -9,7 +9,7 @@ import moderngl
 import numpy as np
 
 from realtime.gl import check_errors, compute_unavailable, create_context
-from realtime.harness import Harness, SurfacePass
+from realtime.harness import LINEAR_COLOUR_BYTES_PER_PIXEL, VISIBILITY_BYTES_PER_PIXEL, Harness, SurfacePass
 from realtime.packing import WALK_MARGIN, PackedScene, PackingError, pack_scene
 from realtime.plain import PreparedPlain
 from realtime.registry import TechniqueParameterError, check_choice, register
@@ -124,7 +124,10 @@ class PreparedGrooves(SurfacePass):
         check_errors(ctx, f"preparing scene '{scene.name}'")
         self.technique_facts = TechniqueFacts(
             name=GrooveShader.name, gl_renderer=harness.renderer, memory_bytes=self.packed.memory_bytes,
-            memory_rule="Table 1's: grid texels (cells and their lists) x 4 B (R32UI) + data texels x 16 B (RGBA32F), padding included",
+            memory_rule="Table 1's: grid texels (cells and their lists) x 4 B (R32UI) + data texels x 16 B (RGBA32F), padding included"
+                        + (f"; not counted, as no technique's framebuffers are: the visibility buffer, "
+                           f"{VISIBILITY_BYTES_PER_PIXEL} B a pixel, and the deployed frame's linear colour image, "
+                           f"{LINEAR_COLOUR_BYTES_PER_PIXEL} B a pixel" if pass_ == "compute" else ""),
             timing_method=harness.timing_method,
             extras={
                 "grid_res": self.packed.grid_res,

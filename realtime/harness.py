@@ -79,6 +79,10 @@ VERTEX_FORMAT = ("3f 2f 3f 3f 3f", "in_position", "in_uv", "in_dpdu", "in_dpdv",
 #: groove frame needs, as the fragment stage derived it, in four RGBA32F targets (64 B a pixel).
 VISIBILITY_LAYOUT = ("base point, w: groove x", "jacobian column 0, w: groove y",
                      "jacobian column 1, w: 1 where covered", "jacobian column 2 (k N)")
+#: Bytes a pixel of a deferred pass's own targets: the visibility buffer, and the deployed frame's
+#: linear colour image (RGBA32F).
+VISIBILITY_BYTES_PER_PIXEL = 16 * len(VISIBILITY_LAYOUT)
+LINEAR_COLOUR_BYTES_PER_PIXEL = 16
 #: The first image unit of the visibility buffer in a compute pass (shaders/visibility.glsl's
 #: bindings); units below it are the pass's outputs (shaders/surface_compute.glsl).
 VISIBILITY_IMAGE_UNIT = 3

@@ -210,6 +210,15 @@ def test_the_compute_pass_is_timed_as_deployed_against_the_plain_shader(gl, prep
     assert all(t.frame_timing == "deployed" and len(t.samples_ms) == 2 for t in times.values())
 
 
+def test_the_compute_pass_counts_the_scenes_data_and_names_its_targets(gl, prepare_technique):
+    scene = catalogue_scene("dense_cell").with_resolution(33, 17)
+    fragment, compute = prepare_technique("grooves", scene), prepare_technique("grooves", scene, **COMPUTE)
+    assert compute.facts["memory_bytes"] == fragment.facts["memory_bytes"] > 0
+    assert compute.facts["pass"] == "compute" and fragment.facts["pass"] == "fragment"
+    assert compute.facts["memory_rule"].startswith(fragment.facts["memory_rule"])
+    assert "the visibility buffer, 64 B a pixel" in compute.facts["memory_rule"]
+
+
 # --------------------------------------------------------------------------- the parameter
 
 def test_pass_is_a_parameter_of_grooves_named_without_its_underscore(gl_context):
