@@ -2,7 +2,8 @@
 the same shade_grooves over the screen in a compute shader. It is the fragment pass's arithmetic in
 another stage, so its images must be the fragment pass's to float32 rounding, AOVs (judged) and
 deployed bytes (timed) alike, on a plane, a sphere with background pixels and a dense cell, at an
-image size that is a whole number of tiles and one that is not (partial tiles at two edges)."""
+image size that is a whole number of tiles and one that is not (partial tiles at two edges); on the
+house's mesh surface, the grid walk, area mode and a mesh whose front faces overlap (the depth test)."""
 
 from __future__ import annotations
 
@@ -24,9 +25,9 @@ COMPUTE = {"pass": "compute"}
 SIZES = [(64, 48), (97, 73)]
 assert 64 % COMPUTE_TILE == 0 and 48 % COMPUTE_TILE == 0 and 97 % COMPUTE_TILE and 73 % COMPUTE_TILE
 
-#: The float32 bound: every float output within 4 ulps (4 x 2^-24 relative) of the fragment
-#: pass's, or within 4 ulps of the image's largest magnitude (a value near 0 computed from larger
-#: ones rounds at their scale); the discrete outputs (hit, lit, groove) equal, and deployed bytes
+#: The float32 bound: every float output within 4 x 2^-24 of its magnitude (2 to 4 float32 ulps) of
+#: the fragment pass's, or within 4 x 2^-24 of the image's largest magnitude (a value near 0
+#: computed from larger ones rounds at their scale); the discrete outputs (hit, lit, groove) equal, and deployed bytes
 #: within one 8-bit step (a float32 ulp can carry a value over a rounding boundary of the encoding).
 ULPS = 4 * 2.0**-24
 FLOAT_FIELDS = ("radiance", "normal", "position")
