@@ -252,6 +252,21 @@ def test_the_cli_refuses_an_unknown_pass_with_exit_2_and_writes_nothing(tmp_path
     assert snapshot(out) == before
 
 
+def test_a_scene_files_table_picks_the_pass_and_a_bad_one_is_the_files_error(gl_context, tmp_path):
+    from groovebench.techniques_pipeline import prepare_techniques
+    from scenes import load_scene
+    from scenes.loader import SceneError
+
+    text = tiny(tmp_path).read_text().replace("[grid]", '[technique.grooves]\npass = "compute"\n\n[grid]')
+    (tmp_path / "compute.toml").write_text(text)
+    [prepared] = prepare_techniques(load_scene(tmp_path / "compute.toml"), parse_specs("grooves")).values()
+    assert isinstance(prepared.programs, DeferredPrograms) and prepared.facts["technique_params"] == COMPUTE
+    (tmp_path / "bad.toml").write_text(text.replace('"compute"', '"vertex"'))
+    with pytest.raises(SceneError) as exc:
+        prepare_techniques(load_scene(tmp_path / "bad.toml"), parse_specs("grooves"))
+    assert exc.value.field == "technique.grooves.pass" and "expected one of its choices" in exc.value.problem
+
+
 @pytest.mark.cpu_lock_free  # the run times frames, under the session's lock held exclusive
 def test_compare_judges_the_compute_pass_as_grooves_with_the_same_figures(tmp_path):
     """``--technique grooves,grooves:pass=compute`` from the CLI: both judged against the scene's
