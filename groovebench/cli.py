@@ -24,6 +24,7 @@
                                 [--surface plane|sphere|mesh]
     groovebench corpus run DIR|SCENE.toml ... [--out DIR] [--cluster [ADDRESS]] [--workers N] [--size WxH]
                            [--cases first|all] [--frames N] [--technique NAME[:KEY=VALUE...][,NAME...]]
+    groovebench scenes [catalogue|paper ...]
     groovebench fuzz [--files N] [--seed S] [--workers 1|2] [--timeout S] [--memory-mb M] [--render N] [--out FILE.md]
 
 Every command checks all its options and reads and validates all its scene files before it
@@ -42,7 +43,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import json
 import math
 import os
 import re
@@ -53,10 +53,11 @@ import time
 import traceback
 from pathlib import Path
 
+from groovebench import data_files
 from groovebench.studies.fuzz import add_fuzz_parser
 from scenes.errors import GroovebenchError
 from scenes.limits import image_size_problem
-from scenes.loader import SceneError, check_unique_names, load_scene
+from scenes.loader import SceneError, check_unique_names, load_scene, read_scene
 from scenes.model import Camera, Light, Scene
 
 EXIT_PASSED, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
@@ -436,7 +437,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="default: every scene of scenes/catalogue")
     _add_technique(update)
     update.add_argument("--baseline-dir", type=_out_folder, default=None, metavar="DIR",
-                        help="default: baselines/ of the repository")
+                        help="default: baselines/ of the checkout groovebench runs from; installed, this "
+                             "must be given (the baselines it ships are its build's, not rewritten)")
     corpus = sub.add_parser("corpus", help="seeded random scene corpora, compared on a Dask cluster, error distributions")
     corpus_sub = corpus.add_subparsers(dest="corpus_command", required=True)
     generate = corpus_sub.add_parser("generate", help="write N valid scene files drawn from the corpus's distributions")
@@ -458,6 +460,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_technique(crun)
     _add_cluster(crun, required=True)
     add_fuzz_parser(sub)
+    data_files.add_scenes_parser(sub)
     mutate = sub.add_parser("mutate", help="the mutation check: plausible bugs, each of which some test must catch")
     mutate.add_argument("--only", action="append", default=None, metavar="NAME", help="this mutation only (repeatable)")
     mutate.add_argument("--out", type=_out_folder, default="out/mutations", metavar="DIR")
@@ -471,7 +474,13 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
-    out = _output_folder(args)
+    if args.command == "scenes":  # writes nothing: no output folder to check or lock
+        return args.run(args)
+    try:
+        out = _output_folder(args)
+    except GroovebenchError as exc:  # baselines update without --baseline-dir where none is committed
+        print(f"groovebench: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         try:
@@ -555,9 +564,9 @@ def _output_folder(args) -> Path:
     if args.command == "fuzz":
         return args.out.parent  # fuzz's --out is its report file
     if args.command == "baselines":
-        from groovebench.baselines import DEFAULT_DIR
+        from groovebench.baselines import folder_or_default
 
-        return args.baseline_dir or DEFAULT_DIR
+        return folder_or_default(args.baseline_dir, write=True)
     return args.out
 
 
@@ -788,7 +797,7 @@ def _check_baselines(args, command: str):
     from groovebench import baselines
     from groovebench.techniques_pipeline import check_techniques_for
 
-    files = args.scenes or sorted((baselines.ROOT / "scenes" / "catalogue").glob("*.toml"))
+    files = args.scenes or data_files.catalogue_files()
     folder = _output_folder(args)
     scenes = _load_scenes(files)
     baselines.check_scenes(scenes, folder)
@@ -825,6 +834,7 @@ def _check_matrix(args, command: str):
 def _check_mutate(args, command: str):
     from groovebench.studies.mutations import mutation, run_command
 
+    data_files.require_checkout("mutate", "it patches a copy of the repository's source and runs its tests there")
     for name in args.only or []:
         mutation(name)  # an unknown name is a MutationError (a GroovebenchError): exit 2
     return lambda: run_command(args.only, args.out, args.full, args.list, command)
@@ -853,17 +863,27 @@ def _check_corpus(args, command: str):
                   f"{corpus.GENERATOR_VERSION}) to {args.out}")
             return EXIT_PASSED
         return run
+    from groovebench.techniques_pipeline import check_techniques_for
+    from reports.results import read_results
+
     address, workers = _cluster_options(args)
-    scenes = _load_scenes(_corpus_files(args.scenes))
+    # Every file is read and validated here, once: the workers run these scenes, and the header
+    # parameters come from these texts, whatever happens to the files during the run.
+    read = [read_scene(path) for path in _corpus_files(args.scenes)]
+    scenes = [scene for scene, _ in read]
+    check_unique_names(scenes)
+    texts = {scene.name: text for scene, text in read}
+    # the techniques' parameters, the command line's and each scene file's, are checked by building
+    # (not preparing) them; the packing runs in the workers only (a corpus of 1,000 scenes would
+    # pack twice): a packing limit there is that scene's failing record
+    check_techniques_for(scenes, args.technique)
     settings = corpus.corpus_settings(size=args.size, frames=args.frames)
-    # Every file is read and validated here; the techniques' packing runs in the workers only (a
-    # corpus of 1,000 scenes would pack twice): a packing limit there is that scene's failing record.
 
     def run() -> int:
         _share_timing_lock(args.out)
         try:
-            facts = corpus.run_corpus(scenes, args.out, args.technique, settings, args.cases, address, workers,
-                                      command, progress=_progress)
+            facts = corpus.run_corpus(scenes, texts, args.out, args.technique, settings, args.cases, address,
+                                      workers, command, progress=_progress)
         except KeyboardInterrupt as exc:
             # SIGTERM (a job's time limit) arrives as Terminated (main): what finished is written
             print(f"groovebench: stopped by {getattr(exc, 'signal_name', 'SIGINT (Ctrl-C)')}; the scenes that "
@@ -872,7 +892,7 @@ def _check_corpus(args, command: str):
         print((args.out / "corpus.md").read_text())
         print(f"report: {args.out / 'corpus.html'}; cards: {args.out / 'index.html'}; records: "
               f"{args.out / 'results.json'}; run: {facts.get('comparisons_per_min', '-')} comparisons/min")
-        records = json.loads((args.out / "results.json").read_text())
+        records = read_results(args.out / "results.json")
         return EXIT_PASSED if all(r.get("passed") is not False for r in records) else EXIT_FAILED
     return run
 
@@ -922,7 +942,7 @@ def _compare_cluster(args, scenes, settings, command: str, address, workers) -> 
     out.mkdir(parents=True, exist_ok=True)
     _share_timing_lock(out)
     order = {s.name: i for i, s in enumerate(scenes)}
-    jobs = [cluster.Job(str(s.source), s.name, tuple(args.technique), settings, str(out.resolve())) for s in scenes]
+    jobs = [cluster.Job(s, tuple(args.technique), settings, str(out.resolve())) for s in scenes]
     total = sum(len(s.views) * len(s.lights) for s in scenes) * len(args.technique)
     results, start = {}, time.perf_counter()
 
@@ -1009,7 +1029,7 @@ def where(tb, command: str) -> str:
         text += f" {reading}"
     if last is not None:
         filename = last[0]
-        root = str(Path(__file__).resolve().parent.parent) + os.sep
+        root = str(data_files.packages_root()) + os.sep
         text += f", at {filename[len(root):] if filename.startswith(root) else filename}:{last[1]} in {last[2]}"
     return text
 
