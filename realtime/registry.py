@@ -18,8 +18,9 @@ so it never sees a half-filled one (tests/test_layering.py checks both).
 
 from __future__ import annotations
 
-import math
 import inspect
+import keyword
+import math
 import re
 from dataclasses import dataclass
 
@@ -64,7 +65,19 @@ def create(name: str, ctx: moderngl.Context | None = None, **params) -> Techniqu
         raise UnknownTechniqueError(f"technique: unknown name '{name}'; known: {', '.join(sorted(TECHNIQUES))}")
     check_parameters(name, params)
     check_choices(name, params)
-    return TECHNIQUES[name](ctx, **params)
+    signature = _signature(name)
+    return TECHNIQUES[name](ctx, **{signature[key].name: value for key, value in params.items()})
+
+
+def _signature(name: str) -> dict[str, inspect.Parameter]:
+    """The constructor's parameters (``ctx`` aside), in order, by the name a caller gives: one
+    named by a Python keyword is spelt with a trailing underscore in the signature (PEP 8's
+    ``pass_``) and given without it (``grooves:pass=compute``, ``create("grooves", **{"pass": ...})``)."""
+    if name not in TECHNIQUES:
+        raise UnknownTechniqueError(f"technique: unknown name '{name}'; known: {', '.join(sorted(TECHNIQUES))}")
+    found = inspect.signature(TECHNIQUES[name].__init__).parameters
+    return {(p[:-1] if p.endswith("_") and keyword.iskeyword(p[:-1]) else p): found[p]
+            for p in found if p not in ("self", "ctx")}
 
 
 def technique_class(name: str) -> type[Technique]:
@@ -77,10 +90,8 @@ def technique_class(name: str) -> type[Technique]:
 
 def parameters(name: str) -> list[str]:
     """The parameters the technique registered as ``name`` takes (its constructor's keyword
-    arguments, ``ctx`` aside), in order."""
-    if name not in TECHNIQUES:
-        raise UnknownTechniqueError(f"technique: unknown name '{name}'; known: {', '.join(sorted(TECHNIQUES))}")
-    return [p for p in inspect.signature(TECHNIQUES[name].__init__).parameters if p not in ("self", "ctx")]
+    arguments, ``ctx`` aside, as ``_signature`` names them), in order."""
+    return list(_signature(name))
 
 
 def check_parameters(name: str, params) -> None:
@@ -98,7 +109,7 @@ def check_choices(name: str, params) -> None:
     choices = TECHNIQUES[name].choices
     for key, value in params.items():
         if key in choices and value not in choices[key]:
-            raise TechniqueParameterError(f"technique '{name}': parameter {key}: expected one of its words, got "
+            raise TechniqueParameterError(f"technique '{name}': parameter {key}: expected one of its choices, got "
                                           f"{value!r}; known: {', '.join(choices[key])}")
 
 
@@ -184,7 +195,7 @@ def check_values(name: str, params) -> None:
     default's (int, float (an int will do), bool or str); a parameter whose default is none of
     those (e.g. ``extra_defines``, a dict) can only be set from code."""
     check_parameters(name, params)
-    signature = inspect.signature(TECHNIQUES[name].__init__).parameters
+    signature = _signature(name)
     for key, value in params.items():
         default = signature[key].default
         kind = type(default)

@@ -64,7 +64,7 @@ def test_a_true_hit_read_at_the_point_has_the_true_normal_and_filtered_has_not(g
 @pytest.mark.parametrize("name", ("normal_map", "pom", "relief"))
 def test_filter_takes_its_words_only(gl_context, name):
     assert create(name, gl_context).filter == "point"  # center mode's truth is a point sample
-    message = f"technique '{name}': parameter filter: expected one of its words, got 'bilinear'; known: point, trilinear"
+    message = f"technique '{name}': parameter filter: expected one of its choices, got 'bilinear'; known: point, trilinear"
     with pytest.raises(TechniqueParameterError) as raised:
         create(name, gl_context, filter="bilinear")
     assert str(raised.value) == message
