@@ -94,10 +94,30 @@ def view_projection(cam: Camera) -> np.ndarray:
     return proj @ view
 
 
+def exact_base_defines(scene: Scene) -> dict[str, int]:
+    """The defines under which ``shaders/surface_pass.glsl`` meets the pixel ray with the exact
+    base surface (``shaders/exact_base.glsl``): none where the tessellation is the surface."""
+    exact = scene.surface.exact_base()
+    return {} if exact is None else {"EXACT_BASE": 1, f"BASE_{exact.shape.upper()}": 1}
+
+
+def exact_base_uniforms(scene: Scene) -> dict[str, object]:
+    """``shaders/exact_base.glsl``'s uniforms (none where the tessellation is the surface)."""
+    exact = scene.surface.exact_base()
+    if exact is None:
+        return {}
+    return {"u_base_center": tuple(exact.center), "u_base_radius": exact.radius, "u_base_length": exact.length}
+
+
 def surface_vertices(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
     """Interleaved vertex data of the base surface (position, uv, dP/du, dP/dv, normal) and the
-    triangle indices, from the surface's own tessellation."""
+    triangle indices, from the surface's own tessellation; where the shader meets the surface in
+    closed form (``Surface.exact_base``) that tessellation pushed out to enclose it, a proxy that
+    only has to be met first."""
     mesh = scene.surface.tessellate()
+    exact = scene.surface.exact_base()
+    if exact is not None:
+        mesh = exact.enclosing(mesh)
     rows = np.concatenate([mesh["position"], mesh["uv"], mesh["dpdu"], mesh["dpdv"], mesh["normal"]], axis=-1)
     return rows.astype(np.float32), mesh["triangles"].astype(np.uint32)
 
@@ -118,10 +138,12 @@ class Programs:
 
 @dataclass(frozen=True)
 class SurfaceMesh:
-    """The base surface uploaded once: vertex and index buffers (``VERTEX_FORMAT``)."""
+    """The base surface uploaded once: vertex and index buffers (``VERTEX_FORMAT``), and the
+    defines every program drawn over it is compiled with (``exact_base_defines``)."""
 
     vbo: moderngl.Buffer
     ibo: moderngl.Buffer
+    defines: dict
 
 
 class Harness:
@@ -188,12 +210,14 @@ class Harness:
         return Programs(aov=bind(build({})), deployed=bind(build({DEPLOYED_DEFINE: 1})))
 
     def surface_programs(self, build: Callable[[dict], moderngl.Program], mesh: SurfaceMesh) -> Programs:
-        """``compile`` for a program drawn over the base surface's ``mesh``."""
-        return self.compile(build, lambda program: self.vertex_array(program, mesh))
+        """``compile`` for a program drawn over the base surface's ``mesh``, with its defines."""
+        return self.compile(lambda variant: build({**mesh.defines, **variant}),
+                            lambda program: self.vertex_array(program, mesh))
 
     def surface_mesh(self, scene: Scene) -> SurfaceMesh:
         vertices, triangles = surface_vertices(scene)
-        return SurfaceMesh(self.ctx.buffer(vertices.tobytes()), self.ctx.buffer(triangles.tobytes()))
+        return SurfaceMesh(self.ctx.buffer(vertices.tobytes()), self.ctx.buffer(triangles.tobytes()),
+                           exact_base_defines(scene))
 
     def vertex_array(self, program: moderngl.Program, mesh: SurfaceMesh) -> moderngl.VertexArray:
         # skip_errors: a program need not read every attribute (the plain one has no use for uv)
@@ -226,6 +250,7 @@ class Harness:
             "u_light_power": tuple(light.intensity) if point else tuple(light.irradiance),
             "u_shadow_offset": SHADOW_OFFSET,
             **camera_uniforms(view, width, height),
+            **exact_base_uniforms(scene),
         }
 
     @staticmethod

@@ -223,6 +223,10 @@ class Plane:
     def covers_unit_square(self) -> bool:
         return True
 
+    def exact_base(self) -> None:
+        """The two triangles of ``tessellate`` are the plane."""
+        return None
+
     #: A plane does not bend (metres).
     bend_radius = math.inf
 

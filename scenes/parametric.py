@@ -7,6 +7,7 @@ modules import it and not each other.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Callable, Protocol
 
 import numpy as np
@@ -50,6 +51,10 @@ class Surface(Protocol):
     def shader_jacobian(self, uv) -> np.ndarray:
         """(..., 3, 3): the linearisation ``[dP/dx, dP/dy, k N]`` the shader works in at ``uv``."""
 
+    def exact_base(self) -> "ExactBase | None":
+        """The surface in the closed form the shader intersects its pixel rays with (``ExactBase``),
+        or None where the rasterised ``tessellate()`` is the surface itself (a plane, a mesh)."""
+
     def covers_unit_square(self) -> bool:
         """Whether the surface is the whole of uv's [0, 1]^2 (else the reference crops its slab)."""
 
@@ -88,6 +93,56 @@ class Surface(Protocol):
         each cell of a ``resolution = (nu, nv)`` grid over one tile (every tile's copy of it)."""
 
 
+@dataclass(frozen=True)
+class ExactBase:
+    """A base surface the shader meets exactly rather than on its tessellation: a sphere of
+    ``radius`` around ``center``, or an open cylinder of ``radius`` around the +z axis through
+    ``center`` from ``z = center.z`` to ``center.z + length`` (metres). ``shape`` names it to the
+    shader (``realtime/shaders/exact_base.glsl``: the define ``BASE_SPHERE`` or ``BASE_CYLINDER``).
+
+    Why: a tessellation's triangles are chords. The base point a pixel ray meets on them lies up
+    to the chords' sagitta inside the surface (the 512 x 256 sphere of Figure 10: 3.8e-6 m, 1.2e-5
+    groove units, median 7.2e-6: every base pixel's height off by more than the 1e-5 tolerance),
+    further along the ray at grazing angles, and the uv interpolated over a triangle is not the uv
+    of the point (the map is not linear: near a pole a chord triangle interpolates u across a whole
+    column, 1/512 of the way around). So the shader casts the pixel's ray onto this surface, from
+    the rasterised point (a few micrometres off it, so the quadratic's small root has no
+    cancellation), and takes the point's uv and frame in closed form. The rasteriser draws the
+    tessellation pushed out to enclose the surface (``enclosing``), so that every ray that meets
+    the surface meets a triangle first; a ray that meets a triangle but not the surface is none of
+    its pixels."""
+
+    shape: str
+    center: tuple[float, float, float]
+    radius: float
+    length: float = 0.0
+
+    def _core(self, points: np.ndarray) -> np.ndarray:
+        """Points relative to the sphere's centre, or to the cylinder's axis (their xy alone)."""
+        q = np.asarray(points, dtype=np.float64) - np.asarray(self.center, dtype=np.float64)
+        return q if self.shape == "sphere" else q * (1.0, 1.0, 0.0)
+
+    def enclosing(self, mesh: dict) -> dict:
+        """``mesh`` (``tessellate``'s dict, vertices on the surface) with its vertices pushed out
+        along the radius until every triangle lies outside the surface. A triangle inscribed in a
+        sphere (a cylinder's, projected along the axis, in a circle) of radius R with longest edge
+        a comes no closer to the centre (axis) than ``sqrt(R^2 - a^2 / 3)``: where its
+        circumcentre lies inside it, the plane's distance ``sqrt(R^2 - rho^2)`` with circumradius
+        ``rho <= a / sqrt(3)`` (the angle opposite the longest edge is at least 60 degrees);
+        where it lies outside, the nearest point is on an edge, a chord no longer than ``a``. So
+        scaling the radius by ``R / sqrt(R^2 - a^2 / 3)`` encloses the surface (Figure 10's sphere
+        at 512 x 256: 5.0e-6 m out), and 16 float32 roundings of the coordinates more keep the
+        stored vertices outside."""
+        positions = np.asarray(mesh["position"], dtype=np.float64)
+        q = self._core(positions)
+        corners = q[np.asarray(mesh["triangles"])]
+        longest = max(float(np.linalg.norm(corners[:, i] - corners[:, (i + 1) % 3], axis=-1).max()) for i in range(3))
+        r = self.radius
+        rounding = 16 * 2.0**-24 * (float(np.abs(positions).max()) + r)
+        scale = r / math.sqrt(r * r - longest**2 / 3) + rounding / r
+        return {**mesh, "position": positions + (scale - 1.0) * q}
+
+
 class Parametric:
     """Shared machinery: groove space <-> surface uv, and the tessellated base mesh."""
 
@@ -110,6 +165,10 @@ class Parametric:
 
     def normal_turn(self, extent) -> np.ndarray:  # pragma: no cover - each surface defines it
         raise NotImplementedError
+
+    def exact_base(self) -> ExactBase | None:
+        """None: the tessellation is the surface (each surface with a closed form says so)."""
+        return None
 
     def fold_edges(self) -> np.ndarray:
         """A sphere or a cylinder is smooth: no folds."""

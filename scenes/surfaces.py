@@ -16,7 +16,7 @@ from typing import Literal
 
 import numpy as np
 
-from scenes.parametric import Parametric
+from scenes.parametric import ExactBase, Parametric
 
 
 def _as_uv(uv) -> np.ndarray:
@@ -66,6 +66,9 @@ class Sphere(Parametric):
         du = 2 * math.pi * self.radius * np.stack([-st * sp, st * cp, np.zeros_like(st)], axis=-1)
         dv = math.pi * self.radius * np.stack([ct * cp, ct * sp, st], axis=-1)
         return p, du, dv, n
+
+    def exact_base(self) -> ExactBase:
+        return ExactBase("sphere", tuple(self.center), self.radius)
 
     def to_groove(self, xyz) -> np.ndarray:
         q = np.asarray(xyz, dtype=np.float64) - np.asarray(self.center)
@@ -139,6 +142,9 @@ class Cylinder(Parametric):
         du = 2 * math.pi * self.radius * np.stack([-np.sin(phi), np.cos(phi), np.zeros_like(phi)], axis=-1)
         dv = np.broadcast_to(np.array([0.0, 0.0, self.length]), p.shape).copy()
         return p, du, dv, n
+
+    def exact_base(self) -> ExactBase:
+        return ExactBase("cylinder", tuple(self.base_center), self.radius, self.length)
 
     def to_groove(self, xyz) -> np.ndarray:
         q = np.asarray(xyz, dtype=np.float64) - np.asarray(self.base_center)

@@ -17,6 +17,9 @@ in vec3 v_dpdv;
 in vec3 v_normal;
 
 #include "pixel_ray.glsl"
+#ifdef EXACT_BASE
+#include "exact_base.glsl"
+#endif
 
 // The base point where the pixel centre's exact ray meets the surface, and the surface's local
 // linearisation there (groove space's Jacobian [dP/dx, dP/dy, k N], docs/design.md): every
@@ -31,11 +34,21 @@ struct GrooveFrame {
 
 GrooveFrame groove_frame() {
     GrooveFrame f;
+    vec3 step_world = step_to_pixel_ray();
+#ifdef EXACT_BASE
+    // the rasterised point is on an enclosing proxy: the surface itself is met from there
+    BasePoint b = exact_base(v_world + step_world);
+    f.jacobian = mat3(b.dpdu / float(u_tiles.x), b.dpdv / float(u_tiles.y), u_height_scale * b.normal);
+    f.to_groove = inverse(f.jacobian);
+    f.base_world = b.point;
+    f.groove_xy = b.uv * vec2(u_tiles);
+#else
+    // the rasterised triangle is the surface: its interpolated point, uv and frame are exact
     f.jacobian = mat3(v_dpdu / float(u_tiles.x), v_dpdv / float(u_tiles.y), u_height_scale * normalize(v_normal));
     f.to_groove = inverse(f.jacobian);
-    vec3 step_world = step_to_pixel_ray();
     f.base_world = v_world + step_world;
     f.groove_xy = v_uv * vec2(u_tiles) + (f.to_groove * step_world).xy;
+#endif
     f.eye_g = f.to_groove * (u_eye - f.base_world);
     return f;
 }
