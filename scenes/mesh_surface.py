@@ -45,6 +45,10 @@ WELD_NORMAL_TOL = 1e-6
 #: vertex normals agree to this (relative).
 SAME_MAP_TOL = 1e-12
 
+#: How far (a fraction of the way to the centroid) ``cell_maxima`` moves a triangle's corner and
+#: edge samples into it, so that ``locate`` finds that triangle and not a neighbour.
+SAMPLE_PULL = 1e-9
+
 #: Rays and points are processed this many (ray, triangle) pairs at a time.
 CHUNK_PAIRS = 500_000
 
@@ -323,8 +327,12 @@ class MeshSurface(Parametric):
         nu, nv = resolution
         tiles = np.asarray(self.tiles)
         corners = self.uv[self.faces]  # (F, 3, 2)
-        samples = np.concatenate([corners, (corners + np.roll(corners, -1, axis=1)) / 2,
-                                  corners.mean(axis=1, keepdims=True)], axis=1)  # (F, 7, 2)
+        centroid = corners.mean(axis=1, keepdims=True)
+        samples = np.concatenate([corners, (corners + np.roll(corners, -1, axis=1)) / 2, centroid], axis=1)  # (F, 7, 2)
+        # A corner or an edge midpoint is on the neighbours too, and the linearisation's
+        # tangents are each triangle's own: pulled a hair (1e-9 of the way) towards the
+        # centroid, each sample is located in its own triangle; f moves by ~1e-9 relative.
+        samples = samples + SAMPLE_PULL * (centroid - samples)
         per_triangle = f(samples).max(axis=1)  # (F, C)
         out = np.zeros((nv, nu, per_triangle.shape[-1]))
         for tu in range(tiles[0]):
@@ -478,19 +486,6 @@ class MeshSurface(Parametric):
         radius = np.linalg.norm(hull - (np.asarray(uv) * tiles)[..., None, :], axis=-1).max(axis=-1)
         return self.boundary_distance(uv) >= radius + clearance
 
-    def shader_jacobian(self, uv) -> np.ndarray:
-        """The barycentric interpolation of the rasterised vertices' ``dP/du``, ``dP/dv``
-        (averaged over the triangles around each vertex, ``tessellate``) and normals, not the
-        triangle's own map: what the shader interpolates."""
-        mesh = self.tessellate()
-        tri, w = self.locate(uv)
-        corners = mesh["triangles"][tri]
-        du = np.einsum("...k,...ki->...i", w, mesh["dpdu"][corners])
-        dv = np.einsum("...k,...ki->...i", w, mesh["dpdv"][corners])
-        n = np.einsum("...k,...ki->...i", w, mesh["normal"][corners])
-        n = n / np.linalg.norm(n, axis=-1, keepdims=True)
-        return np.stack([du / self.tiles[0], dv / self.tiles[1], self.height_scale * n], axis=-1)
-
     def boundary_distance(self, uv) -> np.ndarray:
         """(...,): distance in groove units (uv times the tiles, the units of a groove's reach)
         from each point to the chart's boundary (its crop walls)."""
@@ -508,17 +503,18 @@ class MeshSurface(Parametric):
         return out.reshape(uv.shape[:-1])
 
     def tessellate(self, detail=None):
-        """The mesh itself for the rasteriser (``detail`` does not apply: the mesh is exact): per
-        vertex ``position, uv, dP/du, dP/dv`` (averaged over the triangles around it), ``N``."""
-        dp = self._maps[1]
-        total = np.zeros((len(self.positions), 3, 2))
-        count = np.zeros(len(self.positions))
-        for c in range(3):
-            np.add.at(total, self.faces[:, c], dp)
-            np.add.at(count, self.faces[:, c], 1)
-        mean = total / np.maximum(count, 1)[:, None, None]
-        return {"position": np.array(self.positions), "uv": np.array(self.uv), "dpdu": mean[:, :, 0],
-                "dpdv": mean[:, :, 1], "normal": np.array(self.normals), "triangles": np.array(self.faces)}
+        """The mesh itself for the rasteriser (``detail`` does not apply: the mesh is exact), each
+        triangle with three vertices of its own: its file positions, uv and normals, and its own
+        ``dP/du``, ``dP/dv`` (constant on it), the map ``P`` is affine by on it and the reference's
+        solid is warped with (``frame``, ``to_world``), so the shader's linearisation is
+        ``jacobian_at``. Shared vertices would carry one tangent pair for all the triangles around
+        them (their mean once: on a non-uniform chart 3-7 % of a flat mesh's judged pixels then
+        saw another facet and height, reports/cpu/corpus/README.md)."""
+        corners = self.faces.reshape(-1)
+        dp = np.repeat(self._maps[1], 3, axis=0)  # (3F, 3, 2): each corner its triangle's map
+        return {"position": self.positions[corners], "uv": self.uv[corners], "dpdu": dp[:, :, 0],
+                "dpdv": dp[:, :, 1], "normal": self.normals[corners],
+                "triangles": np.arange(len(corners)).reshape(-1, 3)}
 
 
 def _point(p) -> str:

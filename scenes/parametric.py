@@ -225,8 +225,9 @@ class Parametric:
         return np.stack([du / self.tiles[0], dv / self.tiles[1], self.height_scale * n], axis=-1)
 
     def shader_jacobian(self, uv) -> np.ndarray:
-        """The vertices the shader interpolates carry the exact frame, so the exact Jacobian (to
-        the tessellation's interpolation error)."""
+        """The exact Jacobian: the shader takes a sphere's or a cylinder's frame in closed form at
+        the exact base point (``ExactBase``) and a mesh's from its triangle's own map with the
+        interpolated normal (``MeshSurface.tessellate``), as ``jacobian_at`` does."""
         return np.asarray(self.jacobian_at(uv), dtype=np.float64)
 
     def covers_unit_square(self) -> bool:

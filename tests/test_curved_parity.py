@@ -1,0 +1,153 @@
+"""Curved surfaces at the plane's parity (issue 27 items 1 and 3).
+
+Item 1: with no grooves the shader meets the same surface as the reference (a sphere's or a
+cylinder's closed form, ``scenes.parametric.ExactBase``; a mesh's own triangles, with the same
+barycentric interpolation of positions, normals and uv), so the comparison must reach the flat
+plane's parity (``parity_rel_rmse``, ``parity_max_abs_of_peak``; every height, facet and shadow
+pixel agreeing) at every size: three sizes here, one of them odd.
+
+Item 3: on a mesh the shader's tangent frame is its triangle's own ``dP/du``, ``dP/dv`` (the map
+the reference's solid is warped with, ``MeshSurface.tessellate``) with the interpolated normal,
+so on a non-uniform or stretched chart the grooved comparison is judged as on the plane; and
+held-out curved cases (a pole, a uv seam, a grazing silhouette, a mesh with a seam and stretched
+uv) are judged against the reference with the scene's bounds.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from groovebench.compare import Settings, check_record, compare_view
+from scenes import load_scene
+from scenes.mesh_surface import MeshSurface
+from scenes.model import Camera, PointLight, Scene
+from scenes.surfaces import Cylinder
+from tests.test_mesh_surface import write_obj
+
+PAPER = Path(__file__).resolve().parent.parent / "scenes" / "paper"
+
+#: The sizes the parity must hold at: 4:3 at two scales and an odd size whose pixel centres fall
+#: nowhere near the others'.
+SIZES = [(48, 36), (64, 48), (97, 73)]
+
+#: Radius of the cylinder and of the mesh's cylindrical patch (metres).
+RADIUS = 0.1
+
+
+def _groove_free(scene: Scene) -> Scene:
+    return replace(scene, grooves=())
+
+
+def _fig10() -> Scene:
+    return load_scene(PAPER / "fig10_top.toml")
+
+
+def sphere_scene() -> Scene:
+    """Figure 10's sphere, seen from the front, lit by its key light."""
+    scene = _fig10()
+    return replace(scene, views=(scene.view("front"),), lights=scene.lights[:1])
+
+
+def tiled_sphere_scene() -> Scene:
+    """The same sphere tiled 2 x 1 (the sphere corpus's tiling), seen towards its top: the
+    shader divides its tangents by the tiles, the reference warps the tiled pattern."""
+    scene = _fig10()
+    return replace(scene, surface=replace(scene.surface, tiles=(2, 1)), views=(scene.view("top"),),
+                   lights=scene.lights[:1])
+
+
+def _side_camera(name: str, azimuth_deg: float, elevation_deg: float, distance: float, target=(0.0, 0.0, 0.0),
+                 fov_deg: float = 40.0) -> Camera:
+    a, e = math.radians(azimuth_deg), math.radians(elevation_deg)
+    position = tuple(float(t + distance * c) for t, c in
+                     zip(target, (math.cos(e) * math.cos(a), math.cos(e) * math.sin(a), math.sin(e))))
+    return Camera(name, position, tuple(target), (0.0, 0.0, 1.0), fov_deg, (160, 120))
+
+
+def cylinder_scene() -> Scene:
+    """An open cylinder of radius 0.1 m around the z axis, Figure 10's grooves running around it,
+    seen from the side and a little above, lit from beside the camera. It is 0.6 m long
+    (centred on the origin) so that its open ends are out of the frame: there the reference's
+    slab shows its end walls and its inner side, which the shader, drawing the base surface's
+    front faces only, does not have (16 of 180 silhouette-band pixels of a 0.2 m cylinder at 48 x
+    36)."""
+    scene = _fig10()
+    surface = Cylinder((0.0, 0.0, -0.3), RADIUS, 0.6, 2 * math.pi * RADIUS, "base")
+    light = PointLight("key", (0.25, -0.3, 0.25), (0.2, 0.2, 0.2))
+    return replace(scene, surface=surface, views=(_side_camera("side", -60.0, 15.0, 0.45),), lights=(light,))
+
+
+def cylinder_patch_obj(path: Path, columns: int = 8, rows: int = 6, seam: bool = False) -> Path:
+    """A mesh of a cylinder of radius ``RADIUS`` around the z axis: a quarter of it (longitude
+    -45 to 45 degrees), or with ``seam`` the whole way around, its uv seam at longitude 0 where
+    the first and last columns meet in space with different u. Vertex normals radial (exact), so
+    the interpolated normals bend (no triangle is one affine piece). Stretched uv: u is the
+    longitude's fraction raised to 1.6 (columns narrow in u near u = 0 and wide near u = 1) and
+    v the height's fraction raised to 1.3, so neighbouring triangles have different uv maps."""
+    i, j = np.meshgrid(np.arange(columns + 1) / columns, np.arange(rows + 1) / rows)
+    s, t = i.ravel(), j.ravel()
+    phi = 2 * np.pi * s if seam else np.radians(-45.0 + 90.0 * s)
+    normals = np.stack([np.cos(phi), np.sin(phi), np.zeros_like(phi)], -1)
+    positions = RADIUS * normals + np.stack([np.zeros_like(t), np.zeros_like(t), 0.2 * t - 0.1], -1)
+    uv = np.stack([s**1.6, t**1.3], -1)
+    idx = np.arange(len(s)).reshape(rows + 1, columns + 1)
+    a, b, c, d = idx[:-1, :-1], idx[:-1, 1:], idx[1:, 1:], idx[1:, :-1]
+    faces = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)])
+    return write_obj(path, positions, uv, faces, normals)
+
+
+def mesh_scene(tmp_path: Path, seam: bool = False) -> Scene:
+    """Figure 10's materials and grooves on ``cylinder_patch_obj``, seen from outside the patch
+    (from across the seam with ``seam``)."""
+    scene = _fig10()
+    obj = cylinder_patch_obj(tmp_path / ("seam.obj" if seam else "patch.obj"), columns=16 if seam else 8, seam=seam)
+    # one groove unit of height is the patch's width along u (a quarter of the way round)
+    surface = MeshSurface.load(obj, 2 * math.pi * RADIUS / (1 if seam else 4), "base")
+    light = PointLight("key", (0.3, -0.2, 0.2), (0.2, 0.2, 0.2))
+    return replace(scene, surface=surface, views=(_side_camera("side", -20.0, 10.0, 0.4),), lights=(light,))
+
+
+def _settings(size) -> Settings:
+    return Settings(mode="center", size=size, timing_frames=0, timing_warmup=0, timing_rounds=1, timing_budget_ms=0.0)
+
+
+def _record(prepare, scene: Scene, size, out_dir: Path) -> dict:
+    small = scene.with_resolution(*size)
+    view, light = small.views[0], small.lights[0]
+    return compare_view(small, prepare(small), view, light, _settings(size), out_dir)
+
+
+#: The groove-free cases: each surface built by its function (the mesh's needs a folder).
+PARITY_SURFACES = [
+    pytest.param(lambda tmp: sphere_scene(), id="sphere"),
+    pytest.param(lambda tmp: cylinder_scene(), id="cylinder"),
+    pytest.param(lambda tmp: tiled_sphere_scene(), id="tiled_sphere"),
+    pytest.param(lambda tmp: mesh_scene(tmp), id="mesh"),
+]
+
+
+@pytest.mark.parametrize("size", SIZES, ids=lambda s: f"{s[0]}x{s[1]}")
+@pytest.mark.parametrize("make", PARITY_SURFACES)
+def test_groove_free_curved_surface_reaches_the_planes_parity(tmp_path, prepare, make, size):
+    """Item 1. Both sides meet the same surface and shade it by the same formulas, so what is
+    left is float32 arithmetic: the flat plane's parity bounds, and every judged pixel agreeing
+    in height, facet and shadow state, silhouette band included. Measured at 48 x 36: rel_rmse
+    4.9e-7 (sphere), 4.5e-7 (cylinder), 5.4e-7 (tiled sphere), 4.3e-7 (mesh); before the shader
+    met the sphere in closed form it was 3.0e-5 with 11 % of the heights off; with the mesh's
+    tangents averaged over the triangles around each vertex, the shader's normal (``J^-T e_h``)
+    left the triangle's and the mesh's rel_rmse was 7.0e-2."""
+    scene = _groove_free(make(tmp_path))
+    record = _record(prepare, scene, size, tmp_path / "out")
+    small = scene.with_resolution(*size)
+    assert record["agreement_pixels"] >= 0.15 * size[0] * size[1], "too little of the surface is judged"
+    assert record["reference_peak"] > 0, "nothing is lit: parity would prove nothing"
+    assert record["rel_rmse"] <= small.tolerance("parity_rel_rmse").value, record["rel_rmse"]
+    assert record["max_abs_error"] <= small.tolerance("parity_max_abs_of_peak").value * record["reference_peak"]
+    for figure in ("height_agreement", "facet_agreement", "shadow_agreement", "silhouette_coverage_agreement"):
+        assert record[figure] == 1.0, (figure, record[figure])
+    assert not check_record(small, record)
