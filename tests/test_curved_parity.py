@@ -10,7 +10,7 @@ Item 3: on a mesh the shader's tangent frame is its triangle's own ``dP/du``, ``
 the reference's solid is warped with, ``MeshSurface.tessellate``) with the interpolated normal,
 so on a non-uniform or stretched chart the grooved comparison is judged as on the plane; and
 held-out curved cases (a pole, a uv seam, a grazing silhouette, a mesh with a seam and stretched
-uv) are judged against the reference with the scene's bounds.
+uv) are judged against the reference with the scene's bounds (a pole and a uv seam so far).
 """
 
 from __future__ import annotations
@@ -151,3 +151,59 @@ def test_groove_free_curved_surface_reaches_the_planes_parity(tmp_path, prepare,
     for figure in ("height_agreement", "facet_agreement", "shadow_agreement", "silhouette_coverage_agreement"):
         assert record[figure] == 1.0, (figure, record[figure])
     assert not check_record(small, record)
+
+
+# -- held-out curved cases with grooves, judged against the reference ---------------------------
+
+def _grooves(*paths):
+    """Figure 10's V and lipped profiles along ``paths`` (lists of uv points), alternating."""
+    from scenes.model import Groove, Path as GroovePath
+
+    return tuple(Groove(f"g{i}", GroovePath(tuple(map(tuple, p))), ("v", "lipped")[i % 2], ("groove", "base")[i % 2])
+                 for i, p in enumerate(paths))
+
+
+def pole_scene(tmp_path: Path) -> Scene:
+    """Near the sphere's north pole, where ``u`` converges: three meridian grooves running up to
+    v = 0.96 (1.3 degrees of latitude from the pole, where a groove unit of u is 1/25 of the
+    equator's) and a ring across them at v = 0.9, seen from above the pole."""
+    scene = _fig10()
+    cam = Camera("pole", (0.07, -0.07, 0.2), (0.0, 0.0, 0.09), (0.0, 0.0, 1.0), 40.0, (160, 120))
+    light = PointLight("key", (0.15, -0.05, 0.3), (0.3, 0.3, 0.3))
+    grooves = _grooves([[0.80, 0.75], [0.80, 0.96]], [[0.875, 0.75], [0.875, 0.96]],
+                       [[0.95, 0.75], [0.95, 0.96]], [[0.6, 0.9], [1.1, 0.9]])
+    return replace(scene, grooves=grooves, views=(cam,), lights=(light,))
+
+
+def sphere_seam_scene(tmp_path: Path) -> Scene:
+    """Across the sphere's uv seam (u = 0 = 1, longitude 0 on +x): a diagonal groove from u =
+    0.94 to 1.06 (its copy one period over covers the other side) and a ring, seen head-on at
+    longitude 0."""
+    scene = _fig10()
+    cam = Camera("seam", (0.3, 0.0, 0.03), (0.0, 0.0, 0.0), (0.0, 0.0, 1.0), 40.0, (160, 120))
+    light = PointLight("key", (0.3, 0.15, 0.2), (0.5, 0.5, 0.5))
+    grooves = _grooves([[0.94, 0.42], [1.06, 0.58]], [[-0.1, 0.5], [1.1, 0.5]])
+    return replace(scene, grooves=grooves, views=(cam,), lights=(light,))
+
+
+HELD_OUT = [pytest.param(pole_scene, id="sphere-pole"), pytest.param(sphere_seam_scene, id="sphere-uv-seam")]
+
+#: One size for the held-out cases: their references are refined CSG solids on curved surfaces.
+HELD_OUT_SIZE = (64, 48)
+
+
+@pytest.mark.parametrize("make", HELD_OUT)
+def test_held_out_curved_case_meets_its_bounds(tmp_path, prepare, make):
+    """Items 1 and 3: cases none of the bounds were measured on, judged against the reference
+    with Figure 10's bounds (the method's error on a curved surface, scenes/paper/fig10_top.toml).
+    Each must see enough grooves and judged pixels to mean something."""
+    from groovebench.compare import reference_frame
+
+    small = make(tmp_path).with_resolution(*HELD_OUT_SIZE)
+    view, light, settings = small.views[0], small.lights[0], _settings(HELD_OUT_SIZE)
+    reference = reference_frame(small, view, light, settings)
+    record = compare_view(small, prepare(small), view, light, settings, tmp_path / "out", reference=reference)
+    assert record["agreement_pixels"] >= 300, record["agreement_pixels"]
+    assert (reference.groove >= 0).sum() >= 30, "the view sees too few groove pixels to judge"
+    failures = check_record(small, record)
+    assert not failures, failures
