@@ -12,13 +12,24 @@ in vec3 v_dpdv;
 in vec3 v_normal;
 
 #include "pixel_ray.glsl"
+#ifdef EXACT_BASE
+#include "exact_base.glsl"
+#endif
 
 // The pixel's groove frame (surface_frame.glsl) from the rasterised surface.
 GrooveFrame groove_frame() {
+    vec3 step_world = step_to_pixel_ray();
+#ifdef EXACT_BASE
+    // the rasterised point is on an enclosing proxy: the surface itself is met from there
+    BasePoint b = exact_base(v_world + step_world);
+    mat3 jacobian = mat3(b.dpdu / float(u_tiles.x), b.dpdv / float(u_tiles.y), u_height_scale * b.normal);
+    return frame_at(jacobian, inverse(jacobian), b.point, b.uv * vec2(u_tiles));
+#else
+    // the rasterised triangle is the surface: its interpolated point, uv and frame are exact
     mat3 jacobian = mat3(v_dpdu / float(u_tiles.x), v_dpdv / float(u_tiles.y), u_height_scale * normalize(v_normal));
     mat3 to_groove = inverse(jacobian);
-    vec3 step_world = step_to_pixel_ray();
     return frame_at(jacobian, to_groove, v_world + step_world, v_uv * vec2(u_tiles) + (to_groove * step_world).xy);
+#endif
 }
 
 #if defined(VISIBILITY_PASS)
