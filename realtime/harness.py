@@ -267,8 +267,10 @@ class Harness:
         surface's ``mesh`` and the resolve pass, the same for every technique, and its compute
         program from ``build(defines)``, called once with ``TILE`` (``COMPUTE_TILE``) and once
         with ``DEPLOYED_DEFINE`` as well, as ``compile`` calls a fragment program's factory."""
-        visibility = self.ctx.program(vertex_shader=load_source("surface.vert.glsl"),
-                                      fragment_shader=load_source("visibility.frag.glsl"))
+        # compiled with the surface's defines, as its fragment programs are: on an exact base
+        # (EXACT_BASE) the visibility pass meets the closed-form surface from the proxy
+        visibility = self.ctx.program(vertex_shader=load_source("surface.vert.glsl", mesh.defines),
+                                      fragment_shader=load_source("visibility.frag.glsl", mesh.defines))
         resolve = self.ctx.program(vertex_shader=load_source("resolve.vert.glsl"),
                                    fragment_shader=load_source("resolve.frag.glsl"))
         tile = {"TILE": COMPUTE_TILE}

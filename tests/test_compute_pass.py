@@ -15,7 +15,7 @@ import pytest
 
 from realtime.gl import compute_unavailable
 from realtime.harness import COMPUTE_TILE, DeferredPrograms, Programs
-from realtime.registry import TechniqueParameterError, create, parameters, parse_specs
+from realtime.techniques import TechniqueParameterError, create, parameters, parse_specs
 from tests.conftest import CATALOGUE, ROOT, catalogue_scene
 from tests.test_cli import assert_refused, groovebench, snapshot, tiny
 from tests.test_techniques import srgb_bytes

@@ -18,7 +18,10 @@ def test_the_study_times_each_technique_and_reports_the_csg_build_apart(gl, tmp_
     assert mesh["csg_build_s"] > 0 and mesh["triangles"] > 0 and mesh["shadow_map"] == 64
     assert mesh["memory_bytes"] >= mesh["vertices"] * 12 + mesh["triangles"] * 12 + 64 * 64 * 4
     assert rows["grooves"]["csg_build_s"] is None
+    # both passes of the paper's shader and every peer, on the same scene
+    assert {"grooves[pass=compute]", "normal_map", "pom", "relief"} <= set(rows)
     assert "| 10 | mesh |" in page.read_text()
+    assert (tmp_path / "mesh_speed.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_past_the_csg_budget_larger_meshes_are_not_built(gl, tmp_path):

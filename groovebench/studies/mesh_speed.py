@@ -1,5 +1,6 @@
-"""The paper's speed claim, measured: its groove shader (``grooves``) against the true geometry
-rasterised (``mesh``: the exact CSG mesh with a shadow map, realtime/raster_mesh.py) and the
+"""The paper's speed claim, measured: its groove shader (``grooves``, both passes: the fragment
+pass and ``pass=compute``) against the true geometry rasterised (``mesh``: the exact CSG mesh with
+a shadow map, realtime/raster_mesh.py), its peers (normal mapping, POM, relief mapping) and the
 plain base surface, on scenes of 10, 100, 1,000 and 10,000 random straight scratches
 (``groovebench.studies.costs.random_scene``), in one run at one image size.
 
@@ -10,7 +11,8 @@ and the overhead ratio as fastest over fastest frame; the mesh's frame includes 
 pass), GPU memory by each technique's rule
 (``TechniqueFacts``), and the preparation time; for the mesh the CSG build apart (not in any frame
 time), with its triangle and vertex counts. Writes ``mesh_speed.json``, ``mesh_speed.md`` and
-``mesh_speed.html`` (log-log SVG plots) under the output folder, after every scene.
+``mesh_speed.html`` (log-log SVG plots) under the output folder after every scene, and
+``mesh_speed.png`` (frame ms against scratches, every technique, log-log; matplotlib) at the end.
 """
 
 from __future__ import annotations
@@ -23,27 +25,29 @@ from groovebench.compare import Settings
 from groovebench.judge import record_fields
 from groovebench.timing import measure_frame_times
 from groovebench.studies.costs import TOTALS, random_scene
-from realtime.techniques import create
+from realtime.techniques import TechniqueSpec, create, parse_spec
 from reports.plots import study_page, svg_plot
 from scenes.model import Scene
 
-TECHNIQUES = ("grooves", "mesh", "plain")
+#: What is timed, as ``--technique`` names it (the labels in the rows: ``grooves[pass=compute]``).
+TECHNIQUES = tuple(parse_spec(text).label for text in (
+    "grooves", "grooves:pass=compute", "mesh", "normal_map", "pom", "relief", "plain"))
 
 
-def measure(scene: Scene, name: str, params: dict, frames: int, warmup: int) -> dict:
+def measure(scene: Scene, spec: TechniqueSpec, params: dict, frames: int, warmup: int) -> dict:
     """One technique on one scene: prepare (timed), then frame times against plain."""
     start = time.perf_counter()
-    prepared = create(name, **params).prepare(scene)
+    prepared = create(spec.name, **spec.kwargs, **params).prepare(scene)
     prepare_s = time.perf_counter() - start
     view, light = scene.views[0], scene.lights[0]
     times = measure_frame_times(prepared, view, light, Settings(timing_frames=frames, timing_warmup=warmup))
     facts = prepared.technique_facts
     csg_s = facts.extras.get("csg_build_s")
     return {
-        "scene": scene.name, "grooves": len(scene.grooves), "technique": name,
+        "scene": scene.name, "grooves": len(scene.grooves),
         "width": view.resolution[0], "height": view.resolution[1], "warmup": warmup,
         **times, "gl_renderer": facts.gl_renderer,
-        **record_fields(facts),
+        **record_fields(facts), "technique": spec.label,
         # preparation less the CSG build: packing and compiling, or uploading the mesh
         "prepare_s": prepare_s - (csg_s or 0.0), "csg_build_s": csg_s,
         "triangles": facts.extras.get("triangles"), "vertices": facts.extras.get("vertices"),
@@ -62,13 +66,14 @@ def run_mesh_speed(out: Path, frames: int, warmup: int, size, shadow_map: int, c
     for n in totals:
         scene = random_scene(n, 0, size)
         for name in TECHNIQUES:
+            spec = _spec(name)
             if name == "mesh" and skip_mesh:
                 rows.append({"scene": scene.name, "grooves": n, "technique": name, "note":
                              f"not run: a smaller scene's CSG build took over a tenth of the {csg_budget_s:g} s budget"})
                 say(f"{scene.name} mesh: skipped (CSG budget)")
                 continue
             t0 = time.perf_counter()
-            row = measure(scene, name, {"shadow_map": shadow_map} if name == "mesh" else {}, frames, warmup)
+            row = measure(scene, spec, {"shadow_map": shadow_map} if name == "mesh" else {}, frames, warmup)
             rows.append(row)
             if row["csg_build_s"] is not None and row["csg_build_s"] > csg_budget_s / 10:
                 skip_mesh = True
@@ -76,9 +81,46 @@ def run_mesh_speed(out: Path, frames: int, warmup: int, size, shadow_map: int, c
             say(f"{scene.name} {name}: frame {row['frame_ms']:.2f} ms (plain {row['plain_frame_ms']:.2f}), "
                 f"{row['memory_kb']:.0f} KB{csg} ({time.perf_counter() - t0:.1f} s)")
         # written after every scene: a run stopped during a long CSG build keeps what it measured
-        _write(out, {"command": command, "size": list(size), "shadow_map": shadow_map,
-                     "csg_budget_s": csg_budget_s, "rows": rows})
+        result = {"command": command, "size": list(size), "shadow_map": shadow_map,
+                  "csg_budget_s": csg_budget_s, "rows": rows}
+        _write(out, result)
+    write_plot(result, out / "mesh_speed.png")
     return out / "mesh_speed.md"
+
+
+def _spec(label: str) -> TechniqueSpec:
+    """``grooves[pass=compute]`` -> its spec (``TECHNIQUES`` holds labels)."""
+    name, _, params = label.partition("[")
+    return parse_spec(":".join([name] + [p for p in params.rstrip("]").split(",") if p]))
+
+
+def write_plot(result: dict, path: Path) -> None:
+    """Frame ms against scratches, log-log, one line per technique (matplotlib)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from reports._atomic import atomic_open
+
+    rows = [r for r in result["rows"] if "frame_ms" in r]
+    fig, ax = plt.subplots(figsize=(7, 4.5), dpi=120)
+    for name in TECHNIQUES:
+        points = sorted((r["grooves"], r["frame_ms"]) for r in rows if r["technique"] == name)
+        if points:
+            ax.plot(*zip(*points), marker="o", label=name)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("random scratches")
+    ax.set_ylabel("frame ms (median)")
+    first = rows[0] if rows else {}
+    ax.set_title(f"{result['size'][0]}x{result['size'][1]}, {first.get('gl_renderer', '-')}", fontsize=8)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    with atomic_open(path, "wb") as f:
+        fig.savefig(f, format="png")
+    plt.close(fig)
 
 
 def _write(out: Path, result: dict) -> None:
