@@ -449,10 +449,15 @@ def _point_at(line, cap, value: float) -> np.ndarray:
     return np.array([((value - c) * cb + b * cc) / det, (-a * cc - ca * (value - c)) / det])
 
 
-#: Groove units: triangles up to this extent are looked for near an element by their centroids
-#: (``tie_cuts``; the refinement makes most edges shorter, ``REFINE_LENGTH``), binned on a grid
-#: of this size (``_Bins``).
+#: Groove units: the bins (``_Bins``) in which ``surface_owners`` looks for the triangles whose
+#: centroids lie in an element's footprint (about the refinement's edge, ``REFINE_LENGTH``).
 TIE_SEARCH_REACH = 0.05
+
+#: Groove units: the diameters at which triangles are binned apart for ``tie_cuts``' search, each
+#: class searched within twice its largest diameter (the refinement bounds edges to
+#: ``REFINE_LENGTH``; a dense scene's are mostly far smaller: 10,000 random scratches, median
+#: 0.0024, 99 % under 0.02).
+TIE_GATHER_DIAMETERS = (0.0025, 0.005, 0.01, 0.02, 0.05)
 
 #: Groove units by which a tie cut runs past the ends of the boundary it follows, so that the
 #: triangles that only touch its end (a wall at a cap's end) are cut too: far below any feature.
@@ -481,16 +486,21 @@ def tie_cuts(scene: Scene, triangles: np.ndarray) -> list[tuple[np.ndarray, np.n
     with np.errstate(invalid="ignore", divide="ignore"):
         normal = normal / np.linalg.norm(normal, axis=1, keepdims=True)
     centroid = triangles.mean(axis=1)
-    # Triangles are found near an element by their centroids, within the extent of the largest
-    # triangle of their class: the small ones (the refinement bounds most edges), and the larger
-    # ones (wide flat stretches of the base the refinement left), binned apart.
-    extent = np.max(np.ptp(triangles[..., :2], axis=1), axis=1)
+    # Triangles are found near an element through bins by diameter: a triangle that
+    # ``_crossing`` accepts has its centroid within twice its diameter of the cut (a point on the
+    # cut's line within its diameter of the cut, the centroid within its diameter of that point),
+    # and every cut lies in the footprint (within TIE_CUT_OVERRUN), so a class of triangles up to
+    # diameter D is searched within 2 D of the footprint's box: the thousands of small triangles
+    # of a dense scene are not gathered from the reach of its largest around every element.
     diameter = np.max(np.linalg.norm(triangles[:, [1, 2, 0], :2] - triangles[..., :2], axis=2), axis=1)
+    slack = 2 * (TIE_CUT_OVERRUN + ON_FACE_TOL)
     classes = []
-    for members in (np.flatnonzero(extent <= TIE_SEARCH_REACH), np.flatnonzero(extent > TIE_SEARCH_REACH)):
+    bounds = [-1.0, *TIE_GATHER_DIAMETERS, math.inf]
+    for lo_d, hi_d in zip(bounds[:-1], bounds[1:]):
+        members = np.flatnonzero((diameter > lo_d) & (diameter <= hi_d))
         if len(members):
-            reach = max(TIE_SEARCH_REACH, float(extent[members].max()))
-            classes.append((members, reach, _Bins(centroid[members, :2], reach)))
+            reach = 2 * float(diameter[members].max()) + slack
+            classes.append((members, reach, _Bins(centroid[members, :2], max(reach, TIE_GATHER_DIAMETERS[0]))))
     cuts: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
 
     def ask(asks, on, a, b):
