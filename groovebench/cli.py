@@ -43,7 +43,6 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
-import math
 import os
 import re
 import shlex
@@ -53,6 +52,7 @@ import time
 import traceback
 from pathlib import Path
 
+from groovebench.options import count as _count, out_folder as _out_folder, positive as _positive
 from groovebench.studies.fuzz import add_fuzz_parser
 from scenes.errors import GroovebenchError
 from scenes.limits import image_size_problem
@@ -73,12 +73,6 @@ MAX_SPP = 4096
 #: --k at most: the shader draws the frame k x k times (1,024 passes at 32).
 MAX_K = 32
 
-#: Kernel interfaces mounted as file systems: nothing of ours belongs there (/proc, /sys, /dev).
-SPECIAL_FILESYSTEMS = frozenset({
-    "proc", "sysfs", "devtmpfs", "devpts", "cgroup", "cgroup2", "debugfs", "tracefs", "securityfs",
-    "pstore", "bpf", "configfs", "fusectl", "mqueue", "hugetlbfs", "efivarfs", "binfmt_misc", "nsfs",
-    "autofs", "rpc_pipefs", "selinuxfs",
-})
 
 
 class OptionError(GroovebenchError, ValueError):
@@ -134,11 +128,9 @@ class _Parser(argparse.ArgumentParser):
 
 
 # --------------------------------------------------------------------------- option values
-# ASCII digits only, no spaces: int() and float() would take ' 32 ', '٣٢', '3_2', 'nan' and 'inf'.
-
-_INTEGER = re.compile(r"-?[0-9]{1,9}")
+# Counts, numbers and output folders are groovebench.options' (fuzz registers its own options with
+# them); sizes are read here, in ASCII digits only, as those are.
 _SIZE = re.compile(r"([0-9]{1,6})[xX]([0-9]{1,6})")
-_NUMBER = re.compile(r"([0-9]+\.?[0-9]*|\.[0-9]+)([eE][-+]?[0-9]{1,3})?")
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -150,29 +142,6 @@ def _size(text: str) -> tuple[int, int]:
     if problem:
         raise argparse.ArgumentTypeError(f"{text}: {problem}")
     return width, height
-
-
-def _count(minimum: int, maximum: int | None = None):
-    def parse(text: str) -> int:
-        if not _INTEGER.fullmatch(text):
-            raise argparse.ArgumentTypeError(f"expected an integer in digits, got {text!r}")
-        value = int(text)
-        if value < minimum:
-            raise argparse.ArgumentTypeError(f"must be at least {minimum}, got {value}")
-        if maximum is not None and value > maximum:
-            raise argparse.ArgumentTypeError(f"must be at most {maximum}, got {value}")
-        return value
-    return parse
-
-
-def _positive(text: str) -> float:
-    """A finite number above 0, in plain decimal notation."""
-    if not _NUMBER.fullmatch(text):
-        raise argparse.ArgumentTypeError(f"expected a number such as 300 or 0.25, got {text!r}")
-    value = float(text)
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be a finite number above 0, got {text!r}")
-    return value
 
 
 def _scales(text: str) -> tuple[float, ...]:
@@ -263,59 +232,6 @@ def _add_cluster(parser, required: bool = False) -> None:
                              "or with no address a LocalCluster of one worker process per core")
     parser.add_argument("--workers", type=_count(1, MAX_WORKERS), default=None,
                         help="worker processes of the LocalCluster (default: one per core; not with an ADDRESS)")
-
-
-def _filesystem(path: str) -> tuple[str, str] | None:
-    """(type, mount point) of the file system that holds ``path`` (absolute, symlinks resolved),
-    from ``/proc/self/mountinfo``; None where that cannot be read."""
-    try:
-        with open("/proc/self/mountinfo", encoding="utf-8", errors="replace") as fp:
-            lines = fp.read().splitlines()
-    except OSError:
-        return None
-    found = None
-    for line in lines:
-        left, _, right = line.partition(" - ")
-        fields = left.split()
-        if len(fields) < 5 or not right:
-            continue
-        point = re.sub(r"\\([0-7]{3})", lambda m: chr(int(m[1], 8)), fields[4])  # \040 is a space
-        within = path == point or path.startswith(point.rstrip("/") + "/")
-        # a later mount over the same point hides the earlier one: '>=' keeps the last
-        if within and (found is None or len(point) >= len(found[1])):
-            found = (right.split()[0], point)
-    return found
-
-
-def _out_folder(text: str) -> Path:
-    """An output folder: an existing writable folder, or one that can be created (its nearest
-    existing parent is a writable folder), on an ordinary file system. Nothing is created here."""
-    if text == "":
-        raise argparse.ArgumentTypeError("is empty: name a folder, e.g. out/compare (it is created if missing)")
-    if "\0" in text:
-        raise argparse.ArgumentTypeError(f"{text!r} contains a NUL character")
-    path = Path(text)
-    try:
-        if path.is_symlink() and not path.exists():
-            raise argparse.ArgumentTypeError(f"{text} is a symbolic link to nothing")
-        if path.exists() and not path.is_dir():
-            raise argparse.ArgumentTypeError(f"{text} exists and is not a folder")
-        existing = path.absolute()
-        while not existing.exists():
-            existing = existing.parent
-        if not existing.is_dir():
-            raise argparse.ArgumentTypeError(f"cannot create {text}: {existing} is not a folder")
-        fs = _filesystem(os.path.realpath(existing))
-        if fs is not None and fs[0] in SPECIAL_FILESYSTEMS:
-            raise argparse.ArgumentTypeError(f"{text} is on the {fs[0]} file system mounted at {fs[1]}, "
-                                             "a kernel interface that holds no files: choose an ordinary folder")
-        if not os.access(existing, os.W_OK | os.X_OK):
-            what = f"{text} is not writable" if existing == path.absolute() else \
-                f"cannot create {text}: {existing} is not writable"
-            raise argparse.ArgumentTypeError(what)
-    except OSError as exc:  # a name too long, a loop of links, a folder we may not look into
-        raise argparse.ArgumentTypeError(f"{text}: {exc.strerror or exc}") from None
-    return path
 
 
 def _command(argv) -> str:

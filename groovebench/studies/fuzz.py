@@ -14,8 +14,11 @@ two worker processes under an address-space limit, with a timeout:
 
 A sample of the accepted files made from the plane catalogue is then rendered at a small size by
 both renderers (the realtime shader and the Mitsuba reference) in a worker of its own, and each
-image is checked to be finite. The page written (``reports/cpu/fuzz.md`` by default) holds the
-command, the counts and the peak memory (the largest resident set of any worker).
+image is checked to be finite. Then the commands themselves run in subprocesses on damaged
+inputs other than scene files (``groovebench.studies.fuzz_cli``: technique tables, mesh files,
+reference-cache entries, baselines, corpus records, options). The page written
+(``reports/cpu/fuzz.md`` by default) holds the command, the counts and the peak memory (the
+largest resident set of any worker), and the command lines' counts and findings.
 """
 
 from __future__ import annotations
@@ -40,6 +43,10 @@ ROOT = Path(__file__).resolve().parents[2]
 SEED_FOLDERS = (ROOT / "scenes" / "catalogue", ROOT / "scenes" / "paper")
 FAMILIES = ("bytes", "tree", "text")
 FAMILY_WEIGHTS = (0.25, 0.6, 0.15)
+#: ``--files`` and ``--render`` at most: each file is written to a temporary folder first.
+MAX_FILES = 1_000_000
+#: ``--memory-mb`` bounds: below 256 MiB Python, numpy and trimesh do not start; above 1 TiB is no limit.
+MIN_MEMORY_MB, MAX_MEMORY_MB = 256, 2**20
 
 #: Values a tree mutation puts in place of a node: every type TOML has, numbers past every limit,
 #: non-finite floats, names that are not safe, long and deeply nested lists.
@@ -432,9 +439,11 @@ def fuzz_page(result: FuzzResult, command: str, settings: dict) -> str:
     special = [(c, a) for c, a in zip(result.cases, result.answers) if c.family == "special"]
     slowest = max(zip(result.cases, result.answers), key=lambda ca: ca[1]["s"])
     lines = [
-        "# Scene loader fuzz (CPU)",
+        "# Fuzz (CPU): the scene loader and the command line",
         "",
         f"Command: `{command}`",
+        "",
+        "## Scene loader",
         "",
         f"{len(mutated):,} mutated scene files (from the {len({c.seed for c, _ in mutated})} catalogue and paper "
         f"scenes, seed {settings['seed']}) and {len(special)} special files, each loaded by "
@@ -492,30 +501,52 @@ def _field_head(field: str) -> str:
 
 
 def add_fuzz_parser(sub) -> None:
-    """Register ``groovebench fuzz`` on the command line's subparsers; it runs through ``run_command``."""
-    fuzz = sub.add_parser("fuzz", help="load thousands of mutated scene files: crashes, hangs, peak memory")
-    fuzz.add_argument("--files", type=int, default=10_000, help="mutated files to generate and load")
-    fuzz.add_argument("--seed", type=int, default=0)
-    fuzz.add_argument("--workers", type=int, choices=(1, 2), default=2, help="load processes (the machine is shared)")
-    fuzz.add_argument("--timeout", type=float, default=20.0, metavar="S", help="a load taking longer is a hang")
-    fuzz.add_argument("--memory-mb", type=int, default=2048, help="address-space limit of a load worker")
-    fuzz.add_argument("--render", type=int, default=10, metavar="N", help="accepted files rendered on both sides")
-    fuzz.add_argument("--out", type=Path, default=ROOT / "reports" / "cpu" / "fuzz.md", metavar="FILE.md")
+    """Register ``groovebench fuzz`` on the command line's subparsers; it runs through ``run_command``.
+    Every option is checked by its type (``groovebench.options``) before anything runs: a bad one
+    is ``groovebench: option --x: PROBLEM``, exit 2, nothing written."""
+    from groovebench.options import count, positive, report_file
+
+    fuzz = sub.add_parser("fuzz", help="mutated scene files into the loader, damaged inputs into the commands: "
+                                       "crashes, hangs, peak memory")
+    fuzz.add_argument("--files", type=count(0, MAX_FILES), default=10_000, help="mutated files to generate and load")
+    fuzz.add_argument("--seed", type=count(0), default=0)
+    fuzz.add_argument("--workers", type=count(1, 2), default=2, help="load processes, and command lines run at "
+                                                                     "once (1 or 2: the machine is shared)")
+    fuzz.add_argument("--timeout", type=positive, default=60.0, metavar="S",
+                      help="a load or a command line taking longer is a hang")
+    fuzz.add_argument("--memory-mb", type=count(MIN_MEMORY_MB, MAX_MEMORY_MB), default=2048,
+                      help="address-space limit of a load worker and of a command line")
+    fuzz.add_argument("--render", type=count(0, MAX_FILES), default=10, metavar="N",
+                      help="accepted files rendered on both sides")
+    fuzz.add_argument("--cli", type=count(0), default=None, metavar="N",
+                      help="command lines on damaged inputs, dealt out over the classes in turn "
+                           "(default: all of them; 0: none)")
+    fuzz.add_argument("--out", type=report_file, default=ROOT / "reports" / "cpu" / "fuzz.md", metavar="FILE.md")
     fuzz.set_defaults(run=run_command)
 
 
 def run_command(args, command: str) -> int:
-    """``groovebench fuzz``: the run, its page written; exit status 1 when anything crashed or hung."""
+    """``groovebench fuzz``: the loader's run, then the command lines', their page written; exit
+    status 1 when anything crashed or hung, or a command line broke a rule of ``fuzz_cli.judge``."""
+    from groovebench.studies.fuzz_cli import cli_page, run_cli_fuzz
     from reports._atomic import atomic_path
 
+    def progress(what):
+        return lambda i, n: print(f"[{i}/{n}] {what}", file=sys.stderr, flush=True)
+
     result = run_fuzz(args.files, args.seed, args.workers, args.timeout, args.memory_mb, args.render,
-                      progress=lambda i, n: print(f"[{i}/{n}] loaded", file=sys.stderr, flush=True))
+                      progress=progress("loaded"))
     settings = {"seed": args.seed, "workers": args.workers, "timeout_s": args.timeout, "memory_mb": args.memory_mb,
                 "size": (32, 24)}
     page = fuzz_page(result, command, settings)
+    cli = None
+    if args.cli != 0:
+        cli = run_cli_fuzz(args.cli, args.seed, args.workers, args.timeout, args.memory_mb, progress=progress("run"))
+        page += "\n" + "\n".join(cli_page(cli, args.timeout, args.memory_mb)) + "\n"
     with atomic_path(args.out) as tmp:
         tmp.write_text(page)
     print(page)
     bad = sum(a["outcome"] in ("crash", "hang") for a in result.answers)
     bad += sum(a["outcome"] != "finite" for _, a in result.renders)
+    bad += sum(1 for f in (cli.findings if cli else []) if f)
     return 1 if bad else 0
