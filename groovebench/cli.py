@@ -165,12 +165,19 @@ def _techniques(text: str) -> tuple:
     """``normal_map:resolution=256,grooves`` -> ``realtime.registry.TechniqueSpec`` objects
     (``parse_specs``: registered names, parameters the technique takes), each label once, in
     the order given."""
-    from realtime.registry import UnknownTechniqueError, parse_specs
+    from realtime.registry import UnknownTechniqueError, create, parse_specs
 
     try:
         specs = parse_specs(text)
     except UnknownTechniqueError as exc:
         raise argparse.ArgumentTypeError(str(exc).removeprefix("technique: ")) from None
+    for spec in specs:
+        # built here (cheap: no bake, no upload) so that a value its constructor refuses (a
+        # resolution that is no power of two) names the option; later it would name nothing
+        try:
+            create(spec.name, **spec.kwargs)
+        except GroovebenchError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
     return tuple({spec.label: spec for spec in specs}.values())
 
 

@@ -147,7 +147,8 @@ def test_a_value_the_technique_refuses_exits_2_before_anything_is_written_or_del
     before = snapshot(out)
     for command in (["bench", V_GROOVE], ["costs"]):
         proc = groovebench(*command, "--technique", "normal_map:resolution=100", "--out", out)
-        assert_refused(proc, "normal_map: resolution: must be a power of two up to 2048, got 100")
+        # named as the option it came from, as an unknown name or key is
+        assert_refused(proc, "option --technique: normal_map: resolution: must be a power of two up to 2048, got 100")
         assert snapshot(out) == before
 
 
