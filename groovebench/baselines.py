@@ -103,7 +103,9 @@ def paths(baseline_dir, scene_name: str) -> tuple[Path, Path]:
 
 def _display(path: Path) -> str:
     try:
-        return str(Path(path).resolve().relative_to(Path.cwd()))
+        # os.path.realpath, not Path.resolve: on a link to itself the latter raises RuntimeError
+        # (Python 3.11), and a provenance file that is one is a note, not a crash
+        return str(Path(os.path.realpath(path)).relative_to(Path.cwd()))
     except ValueError:
         return str(path)
 

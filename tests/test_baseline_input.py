@@ -125,3 +125,13 @@ def test_strict_json_names_the_path_of_a_list_item(tmp_path):
         strict_json.load(path, max_bytes=1000)
     path.write_text('{"a": [1, 2.5, "x", null, true]}')
     assert strict_json.load(path, max_bytes=1000) == {"a": [1, 2.5, "x", None, True]}
+
+
+def test_a_provenance_file_that_links_to_itself_is_a_note_not_a_crash(stored):
+    """Found by ``groovebench fuzz``: Path.resolve raised RuntimeError on the loop (exit 3)."""
+    prov = stored / "v_groove.provenance.json"
+    prov.unlink()
+    prov.symlink_to(prov.name)
+    loaded = B.load(stored, "v_groove")
+    assert KEY in loaded["entries"] and loaded["provenance"] == {}
+    assert loaded["notes"] == [f"{prov} is missing: how these baselines were made is unknown"]
