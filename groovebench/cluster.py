@@ -173,11 +173,23 @@ def record_path(out_dir: Path, name: str) -> Path:
     return inside(out_dir, RECORDS, f"{name}.json")
 
 
+#: An earlier run's record file read at most this far (a scene's records are a few KB each): a
+#: larger one is not this run's and is done again, not read into memory (a link to a 3 GiB file
+#: was a MemoryError, exit 3).
+MAX_DONE_BYTES = 16 * 2**20
+
+
 def read_done(out_dir: Path, job: Job) -> list[dict] | None:
     """The records of ``job`` written by an earlier run with the same key and no task failure, else None."""
     path = record_path(out_dir, job.name)
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
+        if not path.is_file():  # a FIFO would block the read; a folder or a dangling link holds nothing
+            return None
+        with open(path, "rb") as fp:
+            raw = fp.read(MAX_DONE_BYTES + 1)
+        if len(raw) > MAX_DONE_BYTES:
+            return None
+        data = json.loads(raw.decode("utf-8"))
     except (OSError, ValueError):
         return None
     if not isinstance(data, dict) or data.get("job_key") != job.key:

@@ -290,3 +290,37 @@ def test_compare_on_a_cluster_writes_the_same_report_as_compare(tmp_path):
         for key in ("rel_rmse", "facet_agreement", "shadow_agreement", "flip", "passed"):
             assert g[key] == w[key], key
     assert (tmp_path / "on" / "index.html").is_file()
+
+
+
+#: A child that writes one job's records, damages the file each way and reads it back, under the
+#: fuzz's address-space limit (a whole read of 3 GiB fails there, as it did in the fuzz).
+_READ_DAMAGED = """
+import random, resource, sys
+from pathlib import Path
+resource.setrlimit(resource.RLIMIT_AS, (2 * 2**30, 2 * 2**30))
+from groovebench import cluster
+from groovebench.studies import corpus
+from groovebench.studies.fuzz_cli import _damage_file
+out = Path(sys.argv[1])
+for damage in sys.argv[2:]:
+    job = cluster.Job("x.toml", damage, ("grooves",), corpus.corpus_settings(size=(32, 24)), str(out), "first", "k" * 64)
+    path = cluster.write_done(out, job, [{"scene": damage}])
+    assert cluster.read_done(out, job) == [{"scene": damage}]
+    _damage_file(path, damage, random.Random(0))
+    print(damage, cluster.read_done(out, job))
+"""
+
+
+def test_an_earlier_record_file_that_is_huge_or_special_is_not_done_and_not_read(tmp_path):
+    """Found by ``groovebench fuzz``: a records file that links to a 3 GiB file was read whole (a
+    MemoryError under the fuzz's memory limit: exit 3), and a FIFO would block the read."""
+    import subprocess
+    import sys
+
+    damages = ["huge_link", "oversize", "fifo", "self_link", "directory"]
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parent.parent), "OPENBLAS_NUM_THREADS": "1"}
+    proc = subprocess.run([sys.executable, "-c", _READ_DAMAGED, str(tmp_path), *damages], env=env,
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert proc.stdout.split("\n")[:-1] == [f"{d} None" for d in damages]
