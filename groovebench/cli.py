@@ -53,7 +53,7 @@ import traceback
 from pathlib import Path
 
 from groovebench.options import count as _count, out_folder as _out_folder, positive as _positive
-from groovebench.studies.fuzz import add_fuzz_parser
+from groovebench.studies.fuzz_cli import add_fuzz_parser
 from scenes.errors import GroovebenchError
 from scenes.limits import image_size_problem
 from scenes.loader import SceneError, check_unique_names, load_scene

@@ -243,3 +243,109 @@ def test_fuzz_run_of_a_few_files_counts_every_file_once():
     assert all(a["outcome"] == "rejected" for c, a in zip(result.cases, result.answers) if c.family == "special")
     page = fuzz_page(result, "test", {"seed": 5, "workers": 1, "timeout_s": 20.0, "memory_mb": 2048, "size": (32, 24)})
     assert "| **crashes** (any other exception, or the worker died) | **0** |" in page
+
+
+# -- groovebench fuzz's own options: refused before the run (they were exit 3 or a run) --------
+
+@pytest.mark.parametrize("option, value, problem", [
+    ("--timeout", "-1", "expected a number such as 300 or 0.25, got '-1'"),
+    ("--timeout", "nan", "expected a number such as 300 or 0.25, got 'nan'"),
+    ("--render", "-1", "must be at least 0, got -1"),
+    ("--out", "/proc/x.md", "is on the proc file system"),
+    ("--out", "{tmp}/missing/fuzz.md", "its folder {tmp}/missing does not exist"),
+])
+def test_a_bad_fuzz_option_exits_2_naming_it_and_writes_nothing(tmp_path, option, value, problem):
+    from tests.test_cli import assert_refused, groovebench, snapshot
+
+    before = snapshot(tmp_path)
+    # every stage off but the one option, so that an option wrongly taken makes a run of seconds
+    proc = groovebench("fuzz", "--files", "0", "--render", "0", "--cli", "0", "--workers", "1",
+                       "--out", tmp_path / "fuzz.md", option, value.format(tmp=tmp_path), timeout=120)
+    assert_refused(proc, f"option {option}: ", problem.format(tmp=tmp_path))
+    assert snapshot(tmp_path) == before
+
+
+# -- the command-line driver: what it counts as a failure ------------------------------------
+
+#: Planted at interpreter start-up (``sitecustomize`` on PYTHONPATH) in the command the driver
+#: runs, so that the real ``python -m groovebench`` crashes in each way the driver must see.
+CRASHES = {
+    "signal": ("import os, signal\nos.kill(os.getpid(), signal.SIGSEGV)\n", "died of signal 11 (SIGSEGV)"),
+    "exit 3": ("import scenes.loader\n"
+               "def load_scene(*args, **kwargs):\n"
+               "    raise ZeroDivisionError('planted for the test')\n"
+               "scenes.loader.load_scene = load_scene\n", "exit 3: groovebench: internal error"),
+    "hang": ("import time\ntime.sleep(600)\n", "hang: no exit within 3 s"),
+}
+
+
+@pytest.mark.parametrize("crash", sorted(CRASHES))
+def test_the_cli_driver_counts_a_crash_a_signal_and_a_hang_as_findings(tmp_path, monkeypatch, crash):
+    from groovebench.studies.fuzz_cli import CliResult, Probe, cli_page, judge, run_cli
+
+    code, finding = CRASHES[crash]
+    (tmp_path / "sitecustomize.py").write_text(code)
+    monkeypatch.setenv("PYTHONPATH", str(tmp_path))
+    scene = ROOT / "scenes" / "catalogue" / "v_groove.toml"
+    probe = Probe("scene", crash, ["compare", str(scene), "--frames", "0", "--size", "16x12",
+                                   "--out", str(tmp_path / "out")], "any", str(scene))
+    outcome = run_cli(probe.argv, tmp_path, timeout_s=3.0, memory_bytes=0)
+    found = judge(probe, outcome, 3.0)
+    assert found is not None and found.startswith(finding), (found, outcome.stderr[-2000:])
+    page = "\n".join(cli_page(CliResult([probe], [outcome], [found], 1.0), 3.0, 2048))
+    hang, exit_3, other = int(crash == "hang"), int(crash == "exit 3"), int(crash == "signal")
+    assert f"| scene | 1 | 0 | 0 | 0 | {exit_3} | {hang} | {other} | **1** |" in page
+    assert f"- scene, `{crash}`: {finding}" in page
+
+
+def test_the_cli_driver_passes_a_clean_refusal_and_fails_one_that_names_nothing(tmp_path):
+    from groovebench.studies.fuzz_cli import Outcome, Probe, judge
+
+    probe = Probe("options", "--size 0x0", ["compare"], "bad", "--size")
+    assert judge(probe, Outcome(2, 1.0, "usage: ...\ngroovebench: option --size: at least 8\n"), 60.0) is None
+    assert judge(probe, Outcome(2, 1.0, "groovebench: a size is wrong\n"), 60.0).startswith("exit 2 whose line")
+    assert judge(probe, Outcome(2, 1.0, "Traceback ...\n"), 60.0).startswith("exit 2 with 0 'groovebench:' lines")
+    assert judge(probe, Outcome(0, 1.0, ""), 60.0) == "accepted (exit 0), expected exit 2"
+
+
+# -- the invariants, as properties over the driver's inputs ------------------------------------
+
+@settings(max_examples=3, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.sampled_from(SEEDS), st.integers(0, 2**32))
+def test_an_accepted_mutated_scene_completes_within_budget_or_exits_2(tmp_path, seed_file, seed):
+    from groovebench.studies.fuzz import mutate
+    from groovebench.studies.fuzz_cli import Probe, judge, run_cli
+
+    raw = seed_file.read_bytes()
+    _, out = mutate(random.Random(seed), raw, tomllib.loads(raw.decode()))
+    scene = tmp_path / f"{seed}_{seed_file.name}"
+    scene.write_bytes(out)
+    probe = Probe("scene", scene.name, ["compare", str(scene), "--frames", "0", "--size", "16x12",
+                                        "--out", str(tmp_path / f"out_{seed}")], "any", str(scene))
+    outcome = run_cli(probe.argv, tmp_path, timeout_s=60.0, memory_bytes=2048 * 2**20)
+    assert judge(probe, outcome, 60.0) is None, outcome.stderr[-2000:]
+
+
+@pytest.fixture(scope="module")
+def cache_probes(tmp_path_factory):
+    """The driver's cache probes: the seed scene compared on an undamaged cache of its own (the
+    base run), and one damaged copy of that cache per kind of damage."""
+    from groovebench.studies.fuzz_cli import _cache_probes
+
+    folder = tmp_path_factory.mktemp("cache")
+    made = _cache_probes(folder, random.Random(0), 120.0, 2048 * 2**20)
+    yield {p.name: p for p in made}
+    for path in folder.rglob("*"):  # a read-only probe's folder, writable again to be removed
+        if path.is_dir() and not path.is_symlink():
+            path.chmod(0o755)
+
+
+@settings(max_examples=2, deadline=None)
+@given(st.sampled_from(["brighter", "nan-pixels", "scaled", "truncated", "garbage", "huge_link", "fifo",
+                        "inflating", "meta-missing-key", "wrong-shape"]))
+def test_a_damaged_cache_entry_never_changes_a_verdict_or_a_figure(cache_probes, damage):
+    from groovebench.studies.fuzz_cli import judge, run_cli
+
+    probe = cache_probes[damage]
+    outcome = run_cli(probe.argv, Path(probe.results).parent.parent, 120.0, 2048 * 2**20, probe.env)
+    assert judge(probe, outcome, 120.0) is None, outcome.stderr[-2000:]

@@ -1,4 +1,5 @@
-"""``groovebench fuzz``: feed the scene loader thousands of mutated scene files and count what breaks.
+"""``groovebench fuzz``, its loader part: feed the scene loader thousands of mutated scene files and
+count what breaks.
 
 Each file is a catalogue or paper scene mutated at one of three levels (``FAMILIES``): its bytes
 (flips, insertions, deletions, truncation), its parsed tree (a value deleted, swapped for another
@@ -14,11 +15,10 @@ two worker processes under an address-space limit, with a timeout:
 
 A sample of the accepted files made from the plane catalogue is then rendered at a small size by
 both renderers (the realtime shader and the Mitsuba reference) in a worker of its own, and each
-image is checked to be finite. Then the commands themselves run in subprocesses on damaged
-inputs other than scene files (``groovebench.studies.fuzz_cli``: technique tables, mesh files,
-reference-cache entries, baselines, corpus records, options). The page written
-(``reports/cpu/fuzz.md`` by default) holds the command, the counts and the peak memory (the
-largest resident set of any worker), and the command lines' counts and findings.
+image is checked to be finite. ``fuzz_page`` gives the page's loader part (the command, the
+counts and the peak memory: the largest resident set of any worker). The command
+(``groovebench.studies.fuzz_cli``) runs this, then the commands themselves in subprocesses on
+damaged inputs, and writes the page (``reports/cpu/fuzz.md`` by default).
 """
 
 from __future__ import annotations
@@ -43,10 +43,6 @@ ROOT = Path(__file__).resolve().parents[2]
 SEED_FOLDERS = (ROOT / "scenes" / "catalogue", ROOT / "scenes" / "paper")
 FAMILIES = ("bytes", "tree", "text")
 FAMILY_WEIGHTS = (0.25, 0.6, 0.15)
-#: ``--files`` and ``--render`` at most: each file is written to a temporary folder first.
-MAX_FILES = 1_000_000
-#: ``--memory-mb`` bounds: below 256 MiB Python, numpy and trimesh do not start; above 1 TiB is no limit.
-MIN_MEMORY_MB, MAX_MEMORY_MB = 256, 2**20
 
 #: Values a tree mutation puts in place of a node: every type TOML has, numbers past every limit,
 #: non-finite floats, names that are not safe, long and deeply nested lists.
@@ -210,6 +206,17 @@ class Case:
     seed: str
 
 
+def mutate(rng: random.Random, raw: bytes, data: dict) -> tuple[str, bytes]:
+    """One mutation of a seed scene (its bytes ``raw``, parsed as ``data``): its family, drawn by
+    ``FAMILY_WEIGHTS``, and the mutated file's bytes."""
+    family = rng.choices(FAMILIES, FAMILY_WEIGHTS)[0]
+    if family == "bytes":
+        return family, _mutate_bytes(rng, raw)
+    if family == "tree":
+        return family, to_toml(_mutate_tree(rng, data)).encode()
+    return family, _mutate_text(rng, raw)
+
+
 def generate(folder: Path, n_files: int, seed: int) -> list[Case]:
     """Write ``n_files`` mutated scene files (and the seeds' mesh files beside them) under ``folder``."""
     seeds = sorted(p for f in SEED_FOLDERS for p in f.glob("*.toml"))
@@ -225,13 +232,7 @@ def generate(folder: Path, n_files: int, seed: int) -> list[Case]:
     for i in range(n_files):
         p = seeds[i % len(seeds)]
         raw, data = parsed[p]
-        family = rng.choices(FAMILIES, FAMILY_WEIGHTS)[0]
-        if family == "bytes":
-            out = _mutate_bytes(rng, raw)
-        elif family == "tree":
-            out = to_toml(_mutate_tree(rng, data)).encode()
-        else:
-            out = _mutate_text(rng, raw)
+        family, out = mutate(rng, raw, data)
         path = folder / f"{i:05d}_{p.stem}.toml"
         path.write_bytes(out)
         cases.append(Case(str(path), family, p.stem))
@@ -498,55 +499,3 @@ def _field_head(field: str) -> str:
     import re
 
     return re.sub(r"\[\d+\]", "[i]", field)[:60]
-
-
-def add_fuzz_parser(sub) -> None:
-    """Register ``groovebench fuzz`` on the command line's subparsers; it runs through ``run_command``.
-    Every option is checked by its type (``groovebench.options``) before anything runs: a bad one
-    is ``groovebench: option --x: PROBLEM``, exit 2, nothing written."""
-    from groovebench.options import count, positive, report_file
-
-    fuzz = sub.add_parser("fuzz", help="mutated scene files into the loader, damaged inputs into the commands: "
-                                       "crashes, hangs, peak memory")
-    fuzz.add_argument("--files", type=count(0, MAX_FILES), default=10_000, help="mutated files to generate and load")
-    fuzz.add_argument("--seed", type=count(0), default=0)
-    fuzz.add_argument("--workers", type=count(1, 2), default=2, help="load processes, and command lines run at "
-                                                                     "once (1 or 2: the machine is shared)")
-    fuzz.add_argument("--timeout", type=positive, default=60.0, metavar="S",
-                      help="a load or a command line taking longer is a hang")
-    fuzz.add_argument("--memory-mb", type=count(MIN_MEMORY_MB, MAX_MEMORY_MB), default=2048,
-                      help="address-space limit of a load worker and of a command line")
-    fuzz.add_argument("--render", type=count(0, MAX_FILES), default=10, metavar="N",
-                      help="accepted files rendered on both sides")
-    fuzz.add_argument("--cli", type=count(0), default=None, metavar="N",
-                      help="command lines on damaged inputs, dealt out over the classes in turn "
-                           "(default: all of them; 0: none)")
-    fuzz.add_argument("--out", type=report_file, default=ROOT / "reports" / "cpu" / "fuzz.md", metavar="FILE.md")
-    fuzz.set_defaults(run=run_command)
-
-
-def run_command(args, command: str) -> int:
-    """``groovebench fuzz``: the loader's run, then the command lines', their page written; exit
-    status 1 when anything crashed or hung, or a command line broke a rule of ``fuzz_cli.judge``."""
-    from groovebench.studies.fuzz_cli import cli_page, run_cli_fuzz
-    from reports._atomic import atomic_path
-
-    def progress(what):
-        return lambda i, n: print(f"[{i}/{n}] {what}", file=sys.stderr, flush=True)
-
-    result = run_fuzz(args.files, args.seed, args.workers, args.timeout, args.memory_mb, args.render,
-                      progress=progress("loaded"))
-    settings = {"seed": args.seed, "workers": args.workers, "timeout_s": args.timeout, "memory_mb": args.memory_mb,
-                "size": (32, 24)}
-    page = fuzz_page(result, command, settings)
-    cli = None
-    if args.cli != 0:
-        cli = run_cli_fuzz(args.cli, args.seed, args.workers, args.timeout, args.memory_mb, progress=progress("run"))
-        page += "\n" + "\n".join(cli_page(cli, args.timeout, args.memory_mb)) + "\n"
-    with atomic_path(args.out) as tmp:
-        tmp.write_text(page)
-    print(page)
-    bad = sum(a["outcome"] in ("crash", "hang") for a in result.answers)
-    bad += sum(a["outcome"] != "finite" for _, a in result.renders)
-    bad += sum(1 for f in (cli.findings if cli else []) if f)
-    return 1 if bad else 0

@@ -2,15 +2,17 @@
 
 The loader fuzz (``groovebench.studies.fuzz``) calls ``load_scene``; this drives
 ``python -m groovebench`` in subprocesses, as a user would, on every input a command reads
-besides the scene file: ``[technique.NAME]`` tables, the mesh files a scene names (and the files
-those name), the reference cache, baselines files, corpus record files, and the options
-themselves (``CLASSES``). Each probe runs in a process group of its own under an address-space
+on every input a command reads: mutated scene files (the loader fuzz's mutations, run through
+``compare``), ``[technique.NAME]`` tables, the mesh files a scene names (and the files those
+name), the reference cache, baselines files, corpus record files, and the options themselves
+(``CLASSES``). A file may be replaced by a special one (``_damage_file``): a FIFO, a folder, a
+sparse 3 GiB file, a link to /dev/zero, to a 3 GiB file, to itself or to nothing. Each probe runs in a process group of its own under an address-space
 limit (``resource.setrlimit`` in the child) and a timeout; on timeout the whole group is killed.
 
 What a probe may not do, whatever its input (``judge``):
 
 * exit 3 (an internal error is a defect), die by a signal, or exit with any status but 0, 1, 2;
-* run past the timeout (a hang);
+* run past the timeout (a hang): an accepted input completes within it, or is refused;
 * exit 2 without exactly one ``groovebench: ...`` line on stderr naming the input it was given
   (the damaged file, or the option);
 * for an input that is wrong by construction (``expect="bad"``: an unknown technique, a NaN, a
@@ -46,10 +48,11 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
 #: The classes of inputs, in the order their probes are dealt out (``probes``).
-CLASSES = ("options", "technique", "mesh", "cache", "baselines", "records")
+CLASSES = ("options", "scene", "technique", "mesh", "cache", "baselines", "records")
 #: Every probe renders at this size, accuracy alone: the inputs are under test, not the renders.
 SIZE = "16x12"
-#: The scene every probe starts from: one groove, two views, two lights (4 comparisons).
+#: The scene every probe but the mutated scenes' starts from: one groove, two views, two lights
+#: (4 comparisons).
 SEED_SCENE = ROOT / "scenes" / "catalogue" / "v_groove.toml"
 SEED_NAME = "v_groove"
 #: A size past every file limit of the project (scene, mesh, baselines: at most 16 MiB), made as
@@ -215,6 +218,32 @@ def _options_probes(folder: Path, rng: random.Random) -> list[Probe]:
     return probes
 
 
+#: The seeds of the mutated scenes: the catalogue's planes, whose CSG takes a second (the paper's
+#: scenes need minutes of CSG each: a probe would only time out).
+SCENE_SEEDS = ROOT / "scenes" / "catalogue"
+
+
+def _scene_probes(folder: Path, rng: random.Random, n: int) -> list[Probe]:
+    """``n`` scene files mutated as the loader fuzz mutates them (``fuzz.mutate``), each compared
+    at ``SIZE``: whatever the loader accepts must complete within the timeout, or be refused by a
+    line naming the file; nothing may crash."""
+    import tomllib
+
+    from groovebench.studies.fuzz import mutate
+
+    seeds = sorted(SCENE_SEEDS.glob("*.toml"))
+    probes = []
+    for i in range(n):
+        seed = rng.choice(seeds)
+        raw = seed.read_bytes()
+        family, out = mutate(rng, raw, tomllib.loads(raw.decode()))
+        scene = folder / f"{i:03d}_{seed.stem}.toml"
+        scene.write_bytes(out)
+        probes.append(Probe("scene", f"{scene.name} ({family})", _compare(scene, folder / f"out_{i:03d}"), "any",
+                            str(scene)))
+    return probes
+
+
 #: ``[technique.NAME]`` tables: names registered and not, keys taken and not, values of every
 #: kind the loader or the registry must refuse or take.
 _UNKNOWN_NAMES = ("nope", "Grooves", "normal-map", "x" * 200)
@@ -288,10 +317,14 @@ def _gltf_document(positions, uv, faces, buffer_uri: str, image_uri: str) -> tup
     }, data
 
 
-#: What a referenced file is replaced by: (name, expect, how). ``expect`` "bad": the loader must
-#: refuse it (no regular file, missing, too large); "any": garbage a parser may or may not take.
-_DAMAGES = ("fifo", "directory", "missing", "oversize", "dev_zero", "garbage", "truncated", "empty")
-_REFUSED = ("fifo", "directory", "missing", "oversize", "dev_zero")
+#: What a referenced file is replaced by (``_damage_file``). ``_REFUSED``: what a reader must
+#: refuse whatever the file was (no regular file, missing, too large, a link that leads nowhere);
+#: the rest is garbage a parser may or may not take.
+_DAMAGES = ("fifo", "directory", "missing", "oversize", "dev_zero", "huge_link", "self_link", "dangling_link",
+            "garbage", "truncated", "empty")
+_REFUSED = ("fifo", "directory", "missing", "oversize", "dev_zero", "huge_link", "self_link", "dangling_link")
+#: The special files alone, for the inputs whose garbage has classes of its own (cache, baselines, records).
+_SPECIAL = ("fifo", "directory", "oversize", "dev_zero", "huge_link", "self_link", "dangling_link")
 
 
 def _damage_file(path: Path, how: str, rng: random.Random) -> None:
@@ -305,6 +338,15 @@ def _damage_file(path: Path, how: str, rng: random.Random) -> None:
         _sparse(path)
     elif how == "dev_zero":
         path.symlink_to("/dev/zero")
+    elif how == "huge_link":
+        # the link itself is small: a reader that checks the link's size, not the target's, reads 3 GiB
+        huge = path.with_name(path.name + ".huge")
+        _sparse(huge)
+        path.symlink_to(huge.name)
+    elif how == "self_link":
+        path.symlink_to(path.name)  # ELOOP on open
+    elif how == "dangling_link":
+        path.symlink_to(path.name + ".gone")
     elif how == "garbage":
         path.write_bytes(rng.randbytes(rng.choice((7, 300, 5000))))
     elif how == "truncated":
@@ -429,11 +471,10 @@ def _cache_probes(folder: Path, rng: random.Random, timeout_s: float, memory_byt
                 with zipfile.ZipFile(path, "a") as zf:
                     zf.writestr("extra.npy", b"x")
             else:
-                _damage_file(path, how, rng)  # fifo, directory, oversize, dev_zero, empty
+                _damage_file(path, how, rng)  # the special files, empty
         return apply
 
-    kinds = [*_ENTRY_DAMAGES, "truncated", "garbage", "extra-member", "fifo", "directory", "oversize", "dev_zero",
-             "empty"]
+    kinds = [*_ENTRY_DAMAGES, "truncated", "garbage", "extra-member", *_SPECIAL, "empty"]
     probes = []
     for how in kinds + ["cache-is-a-file", "reference-is-a-file", "read-only"]:
         cache = folder / f"cache-{how}"
@@ -493,9 +534,8 @@ def _baselines_probes(folder: Path, rng: random.Random) -> list[Probe]:
         "document-a-list": "[]",
     }
     probes = []
-    for target, damages in (("entries", [*text_damages, "fifo", "directory", "oversize", "dev_zero"]),
-                            ("provenance", ["nan", "deep", "not-utf8", "document-a-list", "fifo", "directory",
-                                            "oversize"])):
+    for target, damages in (("entries", [*text_damages, *_SPECIAL]),
+                            ("provenance", ["nan", "deep", "not-utf8", "document-a-list", *_SPECIAL])):
         for how in damages:
             bdir = folder / f"{target}-{how}"
             bdir.mkdir()
@@ -512,7 +552,8 @@ def _baselines_probes(folder: Path, rng: random.Random) -> list[Probe]:
                 expect = "bad"
             else:
                 _damage_file(path, how, rng)
-                expect = "bad" if how == "oversize" else "any"
+                # too large whichever way it is reached; the rest may be read as no baselines yet
+                expect = "bad" if how in ("oversize", "huge_link") else "any"
             probes.append(Probe("baselines", f"{target}: {how}", ["baselines", "update", str(scene), "--baseline-dir",
                                                                     str(bdir)], expect, str(path)))
     return probes
@@ -543,7 +584,7 @@ def _records_probes(folder: Path, rng: random.Random, timeout_s: float, memory_b
         "not-utf8": json.dumps(done).encode()[:-2] + b'"\xff"}', "truncated": json.dumps(done)[:100],
     }
     probes = []
-    for how in [*contents, "fifo", "directory", "dev_zero", "oversize"]:
+    for how in [*contents, *_SPECIAL]:
         out = folder / f"out-{how}"
         shutil.copytree(base_out, out)
         path = out / "records" / f"{SEED_NAME}.json"
@@ -557,7 +598,7 @@ def _records_probes(folder: Path, rng: random.Random, timeout_s: float, memory_b
 
 
 def probes(folder: Path, seed: int, timeout_s: float, memory_bytes: int, technique_tables: int = 24,
-           classes=CLASSES) -> list[Probe]:
+           scene_files: int = 100, classes=CLASSES) -> list[Probe]:
     """Every probe of ``classes``, their inputs written under ``folder`` (the cache's and the
     records' base runs made), dealt out class by class in turn, so that the first N cover all."""
     rng = random.Random(seed)
@@ -567,6 +608,8 @@ def probes(folder: Path, seed: int, timeout_s: float, memory_bytes: int, techniq
         sub.mkdir()
         if cls == "options":
             made[cls] = _options_probes(sub, rng)
+        elif cls == "scene":
+            made[cls] = _scene_probes(sub, rng, scene_files)
         elif cls == "technique":
             made[cls] = _technique_probes(sub, rng, technique_tables)
         elif cls == "mesh":
@@ -646,3 +689,64 @@ def cli_page(result: CliResult, timeout_s: float, memory_mb: int) -> list[str]:
     lines += ["", "Findings:" if found else "Findings: none.", ""]
     lines += [f"- {p.cls}, `{p.name}`: {f.replace(chr(10), ' ')[:400]}" for p, f in found]
     return lines
+
+
+# -- the command ----------------------------------------------------------------------------
+
+#: ``--files`` and ``--render`` at most: each file is written to a temporary folder first.
+MAX_FILES = 1_000_000
+#: ``--memory-mb`` bounds: below 256 MiB Python, numpy and trimesh do not start; above 1 TiB is no limit.
+MIN_MEMORY_MB, MAX_MEMORY_MB = 256, 2**20
+
+
+def add_fuzz_parser(sub) -> None:
+    """Register ``groovebench fuzz`` (the loader fuzz of ``groovebench.studies.fuzz``, then this
+    module's command lines) on the command line's subparsers; it runs through ``run_command``.
+    Every option is checked by its type (``groovebench.options``) before anything runs: a bad one
+    is ``groovebench: option --x: PROBLEM``, exit 2, nothing written."""
+    from groovebench.options import count, positive, report_file
+
+    fuzz = sub.add_parser("fuzz", help="mutated scene files into the loader, damaged inputs into the commands: "
+                                       "crashes, hangs, peak memory")
+    fuzz.add_argument("--files", type=count(0, MAX_FILES), default=10_000, help="mutated files to generate and load")
+    fuzz.add_argument("--seed", type=count(0), default=0)
+    fuzz.add_argument("--workers", type=count(1, 2), default=2, help="load processes, and command lines run at "
+                                                                     "once (1 or 2: the machine is shared)")
+    fuzz.add_argument("--timeout", type=positive, default=60.0, metavar="S",
+                      help="a load or a command line taking longer is a hang")
+    fuzz.add_argument("--memory-mb", type=count(MIN_MEMORY_MB, MAX_MEMORY_MB), default=2048,
+                      help="address-space limit of a load worker and of a command line")
+    fuzz.add_argument("--render", type=count(0, MAX_FILES), default=10, metavar="N",
+                      help="accepted files rendered on both sides")
+    fuzz.add_argument("--cli", type=count(0), default=None, metavar="N",
+                      help="command lines on damaged inputs, dealt out over the classes in turn "
+                           "(default: all of them; 0: none)")
+    fuzz.add_argument("--out", type=report_file, default=ROOT / "reports" / "cpu" / "fuzz.md", metavar="FILE.md")
+    fuzz.set_defaults(run=run_command)
+
+
+def run_command(args, command: str) -> int:
+    """``groovebench fuzz``: the loader's run, then the command lines', their page written; exit
+    status 1 when anything crashed or hung, or a command line broke a rule of ``judge``."""
+    from groovebench.studies.fuzz import fuzz_page, run_fuzz
+    from reports._atomic import atomic_path
+
+    def progress(what):
+        return lambda i, n: print(f"[{i}/{n}] {what}", file=sys.stderr, flush=True)
+
+    result = run_fuzz(args.files, args.seed, args.workers, args.timeout, args.memory_mb, args.render,
+                      progress=progress("loaded"))
+    settings = {"seed": args.seed, "workers": args.workers, "timeout_s": args.timeout, "memory_mb": args.memory_mb,
+                "size": (32, 24)}
+    page = fuzz_page(result, command, settings)
+    cli = None
+    if args.cli != 0:
+        cli = run_cli_fuzz(args.cli, args.seed, args.workers, args.timeout, args.memory_mb, progress=progress("run"))
+        page += "\n" + "\n".join(cli_page(cli, args.timeout, args.memory_mb)) + "\n"
+    with atomic_path(args.out) as tmp:
+        tmp.write_text(page)
+    print(page)
+    bad = sum(a["outcome"] in ("crash", "hang") for a in result.answers)
+    bad += sum(a["outcome"] != "finite" for _, a in result.renders)
+    bad += sum(1 for f in (cli.findings if cli else []) if f)
+    return 1 if bad else 0
