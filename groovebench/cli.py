@@ -24,7 +24,8 @@
                                 [--surface plane|sphere|mesh]
     groovebench corpus run DIR|SCENE.toml ... [--out DIR] [--cluster [ADDRESS]] [--workers N] [--size WxH]
                            [--cases first|all] [--frames N] [--technique NAME[:KEY=VALUE...][,NAME...]]
-    groovebench fuzz [--files N] [--seed S] [--workers 1|2] [--timeout S] [--memory-mb M] [--render N] [--out FILE.md]
+    groovebench fuzz [--files N] [--seed S] [--workers 1|2] [--timeout S] [--memory-mb M] [--render N] [--cli N]
+                     [--out FILE.md]
 
 Every command checks all its options and reads and validates all its scene files before it
 writes anything. Exit status: 0 every judged comparison passed (or nothing was judged: only the
