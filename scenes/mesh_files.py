@@ -143,21 +143,24 @@ def read_mesh_files(file: str) -> MeshFiles:
     return MeshFiles(suffix, data, walk.references, walk.total)
 
 
-def _text(data: bytes) -> str:
-    import trimesh
-
-    return trimesh.util.decode_text(data)
+def _text(walk: _Walk, reference: str, data: bytes) -> str:
+    # UTF-8 or refused: trimesh.util.decode_text guesses any other encoding with
+    # charset_normalizer, which is not installed (a non-UTF-8 OBJ was ModuleNotFoundError, exit 3)
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        walk.fail(reference, f"byte {exc.start} is not UTF-8 (a text mesh file must be UTF-8)")
 
 
 def _obj(walk: _Walk, data: bytes):
     # as trimesh.exchange.obj.load_obj: the rest of the line after the first "mtllib"
-    text = "\n{}\n".format(_text(data).strip().replace("\r\n", "\n")).replace("\\\n", "")
+    text = "\n{}\n".format(_text(walk, "", data).strip().replace("\r\n", "\n")).replace("\\\n", "")
     at = text.find("mtllib")
     if at < 0:
         return
     mtl = walk.refer("mtllib", text[at + 6: text.find("\n", at)])
     # as trimesh.exchange.obj.parse_mtl: every line whose first word is map_Kd
-    for line in str.splitlines(_text(mtl).strip()):
+    for line in str.splitlines(_text(walk, "mtllib", mtl).strip()):
         split = line.strip().split()
         if len(split) > 1 and split[0].lower() == "map_kd":
             walk.refer("mtllib -> map_Kd", line[line.lower().index("map_kd") + 6:])

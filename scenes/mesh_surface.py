@@ -138,6 +138,11 @@ class MeshSurface(Parametric):
         uv = getattr(mesh.visual, "uv", None)
         if uv is None or len(uv) != len(mesh.vertices):
             raise MeshError(file, "has no texture coordinates (uv): they are the surface's (u, v)")
+        faces = np.asarray(mesh.faces, dtype=np.int64)
+        # trimesh takes indices from a binary buffer as they are: the normals below would index past the end
+        if faces.min() < 0 or faces.max() >= len(mesh.vertices):
+            bad = faces.min() if faces.min() < 0 else faces.max()
+            raise MeshError(file, f"a triangle refers to vertex {bad:,}, of {len(mesh.vertices):,} vertices")
         # Read before the transform: trimesh recomputes normals of a transformed copy.
         normals = np.asarray(mesh.vertex_normals, dtype=np.float64)
         positions = np.asarray(mesh.vertices, dtype=np.float64)
@@ -147,7 +152,7 @@ class MeshSurface(Parametric):
             normals = normals @ np.linalg.inv(transform[:3, :3])
         return cls(file=file, height_scale=height_scale, material=material, positions=positions,
                    uv=np.asarray(uv, dtype=np.float64), normals=normals,
-                   faces=np.asarray(mesh.faces, dtype=np.int64), tiles=tuple(tiles), thickness=thickness)
+                   faces=faces, tiles=tuple(tiles), thickness=thickness)
 
     # -- validation --------------------------------------------------------------------------
 

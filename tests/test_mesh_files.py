@@ -247,3 +247,29 @@ def test_a_missing_reference_is_refused_not_dropped(tmp_path):
         load_scene(_scene(tmp_path, mesh_name))
     assert info.value.field == "surface.file -> mtllib -> map_Kd"
     assert info.value.problem == f"{tmp_path / mesh_name}: tex.png: no such file in {tmp_path.resolve()}"
+
+
+@pytest.mark.parametrize("target, field", [("plane.obj", "surface.file"), ("plane.mtl", "surface.file -> mtllib")])
+def test_a_text_mesh_file_that_is_not_utf8_is_refused_naming_it(tmp_path, target, field):
+    """Found by ``groovebench fuzz``: trimesh guessed the encoding with charset_normalizer, which
+    is not installed (ModuleNotFoundError, exit 3)."""
+    mesh_name, _ = _obj(tmp_path)
+    path = tmp_path / target
+    path.write_bytes(path.read_bytes() + b"# caf\xe9\n")
+    with pytest.raises(SceneError) as info:
+        load_scene(_scene(tmp_path, mesh_name))
+    assert info.value.field == field
+    assert "is not UTF-8 (a text mesh file must be UTF-8)" in info.value.problem
+
+
+def test_a_gltf_index_past_its_vertices_is_refused_naming_the_file(tmp_path):
+    """Found by ``groovebench fuzz``: a binary buffer's index past the last vertex was an
+    IndexError in trimesh's normals (exit 3)."""
+    mesh_name, buffer = _gltf(tmp_path)
+    data = bytearray((tmp_path / buffer).read_bytes())
+    data[-4:] = (10**6).to_bytes(4, "little")  # the last index of the last triangle
+    (tmp_path / buffer).write_bytes(bytes(data))
+    with pytest.raises(SceneError) as info:
+        load_scene(_scene(tmp_path, mesh_name))
+    assert info.value.field == "surface.file"
+    assert info.value.problem == f"{tmp_path / mesh_name}: a triangle refers to vertex 1,000,000, of 9 vertices"
