@@ -179,6 +179,11 @@ def load(baseline_dir, scene_name: str) -> dict | None:
     depth and number length, UTF-8), or an entry with an unknown key, a missing figure or a
     figure that is not a finite number."""
     entries_path, prov_path = paths(baseline_dir, scene_name)
+    for path in (entries_path, prov_path):
+        # the update replaces both files: a folder there cannot be replaced (exit 3 in the fuzz),
+        # and a FIFO or a device is nothing a baseline was ever written as
+        if path.exists() and not path.is_file():
+            raise BaselineError(f"{path}: (document): not a regular file (a folder, a FIFO or a device)")
     if not entries_path.is_file():
         return None
     data = _read(entries_path)

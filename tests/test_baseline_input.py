@@ -135,3 +135,17 @@ def test_a_provenance_file_that_links_to_itself_is_a_note_not_a_crash(stored):
     loaded = B.load(stored, "v_groove")
     assert KEY in loaded["entries"] and loaded["provenance"] == {}
     assert loaded["notes"] == [f"{prov} is missing: how these baselines were made is unknown"]
+
+
+@pytest.mark.parametrize("target", ["v_groove.json", "v_groove.provenance.json"])
+def test_a_baselines_file_that_is_a_folder_is_refused_before_rendering(stored, target, monkeypatch, capsys):
+    """Found by ``groovebench fuzz``: the update rendered, then could not replace the folder (exit 3)."""
+    from groovebench import cli, compare
+
+    (stored / target).unlink()
+    (stored / target).mkdir()
+    monkeypatch.setattr(compare, "compare_view", lambda *a, **k: pytest.fail("rendered before checking"))
+    status = cli.main(["baselines", "update", str(CATALOGUE / "v_groove.toml"), "--baseline-dir", str(stored)])
+    err = capsys.readouterr().err
+    assert status == 2, err
+    assert f"{stored / target}: (document): not a regular file (a folder, a FIFO or a device)" in err
