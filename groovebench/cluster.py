@@ -190,12 +190,12 @@ def read_done(out_dir: Path, job: Job) -> list[dict] | None:
         if len(raw) > MAX_DONE_BYTES:
             return None
         data = json.loads(raw.decode("utf-8"))
-    except (OSError, ValueError):
+    except (OSError, ValueError, RecursionError):  # RecursionError: nested thousands deep
         return None
     if not isinstance(data, dict) or data.get("job_key") != job.key:
         return None
     records = data.get("records")
-    if not isinstance(records, list) or any("task_error" in r for r in records):
+    if not isinstance(records, list) or any(not isinstance(r, dict) or "task_error" in r for r in records):
         return None
     return records
 

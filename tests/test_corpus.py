@@ -324,3 +324,28 @@ def test_an_earlier_record_file_that_is_huge_or_special_is_not_done_and_not_read
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert proc.stdout.split("\n")[:-1] == [f"{d} None" for d in damages]
+
+
+def test_an_earlier_record_file_nested_deep_or_of_records_that_are_no_objects_is_not_done(tmp_path):
+    """Found by ``groovebench fuzz``: RecursionError and TypeError out of the resume (exit 3)."""
+    from groovebench import cluster
+
+    job = cluster.Job("x.toml", "x", ("grooves",), corpus.corpus_settings(size=(32, 24)), str(tmp_path), "first", "k" * 64)
+    path = cluster.write_done(tmp_path, job, [{"scene": "x"}])
+    for records in ("[" * 100_000 + "]" * 100_000, "[1]", '["x"]', "[[]]"):
+        path.write_text(json.dumps({"job_key": job.key, "scene_file": "x.toml", "records": []})
+                        .replace("[]", records))
+        assert cluster.read_done(tmp_path, job) is None, records[:10]
+
+
+def test_a_record_file_that_is_a_folder_is_refused_before_anything_runs(tmp_path):
+    """Found by ``groovebench fuzz``: the scene ran, then its records could not replace the folder (exit 3)."""
+    scene = tmp_path / "v_groove.toml"
+    scene.write_text((Path(__file__).resolve().parent.parent / "scenes" / "catalogue" / "v_groove.toml").read_text())
+    folder = tmp_path / "out" / "records" / "v_groove.json"
+    folder.mkdir(parents=True)
+    result = groovebench("corpus", "run", scene, "--out", tmp_path / "out", "--workers", "1", "--size", "16x12")
+    assert result.returncode == 2, result.stderr
+    assert (f"groovebench: {folder}: (document): not a regular file (a folder, a FIFO or a device): remove it"
+            in result.stderr)
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["records"]  # no report, no cluster's output

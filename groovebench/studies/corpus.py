@@ -592,6 +592,12 @@ def run_corpus(scenes, out: Path, techniques, settings, cases: str, address: str
     for scene in scenes:
         job = cluster.Job(str(scene.source), scene.name, tuple(techniques), settings, str(out.resolve()), cases,
                           cluster.job_key(scene, techniques, settings, cases, code))
+        done_file = cluster.record_path(out, job.name)
+        if done_file.exists() and not done_file.is_file():
+            # where this scene's records are written: a folder there could not be replaced after
+            # the run (exit 3 in the fuzz), a FIFO or a device is no record file
+            raise CorpusError(f"{done_file}: (document): not a regular file (a folder, a FIFO or a device): "
+                              "remove it, this scene's records are written there")
         records = cluster.read_done(out, job)
         if records is None:
             jobs.append(job)
