@@ -1,13 +1,14 @@
 """``groovebench fuzz``, its command-line part: the commands themselves run on damaged inputs.
 
 The loader fuzz (``groovebench.studies.fuzz``) calls ``load_scene``; this drives
-``python -m groovebench`` in subprocesses, as a user would, on every input a command reads
-on every input a command reads: mutated scene files (the loader fuzz's mutations, run through
-``compare``), ``[technique.NAME]`` tables, the mesh files a scene names (and the files those
-name), the reference cache, baselines files, corpus record files, and the options themselves
-(``CLASSES``). A file may be replaced by a special one (``_damage_file``): a FIFO, a folder, a
-sparse 3 GiB file, a link to /dev/zero, to a 3 GiB file, to itself or to nothing. Each probe runs in a process group of its own under an address-space
-limit (``resource.setrlimit`` in the child) and a timeout; on timeout the whole group is killed.
+``python -m groovebench`` in subprocesses, as a user would, on every input a command reads:
+mutated scene files (the loader fuzz's mutations, run through ``compare``), ``[technique.NAME]``
+tables, the mesh files a scene names (and the files those name), the reference cache, baselines
+files, corpus record files, and the options themselves (``CLASSES``). A file may be replaced by a
+special one (``_damage_file``): a FIFO, a folder, a sparse 3 GiB file, a link to /dev/zero, to a
+3 GiB file, to itself or to nothing. Each probe runs in a process group of its own under an
+address-space limit (``resource.setrlimit`` in the child) and a timeout; on timeout the whole
+group is killed.
 
 What a probe may not do, whatever its input (``judge``):
 
@@ -552,7 +553,7 @@ def _baselines_probes(folder: Path, rng: random.Random) -> list[Probe]:
                 expect = "bad"
             else:
                 _damage_file(path, how, rng)
-                # too large whichever way it is reached; the rest may be read as no baselines yet
+                # too large whichever way it is reached; the rest may be refused or read as no baselines yet
                 expect = "bad" if how in ("oversize", "huge_link") else "any"
             probes.append(Probe("baselines", f"{target}: {how}", ["baselines", "update", str(scene), "--baseline-dir",
                                                                     str(bdir)], expect, str(path)))
