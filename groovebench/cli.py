@@ -25,7 +25,8 @@
     groovebench corpus run DIR|SCENE.toml ... [--out DIR] [--cluster [ADDRESS]] [--workers N] [--size WxH]
                            [--cases first|all] [--frames N] [--technique NAME[:KEY=VALUE...][,NAME...]]
     groovebench scenes [catalogue|paper ...]
-    groovebench fuzz [--files N] [--seed S] [--workers 1|2] [--timeout S] [--memory-mb M] [--render N] [--out FILE.md]
+    groovebench fuzz [--files N] [--seed S] [--workers 1|2] [--timeout S] [--memory-mb M] [--render N] [--cli N]
+                     [--out FILE.md]
 
 Every command checks all its options and reads and validates all its scene files before it
 writes anything. Exit status: 0 every judged comparison passed (or nothing was judged: only the
@@ -45,7 +46,6 @@ import argparse
 import contextlib
 import copy
 import json
-import math
 import os
 import re
 import shlex
@@ -56,8 +56,9 @@ import traceback
 from pathlib import Path
 
 from groovebench import data_files
+from groovebench.options import count as _count, out_folder as _out_folder, positive as _positive
 from groovebench.progress import Steps, interrupted_by
-from groovebench.studies.fuzz import add_fuzz_parser
+from groovebench.studies.fuzz_cli import add_fuzz_parser
 from scenes.errors import GroovebenchError
 from scenes.limits import image_size_problem
 from scenes.loader import SceneError, check_unique_names, load_scene, read_scene
@@ -77,12 +78,6 @@ MAX_SPP = 4096
 #: --k at most: the shader draws the frame k x k times (1,024 passes at 32).
 MAX_K = 32
 
-#: Kernel interfaces mounted as file systems: nothing of ours belongs there (/proc, /sys, /dev).
-SPECIAL_FILESYSTEMS = frozenset({
-    "proc", "sysfs", "devtmpfs", "devpts", "cgroup", "cgroup2", "debugfs", "tracefs", "securityfs",
-    "pstore", "bpf", "configfs", "fusectl", "mqueue", "hugetlbfs", "efivarfs", "binfmt_misc", "nsfs",
-    "autofs", "rpc_pipefs", "selinuxfs",
-})
 
 
 class OptionError(GroovebenchError, ValueError):
@@ -154,11 +149,9 @@ class _Parser(argparse.ArgumentParser):
 
 
 # --------------------------------------------------------------------------- option values
-# ASCII digits only, no spaces: int() and float() would take ' 32 ', '٣٢', '3_2', 'nan' and 'inf'.
-
-_INTEGER = re.compile(r"-?[0-9]{1,9}")
+# Counts, numbers and output folders are groovebench.options' (fuzz registers its own options with
+# them); sizes are read here, in ASCII digits only, as those are.
 _SIZE = re.compile(r"([0-9]{1,6})[xX]([0-9]{1,6})")
-_NUMBER = re.compile(r"([0-9]+\.?[0-9]*|\.[0-9]+)([eE][-+]?[0-9]{1,3})?")
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -170,29 +163,6 @@ def _size(text: str) -> tuple[int, int]:
     if problem:
         raise argparse.ArgumentTypeError(f"{text}: {problem}")
     return width, height
-
-
-def _count(minimum: int, maximum: int | None = None):
-    def parse(text: str) -> int:
-        if not _INTEGER.fullmatch(text):
-            raise argparse.ArgumentTypeError(f"expected an integer in digits, got {text!r}")
-        value = int(text)
-        if value < minimum:
-            raise argparse.ArgumentTypeError(f"must be at least {minimum}, got {value}")
-        if maximum is not None and value > maximum:
-            raise argparse.ArgumentTypeError(f"must be at most {maximum}, got {value}")
-        return value
-    return parse
-
-
-def _positive(text: str) -> float:
-    """A finite number above 0, in plain decimal notation."""
-    if not _NUMBER.fullmatch(text):
-        raise argparse.ArgumentTypeError(f"expected a number such as 300 or 0.25, got {text!r}")
-    value = float(text)
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be a finite number above 0, got {text!r}")
-    return value
 
 
 def _scales(text: str) -> tuple[float, ...]:
@@ -223,12 +193,19 @@ def _techniques(text: str) -> tuple:
     """``normal_map:resolution=256,grooves`` -> ``realtime.registry.TechniqueSpec`` objects
     (``parse_specs``: registered names, parameters the technique takes), each label once, in
     the order given."""
-    from realtime.techniques import UnknownTechniqueError, parse_specs
+    from realtime.techniques import UnknownTechniqueError, create, parse_specs
 
     try:
         specs = parse_specs(text)
     except UnknownTechniqueError as exc:
         raise argparse.ArgumentTypeError(str(exc).removeprefix("technique: ")) from None
+    for spec in specs:
+        # built here (cheap: no bake, no upload) so that a value its constructor refuses (a
+        # resolution that is no power of two) names the option; later it would name nothing
+        try:
+            create(spec.name, **spec.kwargs)
+        except GroovebenchError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
     return tuple({spec.label: spec for spec in specs}.values())
 
 
@@ -290,59 +267,6 @@ def _add_cluster(parser, required: bool = False) -> None:
                              "or with no address a LocalCluster of one worker process per core")
     parser.add_argument("--workers", type=_count(1, MAX_WORKERS), default=None,
                         help="worker processes of the LocalCluster (default: one per core; not with an ADDRESS)")
-
-
-def _filesystem(path: str) -> tuple[str, str] | None:
-    """(type, mount point) of the file system that holds ``path`` (absolute, symlinks resolved),
-    from ``/proc/self/mountinfo``; None where that cannot be read."""
-    try:
-        with open("/proc/self/mountinfo", encoding="utf-8", errors="replace") as fp:
-            lines = fp.read().splitlines()
-    except OSError:
-        return None
-    found = None
-    for line in lines:
-        left, _, right = line.partition(" - ")
-        fields = left.split()
-        if len(fields) < 5 or not right:
-            continue
-        point = re.sub(r"\\([0-7]{3})", lambda m: chr(int(m[1], 8)), fields[4])  # \040 is a space
-        within = path == point or path.startswith(point.rstrip("/") + "/")
-        # a later mount over the same point hides the earlier one: '>=' keeps the last
-        if within and (found is None or len(point) >= len(found[1])):
-            found = (right.split()[0], point)
-    return found
-
-
-def _out_folder(text: str) -> Path:
-    """An output folder: an existing writable folder, or one that can be created (its nearest
-    existing parent is a writable folder), on an ordinary file system. Nothing is created here."""
-    if text == "":
-        raise argparse.ArgumentTypeError("is empty: name a folder, e.g. out/compare (it is created if missing)")
-    if "\0" in text:
-        raise argparse.ArgumentTypeError(f"{text!r} contains a NUL character")
-    path = Path(text)
-    try:
-        if path.is_symlink() and not path.exists():
-            raise argparse.ArgumentTypeError(f"{text} is a symbolic link to nothing")
-        if path.exists() and not path.is_dir():
-            raise argparse.ArgumentTypeError(f"{text} exists and is not a folder")
-        existing = path.absolute()
-        while not existing.exists():
-            existing = existing.parent
-        if not existing.is_dir():
-            raise argparse.ArgumentTypeError(f"cannot create {text}: {existing} is not a folder")
-        fs = _filesystem(os.path.realpath(existing))
-        if fs is not None and fs[0] in SPECIAL_FILESYSTEMS:
-            raise argparse.ArgumentTypeError(f"{text} is on the {fs[0]} file system mounted at {fs[1]}, "
-                                             "a kernel interface that holds no files: choose an ordinary folder")
-        if not os.access(existing, os.W_OK | os.X_OK):
-            what = f"{text} is not writable" if existing == path.absolute() else \
-                f"cannot create {text}: {existing} is not writable"
-            raise argparse.ArgumentTypeError(what)
-    except OSError as exc:  # a name too long, a loop of links, a folder we may not look into
-        raise argparse.ArgumentTypeError(f"{text}: {exc.strerror or exc}") from None
-    return path
 
 
 def _command(argv) -> str:

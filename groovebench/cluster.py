@@ -198,6 +198,12 @@ def record_path(out_dir: Path, job: Job) -> Path:
     return inside(out_dir, RECORDS, f"{job.name}-{job.key[:16]}.json")
 
 
+#: An earlier run's record file read at most this far (a scene's records are a few KB each): a
+#: larger one is not this run's and is done again, not read into memory (a link to a 3 GiB file
+#: was a MemoryError, exit 3).
+MAX_DONE_BYTES = 16 * 2**20
+
+
 def read_done(out_dir: Path, job: Job) -> list[dict] | None:
     """The records of ``job`` written by an earlier run: None where there is no file or its scene
     failed there (a failing record: it runs again); ``UnusableRecordsError`` where the file

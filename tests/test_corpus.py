@@ -460,3 +460,20 @@ def test_a_scene_is_sent_to_a_worker_whole(tmp_path):
     assert isinstance(back.technique_params, MappingProxyType)
     assert isinstance(back.technique_params["normal_map"], MappingProxyType)
     assert np.array_equal(back.surface.positions, scene.surface.positions)
+
+
+def test_a_record_file_that_is_a_folder_is_refused_before_anything_runs(tmp_path):
+    """Found by ``groovebench fuzz``: the scene ran, then its records could not replace the folder (exit 3)."""
+    scene_file = tmp_path / "v_groove.toml"
+    scene_file.write_text((ROOT / "scenes" / "catalogue" / "v_groove.toml").read_text())
+    out = tmp_path / "out"
+    args = ("corpus", "run", scene_file, "--out", out, "--workers", "1", "--size", "16x12")
+    assert groovebench(*args).returncode in (0, 1)
+    (record_file,) = (out / "records").iterdir()
+    record_file.unlink()
+    record_file.mkdir()
+    before = snapshot(out)
+    result = groovebench(*args)
+    assert result.returncode == 2, result.stderr
+    assert f"groovebench: {record_file}: (document): a folder, not a records file: remove it" in result.stderr
+    assert snapshot(out) == before  # nothing run, nothing written

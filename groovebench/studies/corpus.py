@@ -614,6 +614,13 @@ def run_corpus(scenes, texts: dict[str, str], out: Path, techniques, settings, c
     for scene in scenes:
         job = cluster.Job(scene, tuple(techniques), settings, str(out.resolve()), cases,
                           cluster.job_key(scene, techniques, settings, cases, code))
+        done_file = cluster.record_path(out, job)
+        if done_file.is_dir() and not done_file.is_symlink():
+            # where this scene's records are written: a folder there could not be replaced after
+            # the run (exit 3 in the fuzz); any other file that is no record file (a FIFO, a
+            # link) is replaced by the records, read_done having warned
+            raise CorpusError(f"{done_file}: (document): a folder, not a records file: remove it, this "
+                              "scene's records are written there")
         try:
             records = cluster.read_done(out, job)
         except cluster.UnusableRecordsError as exc:

@@ -1,4 +1,5 @@
-"""``groovebench fuzz``: feed the scene loader thousands of mutated scene files and count what breaks.
+"""``groovebench fuzz``, its loader part: feed the scene loader thousands of mutated scene files and
+count what breaks.
 
 Each file is a catalogue or paper scene mutated at one of three levels (``FAMILIES``): its bytes
 (flips, insertions, deletions, truncation), its parsed tree (a value deleted, swapped for another
@@ -14,8 +15,10 @@ two worker processes under an address-space limit, with a timeout:
 
 A sample of the accepted files made from the plane catalogue is then rendered at a small size by
 both renderers (the realtime shader and the Mitsuba reference) in a worker of its own, and each
-image is checked to be finite. The page written (``reports/cpu/fuzz.md`` by default) holds the
-command, the counts and the peak memory (the largest resident set of any worker).
+image is checked to be finite. ``fuzz_page`` gives the page's loader part (the command, the
+counts and the peak memory: the largest resident set of any worker). The command
+(``groovebench.studies.fuzz_cli``) runs this, then the commands themselves in subprocesses on
+damaged inputs, and writes the page (``reports/cpu/fuzz.md`` by default).
 """
 
 from __future__ import annotations
@@ -208,6 +211,17 @@ class Case:
     seed: str
 
 
+def mutate(rng: random.Random, raw: bytes, data: dict) -> tuple[str, bytes]:
+    """One mutation of a seed scene (its bytes ``raw``, parsed as ``data``): its family, drawn by
+    ``FAMILY_WEIGHTS``, and the mutated file's bytes."""
+    family = rng.choices(FAMILIES, FAMILY_WEIGHTS)[0]
+    if family == "bytes":
+        return family, _mutate_bytes(rng, raw)
+    if family == "tree":
+        return family, to_toml(_mutate_tree(rng, data)).encode()
+    return family, _mutate_text(rng, raw)
+
+
 def generate(folder: Path, n_files: int, seed: int) -> list[Case]:
     """Write ``n_files`` mutated scene files (and the seeds' mesh files beside them) under ``folder``."""
     seeds = sorted(p for f in SEED_FOLDERS for p in f.glob("*.toml"))
@@ -223,13 +237,7 @@ def generate(folder: Path, n_files: int, seed: int) -> list[Case]:
     for i in range(n_files):
         p = seeds[i % len(seeds)]
         raw, data = parsed[p]
-        family = rng.choices(FAMILIES, FAMILY_WEIGHTS)[0]
-        if family == "bytes":
-            out = _mutate_bytes(rng, raw)
-        elif family == "tree":
-            out = to_toml(_mutate_tree(rng, data)).encode()
-        else:
-            out = _mutate_text(rng, raw)
+        family, out = mutate(rng, raw, data)
         path = folder / f"{i:05d}_{p.stem}.toml"
         path.write_bytes(out)
         cases.append(Case(str(path), family, p.stem))
@@ -439,9 +447,11 @@ def fuzz_page(result: FuzzResult, command: str, settings: dict) -> str:
     special = [(c, a) for c, a in zip(result.cases, result.answers) if c.family == "special"]
     slowest = max(zip(result.cases, result.answers), key=lambda ca: ca[1]["s"])
     lines = [
-        "# Scene loader fuzz (CPU)",
+        "# Fuzz (CPU): the scene loader and the command line",
         "",
         f"Command: `{command}`",
+        "",
+        "## Scene loader",
         "",
         f"{len(mutated):,} mutated scene files (from the {len({c.seed for c, _ in mutated})} catalogue and paper "
         f"scenes, seed {settings['seed']}) and {len(special)} special files, each loaded by "
@@ -496,34 +506,3 @@ def _field_head(field: str) -> str:
     import re
 
     return re.sub(r"\[\d+\]", "[i]", field)[:60]
-
-
-def add_fuzz_parser(sub) -> None:
-    """Register ``groovebench fuzz`` on the command line's subparsers; it runs through ``run_command``."""
-    fuzz = sub.add_parser("fuzz", help="load thousands of mutated scene files: crashes, hangs, peak memory")
-    fuzz.add_argument("--files", type=int, default=10_000, help="mutated files to generate and load")
-    fuzz.add_argument("--seed", type=int, default=0)
-    fuzz.add_argument("--workers", type=int, choices=(1, 2), default=2, help="load processes (the machine is shared)")
-    fuzz.add_argument("--timeout", type=float, default=20.0, metavar="S", help="a load taking longer is a hang")
-    fuzz.add_argument("--memory-mb", type=int, default=2048, help="address-space limit of a load worker")
-    fuzz.add_argument("--render", type=int, default=10, metavar="N", help="accepted files rendered on both sides")
-    fuzz.add_argument("--out", type=Path, default=DEFAULT_OUT, metavar="FILE.md",
-                      help="the report (in a checkout, its committed one; installed, out/fuzz/fuzz.md)")
-    fuzz.set_defaults(run=run_command)
-
-
-def run_command(args, command: str) -> int:
-    """``groovebench fuzz``: the run, its page written; exit status 1 when anything crashed or hung."""
-    from reports._atomic import atomic_path
-
-    result = run_fuzz(args.files, args.seed, args.workers, args.timeout, args.memory_mb, args.render,
-                      progress=lambda i, n: print(f"[{i}/{n}] loaded", file=sys.stderr, flush=True))
-    settings = {"seed": args.seed, "workers": args.workers, "timeout_s": args.timeout, "memory_mb": args.memory_mb,
-                "size": (32, 24)}
-    page = fuzz_page(result, command, settings)
-    with atomic_path(args.out) as tmp:
-        tmp.write_text(page)
-    print(page)
-    bad = sum(a["outcome"] in ("crash", "hang") for a in result.answers)
-    bad += sum(a["outcome"] != "finite" for _, a in result.renders)
-    return 1 if bad else 0
