@@ -374,6 +374,9 @@ def build_parser() -> argparse.ArgumentParser:
     matrix.add_argument("--features", type=_features, default=None, metavar="NAME[,NAME...]",
                         help="feature cases to run (default: all; groovebench.studies.matrix.FEATURES)")
     matrix.add_argument("--no-sweep", action="store_true", help="skip the texel-density sweep")
+    matrix.add_argument("--timing-size", type=_size, default=None, metavar="WxH",
+                        help="time every cell's frames at this size (default: the comparisons' rule, "
+                             "480x360 for a scene's first view)")
     sweep = sub.add_parser("sweep", help="the method's error on a curved surface against groove depth / radius, plotted")
     sweep.add_argument("scene", type=Path, metavar="SCENE.toml")
     sweep.add_argument("--out", type=_out_folder, default="out/sweep", metavar="DIR")
@@ -787,7 +790,7 @@ def _check_matrix(args, command: str):
 
     def run() -> int:
         matrix = run_matrix(args.out, args.size or DEFAULT_SIZE, args.technique, args.features, command,
-                            progress=_progress, sweep=not args.no_sweep)
+                            progress=_progress, sweep=not args.no_sweep, timing_size=args.timing_size)
         print((args.out / "matrix.md").read_text())
         records = json.loads((args.out / "cases" / "results.json").read_text())
         print(f"{verdicts(matrix)} in {matrix['elapsed_s']:.0f} s; comparisons against the scenes' bounds: "

@@ -57,6 +57,10 @@ class Settings:
     #: only: at 1 s the timing stage was 65 s of the 94 s warm main job on 2 cores (60 timings);
     #: three frames of each program still make a median there (``timing.FIRST_ROUND_FRAMES``).
     software_timing_wall_s: float = 0.25
+    #: Time every view at this (width, height) instead of ``timing.timing_size``'s rule (the
+    #: speed case's 480x360, other views at their own size): the GPU matrix times its cells at
+    #: 1920x1080 while judging them at a size the CPU side of the comparison can afford.
+    timing_size: tuple[int, int] | None = None
 
     def sized(self, scene: Scene) -> Scene:
         """``scene`` at the size compared: its views at ``size`` where it is set. A record's

@@ -230,7 +230,7 @@ def judge_case(rendered: Rendered, prepared: PreparedScene, settings) -> Judged:
         "max_angle_deg": max_angle,
         **NOT_TIMED,
         "speed_case": is_speed_case(scene, view, light, settings.mode),
-        "timing_size": "x".join(map(str, timing_size(scene, view))),
+        "timing_size": "x".join(map(str, timing_size(scene, view, settings.timing_size))),
         "gl_renderer": prepared.facts["gl_renderer"],
         "mitsuba_variant": reference.info.get("mitsuba_variant", ""),
         "mitsuba_version": reference.info.get("mitsuba_version", ""),

@@ -53,9 +53,11 @@ def is_speed_case(scene: Scene, view: Camera, light: Light, mode: str = "center"
     return mode == "center" and view.name == scene.views[0].name and light.name == scene.lights[0].name
 
 
-def timing_size(scene: Scene, view: Camera) -> tuple[int, int]:
-    """Where frames of ``view`` are timed: ``SPEED_SIZE`` for the scene's first view (its speed
-    case), else the view's own size."""
+def timing_size(scene: Scene, view: Camera, override: tuple[int, int] | None = None) -> tuple[int, int]:
+    """Where frames of ``view`` are timed: ``override`` (``Settings.timing_size``) where given,
+    else ``SPEED_SIZE`` for the scene's first view (its speed case), else the view's own size."""
+    if override is not None:
+        return tuple(override)
     return SPEED_SIZE if view.name == scene.views[0].name else tuple(view.resolution)
 
 
@@ -131,7 +133,8 @@ def time_records(scene: Scene, prepared: dict[str, PreparedScene], records: list
     for n, ((view_name, technique), members) in enumerate(groups.items(), 1):
         view, light = sized.view(view_name), sized.light(members[0]["light"])
         t0 = time.perf_counter()
-        times = measure_frame_times(prepared[technique], view, light, settings, timing_size(sized, view))
+        size = timing_size(sized, view, settings.timing_size)
+        times = measure_frame_times(prepared[technique], view, light, settings, size)
         times["timing_light"] = light.name
         for record in members:
             record.update(times)

@@ -105,6 +105,8 @@ def markdown(matrix: dict) -> str:
     lines += ["", "## Thresholds of `approximated`", ""]
     lines += [f"- {k}: " + ("" if t["value"] is None else f"{t['value']:g}: ") + t["reason"]
               for k, t in matrix["thresholds"].items()]
+    if any(c.get("frame_ms") for c in matrix["cells"]):
+        lines += ["", "## Cost against accuracy", "", "![error against frame time, per feature](costs.png)"]
     sweep = matrix.get("sweep")
     if sweep:
         lines += ["", f"## Texel-density sweep ({sweep['feature']})", "", "![error against memory](sweep.png)", "",
@@ -144,6 +146,9 @@ def page(matrix: dict) -> str:
     thresholds = "".join(f"<li>{_e(k)}: " + ("" if t["value"] is None else f"{t['value']:g}: ") + f"{_e(t['reason'])}</li>"
                          for k, t in matrix["thresholds"].items())
     sweep = '<h2>Texel-density sweep</h2><img src="sweep.png" alt="error against memory">' if matrix.get("sweep") else ""
+    if any(c.get("frame_ms") for c in matrix["cells"]):
+        sweep = ('<h2>Cost against accuracy</h2><img src="costs.png" alt="error against frame time, per feature">'
+                 + sweep)
     return f"""<!DOCTYPE html>
 <html lang="en"><head><meta charset="utf-8"><title>Groovebench: the representation matrix</title>
 <style>
@@ -202,14 +207,59 @@ def plot_sweep(sweep: dict, path) -> Path:
     return target
 
 
+def plot_costs(matrix: dict, path) -> Path:
+    """``costs.png``: per feature a panel of error (rel_rmse, log) against frame time (ms, log), a
+    point per technique and filter variant: what each method's accuracy costs on that feature."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    feats = [f["name"] for f in matrix["features"]]
+    cols = min(4, len(feats))
+    rows = -(-len(feats) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.4 * cols, 3.0 * rows), squeeze=False)
+    markers = dict(zip(matrix["techniques"], "osD^v<>ph*Xx+"))
+    for ax, feat in zip(axes.flat, feats):
+        for c in matrix["cells"]:
+            if c["feature"] == feat and c.get("frame_ms") and c.get("rel_rmse") is not None:
+                # rel_rmse 0 (identical images) would sit at minus infinity on the log axis
+                ax.plot(c["frame_ms"], max(c["rel_rmse"], 1e-8), markers.get(c["technique"], "o"),
+                        label=c["technique"])
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_title(feat, fontsize=9)
+        ax.grid(True, which="both", alpha=0.3)
+        ax.tick_params(labelsize=7)
+    for ax in list(axes.flat)[len(feats):]:
+        ax.axis("off")
+    handles = {}
+    for ax in axes.flat:
+        for h, label in zip(*ax.get_legend_handles_labels()):
+            handles.setdefault(label, h)
+    fig.legend(handles.values(), handles.keys(), loc="lower center", ncol=min(5, len(handles)), fontsize=8)
+    sizes = sorted({c.get("timing_size") for c in matrix["cells"] if c.get("timing_size")})
+    fig.suptitle(f"error (rel_rmse) against deployed frame ms ({', '.join(sizes) or '-'}; "
+                 f"{matrix.get('gl_renderer') or '-'})", fontsize=9)
+    fig.tight_layout(rect=(0, 0.08, 1, 0.95))
+    target = Path(path)
+    with atomic_path(target, ".png") as tmp:
+        fig.savefig(tmp, format="png", dpi=100)
+    plt.close(fig)
+    return target
+
+
 def write_matrix(matrix: dict, out_dir) -> Path:
-    """Write ``matrix.json``, ``matrix.md``, ``matrix.html`` (and ``sweep.png`` when the matrix has
-    a sweep) into ``out_dir``, each atomically; returns the page's path."""
+    """Write ``matrix.json``, ``matrix.md``, ``matrix.html``, ``costs.png`` (error against frame
+    time, ``plot_costs``, once a cell was timed) and ``sweep.png`` (when the matrix has a sweep)
+    into ``out_dir``, each atomically; returns the page's path."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     text, html_page = markdown(matrix), page(matrix)  # before any file: a failure leaves all as they were
     if matrix.get("sweep"):
         plot_sweep(matrix["sweep"], out / "sweep.png")
+    if any(c.get("frame_ms") for c in matrix["cells"]):
+        plot_costs(matrix, out / "costs.png")
     write_json(out / "matrix.json", matrix)
     with atomic_open(out / "matrix.md") as fp:
         fp.write(text)

@@ -110,7 +110,9 @@ def test_a_small_matrix_has_every_cell_and_the_expected_verdicts(tmp_path, gl_co
     lines = []
     names = ["grooves", "pom", "plain"]
     matrix = M.run_matrix(tmp_path, (48, 36), technique_names=names, feature_names=["isolated_v"],
-                          progress=lines.append, command="test")
+                          progress=lines.append, command="test", timing_size=(40, 30))
+    # every cell timed at the size asked (the GPU matrix's 1920x1080), judged at the matrix's
+    assert {(c["timing_size"], c["judged_pixels"] <= 48 * 36) for c in matrix["cells"] if c["frame_ms"]} == {("40x30", True)}
     labels = ["grooves", "pom", "pom[filter=trilinear]", "plain"]
     assert matrix["techniques"] == labels
     cells = {(c["technique"], c["feature"]): c for c in matrix["cells"]}
@@ -138,7 +140,7 @@ def test_a_small_matrix_has_every_cell_and_the_expected_verdicts(tmp_path, gl_co
     assert filtered["properties"]["facet"]["verdict"] == "not judged" and filtered["facet_agreement"] is None
     assert filtered["area"]["samples_reference"] == 64 and filtered["area"]["judged_pixels"] > 0
     # outputs: the files, and each cell's card link pointing at its own record
-    for name in ("matrix.json", "matrix.md", "matrix.html", "sweep.png", "cases/index.html"):
+    for name in ("matrix.json", "matrix.md", "matrix.html", "sweep.png", "costs.png", "cases/index.html"):
         assert (tmp_path / name).is_file(), name
     assert json.loads((tmp_path / "matrix.json").read_text())["cells"] == json.loads(json.dumps(matrix["cells"]))
     records = json.loads((tmp_path / "cases" / "results.json").read_text())

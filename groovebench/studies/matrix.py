@@ -209,7 +209,7 @@ def _area(scene: Scene, record: dict, index: int) -> dict:
 
 
 def run_matrix(out: Path, size=DEFAULT_SIZE, technique_names=None, feature_names=None, command: str = "",
-               progress=print, sweep: bool = True) -> dict:
+               progress=print, sweep: bool = True, timing_size=None) -> dict:
     """Run the matrix (every technique of ``technique_names``, default ``known()``, on every feature
     of ``feature_names``, default all) and, with ``sweep``, the texel-density sweep; write the
     outputs under ``out`` and return the matrix (what ``matrix.json`` holds). ``progress`` hears of
@@ -225,7 +225,7 @@ def run_matrix(out: Path, size=DEFAULT_SIZE, technique_names=None, feature_names
     labels = [spec.label for spec in specs]
     chosen = features(feature_names)
     scenes = check_features(feature_names)
-    settings = _settings(size)
+    settings = replace(_settings(size), timing_size=timing_size)
     area_settings = replace(settings, **AREA, timing_frames=0)
     cases = out / "cases"
     cases.mkdir(parents=True, exist_ok=True)
