@@ -2,6 +2,8 @@
 
 import json
 
+import pytest
+
 from groovebench.studies.mesh_speed import TECHNIQUES, run_mesh_speed
 
 
@@ -31,3 +33,30 @@ def test_past_the_csg_budget_larger_meshes_are_not_built(gl, tmp_path):
     skipped = [r for r in rows if r["grooves"] == 100 and r["technique"] == "mesh"]
     assert len(skipped) == 1 and "frame_ms" not in skipped[0] and "budget" in skipped[0]["note"]
     assert any(r["grooves"] == 100 and r["technique"] == "grooves" and r["frame_ms"] > 0 for r in rows)
+
+
+def test_a_stopped_study_keeps_every_measurement_it_made_and_says_it_is_incomplete(tmp_path, monkeypatch):
+    # stopped in the third measurement (a long bake, say): the two before it are in the report,
+    # which says it is incomplete (it was rewritten only after a whole scene, and said nothing)
+    import groovebench.studies.mesh_speed as study
+
+    calls = []
+
+    def measure(scene, spec, params, frames, warmup):
+        calls.append(spec.label)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return {"scene": scene.name, "grooves": len(scene.grooves), "technique": spec.label, "frame_ms": 1.0,
+                "plain_frame_ms": 1.0, "overhead_ratio": 1.0, "memory_kb": 1.0, "prepare_s": 0.0,
+                "csg_build_s": None, "triangles": None, "gl_renderer": "fake", "timing_method": "fake", "note": ""}
+
+    monkeypatch.setattr(study, "measure", measure)
+    with pytest.raises(KeyboardInterrupt):
+        study.run_mesh_speed(tmp_path, frames=1, warmup=0, size=(16, 16), shadow_map=16, csg_budget_s=300.0,
+                             totals=(10, 100), progress=lambda line: None)
+    result = json.loads((tmp_path / "mesh_speed.json").read_text())
+    assert [r["technique"] for r in result["rows"]] == list(TECHNIQUES[:2])
+    total = 2 * len(TECHNIQUES)
+    assert result["incomplete"] == f"incomplete: 2 of {total} measurements (interrupted by SIGINT (Ctrl-C))"
+    assert f"**incomplete: 2 of {total} measurements" in (tmp_path / "mesh_speed.md").read_text()
+    assert (tmp_path / "mesh_speed.png").is_file()

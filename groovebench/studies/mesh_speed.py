@@ -23,6 +23,7 @@ from pathlib import Path
 
 from groovebench.compare import Settings
 from groovebench.judge import record_fields
+from groovebench.progress import interrupted_by
 from groovebench.timing import measure_frame_times
 from groovebench.studies.costs import TOTALS, random_scene
 from realtime.techniques import TechniqueSpec, create, parse_spec
@@ -63,27 +64,35 @@ def run_mesh_speed(out: Path, frames: int, warmup: int, size, shadow_map: int, c
     say = progress or (lambda line: print(line, file=sys.stderr, flush=True))
     rows = []
     skip_mesh = False
-    for n in totals:
-        scene = random_scene(n, 0, size)
-        for name in TECHNIQUES:
-            spec = _spec(name)
-            if name == "mesh" and skip_mesh:
-                rows.append({"scene": scene.name, "grooves": n, "technique": name, "note":
-                             f"not run: a smaller scene's CSG build took over a tenth of the {csg_budget_s:g} s budget"})
-                say(f"{scene.name} mesh: skipped (CSG budget)")
-                continue
-            t0 = time.perf_counter()
-            row = measure(scene, spec, {"shadow_map": shadow_map} if name == "mesh" else {}, frames, warmup)
-            rows.append(row)
-            if row["csg_build_s"] is not None and row["csg_build_s"] > csg_budget_s / 10:
-                skip_mesh = True
-            csg = f", CSG {row['csg_build_s']:.2f} s, {row['triangles']} triangles" if row["csg_build_s"] is not None else ""
-            say(f"{scene.name} {name}: frame {row['frame_ms']:.2f} ms (plain {row['plain_frame_ms']:.2f}), "
-                f"{row['memory_kb']:.0f} KB{csg} ({time.perf_counter() - t0:.1f} s)")
-        # written after every scene: a run stopped during a long CSG build keeps what it measured
-        result = {"command": command, "size": list(size), "shadow_map": shadow_map,
-                  "csg_budget_s": csg_budget_s, "rows": rows}
+    result = {"command": command, "size": list(size), "shadow_map": shadow_map, "csg_budget_s": csg_budget_s,
+              "rows": rows, "incomplete": None}
+    total = len(totals) * len(TECHNIQUES)
+    try:
+        for n in totals:
+            scene = random_scene(n, 0, size)
+            for name in TECHNIQUES:
+                spec = _spec(name)
+                if name == "mesh" and skip_mesh:
+                    rows.append({"scene": scene.name, "grooves": n, "technique": name, "note":
+                                 f"not run: a smaller scene's CSG build took over a tenth of the {csg_budget_s:g} s budget"})
+                    say(f"{scene.name} mesh: skipped (CSG budget)")
+                    continue
+                t0 = time.perf_counter()
+                row = measure(scene, spec, {"shadow_map": shadow_map} if name == "mesh" else {}, frames, warmup)
+                rows.append(row)
+                if row["csg_build_s"] is not None and row["csg_build_s"] > csg_budget_s / 10:
+                    skip_mesh = True
+                csg = f", CSG {row['csg_build_s']:.2f} s, {row['triangles']} triangles" if row["csg_build_s"] is not None else ""
+                say(f"{scene.name} {name}: frame {row['frame_ms']:.2f} ms (plain {row['plain_frame_ms']:.2f}), "
+                    f"{row['memory_kb']:.0f} KB{csg} ({time.perf_counter() - t0:.1f} s)")
+                # written after every measurement: a run stopped in a long bake or CSG build keeps
+                # what it measured
+                _write(out, result)
+    except KeyboardInterrupt as exc:
+        result["incomplete"] = f"incomplete: {len(rows)} of {total} measurements (interrupted by {interrupted_by(exc)})"
         _write(out, result)
+        write_plot(result, out / "mesh_speed.png")
+        raise
     write_plot(result, out / "mesh_speed.png")
     return out / "mesh_speed.md"
 
@@ -144,6 +153,7 @@ def mesh_speed_markdown(result: dict) -> str:
     first = measured[0] if measured else {}
     lines = ["# The paper's speed claim: groove shader vs rasterised true mesh vs plain", "",
              f"- command: `{result['command']}`",
+             *([f"- **{result['incomplete']}**"] if result.get("incomplete") else []),
              f"- GL renderer: {first.get('gl_renderer', '-')}; timing: {first.get('timing_method', '-')}",
              f"- image {result['size'][0]}x{result['size'][1]}; mesh shadow map {result['shadow_map']}^2 texels; "
              "frame time: median, each technique timed against the plain one in interleaved rounds of one run "
