@@ -49,7 +49,7 @@ _FORMAT_1_TECHNIQUE = "grooves"
 PROVENANCE_SUFFIX = ".provenance"
 
 #: The figures a baseline keeps, in report order: the overhead ratio of the deployed programs
-#: and of the AOV programs (``groovebench.compare.measure_frame_times``).
+#: and of the AOV programs (``groovebench.timing.measure_frame_times``).
 FIGURES = ("rel_rmse", "psnr", "ssim", "flip", "facet_agreement", "groove_agreement",
            "height_agreement", "shadow_agreement", "overhead_ratio", "aov_overhead_ratio")
 #: Those of formats 1 and 2, whose ``overhead_ratio`` was the AOV programs' (the only one timed).

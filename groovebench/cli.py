@@ -18,6 +18,7 @@
     groovebench reproduce [--out DIR] [--only GLOB] [--size WxH] [--fps-size WxH] [--frames N]
                           [--warmup N] [--gpu-table table1.json] [--technique NAME[:KEY=VALUE...][,NAME...]]
     groovebench matrix [--out DIR] [--size WxH] [--technique NAME[,NAME...]] [--features NAME[,NAME...]] [--no-sweep]
+                       [--timing-size WxH]
     groovebench sweep SCENE.toml [--out DIR] [--view NAME] [--size WxH] [--scales S,S,...]
     groovebench mutate [--only NAME ...] [--out DIR] [--full] [--list]
     groovebench corpus generate --n N --seed S --out DIR [--kind scratches|bricks|stars|mixed]
@@ -904,7 +905,6 @@ def _compare_cluster(args, scenes, settings, command: str, address, workers) -> 
     ``groovebench.comparison_run``)."""
     from groovebench import cluster
     from groovebench.comparison_run import run_state, summary_line, write_report
-    from groovebench.progress import Steps
     from reports.table import format_number, format_table
 
     out = args.out

@@ -73,7 +73,7 @@ class UnusableRecordsError(GroovebenchError, ValueError):
 class Job:
     """One task: a validated scene's cases (``cases``: 'all' view x light pairs, or 'first': its
     first view under its first light) for ``techniques`` (registered names or
-    ``realtime.registry.TechniqueSpec``: a name with parameters), images under ``out_dir``."""
+    ``realtime.techniques.TechniqueSpec``: a name with parameters), images under ``out_dir``."""
 
     scene: Scene
     techniques: tuple
@@ -197,11 +197,6 @@ def record_path(out_dir: Path, job: Job) -> Path:
 
     return inside(out_dir, RECORDS, f"{job.name}-{job.key[:16]}.json")
 
-
-#: An earlier run's record file read at most this far (a scene's records are a few KB each): a
-#: larger one is not this run's and is done again, not read into memory (a link to a 3 GiB file
-#: was a MemoryError, exit 3).
-MAX_DONE_BYTES = 16 * 2**20
 
 
 def read_done(out_dir: Path, job: Job) -> list[dict] | None:

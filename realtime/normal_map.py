@@ -59,7 +59,7 @@ class NormalMapError(GroovebenchError, ValueError):
     """Parameters the normal map cannot be baked with."""
 
 
-def memory_bytes(resolution: int, filter_: str = "trilinear") -> int:
+def memory_bytes(resolution: int, filter_: str = "point") -> int:
     """Texels of the mip levels kept for ``filter_`` (all for "trilinear", level 0 for "point")
     x ``TEXEL_BYTES`` plus the material map's texels x ``MATERIAL_TEXEL_BYTES``."""
     sides = mip_sizes(resolution) if filter_ == "trilinear" else [resolution]

@@ -22,7 +22,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from groovebench.compare import Settings, check_record, compare_view
+from groovebench.compare import Settings, compare_view
+from groovebench.judge import check_record
 from scenes import load_scene
 from scenes.mesh_surface import MeshSurface
 from scenes.model import Camera, PointLight, Scene

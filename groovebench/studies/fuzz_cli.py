@@ -256,8 +256,7 @@ _ALWAYS_BAD = ("huge", "nan", "inf", "-inf", "array", "table")
 
 
 def _technique_probes(folder: Path, rng: random.Random, n: int) -> list[Probe]:
-    from realtime.registry import known, parameters
-    import realtime.techniques  # noqa: F401  (the built-in techniques register on import)
+    from realtime.techniques import known, parameters
 
     text = _seed_text()
     probes = []
@@ -561,15 +560,16 @@ def _baselines_probes(folder: Path, rng: random.Random) -> list[Probe]:
 
 
 def _records_probes(folder: Path, rng: random.Random, timeout_s: float, memory_bytes: int) -> list[Probe]:
-    """``corpus run`` of the seed scene resumed from its ``records/SCENE.json``, damaged: forged
-    (this run's job key over records of the wrong form), nested deep, not UTF-8, no regular file.
-    The records' schema is being checked in another branch: here only no exit 3 and no hang."""
+    """``corpus run`` of the seed scene resumed from its records file (``records/SCENE-KEY.json``,
+    ``groovebench.cluster.record_path``), damaged: forged (this run's job key over records of the
+    wrong form), nested deep, not UTF-8, no regular file. A damaged file is run again with a
+    warning (or, a folder, refused with exit 2): any exit but 3, no hang."""
     scene = folder / "scene.toml"
     scene.write_text(_seed_text())
     base_out = folder / "out-base"
     argv = ["corpus", "run", str(scene), "--workers", "1", "--size", SIZE, "--cases", "first", "--out"]
     _base_run(argv + [str(base_out)], folder, timeout_s, memory_bytes)
-    record_file = base_out / "records" / f"{SEED_NAME}.json"
+    (record_file,) = (base_out / "records").glob(f"{SEED_NAME}-*.json")
     done = json.loads(record_file.read_text())
 
     def forged(records) -> str:
@@ -588,7 +588,7 @@ def _records_probes(folder: Path, rng: random.Random, timeout_s: float, memory_b
     for how in [*contents, *_SPECIAL]:
         out = folder / f"out-{how}"
         shutil.copytree(base_out, out)
-        path = out / "records" / f"{SEED_NAME}.json"
+        path = out / "records" / record_file.name
         if how in contents:
             content = contents[how]
             path.write_bytes(content if isinstance(content, bytes) else content.encode())

@@ -5,7 +5,7 @@ plain base surface, on scenes of 10, 100, 1,000 and 10,000 random straight scrat
 (``groovebench.studies.costs.random_scene``), in one run at one image size.
 
 Per scene and technique: frame time through the harness as every comparison times it
-(``groovebench.compare.measure_frame_times``: the technique and the plain technique on the same
+(``groovebench.timing.measure_frame_times``: the technique and the plain technique on the same
 surface in interleaved rounds of one run, holding the machine's timing lock; median frame times,
 and the overhead ratio as fastest over fastest frame; the mesh's frame includes its shadow-map
 pass), GPU memory by each technique's rule

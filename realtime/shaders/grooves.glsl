@@ -28,7 +28,7 @@
 #error the stages are the reach lists' (a walk has no lookup stage of its own): leave TIME_STAGE out
 #endif
 
-// Renderer diagnosis (groovebench/renderer_diagnosis.py): NV_FASTMATH_OFF asks NVIDIA's compiler
+// Renderer diagnosis (groovebench/studies/renderer_diagnosis.py): NV_FASTMATH_OFF asks NVIDIA's compiler
 // for IEEE arithmetic (no contracted multiply-adds, exact division); other drivers ignore the
 // pragma. OUTPUT_BASE_POINT writes the base point instead of the hit point, to
 // check the base point apart from the CSG.
@@ -98,7 +98,7 @@ int elements_met() {
 // The pixel of ``frame``, seen from above (seen_from_behind false), to its outputs (write_outputs).
 void shade_grooves(GrooveFrame frame) {
     // The base surface's local linearisation at the pixel's base point (surface_frame.glsl):
-    // groove space (u, v, h) to world (DESIGN.md).
+    // groove space (u, v, h) to world (docs/design.md, the geometry contract).
     // Groove space is the tiled pattern's: x = n u, y = m v (scenes/surfaces.py).
     mat3 jacobian = frame.jacobian, to_groove = frame.to_groove;
     vec3 base_world = frame.base_world, eye_g = frame.eye_g;
