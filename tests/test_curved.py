@@ -218,6 +218,7 @@ def test_method_facet_and_radiance_errors_fall_with_depth(depth_sweep):
     assert log_slope(depth_sweep, "rel_rmse_same_facet") >= 0.9
     first = depth_sweep[0]
     for row in depth_sweep:
-        allowed = max(4, first["facet_off_fraction"] * row["s"] ** 0.3 * row["pixels"])
+        # the first row's own count scaled, not its fraction multiplied back (48 came out 47.99999999999999)
+        allowed = max(4, first["facet_off_pixels"] * row["s"] ** 0.3 * row["pixels"] / first["pixels"])
         assert row["facet_off_pixels"] <= allowed, (row["s"], row["facet_off_pixels"], allowed)
 

@@ -9,7 +9,7 @@ import math
 
 import pytest
 
-from groovebench.baselines import baseline_settings, judge
+from groovebench.baselines import DEFAULT_DIR, baseline_settings, judge
 from groovebench.compare import compare_view
 from groovebench.timing import SPEED_SIZE, TIMING_KEYS, time_records
 from tests.conftest import catalogue_paths, catalogue_scene
@@ -29,7 +29,7 @@ def test_the_speed_case_is_timed_once(prepare, report_dir, record_result, name):
     # one round at least (``timing_wall_s`` bounds the rest)
     assert record["timed_frames"] >= -(-settings.timing_frames // settings.timing_rounds)
     assert record["timing_light"] == light.name
-    assert judge(scene, record) == [], "speed never fails against a baseline; accuracy is test_accuracy's"
+    assert judge(scene, record, DEFAULT_DIR) == [], "speed never fails against a baseline; accuracy is test_accuracy's"
     record_result({**{k: record[k] for k in TIMING_KEYS}, "stage": "timing", "scene": record["scene"],
                    "view": record["view"], "light": record["light"], "mode": record["mode"],
                    "technique": record["technique"], "baseline_speed": record["baseline"]["figures"].get(

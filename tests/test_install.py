@@ -74,8 +74,11 @@ def installed(wheel, tmp_path_factory) -> Path:
 
 
 def _env() -> dict:
-    # nothing of the checkout on the path; the reference cache is the run's (conftest's)
-    return {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    # nothing of the checkout on the path; the reference cache is the run's (conftest's); the
+    # installed copy is a run of its own, outside this session's timing lock (cpu_lock.ENV) and
+    # its xdist worker's variables
+    return {k: v for k, v in os.environ.items()
+            if k not in ("PYTHONPATH", "GROOVEBENCH_TIMING_LOCK") and not k.startswith(("PYTEST_XDIST", "PYTEST_CURRENT"))}
 
 
 def test_wheel_holds_every_file_the_commands_read(wheel):

@@ -262,7 +262,7 @@ def test_a_killed_update_process_leaves_the_committed_baselines_whole(tmp_path):
             line = proc.stderr.readline()
             assert line, f"the update ended before rendering anything: {''.join(lines)}"
             lines.append(line)
-            if line.startswith("v_groove "):
+            if "v_groove grooves/" in line:  # '[1/16] v_groove grooves/oblique-key-center: ...'
                 break
         proc.send_signal(signal.SIGKILL)
     finally:

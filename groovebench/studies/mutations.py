@@ -347,7 +347,7 @@ MUTATIONS: tuple[Mutation, ...] = (
         (f"{_MARCH}::test_pom_takes_more_linear_steps_the_more_grazing_the_ray",),
     ),
     Mutation(
-        "facet_normal_as_vector", "realtime", "realtime/shaders/grooves.frag.glsl",
+        "facet_normal_as_vector", "realtime", "realtime/shaders/grooves.glsl",
         "vec3 n = normalize(transpose(to_groove) * normal_g);", "vec3 n = normalize(jacobian * normal_g);",
         "The groove shader's facet normal mapped to world like a direction (by the Jacobian) instead of a "
         "covector (inverse transpose): right wherever groove space is world space up to a scale.",
