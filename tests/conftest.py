@@ -1,3 +1,4 @@
+import os
 from pathlib import Path
 
 import pytest
@@ -7,6 +8,17 @@ from scenes import load_scene
 
 ROOT = Path(__file__).resolve().parent.parent
 CATALOGUE = ROOT / "scenes" / "catalogue"
+
+
+def own_run_env(drop=()) -> dict:
+    """The environment for a command run in a subprocess as a run of its own: outside this
+    session's timing lock (``groovebench.cpu_lock.ENV``) and its xdist worker's variables, less
+    the names in ``drop``. Its frames are timed but never judged by a test, and inside the lock its
+    timing waited for the other worker's CPU work to end (303 s in CI for a 4 s test)."""
+    from groovebench import cpu_lock
+
+    return {k: v for k, v in os.environ.items()
+            if k != cpu_lock.ENV and k not in drop and not k.startswith(("PYTEST_XDIST", "PYTEST_CURRENT"))}
 
 
 def catalogue_paths() -> list[Path]:

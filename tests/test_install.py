@@ -13,7 +13,6 @@ setup.sh's editable finder, which would import the checkout, stays out.
 from __future__ import annotations
 
 import json
-import os
 import re
 import shutil
 import subprocess
@@ -24,6 +23,8 @@ import zipfile
 from pathlib import Path
 
 import pytest
+
+from tests.conftest import own_run_env
 
 ROOT = Path(__file__).resolve().parent.parent
 PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())
@@ -74,11 +75,8 @@ def installed(wheel, tmp_path_factory) -> Path:
 
 
 def _env() -> dict:
-    # nothing of the checkout on the path; the reference cache is the run's (conftest's); the
-    # installed copy is a run of its own, outside this session's timing lock (cpu_lock.ENV) and
-    # its xdist worker's variables
-    return {k: v for k, v in os.environ.items()
-            if k not in ("PYTHONPATH", "GROOVEBENCH_TIMING_LOCK") and not k.startswith(("PYTEST_XDIST", "PYTEST_CURRENT"))}
+    # nothing of the checkout on the path; the reference cache is the run's (conftest's)
+    return own_run_env(drop=("PYTHONPATH",))
 
 
 def test_wheel_holds_every_file_the_commands_read(wheel):
@@ -107,13 +105,20 @@ def test_wheel_holds_every_file_the_commands_read(wheel):
     assert baselines and [b for b in baselines if f"{BASELINES_IN_WHEEL}/{b.name}" not in names] == []
 
 
-def test_installed_copy_compares_a_catalogue_scene_from_an_empty_folder(installed, tmp_path):
+def _listed(installed: Path, cwd: Path, which: str) -> list[Path]:
+    """``groovebench scenes WHICH`` of the installed copy: every shipped scene file of the set,
+    each a file inside the installed packages (the same names as the checkout's)."""
     site = (installed.parent / "lib").resolve()
-    listed = _run([installed / "groovebench", "scenes", "catalogue"], cwd=tmp_path, env=_env())
+    listed = _run([installed / "groovebench", "scenes", which], cwd=cwd, env=_env())
     assert listed.returncode == 0, listed.stderr
-    catalogue = [Path(line) for line in listed.stdout.splitlines()]
-    assert sorted(p.name for p in catalogue) == sorted(p.name for p in ROOT.glob("scenes/catalogue/*.toml"))
-    assert all(p.is_relative_to(site) and p.is_file() for p in catalogue)
+    scenes = [Path(line) for line in listed.stdout.splitlines()]
+    assert sorted(p.name for p in scenes) == sorted(p.name for p in ROOT.glob(f"scenes/{which}/*.toml"))
+    assert all(p.is_relative_to(site) and p.is_file() for p in scenes)
+    return scenes
+
+
+def test_installed_copy_compares_a_catalogue_scene_from_an_empty_folder(installed, tmp_path):
+    catalogue = _listed(installed, tmp_path, "catalogue")
     [scene] = [p for p in catalogue if p.name == "v_groove.toml"]
     done = _run([installed / "groovebench", "compare", scene, "--size", "64x48", "--frames", "0", "--out", "X"],
                 cwd=tmp_path, env=_env())
@@ -125,11 +130,7 @@ def test_installed_copy_compares_a_catalogue_scene_from_an_empty_folder(installe
 
 def test_installed_copy_lists_and_loads_the_papers_scenes(installed, tmp_path):
     site = (installed.parent / "lib").resolve()
-    listed = _run([installed / "groovebench", "scenes", "paper"], cwd=tmp_path, env=_env())
-    assert listed.returncode == 0, listed.stderr
-    paper = [Path(line) for line in listed.stdout.splitlines()]
-    assert sorted(p.name for p in paper) == sorted(p.name for p in ROOT.glob("scenes/paper/*.toml"))
-    assert all(p.is_relative_to(site) for p in paper)
+    paper = _listed(installed, tmp_path, "paper")
     # loaded and validated by the installed code: the house finds its mesh beside it
     code = ("import sys; from scenes.loader import load_scene; import groovebench\n"
             "print(groovebench.__file__)\n"

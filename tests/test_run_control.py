@@ -16,7 +16,7 @@ import pytest
 
 from groovebench import cpu_lock
 from reports.results import read_results
-from tests.conftest import CATALOGUE, ROOT
+from tests.conftest import CATALOGUE, ROOT, own_run_env
 
 pytestmark = pytest.mark.cpu_lock_free  # the runs are subprocesses of this tree
 SCENE = str(CATALOGUE / "v_groove.toml")
@@ -209,19 +209,10 @@ def test_a_stopped_bench_keeps_the_scenes_it_finished(tmp_path):
     assert f"**partial: {done} of {len(scenes)} scenes**" in (out / "bench.partial.md").read_text()
 
 
-def _own_run_env() -> dict:
-    """The environment of a command run as a run of its own, outside this session's timing lock
-    (``cpu_lock.ENV``): its frames are timed but not judged here, and inside the lock its timing
-    waited for the other xdist worker's CPU work to end (303 s in CI for a 4 s test)."""
-    from groovebench import cpu_lock
-
-    return {k: v for k, v in os.environ.items() if k != cpu_lock.ENV}
-
-
 def test_matrix_and_reproduce_close_with_their_verdict_counts(tmp_path):
     matrix = subprocess.run([sys.executable, "-m", "groovebench", "matrix", "--out", str(tmp_path / "m"), "--size",
                              "48x36", "--technique", "grooves,plain", "--features", "isolated_v", "--no-sweep"],
-                            cwd=ROOT, capture_output=True, text=True, timeout=600, env=_own_run_env())
+                            cwd=ROOT, capture_output=True, text=True, timeout=600, env=own_run_env())
     assert matrix.returncode == 0, matrix.stderr
     cells = json.loads((tmp_path / "m" / "matrix.json").read_text())["cells"]
     verdicts = {v: sum(c["verdict"] == v for c in cells) for v in ("represented", "approximated", "not represented")}
@@ -233,7 +224,7 @@ def test_matrix_and_reproduce_close_with_their_verdict_counts(tmp_path):
     paper = subprocess.run([sys.executable, "-m", "groovebench", "reproduce", "--out", str(tmp_path / "p"), "--only",
                             "fig09_bottom_left", "--size", "32x24", "--fps-size", "32x24", "--frames", "1",
                             "--warmup", "0", "--technique", "grooves,plain"],
-                           cwd=ROOT, capture_output=True, text=True, timeout=600, env=_own_run_env())
+                           cwd=ROOT, capture_output=True, text=True, timeout=600, env=own_run_env())
     assert paper.returncode in (0, 1), paper.stderr
     records = read_results(tmp_path / "p" / "compare" / "results.json")
     passed = [r["passed"] for r in records]

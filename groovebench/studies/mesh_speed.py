@@ -31,8 +31,9 @@ from reports.plots import study_page, svg_plot
 from scenes.model import Scene
 
 #: What is timed, as ``--technique`` names it (the labels in the rows: ``grooves[pass=compute]``).
-TECHNIQUES = tuple(parse_spec(text).label for text in (
+SPECS = tuple(parse_spec(text) for text in (
     "grooves", "grooves:pass=compute", "mesh", "normal_map", "pom", "relief", "plain"))
+TECHNIQUES = tuple(spec.label for spec in SPECS)
 
 
 def measure(scene: Scene, spec: TechniqueSpec, params: dict, frames: int, warmup: int) -> dict:
@@ -70,8 +71,8 @@ def run_mesh_speed(out: Path, frames: int, warmup: int, size, shadow_map: int, c
     try:
         for n in totals:
             scene = random_scene(n, 0, size)
-            for name in TECHNIQUES:
-                spec = _spec(name)
+            for spec in SPECS:
+                name = spec.label
                 if name == "mesh" and skip_mesh:
                     rows.append({"scene": scene.name, "grooves": n, "technique": name, "note":
                                  f"not run: a smaller scene's CSG build took over a tenth of the {csg_budget_s:g} s budget"})
@@ -95,12 +96,6 @@ def run_mesh_speed(out: Path, frames: int, warmup: int, size, shadow_map: int, c
         raise
     write_plot(result, out / "mesh_speed.png")
     return out / "mesh_speed.md"
-
-
-def _spec(label: str) -> TechniqueSpec:
-    """``grooves[pass=compute]`` -> its spec (``TECHNIQUES`` holds labels)."""
-    name, _, params = label.partition("[")
-    return parse_spec(":".join([name] + [p for p in params.rstrip("]").split(",") if p]))
 
 
 def write_plot(result: dict, path: Path) -> None:
